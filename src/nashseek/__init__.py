@@ -1,0 +1,35 @@
+"""nashseek: Nash equilibrium seeking for second-order players without velocity measurement.
+
+Implements the observer-based, filter-based and distributed seeking laws of
+Ye, Yin and Yin, *Nash Equilibrium Seeking for Games in Second-order Systems
+without Velocity Measurement* (arXiv:2006.09830), on JAX and diffrax.
+
+Importing nashseek enables JAX's 64-bit mode (``jax_enable_x64``): the laws
+and their analysis need double precision.
+"""
+
+import jax as _jax
+
+_jax.config.update("jax_enable_x64", True)
+
+from . import analysis as analysis  # noqa: E402
+from . import errors as errors  # noqa: E402
+from . import games as games  # noqa: E402
+from . import laws as laws  # noqa: E402
+from . import plotting as plotting  # noqa: E402
+from ._closed_loop import ClosedLoop as ClosedLoop  # noqa: E402
+from ._closed_loop import closed_loop as closed_loop  # noqa: E402
+from ._equilibrium import nash_equilibrium as nash_equilibrium  # noqa: E402
+from ._game import Game as Game  # noqa: E402
+from ._game import QuadraticGame as QuadraticGame  # noqa: E402
+from ._graph import Graph as Graph  # noqa: E402
+from ._result import SimulationResult as SimulationResult  # noqa: E402
+from ._simulate import simulate as simulate  # noqa: E402
+from .laws import SeekingLaw as SeekingLaw  # noqa: E402
+from .laws import distributed_filter_based as distributed_filter_based  # noqa: E402
+from .laws import distributed_observer_based as distributed_observer_based  # noqa: E402
+from .laws import filter_based as filter_based  # noqa: E402
+from .laws import observer_based as observer_based  # noqa: E402
+from .laws import velocity_feedback as velocity_feedback  # noqa: E402
+
+__version__ = "0.1.0"

@@ -1,0 +1,286 @@
+"""Undirected communication graphs.
+
+The paper (Section IV) uses an undirected graph with adjacency ``A = [a_ij]``,
+``a_ii = 0``, Laplacian ``L = D - A``, and the stacked leader-following matrix
+``L ⊗ I + A_0``, where ``A_0`` is diagonal with entries
+``a_11, a_12, ..., a_1N, a_21, ..., a_NN``. With vector actions the library
+repeats each ``a_ij`` once per coordinate of player ``j``.
+
+:class:`Graph` validates and stores the adjacency (NumPy, at the edges of the
+library). :meth:`Graph.operator` gives the sparse, JAX-side form the
+vector fields use: an edge list, so the cost of a consensus step is
+``O(|E| · n)`` rather than ``O(N² · n)``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from typing import Any
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import networkx as nx
+import numpy as np
+import scipy.sparse
+
+from .errors import GraphError, InputError
+
+__all__ = ["Graph", "GraphOperator"]
+
+
+class GraphOperator(eqx.Module):
+    """Edge-list form of a graph for use inside JAX vector fields.
+
+    ``receivers[e]`` hears ``senders[e]`` with weight ``weights[e]``; each
+    undirected edge appears once in each direction.
+    """
+
+    senders: jax.Array
+    receivers: jax.Array
+    weights: jax.Array
+    degree: jax.Array
+    adjacency: jax.Array  # dense (N, N); used for the anchoring weights a_ij
+    n_players: int = eqx.field(static=True)
+
+    def laplacian_apply(self, Z: jax.Array) -> jax.Array:
+        """``L @ Z`` for ``Z`` of shape ``(N, ...)``, by a segment sum over edges."""
+        w = self.weights.reshape((-1,) + (1,) * (Z.ndim - 1))
+        incoming = jax.ops.segment_sum(
+            w * Z[self.senders], self.receivers, num_segments=self.n_players
+        )
+        return self.degree.reshape((-1,) + (1,) * (Z.ndim - 1)) * Z - incoming
+
+
+class Graph:
+    """An undirected, weighted communication graph on players ``0..N-1``.
+
+    Build it with :meth:`from_edges`, :meth:`from_adjacency` or
+    :meth:`from_networkx`. Directed graphs and self-loops are rejected; a
+    disconnected graph is a valid object (``is_connected`` tells), but the
+    distributed laws refuse it.
+    """
+
+    def __init__(self, adjacency: Any, *, name: str | None = None):
+        A = np.array(adjacency, dtype=np.float64)
+        if A.ndim != 2 or A.shape[0] != A.shape[1]:
+            raise GraphError(f"adjacency must be a square matrix, got shape {A.shape}")
+        if A.shape[0] < 1:
+            raise GraphError("adjacency must have at least one player")
+        if not np.all(np.isfinite(A)) or np.any(A < 0):
+            raise GraphError("adjacency entries must be finite and non-negative")
+        if not np.allclose(A, A.T, rtol=0, atol=1e-12):
+            i, j = np.argwhere(~np.isclose(A, A.T, rtol=0, atol=1e-12))[0]
+            raise GraphError(
+                "adjacency must be symmetric: the paper's laws need an undirected graph, "
+                f"but a[{i},{j}] = {A[i, j]:g} while a[{j},{i}] = {A[j, i]:g}"
+            )
+        if np.any(np.diag(A) != 0):
+            i = int(np.flatnonzero(np.diag(A))[0])
+            raise GraphError(
+                f"adjacency has a self-loop at player {i}: the paper requires a_ii = 0"
+            )
+        A.flags.writeable = False
+        self._A = A
+        self.name = name
+
+    # -- constructors ----------------------------------------------------
+    @classmethod
+    def from_edges(
+        cls, n_players: int, edges: Iterable[tuple[int, int]], *, name: str | None = None
+    ) -> Graph:
+        """Graph with unit weights on the given undirected edges (0-based)."""
+        if isinstance(n_players, bool) or not isinstance(n_players, int | np.integer):
+            raise GraphError(f"n_players must be a positive integer, got {n_players!r}")
+        if n_players < 1:
+            raise GraphError(f"n_players must be a positive integer, got {n_players}")
+        A = np.zeros((n_players, n_players))
+        for k, edge in enumerate(edges):
+            try:
+                i, j = (int(e) for e in edge)
+            except (TypeError, ValueError):
+                raise GraphError(
+                    f"edges[{k}] must be a pair of player indices, got {edge!r}"
+                ) from None
+            for p in (i, j):
+                if not 0 <= p < n_players:
+                    raise GraphError(
+                        f"edges[{k}] = {tuple(edge)} names player {p}, but players are "
+                        f"0..{n_players - 1}"
+                    )
+            if i == j:
+                raise GraphError(
+                    f"edges[{k}] = ({i}, {j}) is a self-loop: the paper requires a_ii = 0"
+                )
+            A[i, j] = A[j, i] = 1.0
+        return cls(A, name=name)
+
+    @classmethod
+    def from_adjacency(cls, adjacency: Any, *, name: str | None = None) -> Graph:
+        """Graph from a symmetric, non-negative adjacency matrix with zero diagonal."""
+        if scipy.sparse.issparse(adjacency):
+            adjacency = adjacency.toarray()
+        return cls(adjacency, name=name)
+
+    @classmethod
+    def from_networkx(cls, graph: nx.Graph, *, weight: str | None = None) -> Graph:
+        """Graph from a :class:`networkx.Graph`; nodes are taken in sorted order.
+
+        ``weight`` names an edge attribute to use as a_ij (unit weights if None).
+        """
+        if not isinstance(graph, nx.Graph):
+            raise GraphError(f"graph must be a networkx graph, got {type(graph).__name__}")
+        if graph.is_directed():
+            raise GraphError(
+                "graph is directed: the paper's distributed laws need an undirected graph"
+            )
+        if graph.is_multigraph():
+            raise GraphError("graph is a multigraph: give a simple undirected graph")
+        try:
+            nodes = sorted(graph.nodes)
+        except TypeError:
+            nodes = list(graph.nodes)
+        A = nx.to_numpy_array(graph, nodelist=nodes, weight=weight, dtype=np.float64)
+        return cls(A, name=graph.name or None)
+
+    # convenient standard topologies (networkx generators underneath)
+    @classmethod
+    def ring(cls, n_players: int) -> Graph:
+        """The cycle ``0-1-...-(N-1)-0``."""
+        return cls.from_networkx(nx.cycle_graph(n_players)).renamed(f"ring({n_players})")
+
+    @classmethod
+    def path(cls, n_players: int) -> Graph:
+        """The path ``0-1-...-(N-1)``."""
+        return cls.from_networkx(nx.path_graph(n_players)).renamed(f"path({n_players})")
+
+    @classmethod
+    def complete(cls, n_players: int) -> Graph:
+        """Every player talks to every other."""
+        return cls.from_networkx(nx.complete_graph(n_players)).renamed(
+            f"complete({n_players})"
+        )
+
+    @classmethod
+    def star(cls, n_players: int) -> Graph:
+        """Player 0 talks to everyone else."""
+        return cls.from_networkx(nx.star_graph(n_players - 1)).renamed(f"star({n_players})")
+
+    @classmethod
+    def random_connected(cls, n_players: int, p: float, *, seed: int) -> Graph:
+        """An Erdős-Rényi graph G(N, p), redrawn (deterministically) until connected."""
+        if not 0 < p <= 1:
+            raise InputError(f"p must be in (0, 1], got {p}")
+        rng = np.random.default_rng(seed)
+        for _ in range(1000):
+            g = nx.gnp_random_graph(n_players, p, seed=int(rng.integers(2**31)))
+            if nx.is_connected(g):
+                return cls.from_networkx(g).renamed(f"gnp({n_players}, {p}, seed={seed})")
+        raise GraphError(f"no connected G({n_players}, {p}) found in 1000 draws; raise p")
+
+    def renamed(self, name: str) -> Graph:
+        return Graph(self._A, name=name)
+
+    # -- properties ------------------------------------------------------
+    @property
+    def adjacency(self) -> np.ndarray:
+        """The (read-only) adjacency matrix ``A``."""
+        return self._A
+
+    @property
+    def n_players(self) -> int:
+        return self._A.shape[0]
+
+    @property
+    def edges(self) -> list[tuple[int, int]]:
+        """Undirected edges ``(i, j)`` with ``i < j``, sorted."""
+        i, j = np.nonzero(np.triu(self._A))
+        return [(int(a), int(b)) for a, b in zip(i, j, strict=True)]
+
+    @property
+    def degrees(self) -> np.ndarray:
+        return self._A.sum(axis=1)
+
+    @property
+    def laplacian(self) -> np.ndarray:
+        """``L = D - A``."""
+        return np.diag(self.degrees) - self._A
+
+    @property
+    def is_connected(self) -> bool:
+        return self.n_players == 1 or bool(nx.is_connected(self.to_networkx()))
+
+    @property
+    def algebraic_connectivity(self) -> float:
+        """Second-smallest eigenvalue of ``L`` (zero iff disconnected)."""
+        if self.n_players == 1:
+            return 0.0
+        return float(np.linalg.eigvalsh(self.laplacian)[1])
+
+    def leader_follower_matrix(self, dims: Any = None, *, sparse: bool = False):
+        """The paper's ``L ⊗ I + A_0`` for the stacked estimates ``z``.
+
+        ``z`` is ordered ``z_11, ..., z_1n, z_21, ...``: player-major, then
+        coordinate. ``dims`` gives the action sizes (all 1 if None); the
+        anchoring weight of coordinate ``c`` at player ``i`` is
+        ``a_{i, owner(c)}``.
+        """
+        N = self.n_players
+        dims = (1,) * N if dims is None else tuple(dims)
+        if len(dims) != N:
+            raise InputError(f"dims has {len(dims)} entries but the graph has {N} players")
+        n = int(sum(dims))
+        owner = np.repeat(np.arange(N), dims)
+        anchor = self._A[:, owner].reshape(-1)  # a_{i, owner(c)}, player-major
+        L = scipy.sparse.csr_matrix(self.laplacian)
+        M = scipy.sparse.kron(L, scipy.sparse.identity(n), format="csr")
+        M = (M + scipy.sparse.diags(anchor)).tocsr()
+        return M if sparse else M.toarray()
+
+    def to_networkx(self) -> nx.Graph:
+        g = nx.from_numpy_array(self._A)
+        g.name = self.name or ""
+        return g
+
+    def operator(self) -> GraphOperator:
+        """The JAX-side edge-list form (see :class:`GraphOperator`)."""
+        recv, send = np.nonzero(self._A)
+        return GraphOperator(
+            senders=jnp.asarray(send, dtype=jnp.int32),
+            receivers=jnp.asarray(recv, dtype=jnp.int32),
+            weights=jnp.asarray(self._A[recv, send]),
+            degree=jnp.asarray(self.degrees),
+            adjacency=jnp.asarray(self._A),
+            n_players=self.n_players,
+        )
+
+    def check_for_distributed_law(self, n_players: int) -> None:
+        """Raise :class:`GraphError` unless the graph fits a distributed law."""
+        if self.n_players != n_players:
+            raise GraphError(
+                f"graph has {self.n_players} players but the game has {n_players}: "
+                "they must match"
+            )
+        if not self.is_connected:
+            comps = [sorted(c) for c in nx.connected_components(self.to_networkx())]
+            raise GraphError(
+                "graph is disconnected (components "
+                f"{comps}); the distributed laws need a connected graph so that "
+                "L ⊗ I + A_0 is positive definite"
+            )
+
+    def plot(self, ax=None, **kwargs):
+        """Draw the graph; see :func:`nashseek.plotting.plot_graph`."""
+        from .plotting import plot_graph
+
+        return plot_graph(self, ax=ax, **kwargs)
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, Graph) and np.array_equal(self._A, other._A)
+
+    def __hash__(self) -> int:
+        return hash(self._A.tobytes())
+
+    def __repr__(self) -> str:
+        label = f"{self.name!r}, " if self.name else ""
+        return f"Graph({label}n_players={self.n_players}, edges={self.edges})"

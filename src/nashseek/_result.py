@@ -1,0 +1,219 @@
+"""The result of a simulation: trajectories as NumPy arrays, plots, exports."""
+
+from __future__ import annotations
+
+import csv
+import os
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from .errors import InputError
+
+if TYPE_CHECKING:
+    from ._game import _GameBase
+    from ._graph import Graph
+    from .laws._base import SeekingLaw
+
+__all__ = ["SimulationResult"]
+
+
+@dataclass(frozen=True, eq=False)
+class SimulationResult:
+    """Trajectories of one closed-loop simulation.
+
+    Attributes
+    ----------
+    t : ndarray, shape (T,)
+        Recorded times.
+    x, v : ndarray, shape (T, n)
+        Actions and velocities.
+    u : ndarray, shape (T, n)
+        Control inputs.
+    w_hat : ndarray, shape (T, n)
+        The velocity estimate the law fed back (``v̄``, ``y`` or ``v``).
+    estimates : dict of ndarray
+        Every estimator state and signal by name: ``xbar``, ``vbar`` (observer),
+        ``xhat``, ``y`` (filter), ``z`` (consensus, shape ``(T, N, n)``).
+    strategy, game, graph
+        What was simulated.
+    stats : dict
+        Solver name, tolerances, step counts and wall time.
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    v: np.ndarray
+    u: np.ndarray
+    w_hat: np.ndarray
+    estimates: dict[str, np.ndarray]
+    strategy: SeekingLaw
+    game: _GameBase
+    graph: Graph | None = None
+    stats: dict[str, Any] = field(default_factory=dict)
+
+    # -- estimator states ------------------------------------------------
+    def _estimate(self, name: str) -> np.ndarray:
+        try:
+            return self.estimates[name]
+        except KeyError:
+            have = sorted(self.estimates) or ["none"]
+            raise AttributeError(
+                f"the {self.strategy.kind} law has no estimator state {name!r}; "
+                f"it has {', '.join(have)}"
+            ) from None
+
+    @property
+    def xbar(self) -> np.ndarray:
+        """Observer position estimate ``x̄`` (eq. d3), shape ``(T, n)``."""
+        return self._estimate("xbar")
+
+    @property
+    def vbar(self) -> np.ndarray:
+        """Observer velocity estimate ``v̄`` (eq. d3), shape ``(T, n)``."""
+        return self._estimate("vbar")
+
+    @property
+    def xhat(self) -> np.ndarray:
+        """Filter state ``x̂`` (eq. eq3), shape ``(T, n)``."""
+        return self._estimate("xhat")
+
+    @property
+    def y(self) -> np.ndarray:
+        """Filter output ``y = -x̂ + k2 x`` (eq. eq2), shape ``(T, n)``."""
+        return self._estimate("y")
+
+    @property
+    def z(self) -> np.ndarray:
+        """Consensus estimates ``z`` (eq. dd3), shape ``(T, N, n)``: ``z[t, i]`` is
+        player ``i``'s estimate of the whole action profile."""
+        return self._estimate("z")
+
+    # -- summaries -------------------------------------------------------
+    @property
+    def final_x(self) -> np.ndarray:
+        return self.x[-1]
+
+    @property
+    def final_v(self) -> np.ndarray:
+        return self.v[-1]
+
+    def distance_to(self, x_star: Any) -> np.ndarray:
+        """``‖x(t) - x*‖`` (Euclidean) at every recorded time, shape ``(T,)``."""
+        x_star = self.game.check_action("x_star", x_star)
+        return np.linalg.norm(self.x - x_star, axis=1)
+
+    def velocity_norm(self) -> np.ndarray:
+        """``‖v(t)‖`` at every recorded time."""
+        return np.linalg.norm(self.v, axis=1)
+
+    def consensus_error(self) -> np.ndarray:
+        """``‖z(t) - 1 ⊗ x(t)‖`` at every recorded time (distributed laws only)."""
+        z = self.z
+        return np.linalg.norm((z - self.x[:, None, :]).reshape(len(self.t), -1), axis=1)
+
+    # -- plots -----------------------------------------------------------
+    def plot_positions(self, ax=None, *, x_star=None, title=None):
+        """Plot the actions; returns ``(fig, ax)``. See :mod:`nashseek.plotting`."""
+        from .plotting import plot_trajectories
+
+        return plot_trajectories(self, "x", ax=ax, reference=x_star, title=title)
+
+    def plot_velocities(self, ax=None, *, title=None):
+        """Plot the velocities; returns ``(fig, ax)``."""
+        from .plotting import plot_trajectories
+
+        return plot_trajectories(self, "v", ax=ax, reference=None, title=title)
+
+    def plot_distance(self, x_star, ax=None, *, label=None):
+        """Semi-log plot of ``‖x - x*‖``; returns ``(fig, ax)``."""
+        from .plotting import plot_distance
+
+        return plot_distance({label or self.strategy.kind: self}, x_star, ax=ax)
+
+    # -- exports ---------------------------------------------------------
+    def columns(self, *, estimates: bool = False) -> dict[str, np.ndarray]:
+        """Flat columns ``t, x1..xn, v1..vn`` (and, if asked, estimator states).
+
+        Estimator columns are named like ``xbar3`` or ``z2_5`` (player 2's
+        estimate of coordinate 5), 1-based to match ``x1..xn``.
+        """
+        out: dict[str, np.ndarray] = {"t": self.t}
+        for name, arr in (("x", self.x), ("v", self.v)):
+            for c in range(arr.shape[1]):
+                out[f"{name}{c + 1}"] = arr[:, c]
+        if estimates:
+            for name, arr in sorted(self.estimates.items()):
+                if arr.ndim == 2:
+                    for c in range(arr.shape[1]):
+                        out[f"{name}{c + 1}"] = arr[:, c]
+                else:
+                    for i in range(arr.shape[1]):
+                        for c in range(arr.shape[2]):
+                            out[f"{name}{i + 1}_{c + 1}"] = arr[:, i, c]
+        return out
+
+    def to_dict(self) -> dict[str, Any]:
+        """A dict of arrays with named dimensions, ready for ``xarray.Dataset``.
+
+        ``xarray.Dataset({k: (dims, a) for k, (dims, a) in d["data_vars"].items()},
+        coords=d["coords"])`` rebuilds it.
+        """
+        data = {
+            "x": (("t", "coordinate"), self.x),
+            "v": (("t", "coordinate"), self.v),
+            "u": (("t", "coordinate"), self.u),
+            "w_hat": (("t", "coordinate"), self.w_hat),
+        }
+        for name, arr in self.estimates.items():
+            dims = ("t", "coordinate") if arr.ndim == 2 else ("t", "player", "coordinate")
+            data[name] = (dims, arr)
+        return {
+            "coords": {
+                "t": self.t,
+                "coordinate": np.arange(self.game.n),
+                "player": np.arange(self.game.n_players),
+                "owner": ("coordinate", np.asarray(self.game.owner)),
+            },
+            "data_vars": data,
+            "attrs": {"law": self.strategy.kind, **self.strategy.gains()},
+        }
+
+    def to_dataframe(self, *, estimates: bool = False):
+        """A wide :class:`pandas.DataFrame` indexed by ``t`` (needs pandas)."""
+        try:
+            import pandas as pd
+        except ImportError:  # pragma: no cover - depends on the environment
+            raise ImportError("to_dataframe needs pandas: pip install pandas") from None
+        cols = self.columns(estimates=estimates)
+        t = cols.pop("t")
+        return pd.DataFrame(cols, index=pd.Index(t, name="t"))
+
+    def to_xarray(self):
+        """An :class:`xarray.Dataset` (needs xarray)."""
+        try:
+            import xarray as xr
+        except ImportError:  # pragma: no cover - depends on the environment
+            raise ImportError("to_xarray needs xarray: pip install xarray") from None
+        d = self.to_dict()
+        return xr.Dataset(d["data_vars"], coords=d["coords"], attrs=d["attrs"])
+
+    def to_csv(self, path: str | os.PathLike, *, estimates: bool = False) -> None:
+        """Write columns ``t, x1..xn, v1..vn`` (plus estimates, if asked) to CSV."""
+        cols = self.columns(estimates=estimates)
+        names = list(cols)
+        table = np.column_stack([cols[k] for k in names])
+        try:
+            with open(path, "w", newline="") as fh:
+                writer = csv.writer(fh)
+                writer.writerow(names)
+                writer.writerows(table.tolist())
+        except OSError as err:
+            raise InputError(f"cannot write CSV to path {os.fspath(path)!r}: {err}") from err
+
+    def __repr__(self) -> str:
+        return (
+            f"SimulationResult({self.strategy!r}, t=[{self.t[0]:g}, {self.t[-1]:g}], "
+            f"T={len(self.t)}, n={self.x.shape[1]})"
+        )

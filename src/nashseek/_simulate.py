@@ -1,0 +1,259 @@
+"""Simulation of a closed loop with diffrax."""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._closed_loop import ClosedLoop, closed_loop
+from ._game import _GameBase
+from ._graph import Graph
+from ._result import SimulationResult
+from ._validation import check_positive_time
+from .errors import InputError, SimulationDivergedError, SimulationError
+from .laws._base import SeekingLaw, State
+
+__all__ = ["simulate", "resolve_solver"]
+
+#: Solvers that can be named by string, e.g. ``solver="kvaerno5"``.
+SOLVERS = {
+    "tsit5": diffrax.Tsit5,
+    "dopri5": diffrax.Dopri5,
+    "dopri8": diffrax.Dopri8,
+    "bosh3": diffrax.Bosh3,
+    "heun": diffrax.Heun,
+    "kvaerno3": diffrax.Kvaerno3,
+    "kvaerno4": diffrax.Kvaerno4,
+    "kvaerno5": diffrax.Kvaerno5,
+}
+
+
+def resolve_solver(solver: Any) -> diffrax.AbstractSolver:
+    """A diffrax solver from an instance, ``None`` (Tsit5) or a name in :data:`SOLVERS`."""
+    if solver is None:
+        return diffrax.Tsit5()
+    if isinstance(solver, str):
+        try:
+            return SOLVERS[solver.lower()]()
+        except KeyError:
+            raise InputError(
+                f"solver {solver!r} is not known; use one of {sorted(SOLVERS)} "
+                "or pass a diffrax solver instance"
+            ) from None
+    if isinstance(solver, diffrax.AbstractSolver):
+        return solver
+    raise InputError(
+        f"solver must be a diffrax solver, a solver name or None, got {type(solver).__name__}"
+    )
+
+
+def _check_times(t0: float, t1: float, ts: Any, n_points: int) -> np.ndarray:
+    if not t1 > t0:
+        raise InputError(f"t1 must be greater than t0 = {t0:g}, got t1 = {t1:g}")
+    if ts is None:
+        if isinstance(n_points, bool) or not isinstance(n_points, int) or n_points < 2:
+            raise InputError(f"n_points must be an integer >= 2, got {n_points!r}")
+        return np.linspace(t0, t1, n_points)
+    ts = np.asarray(ts, dtype=np.float64)
+    if ts.ndim != 1 or ts.size == 0:
+        raise InputError(f"ts must be a non-empty 1-D array of times, got shape {ts.shape}")
+    if not np.all(np.isfinite(ts)):
+        raise InputError("ts must be finite")
+    if np.any(np.diff(ts) < 0):
+        raise InputError("ts must be non-decreasing")
+    if ts[0] < t0 or ts[-1] > t1:
+        raise InputError(
+            f"ts must lie in [t0, t1] = [{t0:g}, {t1:g}], got [{ts[0]:g}, {ts[-1]:g}]"
+        )
+    return ts
+
+
+@eqx.filter_jit
+def _integrate(loop, s0, ts, t0, t1, solver, controller, max_steps, bound, meter):
+    def diverging(t, y, args, **kwargs):
+        leaves = jax.tree_util.tree_leaves(y)
+        finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(leaf)) for leaf in leaves]))
+        biggest = jnp.max(jnp.stack([jnp.max(jnp.abs(leaf)) for leaf in leaves]))
+        return jnp.logical_or(~finite, biggest > bound)
+
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(loop),
+        solver,
+        t0,
+        t1,
+        None,
+        s0,
+        saveat=diffrax.SaveAt(ts=ts, t1=True),
+        stepsize_controller=controller,
+        event=diffrax.Event(diverging),
+        max_steps=max_steps,
+        throw=False,
+        progress_meter=meter,
+    )
+    signals = jax.vmap(loop.signals)(sol.ys)
+    return sol.ts, sol.ys, signals, sol.result, sol.stats
+
+
+def simulate(
+    game: _GameBase,
+    strategy: SeekingLaw,
+    x0: Any,
+    t1: float,
+    *,
+    graph: Graph | None = None,
+    v0: Any = None,
+    ts: Any = None,
+    init: dict[str, Any] | None = None,
+    t0: float = 0.0,
+    n_points: int = 1001,
+    solver: Any = None,
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
+    max_steps: int = 200_000,
+    divergence_bound: float = 1e8,
+    progress: bool = False,
+) -> SimulationResult:
+    """Simulate players ``x' = v, v' = u`` (eq. d1) under a seeking law.
+
+    Parameters
+    ----------
+    game
+        The game (:class:`~nashseek.Game` or :class:`~nashseek.QuadraticGame`).
+    strategy
+        A seeking law, e.g. ``ns.observer_based(k1=1, k2=2, k3=3)``.
+    x0
+        Initial actions, shape ``(n,)`` with ``n = sum(game.dims)``.
+    t1
+        Final time.
+    graph
+        Communication graph; required by the distributed laws.
+    v0
+        Initial velocities; zero by default (as in the paper's example).
+    ts
+        Times at which to record the trajectory, within ``[t0, t1]``. By
+        default ``n_points`` evenly spaced times from ``t0`` to ``t1``.
+    init
+        Initial values of estimator states by name (``"xbar"``, ``"vbar"``,
+        ``"xhat"``, ``"z"``); every state not given starts at zero.
+    t0
+        Initial time.
+    n_points
+        Number of recorded times when ``ts`` is not given.
+    solver
+        A diffrax solver or its name (``"tsit5"``, the default, or an implicit
+        one such as ``"kvaerno5"`` for stiff, theorem-sized gains).
+    rtol, atol
+        Tolerances of the adaptive step-size controller. The defaults agree
+        with an independent high-accuracy integration to about ``1e-8`` in ``x``
+        on the paper's example.
+    max_steps
+        Maximum number of solver steps.
+    divergence_bound
+        The run stops, with :class:`~nashseek.errors.SimulationDivergedError`,
+        as soon as any state entry exceeds this in magnitude or is not finite.
+    progress
+        Show a progress bar (tqdm) during the solve.
+
+    Returns
+    -------
+    SimulationResult
+        With ``t``, ``x``, ``v`` (NumPy), estimator states and plots.
+
+    Raises
+    ------
+    InputError
+        On wrong shapes, gains, graphs or times.
+    SimulationDivergedError
+        If the state becomes non-finite or exceeds ``divergence_bound``.
+    SimulationError
+        If the solver runs out of steps (often a sign of stiffness).
+    """
+    loop: ClosedLoop = closed_loop(game, strategy, graph)
+    s0: State = loop.initial_state(x0, v0, init)
+    t0 = check_positive_time("t0", t0)
+    t1 = check_positive_time("t1", t1)
+    ts_np = _check_times(t0, t1, ts, n_points)
+    solver_obj = resolve_solver(solver)
+    for name, tol in (("rtol", rtol), ("atol", atol)):
+        if not (isinstance(tol, int | float) and tol > 0):
+            raise InputError(f"{name} must be a positive number, got {tol!r}")
+    if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1:
+        raise InputError(f"max_steps must be a positive integer, got {max_steps!r}")
+    if not divergence_bound > 0:
+        raise InputError(f"divergence_bound must be positive, got {divergence_bound!r}")
+    controller = diffrax.PIDController(rtol=rtol, atol=atol)
+    meter = diffrax.TqdmProgressMeter() if progress else diffrax.NoProgressMeter()
+
+    start = time.perf_counter()
+    ts_out, ys, signals, result, stats = _integrate(
+        loop,
+        s0,
+        jnp.asarray(ts_np),
+        t0,
+        t1,
+        solver_obj,
+        controller,
+        max_steps,
+        float(divergence_bound),
+        meter,
+    )
+    wall = time.perf_counter() - start
+    t_end = float(ts_out[-1])
+    n_saved = ts_np.size
+
+    hint = (
+        "Check the gains (see nashseek.analysis.theorem_conditions and spectral_abscissa) "
+        "or try an implicit solver, e.g. solver='kvaerno5'."
+    )
+    if result == diffrax.RESULTS.event_occurred:
+        raise SimulationDivergedError(
+            f"the simulation diverged at t = {t_end:.6g}: the state became non-finite or "
+            f"exceeded divergence_bound = {divergence_bound:g}. {hint}",
+            time=t_end,
+        )
+    if result == diffrax.RESULTS.max_steps_reached:
+        raise SimulationError(
+            f"the solver used all max_steps = {max_steps} steps and stopped at "
+            f"t = {t_end:.6g} < t1 = {t1:g}. The system may be stiff (large gains): try "
+            "solver='kvaerno5', or raise max_steps.",
+            time=t_end,
+        )
+    if result != diffrax.RESULTS.successful:
+        raise SimulationError(
+            f"the solver failed at t = {t_end:.6g}: {diffrax.RESULTS[result]}. {hint}",
+            time=t_end,
+        )
+
+    def head(tree):
+        return jax.tree_util.tree_map(lambda a: np.asarray(a[:n_saved]), tree)
+
+    ys = head(ys)
+    signals = head(signals)
+    estimates = {**ys.gradient, **ys.velocity}
+    estimates.update({k: v for k, v in signals.items() if k not in ("u", "w_hat")})
+    return SimulationResult(
+        t=ts_np,
+        x=ys.x,
+        v=ys.v,
+        u=signals["u"],
+        w_hat=signals["w_hat"],
+        estimates=estimates,
+        strategy=strategy,
+        game=game,
+        graph=graph,
+        stats={
+            "solver": type(solver_obj).__name__,
+            "rtol": rtol,
+            "atol": atol,
+            "num_steps": int(stats["num_steps"]),
+            "num_accepted_steps": int(stats["num_accepted_steps"]),
+            "num_rejected_steps": int(stats["num_rejected_steps"]),
+            "wall_time_s": wall,
+        },
+    )

@@ -1,0 +1,1 @@
+"""Analysis of seeking laws: game constants, theorem conditions, linear stability."""

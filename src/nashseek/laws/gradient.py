@@ -1,0 +1,108 @@
+"""Gradient information: where player ``i`` evaluates ``∂f_i/∂x_i``.
+
+- :class:`FullInformation`: at the true action profile ``x`` (eqs. d2, eq1).
+- :class:`ConsensusEstimate`: at player ``i``'s estimate ``z_i`` of ``x``,
+  produced by the leader-following consensus of eq. (dd3) / (Y2).
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar, Literal
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from .._validation import check_gain
+from ..errors import InputError
+from ._base import GradientInformation, replace_gain
+
+__all__ = ["FullInformation", "ConsensusEstimate"]
+
+
+class FullInformation(GradientInformation):
+    """Every player knows the whole action profile: ``ξ_i = x``.
+
+    This is the centralized setting of Section III of the paper, eqs. (d2)
+    and (eq1). No state.
+    """
+
+    def gradient(self, state, x, game):
+        return game.pseudo_gradient(x)
+
+
+SelfEstimate = Literal["consensus", "measured"]
+
+
+class ConsensusEstimate(GradientInformation):
+    """Leader-following consensus estimates ``z_i`` of the action profile.
+
+    Player ``i`` keeps ``z_i ∈ R^n``, its estimate of ``x``, and evaluates its
+    gradient at ``ξ_i = z_i`` (eqs. dd2, Y1). The estimates follow eq. (dd3):
+
+    .. math::
+
+        \\dot z_{ij} = -k \\Big( \\sum_{k} a_{ik} (z_{ij} - z_{kj})
+                         + a_{ij} (z_{ij} - x_j) \\Big),
+
+    i.e. ``ż = -k (L ⊗ I + A_0)(z - 1 ⊗ x)``, where ``k`` is the paper's
+    ``k4`` (observer law) or ``k3`` (filter law). With vector actions the
+    anchoring weight for coordinate ``c`` is ``a_{i, owner(c)}``.
+
+    Parameters
+    ----------
+    gain
+        The consensus gain ``k`` (positive).
+    label
+        The paper's name for the gain (``"k4"`` or ``"k3"``), used in
+        :meth:`~nashseek.laws.SeekingLaw.gains`.
+    self_estimate
+        ``"consensus"`` (default, exactly eq. dd3 with ``a_ii = 0``): player
+        ``i``'s estimate of its *own* action, ``z_ii``, is not anchored to
+        ``x_i`` and only follows its neighbours. ``"measured"``: player ``i``
+        uses its own measured ``x_i`` in place of ``z_ii`` when evaluating its
+        gradient (a common variant; the consensus dynamics are unchanged).
+    """
+
+    gain: jax.Array
+    label: str = eqx.field(static=True, default="k")
+    self_estimate: str = eqx.field(static=True, default="consensus")
+
+    requires_graph: ClassVar[bool] = True
+    state_names: ClassVar[tuple[str, ...]] = ("z",)
+
+    def __init__(self, gain: Any, *, label: str = "k", self_estimate: SelfEstimate = "consensus"):
+        if self_estimate not in ("consensus", "measured"):
+            raise InputError(
+                f"self_estimate must be 'consensus' or 'measured', got {self_estimate!r}"
+            )
+        self.gain = check_gain(label, gain)
+        self.label = label
+        self.self_estimate = self_estimate
+
+    def gains(self):
+        return {self.label: self.gain}
+
+    def with_gains(self, gains):
+        return replace_gain(self, "gain", self.label, gains)
+
+    def init(self, x0, game):
+        return {"z": jnp.zeros((game.n_players, game.n), dtype=x0.dtype)}
+
+    def equilibrium(self, x_star, game):
+        return {"z": jnp.broadcast_to(x_star, (game.n_players, game.n))}
+
+    def points(self, z: jax.Array, x: jax.Array, game) -> jax.Array:
+        """The profiles ``ξ_i`` (rows) at which players evaluate gradients."""
+        if self.self_estimate == "consensus":
+            return z
+        own = jnp.asarray(game.owner)[None, :] == jnp.arange(game.n_players)[:, None]
+        return jnp.where(own, x[None, :], z)
+
+    def gradient(self, state, x, game):
+        return game.player_gradients(self.points(state["z"], x, game))
+
+    def rhs(self, state, x, game, graph):
+        z = state["z"]
+        anchor = graph.adjacency[:, jnp.asarray(game.owner)]  # a_{i, owner(c)}
+        return {"z": -self.gain * (graph.laplacian_apply(z) + anchor * (z - x[None, :]))}
