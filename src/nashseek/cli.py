@@ -1,0 +1,104 @@
+"""The ``nashseek`` command line.
+
+``nashseek reproduce [--out DIR]`` runs the paper's numerical example with all
+four laws and writes figures, CSV data and ``summary.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Sequence
+
+from . import __version__
+
+GRAPHS = ("ring", "path", "complete", "star")
+
+
+def _graph(name: str):
+    from ._graph import Graph
+
+    return getattr(Graph, name)(5)
+
+
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from .experiments import paper
+
+    start = time.perf_counter()
+    graph = paper.default_graph() if args.graph is None else _graph(args.graph)
+    print(f"nashseek {__version__}: the paper's example (Section V), 5 players, graph {graph.name}")
+
+    def report(name, res):
+        print(
+            f"  {name:<22} done in {res.stats['wall_time_s']:.1f} s "
+            f"({res.stats['num_steps']} {res.stats['solver']} steps)",
+            flush=True,
+        )
+
+    example = paper.run(graph=graph, t1=args.t1, on_result=report)
+    written = paper.save(example, args.out, dpi=args.dpi)
+    print()
+    print(example.table())
+    print()
+    print(f"wrote {len(written)} files to {args.out} in {time.perf_counter() - start:.1f} s")
+    bad = [
+        name
+        for name, run in example.summary()["runs"].items()
+        if not (run["x_error"] < 1e-4 and run["v_norm"] < 1e-4)
+    ]
+    if bad:
+        print(f"warning: not converged to 1e-4 by t1 = {args.t1:g}: {', '.join(bad)}")
+        return 1
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="nashseek",
+        description="Velocity-free Nash equilibrium seeking for second-order players.",
+    )
+    parser.add_argument("--version", action="version", version=f"nashseek {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+
+    rep = sub.add_parser(
+        "reproduce",
+        help="run the paper's numerical example with all four laws",
+        description="Run the paper's 5-player example with the observer, filter, "
+        "distributed observer and distributed filter laws; write figures (PNG, PDF), "
+        "one CSV per law and summary.json.",
+    )
+    rep.add_argument(
+        "--out", default="nashseek-reproduce", help="output directory (default: %(default)s)"
+    )
+    rep.add_argument(
+        "--t1", type=float, default=10.0, help="simulation horizon (default: %(default)s)"
+    )
+    rep.add_argument(
+        "--graph",
+        choices=GRAPHS,
+        default=None,
+        help="5-player communication graph for the distributed laws (default: ring)",
+    )
+    rep.add_argument("--dpi", type=int, default=200, help="PNG resolution (default: %(default)s)")
+    rep.set_defaults(func=_cmd_reproduce)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except Exception as err:  # report user-facing failures without a traceback
+        from .errors import NashseekError
+
+        if isinstance(err, NashseekError):
+            print(f"nashseek: error: {err}", file=sys.stderr)
+            return 2
+        raise
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Ready-made experiments: the paper's numerical example (Section V)."""

@@ -1,0 +1,232 @@
+"""The paper's numerical example (Section V), with all four laws.
+
+The paper gives neither its simulation gains nor its communication graph, so
+nashseek fixes documented defaults:
+
+- **Graph**: the ring 1-2-3-4-5-1 (:func:`default_graph`): the sparsest
+  connected graph in which every player has two neighbours, so no single link
+  failure disconnects it.
+- **Gains** (:data:`DEFAULT_GAINS`): ``k1 = 4`` for every law, which puts the
+  slowest plant modes at rate ``k1/2 = 2``; observer poles (roots of
+  ``s² + k2 s + k3``) at ``-2.8`` and ``-7.2``; filter cut-off ``k2 = 40 = 10 k1``
+  so that ``y`` tracks ``v`` (Theorem 2 asks ``k2 > k1``); consensus gain 200,
+  fast enough that the estimates ``z`` settle well before the actions (on
+  this ring, consensus gains below about 50 are unstable).
+- **Horizon**: ``t1 = 10``: long enough that every law ends with ``‖x - x*‖``
+  and ``‖v‖`` below ``1e-5`` (a 10x margin on ``1e-4``), short enough that
+  the figures show the transient.
+
+Compute (:func:`run`) is separate from writing files (:func:`save`).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .._equilibrium import nash_equilibrium
+from .._graph import Graph
+from .._result import SimulationResult
+from .._simulate import simulate
+from ..games import PAPER_X0, connectivity_game
+from ..laws import (
+    SeekingLaw,
+    distributed_filter_based,
+    distributed_observer_based,
+    filter_based,
+    observer_based,
+)
+from ..plotting import LAW_TITLES, plot_distance, plot_graph
+
+__all__ = [
+    "DEFAULT_GAINS",
+    "DEFAULT_T1",
+    "LAW_NAMES",
+    "PAPER_NASH_EQUILIBRIUM",
+    "PaperExample",
+    "default_graph",
+    "default_laws",
+    "run",
+    "save",
+]
+
+#: The Nash equilibrium as printed in the paper (3 decimals, for comparison only).
+PAPER_NASH_EQUILIBRIUM = (
+    -0.363, -0.235, -0.307, -0.426, -0.227, -0.206, -0.329, -0.347, -0.370, -0.372,
+)  # fmt: skip
+
+#: Output names of the four laws, in the paper's order.
+LAW_NAMES = ("observer", "filter", "distributed_observer", "distributed_filter")
+
+#: Default gains of the four laws (the paper's gain names).
+DEFAULT_GAINS: dict[str, dict[str, float]] = {
+    "observer": {"k1": 4.0, "k2": 10.0, "k3": 20.0},
+    "filter": {"k1": 4.0, "k2": 40.0},
+    "distributed_observer": {"k1": 4.0, "k2": 10.0, "k3": 20.0, "k4": 200.0},
+    "distributed_filter": {"k1": 4.0, "k2": 40.0, "k3": 200.0},
+}
+
+#: Default simulation horizon.
+DEFAULT_T1 = 10.0
+
+#: Sampling step of the recorded trajectories (and of the CSV rows).
+DEFAULT_DT = 0.01
+
+_CONSTRUCTORS = {
+    "observer": observer_based,
+    "filter": filter_based,
+    "distributed_observer": distributed_observer_based,
+    "distributed_filter": distributed_filter_based,
+}
+
+
+def default_graph() -> Graph:
+    """The default 5-player communication graph: the ring 1-2-3-4-5-1."""
+    return Graph.ring(5)
+
+
+def default_laws(gains: Mapping[str, Mapping[str, float]] | None = None) -> dict[str, SeekingLaw]:
+    """The four laws with :data:`DEFAULT_GAINS`, updated by ``gains`` per law."""
+    out = {}
+    for name in LAW_NAMES:
+        g = dict(DEFAULT_GAINS[name])
+        g.update((gains or {}).get(name, {}))
+        out[name] = _CONSTRUCTORS[name](**g)
+    return out
+
+
+@dataclass(frozen=True)
+class PaperExample:
+    """Results of the paper's example: one simulation per law."""
+
+    x_star: np.ndarray
+    x0: np.ndarray
+    graph: Graph
+    t1: float
+    results: dict[str, SimulationResult]
+
+    def summary(self) -> dict[str, Any]:
+        """The content of ``summary.json``."""
+        runs = {}
+        for name, res in self.results.items():
+            runs[name] = {
+                "gains": res.strategy.gains(),
+                "t1": float(res.t[-1]),
+                "final_x": res.final_x.tolist(),
+                "final_v": res.final_v.tolist(),
+                "x_error": float(np.linalg.norm(res.final_x - self.x_star)),
+                "v_norm": float(np.linalg.norm(res.final_v)),
+            }
+        return {
+            "nash_equilibrium": self.x_star.tolist(),
+            "graph_edges": [list(e) for e in self.graph.edges],
+            "x0": self.x0.tolist(),
+            "runs": runs,
+        }
+
+    def table(self) -> str:
+        """A plain-text table of final errors against both equilibria."""
+        paper = np.asarray(PAPER_NASH_EQUILIBRIUM)
+        head = (
+            f"{'law':<22} {'equations':<12} {'|x-x*|':>10} {'|x-x*_paper|':>13} "
+            f"{'|v|':>10}  gains"
+        )
+        lines = [head, "-" * len(head)]
+        for name, res in self.results.items():
+            gains = ", ".join(f"{k}={v:g}" for k, v in res.strategy.gains().items())
+            lines.append(
+                f"{name:<22} {res.strategy.equations:<12} "
+                f"{np.linalg.norm(res.final_x - self.x_star):>10.2e} "
+                f"{np.linalg.norm(res.final_x - paper):>13.2e} "
+                f"{np.linalg.norm(res.final_v):>10.2e}  {gains}"
+            )
+        lines.append("")
+        lines.append("x* (computed): " + np.array2string(self.x_star, precision=6))
+        lines.append("x* (paper):    " + np.array2string(paper, precision=3))
+        lines.append(
+            f"max |x*_computed - x*_paper| = {np.max(np.abs(self.x_star - paper)):.2e} "
+            "(the paper prints 3 decimals)"
+        )
+        return "\n".join(lines)
+
+
+def run(
+    *,
+    graph: Graph | None = None,
+    gains: Mapping[str, Mapping[str, float]] | None = None,
+    t1: float = DEFAULT_T1,
+    dt: float = DEFAULT_DT,
+    on_result: Callable[[str, SimulationResult], None] | None = None,
+    **simulate_options: Any,
+) -> PaperExample:
+    """Simulate the paper's example with all four laws.
+
+    Parameters
+    ----------
+    graph
+        Communication graph for the distributed laws (default :func:`default_graph`).
+    gains
+        Per-law gain overrides, e.g. ``{"filter": {"k2": 20}}``.
+    t1, dt
+        Horizon and recording step.
+    on_result
+        Called as ``on_result(name, result)`` after each law (e.g. to report progress).
+    simulate_options
+        Passed on to :func:`nashseek.simulate` (``solver``, ``rtol``, ...).
+    """
+    game = connectivity_game()
+    graph = default_graph() if graph is None else graph
+    x_star = nash_equilibrium(game)
+    x0 = np.asarray(PAPER_X0, dtype=float)
+    ts = np.linspace(0.0, t1, int(round(t1 / dt)) + 1)
+    results = {}
+    for name, law in default_laws(gains).items():
+        res = simulate(game, law, x0, t1, graph=graph, ts=ts, **simulate_options)
+        results[name] = res
+        if on_result is not None:
+            on_result(name, res)
+    return PaperExample(x_star=x_star, x0=x0, graph=graph, t1=float(t1), results=results)
+
+
+def save(example: PaperExample, out_dir: str | os.PathLike, *, dpi: int = 200) -> list[Path]:
+    """Write figures (PNG and PDF), one CSV per law and ``summary.json``.
+
+    Returns the paths written.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    written: list[Path] = []
+
+    def savefig(fig, stem: str) -> None:
+        for ext in ("png", "pdf"):
+            path = out / f"{stem}.{ext}"
+            fig.savefig(path, dpi=dpi)
+            written.append(path)
+
+    for name, res in example.results.items():
+        title = LAW_TITLES[name]
+        fig, _ = res.plot_positions(x_star=example.x_star, title=f"Actions: {title}")
+        savefig(fig, f"{name}_positions")
+        fig, _ = res.plot_velocities(title=f"Velocities: {title}")
+        savefig(fig, f"{name}_velocities")
+        path = out / f"{name}.csv"
+        res.to_csv(path)
+        written.append(path)
+
+    fig, _ = plot_graph(example.graph, title=f"Communication graph: {example.graph.name}")
+    savefig(fig, "graph")
+    fig, _ = plot_distance(
+        example.results, example.x_star, title="Distance to the Nash equilibrium"
+    )
+    savefig(fig, "distance")
+
+    path = out / "summary.json"
+    path.write_text(json.dumps(example.summary(), indent=2) + "\n")
+    written.append(path)
+    return written
