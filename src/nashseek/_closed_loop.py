@@ -53,6 +53,31 @@ class ClosedLoop(eqx.Module):
         out.update(self.law.velocity_estimate.signals(s.velocity, s.x, s.v))
         return out
 
+    # -- error coordinates (for analysis) ----------------------------------
+    def to_errors(self, s: State) -> State:
+        """``(x, v, estimator errors)``: the linear change of coordinates used in
+        the paper's proofs (``x̃ = x̄ - x``, ``ṽ = v̄ - v``, ``ȳ = y - v``,
+        ``z - 1 ⊗ x``). Being linear, it maps states and their derivatives alike."""
+        return State(
+            x=s.x,
+            v=s.v,
+            gradient=self.law.gradient_info.to_errors(s.gradient, s.x),
+            velocity=self.law.velocity_estimate.to_errors(s.velocity, s.x, s.v),
+        )
+
+    def from_errors(self, e: State) -> State:
+        """Inverse of :meth:`to_errors`."""
+        return State(
+            x=e.x,
+            v=e.v,
+            gradient=self.law.gradient_info.from_errors(e.gradient, e.x),
+            velocity=self.law.velocity_estimate.from_errors(e.velocity, e.x, e.v),
+        )
+
+    def error_field(self, t: Any, e: State, args: Any = None) -> State:
+        """The vector field in error coordinates: ``T F(T⁻¹ e)``."""
+        return self.to_errors(self(t, self.from_errors(e), args))
+
     # -- states ----------------------------------------------------------
     def initial_state(self, x0: Any, v0: Any = None, init: dict | None = None) -> State:
         """The initial state: ``x0``, ``v0`` (zero by default) and zeros elsewhere.
@@ -116,6 +141,16 @@ def closed_loop(game: _GameBase, strategy: SeekingLaw, graph: Graph | None = Non
         if not isinstance(graph, Graph):
             raise GraphError(f"graph must be a nashseek Graph, got {type(graph).__name__}")
         graph.check_for_distributed_law(game.n_players)
+        if (
+            game.n_players == 1
+            and getattr(strategy.gradient_info, "self_estimate", None) == "consensus"
+        ):
+            # with a_ii = 0, L ⊗ I + A_0 = 0 for one player: z never tracks x
+            raise GraphError(
+                f"the {strategy.kind} law with self_estimate='consensus' needs at least two "
+                "players: with a single player a_11 = 0, so L ⊗ I + A_0 = 0 and the "
+                "estimate z never follows x; use self_estimate='measured'"
+            )
         op = graph.operator()
     elif graph is not None and not isinstance(graph, Graph):
         raise GraphError(f"graph must be a nashseek Graph, got {type(graph).__name__}")

@@ -204,7 +204,11 @@ def simulate(
         meter,
     )
     wall = time.perf_counter() - start
-    t_end = float(ts_out[-1])
+    # diffrax packs the SaveAt(t1=True) entry right after the last saved ``ts`` and
+    # pads the rest with inf when the solve stops early (event, max_steps), so the
+    # time reached is the last finite entry, not ts_out[-1].
+    ts_reached = np.asarray(ts_out)
+    t_end = float(ts_reached[np.isfinite(ts_reached)][-1])
     n_saved = ts_np.size
 
     hint = (

@@ -92,6 +92,17 @@ class GradientInformation(_Part):
         """Time derivative of the part's state."""
         return {}
 
+    def to_errors(self, state: dict[str, jax.Array], x: jax.Array) -> dict[str, jax.Array]:
+        """Linear map to estimation-error coordinates (zero at rest), e.g. ``z - 1 ⊗ x``.
+
+        Used by the analysis to linearise in the paper's error coordinates.
+        """
+        return dict(state)
+
+    def from_errors(self, errors: dict[str, jax.Array], x: jax.Array) -> dict[str, jax.Array]:
+        """Inverse of :meth:`to_errors`."""
+        return dict(errors)
+
 
 class VelocityEstimate(_Part):
     """The signal ``ŵ`` that stands in for the velocity in the control law."""
@@ -119,6 +130,18 @@ class VelocityEstimate(_Part):
         self, state: dict[str, jax.Array], x: jax.Array, v: jax.Array, u: jax.Array
     ) -> dict[str, jax.Array]:
         return {}
+
+    def to_errors(
+        self, state: dict[str, jax.Array], x: jax.Array, v: jax.Array
+    ) -> dict[str, jax.Array]:
+        """Linear map to estimation-error coordinates (zero at rest), e.g. ``v̄ - v``."""
+        return dict(state)
+
+    def from_errors(
+        self, errors: dict[str, jax.Array], x: jax.Array, v: jax.Array
+    ) -> dict[str, jax.Array]:
+        """Inverse of :meth:`to_errors`."""
+        return dict(errors)
 
 
 class SeekingLaw(eqx.Module):

@@ -59,6 +59,13 @@ class HighPassFilter(VelocityEstimate):
     def signals(self, state, x, v):
         return {"y": self.output(state, x, v)}
 
+    def to_errors(self, state, x, v):
+        # ȳ = y - v, the paper's coordinate in the proof of Theorem 2
+        return {"xhat": -state["xhat"] + self.k2 * x - v}
+
+    def from_errors(self, errors, x, v):
+        return {"xhat": self.k2 * x - v - errors["xhat"]}
+
     def rhs(self, state, x, v, u):
         return {"xhat": -self.k2 * state["xhat"] + self.k2**2 * x}
 

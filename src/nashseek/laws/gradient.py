@@ -102,6 +102,12 @@ class ConsensusEstimate(GradientInformation):
     def gradient(self, state, x, game):
         return game.player_gradients(self.points(state["z"], x, game))
 
+    def to_errors(self, state, x):
+        return {"z": state["z"] - x[None, :]}  # z - 1 ⊗ x
+
+    def from_errors(self, errors, x):
+        return {"z": errors["z"] + x[None, :]}
+
     def rhs(self, state, x, game, graph):
         z = state["z"]
         anchor = graph.adjacency[:, jnp.asarray(game.owner)]  # a_{i, owner(c)}

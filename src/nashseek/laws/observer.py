@@ -59,6 +59,12 @@ class Observer(VelocityEstimate):
     def output(self, state, x, v):
         return state["vbar"]
 
+    def to_errors(self, state, x, v):
+        return {"xbar": state["xbar"] - x, "vbar": state["vbar"] - v}  # (x̃, ṽ)
+
+    def from_errors(self, errors, x, v):
+        return {"xbar": errors["xbar"] + x, "vbar": errors["vbar"] + v}
+
     def rhs(self, state, x, v, u):
         innovation = state["xbar"] - x
         return {

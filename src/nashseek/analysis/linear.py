@@ -1,0 +1,413 @@
+"""Linearisation of the closed loop at the Nash equilibrium, and its spectrum.
+
+At the rest point ``x = x*``, ``v = 0`` (estimators at their rest values) the
+closed loop ``s' = F(s)`` has Jacobian ``J = ∂F/∂s``. For quadratic games the
+closed loop is linear, so ``J`` is exact and the spectral abscissa
+``α(J) = max Re λ(J)`` gives the exact asymptotic rate: ``‖s(t) - s*‖``
+decays like ``e^{α t}`` (up to polynomial factors). For other games it is the
+local rate.
+
+Three ways to get eigenvalues (``method=``):
+
+- ``"structured"`` (centralized laws, any size). The linearised centralized
+  laws are polynomials in ``H = H(x*)``, so their spectrum is the union over
+  the eigenvalues ``μ`` of ``H`` of the roots of a small polynomial:
+
+  - velocity feedback: ``s² + k1 s + k1 μ``;
+  - observer (d2-d3): ``s² + k1 s + k1 μ``, plus ``s² + k2 s + k3`` (the
+    observer error, ``n`` times);
+  - filter (eq1-eq3): ``s³ + k2 s² + k1 (k2 + μ) s + k1 k2 μ``.
+
+  This needs only the ``n × n`` eigenvalues of ``H``.
+- ``"dense"``: ``jax.jacfwd`` of the vector field and a dense eigen-solve
+  (``O(D³)`` for ``D`` states). Used for distributed laws up to
+  ``dense_limit`` states.
+- ``"arnoldi"``: ARPACK (``scipy.sparse.linalg.eigs``) on the Jacobian-vector
+  product ``jax.jvp`` of the vector field, which costs one sparse evaluation
+  of the closed loop (graph edge lists, no ``N² n`` matrices). Gives the
+  rightmost eigenvalues only; used for distributed laws above
+  ``dense_limit``.
+
+``method="auto"`` picks structured for centralized laws, dense for
+distributed laws with at most ``dense_limit`` states, Arnoldi above.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.flatten_util import ravel_pytree
+
+from .._closed_loop import ClosedLoop, closed_loop
+from .._equilibrium import nash_equilibrium
+from .._game import _GameBase
+from .._graph import Graph
+from ..errors import InputError, NumericalError
+from ..laws import SeekingLaw, State
+from ..laws.filter import HighPassFilter
+from ..laws.gradient import FullInformation
+from ..laws.measured import MeasuredVelocity
+from ..laws.observer import Observer
+
+__all__ = [
+    "Linearization",
+    "linearize",
+    "eigenvalues",
+    "spectral_abscissa",
+    "is_stable",
+    "convergence_rate",
+    "Stiffness",
+    "stiffness",
+    "DENSE_LIMIT",
+    "abscissa_function",
+    "block_eigenvalues",
+    "structured_spectrum",
+]
+
+#: Largest state dimension for which ``method="auto"`` uses a dense eigen-solve.
+DENSE_LIMIT = 2000
+
+
+@dataclass(frozen=True)
+class Linearization:
+    """The closed loop linearised at a rest point.
+
+    Two coordinate systems are offered (``coordinates=``):
+
+    - ``"state"``: the simulated state ``(x, v, estimator states)``;
+    - ``"errors"``: ``(x, v, estimation errors)``, the paper's proof
+      coordinates (``x̃ = x̄ - x``, ``ṽ = v̄ - v``, ``ȳ = y - v``,
+      ``z - 1 ⊗ x``; see :meth:`ClosedLoop.to_errors`). The two Jacobians are
+      similar (same eigenvalues), but with large gains the error form is far
+      better conditioned: the ``k·x`` couplings that cancel at rest are gone
+      exactly, so its eigenvalues stay accurate where the state form's do not.
+
+    Attributes
+    ----------
+    loop : ClosedLoop
+        The closed loop.
+    at : State
+        The rest point (state coordinates).
+    size : int
+        Number of scalar states ``D``.
+    """
+
+    loop: ClosedLoop
+    at: State
+    size: int
+
+    @property
+    def labels(self) -> list[str]:
+        """A name for each flat state index, e.g. ``"x[3]"``, ``"z[1,4]"``."""
+        names: list[str] = []
+        for name, arr in _named_leaves(self.at):
+            for idx in np.ndindex(*np.shape(arr)):
+                names.append(f"{name}[{','.join(map(str, idx))}]")
+        return names
+
+    def matvec(self, dv: Any, *, coordinates: str = "errors") -> np.ndarray:
+        """``J @ dv`` by a Jacobian-vector product (no matrix is formed)."""
+        _check_coordinates(coordinates)
+        return np.asarray(
+            _jvp_impl(self.loop, self.at, jnp.asarray(dv), coordinates == "errors")
+        )
+
+    def matrix(self, *, coordinates: str = "state") -> np.ndarray:
+        """The dense Jacobian ``J`` (``D × D``), by forward-mode autodiff."""
+        _check_coordinates(coordinates)
+        return np.asarray(_jac_impl(self.loop, self.at, coordinates == "errors"))
+
+
+def _check_coordinates(coordinates: str) -> None:
+    if coordinates not in ("state", "errors"):
+        raise InputError(f"coordinates must be 'state' or 'errors', got {coordinates!r}")
+
+
+def _named_leaves(s: State):
+    yield "x", s.x
+    yield "v", s.v
+    for k, v in s.gradient.items():
+        yield k, v
+    for k, v in s.velocity.items():
+        yield k, v
+
+
+def _flat_field(loop: ClosedLoop, at: State, errors: bool):
+    """The vector field as a function of the flat state, and the flat rest point."""
+    point = loop.to_errors(at) if errors else at
+    flat, unravel = ravel_pytree(point)
+    field = loop.error_field if errors else loop
+
+    def f(s_flat):
+        return ravel_pytree(field(0.0, unravel(s_flat)))[0]
+
+    return f, flat
+
+
+@eqx.filter_jit
+def _jac_impl(loop, at, errors):
+    f, flat = _flat_field(loop, at, errors)
+    return jax.jacfwd(f)(flat)
+
+
+@eqx.filter_jit
+def _jvp_impl(loop, at, dv, errors):
+    f, flat = _flat_field(loop, at, errors)
+    return jax.jvp(f, (flat,), (dv,))[1]
+
+
+def block_eigenvalues(J: np.ndarray) -> np.ndarray:
+    """Eigenvalues of ``J`` via its block-triangular structure.
+
+    The strongly connected components of the sparsity graph of ``J`` are the
+    diagonal blocks of a permuted block-triangular form, so the spectrum is
+    the union of the blocks' spectra. This keeps exactly decoupled parts
+    (such as the observer errors) from mixing rounding errors with the rest.
+    """
+    from scipy.sparse.csgraph import connected_components
+
+    ncomp, labels = connected_components(J != 0, directed=True, connection="strong")
+    if ncomp == 1:
+        return np.linalg.eigvals(J)
+    parts = []
+    for c in range(ncomp):
+        idx = np.flatnonzero(labels == c)
+        parts.append(np.linalg.eigvals(J[np.ix_(idx, idx)]))
+    return np.concatenate(parts)
+
+
+def _rest_point(loop: ClosedLoop, at: Any) -> State:
+    if isinstance(at, State):
+        return at
+    if at is None:
+        x_star = nash_equilibrium(loop.game)
+    else:
+        x_star = loop.game.check_action("at", at)
+    return loop.equilibrium_state(x_star)
+
+
+def linearize(
+    game: _GameBase, strategy: SeekingLaw, graph: Graph | None = None, at: Any = None
+) -> Linearization:
+    """Linearise the closed loop at its rest point.
+
+    Parameters
+    ----------
+    game, strategy, graph
+        As for :func:`nashseek.simulate`.
+    at
+        The rest point: ``None`` (the Nash equilibrium, computed), an action
+        vector ``x*``, or a full :class:`~nashseek.laws.State`.
+    """
+    loop = closed_loop(game, strategy, graph)
+    rest = _rest_point(loop, at)
+    return Linearization(loop=loop, at=rest, size=int(ravel_pytree(rest)[0].size))
+
+
+def _quadratic_roots(b: Any, c: Any) -> np.ndarray:
+    """Both roots of ``s² + b s + c`` for arrays ``c`` (vectorised, complex)."""
+    c = np.asarray(c, dtype=complex)
+    disc = np.sqrt(b * b / 4 - c + 0j)
+    return np.concatenate([-b / 2 + disc, -b / 2 - disc])
+
+
+def structured_spectrum(
+    law: SeekingLaw, mus: np.ndarray, n: int | None = None
+) -> np.ndarray:
+    """Closed-loop eigenvalues of a centralized law from the eigenvalues ``mus`` of H.
+
+    See the module docstring for the polynomials.
+    """
+    n = len(mus) if n is None else n
+    k1 = float(law.k1)
+    ve = law.velocity_estimate
+    if isinstance(ve, MeasuredVelocity | Observer):
+        out = _quadratic_roots(k1, k1 * mus)
+        if isinstance(ve, Observer):
+            obs = _quadratic_roots(float(ve.k2), np.array([float(ve.k3)]))
+            out = np.concatenate([out, np.repeat(obs, n)])
+        return out
+    if isinstance(ve, HighPassFilter):
+        k2 = float(ve.k2)
+        # companion matrices of s³ + k2 s² + k1 (k2 + μ) s + k1 k2 μ, one per μ
+        comp = np.zeros((len(mus), 3, 3), dtype=complex)
+        comp[:, 0, 0] = -k2
+        comp[:, 0, 1] = -k1 * (k2 + mus)
+        comp[:, 0, 2] = -k1 * k2 * mus
+        comp[:, 1, 0] = 1.0
+        comp[:, 2, 1] = 1.0
+        return np.linalg.eigvals(comp).reshape(-1)
+    raise InputError(f"no structured spectrum for {type(ve).__name__}")  # pragma: no cover
+
+
+def _structured_eigenvalues(game: _GameBase, law: SeekingLaw, x_star: np.ndarray) -> np.ndarray:
+    H = np.asarray(game.jacobian(jnp.asarray(x_star)))
+    return structured_spectrum(law, np.linalg.eigvals(H), game.n)
+
+
+def _has_structure(law: SeekingLaw) -> bool:
+    return isinstance(law.gradient_info, FullInformation) and isinstance(
+        law.velocity_estimate, MeasuredVelocity | Observer | HighPassFilter
+    )
+
+
+def eigenvalues(
+    game: _GameBase,
+    strategy: SeekingLaw,
+    graph: Graph | None = None,
+    *,
+    at: Any = None,
+    method: str = "auto",
+    dense_limit: int = DENSE_LIMIT,
+    k: int = 6,
+) -> np.ndarray:
+    """Eigenvalues of the closed-loop Jacobian at the rest point.
+
+    All ``D`` eigenvalues for ``"structured"`` and ``"dense"``; the ``k``
+    rightmost for ``"arnoldi"``. See the module docstring for the methods.
+    """
+    if method not in ("auto", "structured", "dense", "arnoldi"):
+        raise InputError(
+            f"method must be 'auto', 'structured', 'dense' or 'arnoldi', got {method!r}"
+        )
+    lin = linearize(game, strategy, graph, at)
+    if method == "auto":
+        if _has_structure(strategy):
+            method = "structured"
+        else:
+            method = "dense" if lin.size <= dense_limit else "arnoldi"
+    if method == "structured":
+        if not _has_structure(strategy):
+            raise InputError(
+                f"method='structured' covers the centralized laws only, not {strategy.kind}"
+            )
+        return _structured_eigenvalues(game, strategy, np.asarray(lin.at.x))
+    if method == "dense":
+        return block_eigenvalues(lin.matrix(coordinates="errors"))
+    import scipy.sparse.linalg as spla
+
+    op = spla.LinearOperator((lin.size, lin.size), matvec=lin.matvec, dtype=np.float64)
+    k = min(k, lin.size - 2)
+    try:
+        vals = spla.eigs(op, k=k, which="LR", return_eigenvectors=False, maxiter=20 * lin.size)
+    except spla.ArpackNoConvergence as err:
+        raise NumericalError(
+            "ARPACK did not converge to the rightmost eigenvalues; try method='dense' "
+            "if the problem fits in memory"
+        ) from err
+    return np.asarray(vals)
+
+
+def spectral_abscissa(
+    game: _GameBase, strategy: SeekingLaw, graph: Graph | None = None, **kwargs: Any
+) -> float:
+    """``α = max Re λ(J)``: negative iff the rest point is exponentially stable.
+
+    Keyword arguments go to :func:`eigenvalues`.
+    """
+    return float(np.max(eigenvalues(game, strategy, graph, **kwargs).real))
+
+
+def is_stable(
+    game: _GameBase,
+    strategy: SeekingLaw,
+    graph: Graph | None = None,
+    *,
+    tol: float = 1e-9,
+    **kwargs: Any,
+) -> bool:
+    """Whether the rest point is (locally) exponentially stable: ``α < -tol``."""
+    return spectral_abscissa(game, strategy, graph, **kwargs) < -tol
+
+
+def convergence_rate(
+    game: _GameBase, strategy: SeekingLaw, graph: Graph | None = None, **kwargs: Any
+) -> float:
+    """The asymptotic exponential rate ``-α``: ``‖x(t) - x*‖ ~ e^{-rate·t}``.
+
+    Negative when the rest point is unstable.
+    """
+    return -spectral_abscissa(game, strategy, graph, **kwargs)
+
+
+@dataclass(frozen=True)
+class Stiffness:
+    """How stiff a closed loop is, and which solver to use for it."""
+
+    spectral_radius: float
+    abscissa: float
+    explicit_steps: float
+    solver: str
+    reason: str
+
+
+def stiffness(
+    game: _GameBase,
+    strategy: SeekingLaw,
+    graph: Graph | None = None,
+    *,
+    t1: float,
+    max_explicit_steps: float = 1e5,
+    **kwargs: Any,
+) -> Stiffness:
+    """Estimate the steps an explicit solver would need and pick a solver.
+
+    An explicit Runge-Kutta method needs ``dt ≲ 3.5/ρ`` for stability, where
+    ``ρ`` is the spectral radius of the Jacobian, so about ``ρ t1 / 3.5``
+    steps. Above ``max_explicit_steps`` the implicit ``Kvaerno5`` is chosen.
+    """
+    lam = eigenvalues(game, strategy, graph, **kwargs)
+    rho = float(np.max(np.abs(lam)))
+    steps = rho * t1 / 3.5
+    if steps > max_explicit_steps:
+        return Stiffness(
+            rho,
+            float(np.max(lam.real)),
+            steps,
+            "kvaerno5",
+            f"stiff: spectral radius {rho:.3g} would need about {steps:.2g} explicit steps "
+            f"over t1 = {t1:g}; using the implicit Kvaerno5 solver",
+        )
+    return Stiffness(
+        rho,
+        float(np.max(lam.real)),
+        steps,
+        "tsit5",
+        f"non-stiff: about {steps:.2g} explicit steps; using Tsit5",
+    )
+
+
+def abscissa_function(
+    game: _GameBase, law: SeekingLaw, graph: Graph | None, x_star: Any
+) -> Callable[[dict[str, float]], float]:
+    """A fast ``gains -> α`` for one law structure, for sweeps and tuning.
+
+    Centralized laws use the structured spectrum (eigenvalues of ``H``
+    computed once); distributed laws a dense Jacobian compiled once, with the
+    gains as traced inputs, and a dense eigen-solve. Non-finite Jacobians
+    give ``inf``.
+    """
+    if _has_structure(law):
+        mus = np.linalg.eigvals(np.asarray(game.jacobian(x_star)))
+
+        def alpha(g: dict[str, float]) -> float:
+            return float(np.max(structured_spectrum(law.with_gains(**g), mus).real))
+
+        return alpha
+    loop0 = closed_loop(game, law, graph)
+    x_star = jnp.asarray(x_star)
+
+    def alpha(g: dict[str, float]) -> float:
+        loop = eqx.tree_at(lambda lp: lp.law, loop0, law.with_gains(**g))
+        J = np.asarray(_jac_impl(loop, loop.equilibrium_state(x_star), True))
+        if not np.all(np.isfinite(J)):
+            return np.inf
+        return float(np.max(block_eigenvalues(J).real))
+
+    return alpha

@@ -1,0 +1,185 @@
+"""Gain tuning: minimise the spectral abscissa (fastest local convergence)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import scipy.optimize
+
+from .._equilibrium import nash_equilibrium
+from .._game import _GameBase
+from .._graph import Graph
+from ..errors import InputError
+from ..laws import LAWS, SeekingLaw
+from .linear import abscissa_function
+
+__all__ = ["TuneResult", "tune", "DEFAULT_BOUNDS"]
+
+#: Default search box per gain name (log-uniform search).
+DEFAULT_BOUNDS: dict[str, tuple[float, float]] = {
+    "k1": (0.1, 100.0),
+    "k2": (0.1, 500.0),
+    "k3": (0.1, 1000.0),
+    "k4": (0.1, 2000.0),
+}
+
+#: Starting gains per kind when none are given (the reproduce defaults).
+_START = {
+    "observer": {"k1": 4.0, "k2": 10.0, "k3": 20.0},
+    "filter": {"k1": 4.0, "k2": 40.0},
+    "distributed_observer": {"k1": 4.0, "k2": 10.0, "k3": 20.0, "k4": 200.0},
+    "distributed_filter": {"k1": 4.0, "k2": 40.0, "k3": 200.0},
+    "velocity_feedback": {"k1": 4.0},
+}
+
+
+@dataclass(frozen=True)
+class TuneResult:
+    """Tuned gains and the convergence rate they achieve.
+
+    ``rate = -abscissa`` is the asymptotic exponential rate of convergence
+    of the linearised closed loop.
+    """
+
+    kind: str
+    gains: dict[str, float]
+    abscissa: float
+    start_gains: dict[str, float]
+    start_abscissa: float
+    bounds: dict[str, tuple[float, float]]
+    n_evaluations: int
+    seed: int
+
+    @property
+    def rate(self) -> float:
+        return -self.abscissa
+
+    @property
+    def start_rate(self) -> float:
+        return -self.start_abscissa
+
+    def strategy(self) -> SeekingLaw:
+        return LAWS[self.kind](**self.gains)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "kind": self.kind,
+            "gains": self.gains,
+            "abscissa": self.abscissa,
+            "rate": self.rate,
+            "start_gains": self.start_gains,
+            "start_abscissa": self.start_abscissa,
+            "bounds": {k: list(v) for k, v in self.bounds.items()},
+            "n_evaluations": self.n_evaluations,
+            "seed": self.seed,
+        }
+
+
+def tune(
+    game: _GameBase,
+    kind: str,
+    graph: Graph | None = None,
+    *,
+    bounds: Mapping[str, tuple[float, float]] | None = None,
+    start: Mapping[str, float] | None = None,
+    seed: int = 0,
+    maxiter: int = 40,
+    popsize: int = 10,
+    x_star: Any = None,
+) -> TuneResult:
+    """Find gains that minimise the spectral abscissa within bounds.
+
+    A seeded differential evolution (``scipy.optimize.differential_evolution``)
+    in log-gain space, started from a population that includes ``start``,
+    followed by a Nelder-Mead polish; the result is never worse than
+    ``start``. Deterministic for a given ``seed``.
+
+    Parameters
+    ----------
+    game
+        The game.
+    kind
+        ``"observer"``, ``"filter"``, ``"distributed_observer"``,
+        ``"distributed_filter"`` or ``"velocity_feedback"``.
+    graph
+        Communication graph (distributed laws).
+    bounds
+        ``{gain: (low, high)}`` with ``0 < low < high``; defaults to
+        :data:`DEFAULT_BOUNDS` for any gain not given.
+    start
+        Starting gains (default: the ``nashseek reproduce`` defaults), clipped
+        into the bounds.
+    seed
+        Random seed of the search.
+    maxiter, popsize
+        Differential-evolution budget.
+    x_star
+        The Nash equilibrium, if already known.
+    """
+    if kind not in LAWS:
+        raise InputError(f"kind must be one of {sorted(LAWS)}, got {kind!r}")
+    start_g = dict(_START[kind])
+    start_g.update(start or {})
+    names = sorted(start_g)
+    bounds = dict(bounds or {})
+    unknown = set(bounds) - set(names)
+    if unknown:
+        raise InputError(f"bounds names unknown gain(s) {sorted(unknown)}; {kind} has {names}")
+    box = []
+    for name in names:
+        lo, hi = bounds.get(name, DEFAULT_BOUNDS[name])
+        if not (0 < lo < hi < np.inf):
+            raise InputError(f"bounds[{name!r}] must satisfy 0 < low < high, got {(lo, hi)}")
+        box.append((float(lo), float(hi)))
+    law = LAWS[kind](**start_g)
+    x_star = nash_equilibrium(game) if x_star is None else game.check_action("x_star", x_star)
+    alpha = abscissa_function(game, law, graph, x_star)
+    log_box = [(np.log(lo), np.log(hi)) for lo, hi in box]
+    start_vec = np.clip(np.log([start_g[n] for n in names]), *np.array(log_box).T)
+
+    count = 0
+
+    def objective(logk: np.ndarray) -> float:
+        nonlocal count
+        count += 1
+        value = alpha(dict(zip(names, np.exp(logk).tolist(), strict=True)))
+        return value if np.isfinite(value) else 1e6
+
+    start_value = objective(start_vec)
+    de = scipy.optimize.differential_evolution(
+        objective,
+        log_box,
+        seed=seed,
+        maxiter=maxiter,
+        popsize=popsize,
+        x0=start_vec,
+        polish=False,
+        tol=1e-8,
+        init="sobol" if len(names) > 1 else "latinhypercube",
+    )
+    best_x, best_f = de.x, de.fun
+    nm = scipy.optimize.minimize(
+        objective,
+        best_x,
+        method="Nelder-Mead",
+        bounds=log_box,
+        options={"xatol": 1e-6, "fatol": 1e-10, "maxiter": 400 * len(names)},
+    )
+    if nm.fun < best_f:
+        best_x, best_f = nm.x, nm.fun
+    if start_value <= best_f:
+        best_x, best_f = start_vec, start_value
+    gains = dict(zip(names, np.exp(best_x).tolist(), strict=True))
+    return TuneResult(
+        kind=kind,
+        gains=gains,
+        abscissa=float(best_f),
+        start_gains={n: float(np.exp(v)) for n, v in zip(names, start_vec, strict=True)},
+        start_abscissa=float(start_value),
+        bounds=dict(zip(names, box, strict=True)),
+        n_evaluations=count,
+        seed=seed,
+    )
