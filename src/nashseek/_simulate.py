@@ -75,20 +75,24 @@ def _check_times(t0: float, t1: float, ts: Any, n_points: int) -> np.ndarray:
 
 
 @eqx.filter_jit
-def _integrate(loop, s0, ts, t0, t1, solver, controller, max_steps, bound, meter):
+def _integrate(loop, s0, ts, t0, t1, solver, controller, max_steps, bound, meter, errors):
     def diverging(t, y, args, **kwargs):
         leaves = jax.tree_util.tree_leaves(y)
         finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(leaf)) for leaf in leaves]))
         biggest = jnp.max(jnp.stack([jnp.max(jnp.abs(leaf)) for leaf in leaves]))
         return jnp.logical_or(~finite, biggest > bound)
 
+    if errors:  # integrate T F(T⁻¹ e) from T s0, then map back
+        term, y0 = diffrax.ODETerm(loop.error_field), loop.to_errors(s0)
+    else:
+        term, y0 = diffrax.ODETerm(loop), s0
     sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(loop),
+        term,
         solver,
         t0,
         t1,
         None,
-        s0,
+        y0,
         saveat=diffrax.SaveAt(ts=ts, t1=True),
         stepsize_controller=controller,
         event=diffrax.Event(diverging),
@@ -96,8 +100,9 @@ def _integrate(loop, s0, ts, t0, t1, solver, controller, max_steps, bound, meter
         throw=False,
         progress_meter=meter,
     )
-    signals = jax.vmap(loop.signals)(sol.ys)
-    return sol.ts, sol.ys, signals, sol.result, sol.stats
+    ys = jax.vmap(loop.from_errors)(sol.ys) if errors else sol.ys
+    signals = jax.vmap(loop.signals)(ys)
+    return sol.ts, ys, signals, sol.result, sol.stats
 
 
 def simulate(
@@ -117,6 +122,7 @@ def simulate(
     atol: float = 1e-10,
     max_steps: int = 200_000,
     divergence_bound: float = 1e8,
+    coordinates: str = "state",
     progress: bool = False,
 ) -> SimulationResult:
     """Simulate players ``x' = v, v' = u`` (eq. d1) under a seeking law.
@@ -157,6 +163,13 @@ def simulate(
     divergence_bound
         The run stops, with :class:`~nashseek.errors.SimulationDivergedError`,
         as soon as any state entry exceeds this in magnitude or is not finite.
+    coordinates
+        ``"state"`` (default) integrates the equations as written, in the
+        state ``(x, v, x̄, v̄, x̂, z)``. ``"errors"`` integrates the same
+        dynamics in the paper's proof coordinates ``(x, v, x̄ - x, v̄ - v,
+        y - v, z - 1 ⊗ x)`` and maps the result back; with large
+        (theorem-sized) gains this avoids the cancellation of huge terms such
+        as ``k4 (z - x)``, so stiff solvers can take long steps.
     progress
         Show a progress bar (tqdm) during the solve.
 
@@ -187,6 +200,8 @@ def simulate(
         raise InputError(f"max_steps must be a positive integer, got {max_steps!r}")
     if not divergence_bound > 0:
         raise InputError(f"divergence_bound must be positive, got {divergence_bound!r}")
+    if coordinates not in ("state", "errors"):
+        raise InputError(f"coordinates must be 'state' or 'errors', got {coordinates!r}")
     controller = diffrax.PIDController(rtol=rtol, atol=atol)
     meter = diffrax.TqdmProgressMeter() if progress else diffrax.NoProgressMeter()
 
@@ -202,6 +217,7 @@ def simulate(
         max_steps,
         float(divergence_bound),
         meter,
+        coordinates == "errors",
     )
     wall = time.perf_counter() - start
     # diffrax packs the SaveAt(t1=True) entry right after the last saved ``ts`` and
@@ -253,6 +269,7 @@ def simulate(
         graph=graph,
         stats={
             "solver": type(solver_obj).__name__,
+            "coordinates": coordinates,
             "rtol": rtol,
             "atol": atol,
             "num_steps": int(stats["num_steps"]),

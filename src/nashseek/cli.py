@@ -27,7 +27,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
     start = time.perf_counter()
     graph = paper.default_graph() if args.graph is None else _graph(args.graph)
-    print(f"nashseek {__version__}: the paper's example (Section V), 5 players, graph {graph.name}")
+    print(f"nashseek {__version__}: the paper's example (Section V), graph {graph.name}")
 
     def report(name, res):
         print(
@@ -50,6 +50,27 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     if bad:
         print(f"warning: not converged to 1e-4 by t1 = {args.t1:g}: {', '.join(bad)}")
         return 1
+    return 0
+
+
+def _cmd_analyze(args: argparse.Namespace) -> int:
+    from .experiments import analyze
+
+    start = time.perf_counter()
+    graph = None if args.graph is None else _graph(args.graph)
+    print(f"nashseek {__version__}: analysis of the paper's example (Theorems 1-4)")
+    report = analyze.run(
+        graph=graph,
+        t1=args.t1,
+        map_points=args.map_points,
+        seed=args.seed,
+        on_progress=lambda msg: print(f"  {msg}", flush=True),
+    )
+    written = analyze.save(report, args.out, dpi=args.dpi)
+    print()
+    print(report.table())
+    print()
+    print(f"wrote {len(written)} files to {args.out} in {time.perf_counter() - start:.1f} s")
     return 0
 
 
@@ -83,6 +104,31 @@ def build_parser() -> argparse.ArgumentParser:
     )
     rep.add_argument("--dpi", type=int, default=200, help="PNG resolution (default: %(default)s)")
     rep.set_defaults(func=_cmd_reproduce)
+
+    ana = sub.add_parser(
+        "analyze",
+        help="check the paper's theorems, exact stability and tuned gains on its example",
+        description="For each law on the paper's example: theorem-certified minimum gains, "
+        "whether the reproduce defaults satisfy the theorem, the spectral abscissa of the "
+        "defaults, tuned gains and their rate, stability maps, and simulated convergence "
+        "of default, tuned and certified gains. Writes analysis.json and figures.",
+    )
+    ana.add_argument(
+        "--out", default="nashseek-analyze", help="output directory (default: %(default)s)"
+    )
+    ana.add_argument(
+        "--t1", type=float, default=10.0, help="simulation horizon (default: %(default)s)"
+    )
+    ana.add_argument("--graph", choices=GRAPHS, default=None, help="graph (default: ring)")
+    ana.add_argument(
+        "--map-points",
+        type=int,
+        default=25,
+        help="grid points per axis of the stability maps (default: %(default)s)",
+    )
+    ana.add_argument("--seed", type=int, default=0, help="tuning seed (default: %(default)s)")
+    ana.add_argument("--dpi", type=int, default=200, help="PNG resolution (default: %(default)s)")
+    ana.set_defaults(func=_cmd_analyze)
     return parser
 
 

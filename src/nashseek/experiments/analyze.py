@@ -1,0 +1,303 @@
+"""Analysis of the paper's example: theorem bounds versus actual stability.
+
+For each of the four laws on the paper's game and the default graph:
+
+1. the theorem-certified minimum gains (Theorems 1-4, decided exactly);
+2. whether the ``nashseek reproduce`` defaults satisfy the theorem;
+3. the spectral abscissa of the defaults (their true local rate);
+4. gains tuned for the fastest local convergence, and their rate;
+5. a stability map over two gains with the certified region;
+6. simulated ``‖x - x*‖`` for the defaults, the tuned and a certified gain set.
+
+Certified gains are large (``k1 ≈ 4·10⁴`` and consensus gains up to
+``10¹³`` on this example), so their simulations are stiff: the solver is
+chosen from the linearisation (:func:`nashseek.analysis.stiffness`), and the
+implicit ``Kvaerno5`` runs at ``rtol = 1e-5, atol = 1e-7``, because with
+eigenvalues near ``10¹³`` rounding in its Newton iterations stops tighter
+tolerances from being met.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .._equilibrium import nash_equilibrium
+from .._graph import Graph
+from .._result import SimulationResult
+from .._simulate import simulate
+from ..analysis import (
+    StabilityMap,
+    game_constants,
+    spectral_abscissa,
+    stability_map,
+    stiffness,
+    theorem_conditions,
+    theorem_gains,
+    tune,
+)
+from ..analysis.theorems import THEOREMS, leader_follower_lambda
+from ..games import PAPER_X0, connectivity_game
+from ..laws import LAWS
+from ..plotting import LAW_TITLES
+from . import paper
+
+__all__ = ["LawAnalysis", "AnalysisReport", "run", "save", "STIFF_TOLERANCES"]
+
+#: Tolerances used with the implicit solver for stiff (certified) gain sets.
+STIFF_TOLERANCES = {"rtol": 1e-5, "atol": 1e-7}
+
+
+@dataclass(frozen=True)
+class LawAnalysis:
+    """Everything the analysis found for one law."""
+
+    kind: str
+    theorem: str
+    default_gains: dict[str, float]
+    default_satisfies: bool
+    default_reasons: list[str]
+    default_abscissa: float
+    certified_gains: dict[str, float]
+    certified_bounds: dict[str, float]
+    epsilons: dict[str, float]
+    certified_abscissa: float
+    tuned_gains: dict[str, float]
+    tuned_abscissa: float
+    solvers: dict[str, str]
+    simulations: dict[str, SimulationResult]
+    stability_map: StabilityMap
+
+
+@dataclass(frozen=True)
+class AnalysisReport:
+    """The analysis of all four laws on the paper's example."""
+
+    x_star: np.ndarray
+    graph: Graph
+    constants: dict[str, Any]
+    laws: dict[str, LawAnalysis]
+    t1: float
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "game": "connectivity game of the paper (Section V), 5 players in R^2",
+            "graph_edges": [list(e) for e in self.graph.edges],
+            "nash_equilibrium": self.x_star.tolist(),
+            "constants": self.constants,
+            "t1": self.t1,
+            "laws": {k: _law_dict(v, self.x_star) for k, v in self.laws.items()},
+        }
+
+    def table(self) -> str:
+        c = self.constants
+        lines = [
+            f"game constants (exact): m = {c['m']:.4g}, h = {c['h']:.4g}, "
+            f"max l_i = {max(c['l']):.4g}, N = {c['N']}, c = h*sqrt(N)*max l_i + 1 = "
+            f"{c['c']:.4g}, lambda_min(L x I + A0) = {c['lambda_min']:.4g}",
+            "",
+        ]
+        head = (
+            f"{'law':<21} {'theorem':<9} {'certified minimum gains':<30} "
+            f"{'defaults ok?':<12} {'rate(def)':>9} {'rate(tuned)':>11} {'rate(cert)':>10}  "
+            "tuned gains"
+        )
+        lines += [head, "-" * len(head)]
+        for name, la in self.laws.items():
+            mins = ", ".join(f"{k}>{v:.3g}" for k, v in la.certified_bounds.items())
+            tuned = ", ".join(f"{k}={v:.3g}" for k, v in la.tuned_gains.items())
+            lines.append(
+                f"{name:<21} {la.theorem:<9} {mins:<30} "
+                f"{'yes' if la.default_satisfies else 'no':<12} "
+                f"{-la.default_abscissa:>9.3f} {-la.tuned_abscissa:>11.3f} "
+                f"{-la.certified_abscissa:>10.3f}  {tuned}"
+            )
+        lines.append("")
+        lines.append(
+            "rate = -spectral abscissa of the closed loop at the Nash equilibrium "
+            "(exact: the game is quadratic)"
+        )
+        for name, la in self.laws.items():
+            lines.append(f"  {name}: certified run used {la.solvers['certified']}")
+        return "\n".join(lines)
+
+
+def _law_dict(la: LawAnalysis, x_star: np.ndarray) -> dict[str, Any]:
+    def fin(v):
+        return v if np.isfinite(v) else "inf"
+
+    return {
+        "theorem": la.theorem,
+        "certified_minimum_gains": {k: fin(v) for k, v in la.certified_bounds.items()},
+        "defaults": {
+            "gains": la.default_gains,
+            "satisfies_theorem": la.default_satisfies,
+            "why_not": la.default_reasons,
+            "spectral_abscissa": la.default_abscissa,
+            "rate": -la.default_abscissa,
+        },
+        "certified": {
+            "gains": la.certified_gains,
+            "epsilons": la.epsilons,
+            "spectral_abscissa": la.certified_abscissa,
+            "rate": -la.certified_abscissa,
+        },
+        "tuned": {
+            "gains": la.tuned_gains,
+            "spectral_abscissa": la.tuned_abscissa,
+            "rate": -la.tuned_abscissa,
+        },
+        "simulations": {
+            label: {
+                "solver": la.solvers[label],
+                "final_x_error": float(res.distance_to(x_star)[-1]),
+                "solver_steps": res.stats["num_steps"],
+            }
+            for label, res in la.simulations.items()
+        },
+    }
+
+
+def _simulate_gains(game, law, graph, x0, t1, ts):
+    st = stiffness(game, law, graph, t1=t1)
+    options: dict[str, Any] = {"solver": st.solver}
+    label = st.reason
+    if st.solver != "tsit5":
+        options.update(STIFF_TOLERANCES)
+        label += f" at rtol={STIFF_TOLERANCES['rtol']:g}, atol={STIFF_TOLERANCES['atol']:g}"
+    res = simulate(game, law, x0, t1, graph=graph, ts=ts, max_steps=400_000, **options)
+    return res, label
+
+
+def run(
+    *,
+    graph: Graph | None = None,
+    t1: float = paper.DEFAULT_T1,
+    map_points: int = 25,
+    seed: int = 0,
+    kinds: tuple[str, ...] = paper.LAW_NAMES,
+    on_progress: Callable[[str], None] | None = None,
+) -> AnalysisReport:
+    """Analyse the four laws on the paper's example (see the module docstring)."""
+    say = on_progress or (lambda msg: None)
+    game = connectivity_game()
+    graph = paper.default_graph() if graph is None else graph
+    x_star = nash_equilibrium(game)
+    x0 = np.asarray(PAPER_X0)
+    K = game_constants(game)
+    lam = leader_follower_lambda(graph, game)
+    ts = np.linspace(0.0, t1, 401)
+    laws: dict[str, LawAnalysis] = {}
+    for kind in kinds:
+        distributed = kind.startswith("distributed")
+        G = graph if distributed else None
+        default = LAWS[kind](**paper.DEFAULT_GAINS[kind])
+        say(f"{kind}: theorem check and certified gains")
+        check = theorem_conditions(game, default, G, constants=K)
+        cert = theorem_gains(game, kind, G, constants=K)
+        cert_law = cert.strategy()
+        a_default = spectral_abscissa(game, default, G)
+        a_cert = spectral_abscissa(game, cert_law, G)
+        say(f"{kind}: tuning (seed {seed})")
+        tuned = tune(game, kind, G, seed=seed, x_star=x_star)
+        say(f"{kind}: stability map ({map_points}x{map_points})")
+        smap = stability_map(
+            game,
+            kind,
+            G,
+            n=map_points,
+            constants=K,
+            x_star=x_star,
+            x_range=(0.1, 1e6),
+            gains=_map_slice(kind, default.gains(), cert.gains),
+            points={"default": default.gains(), "tuned": tuned.gains, "certified": cert.gains},
+        )
+        say(f"{kind}: simulating default, tuned and certified gains")
+        sims, solvers = {}, {}
+        for label, law in (
+            ("default", default),
+            ("tuned", tuned.strategy()),
+            ("certified", cert_law),
+        ):
+            sims[label], solvers[label] = _simulate_gains(game, law, G, x0, t1, ts)
+        laws[kind] = LawAnalysis(
+            kind=kind,
+            theorem=THEOREMS[kind],
+            default_gains=default.gains(),
+            default_satisfies=check.satisfied,
+            default_reasons=check.reasons,
+            default_abscissa=a_default,
+            certified_gains=cert.gains,
+            certified_bounds=cert.bounds,
+            epsilons=cert.epsilons,
+            certified_abscissa=a_cert,
+            tuned_gains=tuned.gains,
+            tuned_abscissa=tuned.abscissa,
+            solvers=solvers,
+            simulations=sims,
+            stability_map=smap,
+        )
+    constants = {**K.to_dict(), "lambda_min": lam}
+    return AnalysisReport(x_star=x_star, graph=graph, constants=constants, laws=laws, t1=t1)
+
+
+def _map_slice(kind: str, default: dict[str, float], certified: dict[str, float]):
+    """Gains held fixed in the map: the defaults, except that the distributed
+    filter map holds ``k2`` at its certified value, since Theorem 4 needs
+    ``k2 > k1`` and the map spans ``k1`` up to the certified range."""
+    g = dict(default)
+    if kind == "distributed_filter":
+        g["k2"] = certified["k2"]
+    return g
+
+
+def save(report: AnalysisReport, out_dir: str | os.PathLike, *, dpi: int = 200) -> list[Path]:
+    """Write ``analysis.json``, the stability maps and the convergence figure."""
+    from matplotlib.figure import Figure
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    written: list[Path] = []
+
+    def savefig(fig, stem):
+        for ext in ("png", "pdf"):
+            p = out / f"{stem}.{ext}"
+            fig.savefig(p, dpi=dpi)
+            written.append(p)
+
+    for kind, la in report.laws.items():
+        fig, _ = la.stability_map.plot()
+        savefig(fig, f"stability_map_{kind}")
+
+    kinds = list(report.laws)
+    ncols = 2 if len(kinds) > 1 else 1
+    nrows = (len(kinds) + ncols - 1) // ncols
+    fig = Figure(figsize=(5.2 * ncols, 3.8 * nrows), layout="constrained")
+    axes = fig.subplots(nrows, ncols, squeeze=False).ravel()
+    styles = {"default": "-", "tuned": "--", "certified": ":"}
+    for ax, kind in zip(axes, kinds, strict=False):
+        la = report.laws[kind]
+        for label, res in la.simulations.items():
+            gains = ", ".join(f"{k}={v:.3g}" for k, v in res.strategy.gains().items())
+            d = np.maximum(res.distance_to(report.x_star), 1e-300)
+            ax.semilogy(res.t, d, ls=styles[label], lw=1.6, label=f"{label}: {gains}")
+        ax.set_title(LAW_TITLES[kind], fontsize="medium")
+        ax.set_xlabel("time $t$")
+        ax.set_ylabel(r"$\|x(t) - x^*\|$")
+        ax.set_ylim(1e-12, 10)
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize="x-small", frameon=False, loc="upper right")
+    for ax in axes[len(kinds) :]:
+        ax.set_axis_off()
+    savefig(fig, "convergence")
+
+    path = out / "analysis.json"
+    path.write_text(json.dumps(report.to_dict(), indent=2) + "\n")
+    written.append(path)
+    return written
