@@ -48,6 +48,7 @@ class StabilityMap:
     certified: np.ndarray | None
     gains: dict[str, float]
     points: dict[str, dict[str, float]] = field(default_factory=dict)
+    tied: dict[str, tuple[str, float]] = field(default_factory=dict)
 
     @property
     def stable_fraction(self) -> float:
@@ -132,12 +133,14 @@ class StabilityMap:
         ax.set_xlabel(f"${self.x_name[0]}_{{{self.x_name[1:]}}}$")
         ax.set_ylabel(f"${self.y_name[0]}_{{{self.y_name[1:]}}}$")
         fixed = ", ".join(
-            f"{k}={v:g}" for k, v in self.gains.items() if k not in (self.x_name, self.y_name)
+            f"{k}={self.tied[k][1]:g}·{self.tied[k][0]}" if k in self.tied else f"{k}={v:g}"
+            for k, v in self.gains.items()
+            if k not in (self.x_name, self.y_name)
         )
         ax.set_title(
             title
             or f"{LAW_TITLES.get(self.kind, self.kind)}"
-            + (f"\n(fixed: {fixed})" if fixed else ""),
+            + (f"\n(other gains: {fixed})" if fixed else ""),
             fontsize="medium",
         )
         if handles:
@@ -154,6 +157,7 @@ class StabilityMap:
             "abscissa": self.abscissa.tolist(),
             "certified": None if self.certified is None else self.certified.tolist(),
             "gains": self.gains,
+            "tied": {k: list(v) for k, v in self.tied.items()},
         }
 
 
@@ -171,6 +175,7 @@ def stability_map(
     constants: GameConstants | None = None,
     x_star: Any = None,
     points: Mapping[str, Mapping[str, float]] | None = None,
+    tied: Mapping[str, tuple[str, float]] | None = None,
 ) -> StabilityMap:
     """Compute the spectral abscissa over a log grid of two gains.
 
@@ -188,6 +193,11 @@ def stability_map(
         Game constants for the certified region (computed if not given).
     points
         Labelled gain sets to mark on the plot (e.g. default, tuned).
+    tied
+        Gains that follow a mapped one, ``{name: (other, factor)}`` meaning
+        ``name = factor · other`` at every grid point; e.g.
+        ``{"k2": ("k1", 10.0)}`` keeps the filter cut-off at ten times ``k1``
+        (Theorems 2 and 4 need ``k2 > k1``).
     """
     if kind not in LAWS:
         raise InputError(f"kind must be one of {sorted(LAWS)}, got {kind!r}")
@@ -201,6 +211,13 @@ def stability_map(
             raise InputError(f"{kind} has no gain {name!r}; its gains are {sorted(base)}")
     if x == y:
         raise InputError("x and y must name two different gains")
+    tied = dict(tied or {})
+    for name, (other, factor) in tied.items():
+        if name not in base or other not in (x, y) or name in (x, y) or not factor > 0:
+            raise InputError(
+                f"tied[{name!r}] must be (one of the mapped gains {x!r}, {y!r}, a positive "
+                f"factor) for a gain of {kind} that is not mapped, got {(other, factor)!r}"
+            )
     if y_range is None:
         y_range = (1.0, 1e14) if kind.startswith("distributed") else (0.1, 1e5)
     for name, rng in (("x_range", x_range), ("y_range", y_range)):
@@ -222,6 +239,7 @@ def stability_map(
     for j, yv in enumerate(ys):
         for i, xv in enumerate(xs):
             g = {**base, x: float(xv), y: float(yv)}
+            g.update({name: factor * g[other] for name, (other, factor) in tied.items()})
             A[j, i] = alpha(g)
             if certified is not None:
                 bounds, reasons = _bounds(kind, K, lam, g)
@@ -236,4 +254,5 @@ def stability_map(
         certified=certified,
         gains=base,
         points={k: dict(v) for k, v in (points or {}).items()},
+        tied=tied,
     )

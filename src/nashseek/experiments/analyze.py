@@ -50,6 +50,10 @@ from . import paper
 
 __all__ = ["LawAnalysis", "AnalysisReport", "run", "save", "STIFF_TOLERANCES"]
 
+#: Gains tied to a mapped gain in the stability maps: the distributed filter map
+#: spans (k1, k3) with k2 = 10 k1, the defaults' ratio, because Theorem 4 needs k2 > k1.
+MAP_TIES = {"distributed_filter": {"k2": ("k1", 10.0)}}
+
 #: Tolerances used with the implicit solver for stiff (certified) gain sets.
 STIFF_TOLERANCES = {"rtol": 1e-5, "atol": 1e-7}
 
@@ -215,7 +219,8 @@ def run(
             constants=K,
             x_star=x_star,
             x_range=(0.1, 1e6),
-            gains=_map_slice(kind, default.gains(), cert.gains),
+            y_range=(1.0, 1e14) if distributed else (0.1, 1e6),
+            tied=MAP_TIES.get(kind),
             points={"default": default.gains(), "tuned": tuned.gains, "certified": cert.gains},
         )
         say(f"{kind}: simulating default, tuned and certified gains")
@@ -245,16 +250,6 @@ def run(
         )
     constants = {**K.to_dict(), "lambda_min": lam}
     return AnalysisReport(x_star=x_star, graph=graph, constants=constants, laws=laws, t1=t1)
-
-
-def _map_slice(kind: str, default: dict[str, float], certified: dict[str, float]):
-    """Gains held fixed in the map: the defaults, except that the distributed
-    filter map holds ``k2`` at its certified value, since Theorem 4 needs
-    ``k2 > k1`` and the map spans ``k1`` up to the certified range."""
-    g = dict(default)
-    if kind == "distributed_filter":
-        g["k2"] = certified["k2"]
-    return g
 
 
 def save(report: AnalysisReport, out_dir: str | os.PathLike, *, dpi: int = 200) -> list[Path]:
