@@ -51,6 +51,8 @@ def nash_equilibrium(
     """
     if not isinstance(game, _GameBase):
         raise InputError(f"game must be a nashseek game, got {type(game).__name__}")
+    if x0 is not None:
+        game.check_action("x0", x0)
     if isinstance(game, QuadraticGame):
         return game.nash_equilibrium()
     x = np.zeros(game.n) if x0 is None else game.check_action("x0", x0)

@@ -194,7 +194,7 @@ def simulate(
     ts_np = _check_times(t0, t1, ts, n_points)
     solver_obj = resolve_solver(solver)
     for name, tol in (("rtol", rtol), ("atol", atol)):
-        if not (isinstance(tol, int | float) and tol > 0):
+        if isinstance(tol, bool) or not (isinstance(tol, int | float) and 0 < tol < np.inf):
             raise InputError(f"{name} must be a positive number, got {tol!r}")
     if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1:
         raise InputError(f"max_steps must be a positive integer, got {max_steps!r}")

@@ -29,7 +29,9 @@ def check_gain(name: str, value: Any) -> Any:
     """
     if is_traced(value):
         return value
-    if isinstance(value, bool):
+    if isinstance(value, bool | np.bool_) or (
+        isinstance(value, np.ndarray) and value.dtype == bool
+    ):
         raise InputError(f"{name} must be a positive finite number, got {value!r}")
     try:
         arr = np.asarray(value, dtype=np.float64)

@@ -126,8 +126,14 @@ def _check_box(box: Any, n: int) -> tuple[np.ndarray, np.ndarray]:
             "box must be a pair (lower, upper) of scalars or arrays of length "
             f"{n}, got {box!r}"
         ) from None
-    lo = np.broadcast_to(np.asarray(lo, dtype=float), (n,)).copy()
-    hi = np.broadcast_to(np.asarray(hi, dtype=float), (n,)).copy()
+    try:
+        lo = np.broadcast_to(np.asarray(lo, dtype=float), (n,)).copy()
+        hi = np.broadcast_to(np.asarray(hi, dtype=float), (n,)).copy()
+    except (TypeError, ValueError):
+        raise InputError(
+            "box must be a pair (lower, upper) of numbers or numeric arrays of length "
+            f"{n}, got {box!r}"
+        ) from None
     if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(lo < hi)):
         raise InputError("box must have finite bounds with lower < upper in every coordinate")
     return lo, hi

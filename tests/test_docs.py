@@ -1,0 +1,53 @@
+"""The documentation's examples run and say what they claim."""
+
+from __future__ import annotations
+
+import doctest
+import re
+from pathlib import Path
+
+import numpy as np
+
+import nashseek as ns
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _python_blocks(path: Path) -> list[str]:
+    return re.findall(r"```python\n(.*?)```", path.read_text(), flags=re.S)
+
+
+def test_readme_example_runs_and_converges(capsys):
+    blocks = _python_blocks(ROOT / "README.md")
+    assert blocks, "README.md should contain a Python example"
+    namespace: dict = {}
+    exec(compile(blocks[0], "README.md", "exec"), namespace)  # noqa: S102
+    res, x_star = namespace["res"], namespace["x_star"]
+    # the README promises convergence to about 1e-12 by t1 = 15
+    assert res.distance_to(x_star)[-1] < 1e-9
+    # x* solves P(x) = 0 for the README's costs, derived by hand here:
+    x1, x2, x3 = x_star
+    P = [
+        2 * (x1 - 1.0) + 0.5 * x2,
+        2 * (x2 + 2.0) + 0.5 * (x1 + x3),
+        4 * x3 + np.tanh(x3 - x2),
+    ]
+    np.testing.assert_allclose(P, 0.0, atol=1e-9)
+    fig, ax = namespace["fig"], namespace["ax"]
+    assert len(ax.lines) >= 3
+    assert "e-" in capsys.readouterr().out
+
+
+def test_readme_quick_start_has_the_two_commands():
+    text = (ROOT / "README.md").read_text()
+    quick = text.split("## Quick start", 1)[1].split("\n## ", 1)[0]
+    commands = re.findall(r"```bash\n(.*?)\n```", quick, flags=re.S)
+    assert commands == ["pip install -e . && nashseek reproduce", "pip install -e '.[test]' && pytest"]
+    ci = (ROOT / ".ci" / "run").read_text()
+    assert "pip install -e '.[test]' && pytest" in ci
+
+
+def test_docstring_examples():
+    for module in (ns._game,):
+        failures, _ = doctest.testmod(module, verbose=False)
+        assert failures == 0
