@@ -33,7 +33,7 @@ def test_readme_example_runs_and_converges(capsys):
         4 * x3 + np.tanh(x3 - x2),
     ]
     np.testing.assert_allclose(P, 0.0, atol=1e-9)
-    fig, ax = namespace["fig"], namespace["ax"]
+    ax = namespace["ax"]
     assert len(ax.lines) >= 3
     assert "e-" in capsys.readouterr().out
 
@@ -42,7 +42,10 @@ def test_readme_quick_start_has_the_two_commands():
     text = (ROOT / "README.md").read_text()
     quick = text.split("## Quick start", 1)[1].split("\n## ", 1)[0]
     commands = re.findall(r"```bash\n(.*?)\n```", quick, flags=re.S)
-    assert commands == ["pip install -e . && nashseek reproduce", "pip install -e '.[test]' && pytest"]
+    assert commands == [
+        "pip install -e . && nashseek reproduce",
+        "pip install -e '.[test]' && pytest",
+    ]
     ci = (ROOT / ".ci" / "run").read_text()
     assert "pip install -e '.[test]' && pytest" in ci
 
