@@ -44,9 +44,9 @@ def connectivity_game() -> Game:
 
     with partners ``p = (3, 3, 1, 2, 4)`` and coefficients from Section V of
     the paper. The flat action vector is ``[x_11, x_12, x_21, ..., x_52]``.
-    Its pseudo-gradient is affine, so :func:`nashseek.analysis` can treat it
-    exactly via :meth:`nashseek.QuadraticGame`-style fast paths (see
-    :func:`connectivity_game_quadratic`).
+    Its pseudo-gradient is affine, which :mod:`nashseek.analysis` detects, so
+    the constants and rates it reports for this game are exact; the same game
+    written as ``P(x) = A x + c`` is :func:`connectivity_game_quadratic`.
     """
     costs = []
     for i, (a1, b1, a2, b2, const, p) in enumerate(_CONNECTIVITY):

@@ -24,7 +24,6 @@ from typing import TYPE_CHECKING, Any, ClassVar, NamedTuple
 
 import equinox as eqx
 import jax
-import jax.numpy as jnp
 
 from .._validation import check_gain
 from ..errors import InputError
@@ -49,9 +48,6 @@ class State(NamedTuple):
 
 class _Part(eqx.Module):
     """Common machinery of the two kinds of law parts."""
-
-    #: names of the part's state entries, with their shapes described for errors
-    state_names: ClassVar[tuple[str, ...]] = ()
 
     def gains(self) -> Gains:
         """This part's gains, keyed by the paper's names."""
@@ -242,7 +238,3 @@ def replace_gain(part: eqx.Module, field: str, name: str, gains: Gains) -> eqx.M
     if name not in gains:
         return part
     return eqx.tree_at(lambda p: getattr(p, field), part, check_gain(name, gains[name]))
-
-
-def zeros_like_x(x0: jax.Array) -> jax.Array:
-    return jnp.zeros_like(x0)

@@ -15,7 +15,7 @@ starts at ``y_i(0) = k2 x_i(0)``.
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -35,7 +35,6 @@ class HighPassFilter(VelocityEstimate):
 
     k2: jax.Array
 
-    state_names: ClassVar[tuple[str, ...]] = ("xhat",)
 
     def __init__(self, k2: Any):
         self.k2 = check_gain("k2", k2)

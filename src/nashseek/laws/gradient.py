@@ -69,7 +69,6 @@ class ConsensusEstimate(GradientInformation):
     self_estimate: str = eqx.field(static=True, default="consensus")
 
     requires_graph: ClassVar[bool] = True
-    state_names: ClassVar[tuple[str, ...]] = ("z",)
 
     def __init__(self, gain: Any, *, label: str = "k", self_estimate: SelfEstimate = "consensus"):
         if self_estimate not in ("consensus", "measured"):

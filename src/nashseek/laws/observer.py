@@ -17,7 +17,7 @@ and feeds back ``v̄_i`` in place of the velocity (eq. d2):
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -38,7 +38,6 @@ class Observer(VelocityEstimate):
     k2: jax.Array
     k3: jax.Array
 
-    state_names: ClassVar[tuple[str, ...]] = ("xbar", "vbar")
 
     def __init__(self, k2: Any, k3: Any):
         self.k2 = check_gain("k2", k2)
