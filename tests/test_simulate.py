@@ -121,3 +121,28 @@ def test_changing_gains_changes_the_run(paper_game):
     )
     want = reference_solution(hand, hand.initial(ref.PAPER_X0), other.t[:41])
     np.testing.assert_allclose(other.x[:41], stack(want, "x"), atol=1e-6, rtol=0)
+
+
+@pytest.mark.parametrize("kind", ["filter", "distributed_observer"])
+def test_error_coordinates_integrate_the_same_dynamics(kind, paper_game, ring_adjacency):
+    # coordinates="errors" integrates T F(T^-1 e) and maps back; both must match the
+    # independent DOP853 reference (the dynamics are the same, only the coordinates differ)
+    gains = DEFAULT_GAINS[kind]
+    law = _cases.CONSTRUCTORS[kind](**gains)
+    graph = ns.Graph.from_adjacency(ring_adjacency) if kind.startswith("distributed") else None
+    res = ns.simulate(
+        paper_game, law, ref.PAPER_X0, T1, graph=graph, n_points=N_POINTS, coordinates="errors"
+    )
+    assert res.stats["coordinates"] == "errors"
+    hand = ref.HandLaw(
+        kind, gains, ref.paper_player_gradients, ref.PAPER_OWNER, adjacency=ring_adjacency
+    )
+    ref_states = reference_solution(hand, hand.initial(ref.PAPER_X0), res.t)
+    np.testing.assert_allclose(res.x, stack(ref_states, "x"), atol=1e-6)
+    name = "xhat" if kind == "filter" else "z"
+    np.testing.assert_allclose(res.estimates[name], stack(ref_states, name), atol=1e-5)
+
+
+def test_unknown_coordinates_are_rejected(paper_game):
+    with pytest.raises(ns.errors.InputError, match="coordinates"):
+        ns.simulate(paper_game, ns.velocity_feedback(k1=1.0), ref.PAPER_X0, 1.0, coordinates="x")
