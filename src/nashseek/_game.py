@@ -42,9 +42,7 @@ def _check_dims(dims: Any, n_players: int | None) -> tuple[int, ...]:
     try:
         out = tuple(dims)
     except TypeError:
-        raise InputError(
-            f"dims must be a sequence of positive integers, got {dims!r}"
-        ) from None
+        raise InputError(f"dims must be a sequence of positive integers, got {dims!r}") from None
     if len(out) == 0:
         raise InputError("dims must list at least one player")
     for i, d in enumerate(out):
@@ -225,9 +223,7 @@ class Game(_GameBase):
             players = jnp.arange(self.n_players)
             full = jax.vmap(jax.grad(cost, argnums=1))(players, points)  # (N, n)
             return full[jnp.asarray(self.owner), jnp.arange(self.n)]
-        parts = [
-            jax.grad(f)(points[i])[self.block(i)] for i, f in enumerate(self.costs)
-        ]
+        parts = [jax.grad(f)(points[i])[self.block(i)] for i, f in enumerate(self.costs)]
         return jnp.concatenate(parts)
 
 

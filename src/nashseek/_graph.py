@@ -157,9 +157,7 @@ class Graph:
     @classmethod
     def complete(cls, n_players: int) -> Graph:
         """Every player talks to every other."""
-        return cls.from_networkx(nx.complete_graph(n_players)).renamed(
-            f"complete({n_players})"
-        )
+        return cls.from_networkx(nx.complete_graph(n_players)).renamed(f"complete({n_players})")
 
     @classmethod
     def star(cls, n_players: int) -> Graph:
@@ -258,8 +256,7 @@ class Graph:
         """Raise :class:`GraphError` unless the graph fits a distributed law."""
         if self.n_players != n_players:
             raise GraphError(
-                f"graph has {self.n_players} players but the game has {n_players}: "
-                "they must match"
+                f"graph has {self.n_players} players but the game has {n_players}: they must match"
             )
         if not self.is_connected:
             comps = [sorted(c) for c in nx.connected_components(self.to_networkx())]

@@ -36,9 +36,7 @@ def check_gain(name: str, value: Any) -> Any:
     try:
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):
-        raise InputError(
-            f"{name} must be a positive finite number, got {value!r}"
-        ) from None
+        raise InputError(f"{name} must be a positive finite number, got {value!r}") from None
     if arr.size == 0 or not np.all(np.isfinite(arr)) or not np.all(arr > 0):
         shown = arr.item() if arr.ndim == 0 else arr
         raise InputError(f"{name} must be a positive finite number, got {shown!r}")
@@ -54,9 +52,7 @@ def as_vector(name: str, value: Any, size: int, *, what: str = "") -> np.ndarray
             f"{name} must be an array of {size} real numbers{what}, got {value!r}"
         ) from None
     if arr.shape != (size,):
-        raise InputError(
-            f"{name} must have shape ({size},){what}, got shape {arr.shape}"
-        )
+        raise InputError(f"{name} must have shape ({size},){what}, got shape {arr.shape}")
     if not np.all(np.isfinite(arr)):
         raise InputError(f"{name} must be finite, got {arr}")
     return arr

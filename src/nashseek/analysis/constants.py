@@ -123,8 +123,7 @@ def _check_box(box: Any, n: int) -> tuple[np.ndarray, np.ndarray]:
         lo, hi = box
     except (TypeError, ValueError):
         raise InputError(
-            "box must be a pair (lower, upper) of scalars or arrays of length "
-            f"{n}, got {box!r}"
+            f"box must be a pair (lower, upper) of scalars or arrays of length {n}, got {box!r}"
         ) from None
     try:
         lo = np.broadcast_to(np.asarray(lo, dtype=float), (n,)).copy()

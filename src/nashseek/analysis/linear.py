@@ -114,9 +114,7 @@ class Linearization:
     def matvec(self, dv: Any, *, coordinates: str = "errors") -> np.ndarray:
         """``J @ dv`` by a Jacobian-vector product (no matrix is formed)."""
         _check_coordinates(coordinates)
-        return np.asarray(
-            _jvp_impl(self.loop, self.at, jnp.asarray(dv), coordinates == "errors")
-        )
+        return np.asarray(_jvp_impl(self.loop, self.at, jnp.asarray(dv), coordinates == "errors"))
 
     def matrix(self, *, coordinates: str = "state") -> np.ndarray:
         """The dense Jacobian ``J`` (``D × D``), by forward-mode autodiff."""
@@ -217,9 +215,7 @@ def _quadratic_roots(b: Any, c: Any) -> np.ndarray:
     return np.concatenate([-b / 2 + disc, -b / 2 - disc])
 
 
-def structured_spectrum(
-    law: SeekingLaw, mus: np.ndarray, n: int | None = None
-) -> np.ndarray:
+def structured_spectrum(law: SeekingLaw, mus: np.ndarray, n: int | None = None) -> np.ndarray:
     """Closed-loop eigenvalues of a centralized law from the eigenvalues ``mus`` of H.
 
     See the module docstring for the polynomials.

@@ -205,6 +205,11 @@ def stability_map(
     x = x or dx
     y = y or dy
     base = dict(_START[kind])
+    unknown = set(gains or {}) - set(base)
+    if unknown:
+        raise InputError(
+            f"gains names unknown gain(s) {sorted(unknown)}; {kind} has {sorted(base)}"
+        )
     base.update(gains or {})
     for name in (x, y):
         if name not in base:

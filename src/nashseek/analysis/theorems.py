@@ -158,15 +158,24 @@ def leader_follower_lambda(graph: Graph, game: _GameBase) -> float:
     return float(scipy.sparse.linalg.eigsh(M, k=1, sigma=0, which="LM")[0][0])
 
 
+def _constants(constants: Any, game: _GameBase, box: Any) -> GameConstants:
+    if constants is None:
+        return game_constants(game, box=box)
+    if not isinstance(constants, GameConstants):
+        raise InputError(
+            "constants must be a GameConstants from ns.analysis.game_constants, got "
+            f"{type(constants).__name__}"
+        )
+    return constants
+
+
 def _graph_lambda(graph: Graph | None, game: _GameBase, kind: str) -> float:
     if graph is None:
         raise GraphError(f"the {kind} law is distributed: pass its communication graph")
     if not isinstance(graph, Graph):
         raise GraphError(f"graph must be a nashseek Graph, got {type(graph).__name__}")
     if graph.n_players != game.n_players:
-        raise GraphError(
-            f"graph has {graph.n_players} players but the game has {game.n_players}"
-        )
+        raise GraphError(f"graph has {graph.n_players} players but the game has {game.n_players}")
     return leader_follower_lambda(graph, game)
 
 
@@ -249,17 +258,23 @@ def theorem_conditions(
     -------
     TheoremCheck
         ``satisfied`` is True iff every gain exceeds its binding bound; when
-        the assumptions fail (``m <= 0``, disconnected graph) it is False and
-        ``reasons`` says why.
+        the assumptions fail (``m <= 0``, disconnected graph) or the law is a
+        variant the theorem does not cover (``self_estimate="measured"``) it is
+        False and ``reasons`` says why.
     """
     kind = _kind_of(strategy)
     if not isinstance(strategy, SeekingLaw):
         raise InputError("strategy must be a seeking law with gains, e.g. ns.observer_based(...)")
-    K = constants if constants is not None else game_constants(game, box=box)
+    K = _constants(constants, game, box)
     lam = _graph_lambda(graph, game, kind) if kind in _DISTRIBUTED else None
     gains = strategy.gains()
     bounds, reasons = _bounds(kind, K, lam, gains)
     reasons = list(reasons)
+    if getattr(strategy.gradient_info, "self_estimate", "consensus") != "consensus":
+        reasons.append(
+            f"{THEOREMS[kind]} covers the consensus law (dd3) with a_ii = 0 "
+            "(self_estimate='consensus'); the self_estimate='measured' variant is not covered"
+        )
     if not reasons:
         for name, bound in bounds.items():
             if not gains[name] > bound:
@@ -313,7 +328,7 @@ def theorem_gains(
     kind = _kind_of(kind)
     if not margin > 1:
         raise InputError(f"margin must be greater than 1, got {margin!r}")
-    K = constants if constants is not None else game_constants(game, box=box)
+    K = _constants(constants, game, box)
     if K.m <= 0:
         raise InputError(
             f"the game is not strongly monotone (m = {K.m:.4g} <= 0): Assumption 2 fails and "

@@ -122,6 +122,11 @@ def tune(
     if kind not in LAWS:
         raise InputError(f"kind must be one of {sorted(LAWS)}, got {kind!r}")
     start_g = dict(_START[kind])
+    unknown = set(start or {}) - set(start_g)
+    if unknown:
+        raise InputError(
+            f"start names unknown gain(s) {sorted(unknown)}; {kind} has {sorted(start_g)}"
+        )
     start_g.update(start or {})
     names = sorted(start_g)
     bounds = dict(bounds or {})

@@ -134,8 +134,7 @@ class PaperExample:
         """A plain-text table of final errors against both equilibria."""
         paper = np.asarray(PAPER_NASH_EQUILIBRIUM)
         head = (
-            f"{'law':<22} {'equations':<12} {'|x-x*|':>10} {'|x-x*_paper|':>13} "
-            f"{'|v|':>10}  gains"
+            f"{'law':<22} {'equations':<12} {'|x-x*|':>10} {'|x-x*_paper|':>13} {'|v|':>10}  gains"
         )
         lines = [head, "-" * len(head)]
         for name, res in self.results.items():

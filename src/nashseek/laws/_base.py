@@ -72,9 +72,7 @@ class GradientInformation(_Part):
         """The part's state when the closed loop rests at ``x*``."""
         return {}
 
-    def gradient(
-        self, state: dict[str, jax.Array], x: jax.Array, game: _GameBase
-    ) -> jax.Array:
+    def gradient(self, state: dict[str, jax.Array], x: jax.Array, game: _GameBase) -> jax.Array:
         """``[∂f_i/∂x_i(ξ_i)]_i``, shape ``(n,)``."""
         raise NotImplementedError
 
@@ -216,9 +214,7 @@ class SeekingLaw(eqx.Module):
             new,
             self.velocity_estimate.with_gains(gains),
         )
-        new = eqx.tree_at(
-            lambda law: law.gradient_info, new, self.gradient_info.with_gains(gains)
-        )
+        new = eqx.tree_at(lambda law: law.gradient_info, new, self.gradient_info.with_gains(gains))
         return new
 
     def __repr__(self) -> str:

@@ -35,7 +35,6 @@ class HighPassFilter(VelocityEstimate):
 
     k2: jax.Array
 
-
     def __init__(self, k2: Any):
         self.k2 = check_gain("k2", k2)
 

@@ -38,7 +38,6 @@ class Observer(VelocityEstimate):
     k2: jax.Array
     k3: jax.Array
 
-
     def __init__(self, k2: Any, k3: Any):
         self.k2 = check_gain("k2", k2)
         self.k3 = check_gain("k3", k3)
