@@ -110,3 +110,22 @@ def test_laws_registry():
     assert set(ns.laws.LAWS) == set(_cases.ALL_LAWS)
     for kind, ctor in ns.laws.LAWS.items():
         assert ctor(**distinct_gains(kind)).kind == kind
+
+
+def test_gains_for_merges_and_rejects_unknown_names():
+    from nashseek.laws import DEFAULT_GAINS, gains_for
+
+    assert gains_for("filter", {"k2": 7.0}) == {"k1": DEFAULT_GAINS["filter"]["k1"], "k2": 7.0}
+    with pytest.raises(ns.errors.InputError, match=r"start names unknown gain\(s\) \['k9'\]"):
+        gains_for("observer", {"k9": 1.0}, name="start")
+    with pytest.raises(ns.errors.InputError, match="kind must be one of"):
+        gains_for("bogus")
+
+
+def test_paper_default_laws_reject_unknown_law_names():
+    from nashseek.experiments import paper
+
+    with pytest.raises(ns.errors.InputError, match="unknown law"):
+        paper.default_laws({"observr": {"k1": 1.0}})
+    laws = paper.default_laws({"filter": {"k2": 80.0}})
+    assert laws["filter"].gains() == {"k1": 4.0, "k2": 80.0}

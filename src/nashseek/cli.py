@@ -74,6 +74,21 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_common(p: argparse.ArgumentParser, out_default: str) -> None:
+    """Options shared by the commands that run the paper's example."""
+    p.add_argument("--out", default=out_default, help="output directory (default: %(default)s)")
+    p.add_argument(
+        "--t1", type=float, default=10.0, help="simulation horizon (default: %(default)s)"
+    )
+    p.add_argument(
+        "--graph",
+        choices=GRAPHS,
+        default=None,
+        help="5-player communication graph for the distributed laws (default: ring)",
+    )
+    p.add_argument("--dpi", type=int, default=200, help="PNG resolution (default: %(default)s)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="nashseek",
@@ -90,19 +105,7 @@ def build_parser() -> argparse.ArgumentParser:
         "distributed observer and distributed filter laws; write figures (PNG, PDF), "
         "one CSV per law and summary.json.",
     )
-    rep.add_argument(
-        "--out", default="nashseek-reproduce", help="output directory (default: %(default)s)"
-    )
-    rep.add_argument(
-        "--t1", type=float, default=10.0, help="simulation horizon (default: %(default)s)"
-    )
-    rep.add_argument(
-        "--graph",
-        choices=GRAPHS,
-        default=None,
-        help="5-player communication graph for the distributed laws (default: ring)",
-    )
-    rep.add_argument("--dpi", type=int, default=200, help="PNG resolution (default: %(default)s)")
+    _add_common(rep, "nashseek-reproduce")
     rep.set_defaults(func=_cmd_reproduce)
 
     ana = sub.add_parser(
@@ -113,13 +116,7 @@ def build_parser() -> argparse.ArgumentParser:
         "defaults, tuned gains and their rate, stability maps, and simulated convergence "
         "of default, tuned and certified gains. Writes analysis.json and figures.",
     )
-    ana.add_argument(
-        "--out", default="nashseek-analyze", help="output directory (default: %(default)s)"
-    )
-    ana.add_argument(
-        "--t1", type=float, default=10.0, help="simulation horizon (default: %(default)s)"
-    )
-    ana.add_argument("--graph", choices=GRAPHS, default=None, help="graph (default: ring)")
+    _add_common(ana, "nashseek-analyze")
     ana.add_argument(
         "--map-points",
         type=int,
@@ -127,7 +124,6 @@ def build_parser() -> argparse.ArgumentParser:
         help="grid points per axis of the stability maps (default: %(default)s)",
     )
     ana.add_argument("--seed", type=int, default=0, help="tuning seed (default: %(default)s)")
-    ana.add_argument("--dpi", type=int, default=200, help="PNG resolution (default: %(default)s)")
     ana.set_defaults(func=_cmd_analyze)
     return parser
 

@@ -12,11 +12,10 @@ from .._equilibrium import nash_equilibrium
 from .._game import _GameBase
 from .._graph import Graph
 from ..errors import InputError
-from ..laws import LAWS
+from ..laws import LAWS, gains_for
 from .constants import GameConstants, game_constants
 from .linear import abscissa_function
 from .theorems import THEOREMS, _bounds, _graph_lambda
-from .tuning import _START
 
 __all__ = ["StabilityMap", "stability_map", "DEFAULT_AXES"]
 
@@ -199,18 +198,10 @@ def stability_map(
         ``{"k2": ("k1", 10.0)}`` keeps the filter cut-off at ten times ``k1``
         (Theorems 2 and 4 need ``k2 > k1``).
     """
-    if kind not in LAWS:
-        raise InputError(f"kind must be one of {sorted(LAWS)}, got {kind!r}")
+    base = gains_for(kind, gains, name="gains")
     dx, dy = DEFAULT_AXES[kind]
     x = x or dx
     y = y or dy
-    base = dict(_START[kind])
-    unknown = set(gains or {}) - set(base)
-    if unknown:
-        raise InputError(
-            f"gains names unknown gain(s) {sorted(unknown)}; {kind} has {sorted(base)}"
-        )
-    base.update(gains or {})
     for name in (x, y):
         if name not in base:
             raise InputError(f"{kind} has no gain {name!r}; its gains are {sorted(base)}")

@@ -13,7 +13,7 @@ from .._equilibrium import nash_equilibrium
 from .._game import _GameBase
 from .._graph import Graph
 from ..errors import InputError
-from ..laws import LAWS, SeekingLaw
+from ..laws import LAWS, SeekingLaw, gains_for
 from .linear import abscissa_function
 
 __all__ = ["TuneResult", "tune", "DEFAULT_BOUNDS"]
@@ -24,15 +24,6 @@ DEFAULT_BOUNDS: dict[str, tuple[float, float]] = {
     "k2": (0.1, 500.0),
     "k3": (0.1, 1000.0),
     "k4": (0.1, 2000.0),
-}
-
-#: Starting gains per kind when none are given (the reproduce defaults).
-_START = {
-    "observer": {"k1": 4.0, "k2": 10.0, "k3": 20.0},
-    "filter": {"k1": 4.0, "k2": 40.0},
-    "distributed_observer": {"k1": 4.0, "k2": 10.0, "k3": 20.0, "k4": 200.0},
-    "distributed_filter": {"k1": 4.0, "k2": 40.0, "k3": 200.0},
-    "velocity_feedback": {"k1": 4.0},
 }
 
 
@@ -119,15 +110,7 @@ def tune(
     x_star
         The Nash equilibrium, if already known.
     """
-    if kind not in LAWS:
-        raise InputError(f"kind must be one of {sorted(LAWS)}, got {kind!r}")
-    start_g = dict(_START[kind])
-    unknown = set(start or {}) - set(start_g)
-    if unknown:
-        raise InputError(
-            f"start names unknown gain(s) {sorted(unknown)}; {kind} has {sorted(start_g)}"
-        )
-    start_g.update(start or {})
+    start_g = gains_for(kind, start, name="start")
     names = sorted(start_g)
     bounds = dict(bounds or {})
     unknown = set(bounds) - set(names)

@@ -34,12 +34,15 @@ from .._equilibrium import nash_equilibrium
 from .._graph import Graph
 from .._result import SimulationResult
 from .._simulate import simulate
+from ..errors import InputError
 from ..games import PAPER_X0, connectivity_game
+from ..laws import DEFAULT_GAINS as LIBRARY_DEFAULTS
 from ..laws import (
     SeekingLaw,
     distributed_filter_based,
     distributed_observer_based,
     filter_based,
+    gains_for,
     observer_based,
 )
 from ..plotting import LAW_TITLES, plot_distance, plot_graph
@@ -65,12 +68,7 @@ PAPER_NASH_EQUILIBRIUM = (
 LAW_NAMES = ("observer", "filter", "distributed_observer", "distributed_filter")
 
 #: Default gains of the four laws (the paper's gain names).
-DEFAULT_GAINS: dict[str, dict[str, float]] = {
-    "observer": {"k1": 4.0, "k2": 10.0, "k3": 20.0},
-    "filter": {"k1": 4.0, "k2": 40.0},
-    "distributed_observer": {"k1": 4.0, "k2": 10.0, "k3": 20.0, "k4": 200.0},
-    "distributed_filter": {"k1": 4.0, "k2": 40.0, "k3": 200.0},
-}
+DEFAULT_GAINS: dict[str, dict[str, float]] = {k: dict(LIBRARY_DEFAULTS[k]) for k in LAW_NAMES}
 
 #: Default simulation horizon.
 DEFAULT_T1 = 10.0
@@ -93,12 +91,15 @@ def default_graph() -> Graph:
 
 def default_laws(gains: Mapping[str, Mapping[str, float]] | None = None) -> dict[str, SeekingLaw]:
     """The four laws with :data:`DEFAULT_GAINS`, updated by ``gains`` per law."""
-    out = {}
-    for name in LAW_NAMES:
-        g = dict(DEFAULT_GAINS[name])
-        g.update((gains or {}).get(name, {}))
-        out[name] = _CONSTRUCTORS[name](**g)
-    return out
+    unknown = set(gains or {}) - set(LAW_NAMES)
+    if unknown:
+        raise InputError(f"gains names unknown law(s) {sorted(unknown)}; laws are {LAW_NAMES}")
+    return {
+        name: _CONSTRUCTORS[name](
+            **gains_for(name, (gains or {}).get(name), name=f"gains[{name!r}]")
+        )
+        for name in LAW_NAMES
+    }
 
 
 @dataclass(frozen=True)

@@ -4,6 +4,8 @@ from ._base import GradientInformation as GradientInformation
 from ._base import SeekingLaw as SeekingLaw
 from ._base import State as State
 from ._base import VelocityEstimate as VelocityEstimate
+from .defaults import DEFAULT_GAINS as DEFAULT_GAINS
+from .defaults import gains_for as gains_for
 from .filter import HighPassFilter as HighPassFilter
 from .filter import distributed_filter_based as distributed_filter_based
 from .filter import filter_based as filter_based
