@@ -33,11 +33,14 @@ def test_vector_field_vmaps_over_gains():
 
 
 def test_gain_change_does_not_recompile():
+    from nashseek import _simulate
+
     game = ns.games.random_quadratic_game([1, 1], seed=0)
     law = ns.filter_based(k1=1.0, k2=5.0)
     ts = np.linspace(0, 1.0, 11)
-    r1 = ns.simulate(game, law, [1.0, -1.0], 1.0, ts=ts)  # compiles
-    r2 = ns.simulate(game, law.with_gains(k1=2.0), [1.0, -1.0], 1.0, ts=ts)
-    # a different gain gives a different trajectory from the same compiled program
+    r1 = ns.simulate(game, law, [1.0, -1.0], 1.0, ts=ts)  # compiles (or reuses) once
+    compiled = _simulate._integrate._cached._cache_size()
+    r2 = ns.simulate(game, law.with_gains(k1=2.0, k2=7.0), [1.0, -1.0], 1.0, ts=ts)
+    # gains are traced array leaves: the same compiled program serves new gains
+    assert _simulate._integrate._cached._cache_size() == compiled
     assert not np.allclose(r1.x, r2.x)
-    assert r2.stats["wall_time_s"] < r1.stats["wall_time_s"]
