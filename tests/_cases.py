@@ -29,6 +29,14 @@ GAINS = {
     "distributed_filter": {"k1": 4.0, "k2": 40.0, "k3": 200.0},
     "velocity_feedback": {"k1": 4.0},
 }
+#: The paper's gain names of each law, typed out (not read from nashseek).
+GAIN_NAMES = {
+    "observer": ["k1", "k2", "k3"],
+    "filter": ["k1", "k2"],
+    "distributed_observer": ["k1", "k2", "k3", "k4"],
+    "distributed_filter": ["k1", "k2", "k3"],
+    "velocity_feedback": ["k1"],
+}
 CENTRALIZED = ("observer", "filter", "velocity_feedback")
 DISTRIBUTED = ("distributed_observer", "distributed_filter")
 ALL_LAWS = CENTRALIZED + DISTRIBUTED

@@ -44,3 +44,21 @@ def ring5():
 @pytest.fixture
 def rng():
     return np.random.default_rng(12345)
+
+
+# random games and graphs shared by the analysis tests
+
+
+@pytest.fixture(scope="module")
+def g3():
+    return ns.games.random_quadratic_game([1, 1, 1], seed=1)
+
+
+@pytest.fixture(scope="module")
+def g4():
+    return ns.games.random_quadratic_game([1, 1, 1, 1], seed=3)
+
+
+@pytest.fixture(scope="module")
+def graph4():
+    return ns.Graph.random_connected(4, 0.5, seed=1)

@@ -17,6 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+import _reference as ref
 import nashseek as ns
 
 # Paper, Section V: f_i = a1 x_i1² + b1 x_i1 + a2 x_i2² + b2 x_i2 + c_i + ‖x_i - x_p(i)‖²,
@@ -32,14 +33,8 @@ PAPER_COEFFS = [
 
 
 def paper_jacobian() -> np.ndarray:
-    """H of the paper's game, by hand: ∂f_i/∂x_ik = 2 a_ik x_ik + b_ik + 2 (x_ik - x_pk)."""
-    H = np.zeros((10, 10))
-    for i, (a1, a2, p) in enumerate(PAPER_COEFFS):
-        for k, a in enumerate((a1, a2)):
-            r = 2 * i + k
-            H[r, r] = 2 * a + 2
-            H[r, 2 * p + k] = -2
-    return H
+    """H of the paper's game (Section V), written out by hand in _reference."""
+    return ref.paper_H()
 
 
 def constants_of(H: np.ndarray, dims) -> tuple[float, float, np.ndarray]:

@@ -19,6 +19,7 @@ import pytest
 from jax.flatten_util import ravel_pytree
 from scipy.optimize import linear_sum_assignment
 
+import _reference as ref
 import nashseek as ns
 
 
@@ -127,16 +128,6 @@ def gvec():
 
 
 @pytest.fixture(scope="module")
-def g4():
-    return ns.games.random_quadratic_game([1, 1, 1, 1], seed=3)
-
-
-@pytest.fixture(scope="module")
-def graph4():
-    return ns.Graph.random_connected(4, 0.5, seed=1)
-
-
-@pytest.fixture(scope="module")
 def paper():
     game = ns.games.connectivity_game()
     return game, ns.Graph.ring(5), ns.nash_equilibrium(game)
@@ -145,13 +136,7 @@ def paper():
 @pytest.fixture(scope="module")
 def paper_quadratic():
     # the paper's game as P(x) = A x + c, A written out from the costs by hand
-    coeffs = [(1.0, 2.0, 2), (3.0, 3.0, 2), (5.0, 5.0, 0), (6.0, 6.0, 1), (8.0, 8.0, 3)]
-    A = np.zeros((10, 10))
-    for i, (a1, a2, p) in enumerate(coeffs):
-        for k, a in enumerate((a1, a2)):
-            A[2 * i + k, 2 * i + k] = 2 * a + 2
-            A[2 * i + k, 2 * p + k] = -2
-    return ns.QuadraticGame(A, np.zeros(10), dims=[2] * 5)
+    return ns.QuadraticGame(ref.paper_H(), np.zeros(10), dims=[2] * 5)
 
 
 CENTRAL = {

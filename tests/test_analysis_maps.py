@@ -19,21 +19,6 @@ import nashseek as ns  # noqa: E402
 
 
 @pytest.fixture(scope="module")
-def g3():
-    return ns.games.random_quadratic_game([1, 1, 1], seed=1)
-
-
-@pytest.fixture(scope="module")
-def g4():
-    return ns.games.random_quadratic_game([1, 1, 1, 1], seed=3)
-
-
-@pytest.fixture(scope="module")
-def graph4():
-    return ns.Graph.random_connected(4, 0.5, seed=1)
-
-
-@pytest.fixture(scope="module")
 def filter_map(g3):
     # k1 and k2 on 0.1, 1, ..., 1e4; fixed gains: none (the filter law has two)
     return ns.analysis.stability_map(

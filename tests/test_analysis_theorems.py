@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
+import _reference as ref
 import nashseek as ns
 
 DELTA = 1e-6  # relative distance to a bound for the "just above/below" gain sets
@@ -29,29 +30,13 @@ DELTA = 1e-6  # relative distance to a bound for the "just above/below" gain set
 
 # -- independent constants ----------------------------------------------------
 def paper_jacobian() -> np.ndarray:
-    """H of the paper's game (Section V), by hand: ∂f_i/∂x_ik = 2 a_ik x_ik + b_ik
-    + 2 (x_ik - x_p(i)k), with (a_i1, a_i2) and partners p(i) from the paper."""
-    coeffs = [(1.0, 2.0, 2), (3.0, 3.0, 2), (5.0, 5.0, 0), (6.0, 6.0, 1), (8.0, 8.0, 3)]
-    H = np.zeros((10, 10))
-    for i, (a1, a2, p) in enumerate(coeffs):
-        for k, a in enumerate((a1, a2)):
-            H[2 * i + k, 2 * i + k] = 2 * a + 2
-            H[2 * i + k, 2 * p + k] = -2
-    return H
+    """H of the paper's game (Section V), written out by hand in _reference."""
+    return ref.paper_H()
 
 
 def leader_follower(adjacency: np.ndarray, dims) -> np.ndarray:
-    """The paper's L ⊗ I + A_0 for z = (z_11, ..., z_1n, z_21, ...).
-
-    A_0 = diag(a_11, a_12, ..., a_NN) (a_ii = 0); for vector actions the
-    anchoring weight of coordinate j at player i is a_{i, owner(j)} (NOTES.md).
-    """
-    Adj = np.asarray(adjacency, dtype=float)
-    Lap = np.diag(Adj.sum(axis=1)) - Adj
-    n = int(sum(dims))
-    owner = np.repeat(np.arange(len(dims)), dims)
-    A0 = np.diag([Adj[i, owner[j]] for i in range(len(dims)) for j in range(n)])
-    return np.kron(Lap, np.eye(n)) + A0
+    """The paper's L ⊗ I + A_0, built by hand with loops in _reference."""
+    return ref.leader_follower_by_hand(adjacency, list(dims))
 
 
 @dataclass

@@ -16,21 +16,6 @@ import nashseek as ns
 BUDGET = {"maxiter": 10, "popsize": 5}
 
 
-@pytest.fixture(scope="module")
-def g3():
-    return ns.games.random_quadratic_game([1, 1, 1], seed=1)
-
-
-@pytest.fixture(scope="module")
-def g4():
-    return ns.games.random_quadratic_game([1, 1, 1, 1], seed=3)
-
-
-@pytest.fixture(scope="module")
-def graph4():
-    return ns.Graph.random_connected(4, 0.5, seed=1)
-
-
 OBS_BOUNDS = {"k1": (0.5, 20.0), "k2": (0.5, 50.0), "k3": (0.5, 200.0)}
 # k3's start (200, the reproduce default) lies outside this box: it is clipped
 DFIL_BOUNDS = {"k1": (0.5, 10.0), "k2": (0.5, 50.0), "k3": (1.0, 100.0)}

@@ -13,6 +13,7 @@ import math
 import numpy as np
 import pytest
 
+import _reference as ref
 from nashseek.cli import main
 
 KINDS = ("observer", "filter", "distributed_observer", "distributed_filter")
@@ -34,12 +35,7 @@ def report(analyze_out):
 @pytest.fixture(scope="module")
 def paper_constants():
     """m, h, L = max l_i, N, c, λ of the paper's example with the ring 1-2-3-4-5-1."""
-    coeffs = [(1.0, 2.0, 2), (3.0, 3.0, 2), (5.0, 5.0, 0), (6.0, 6.0, 1), (8.0, 8.0, 3)]
-    H = np.zeros((10, 10))
-    for i, (a1, a2, p) in enumerate(coeffs):
-        for k, a in enumerate((a1, a2)):
-            H[2 * i + k, 2 * i + k] = 2 * a + 2
-            H[2 * i + k, 2 * p + k] = -2
+    H = ref.paper_H()
     m = np.linalg.eigvalsh((H + H.T) / 2).min()
     h = np.linalg.norm(H, 2)
     L = max(np.linalg.norm(H[2 * i : 2 * i + 2], 2) for i in range(5))

@@ -18,13 +18,7 @@ from _cases import T1
 InputError = ns.errors.InputError
 GraphError = ns.errors.GraphError
 
-GAIN_NAMES = {
-    "observer": ["k1", "k2", "k3"],
-    "filter": ["k1", "k2"],
-    "distributed_observer": ["k1", "k2", "k3", "k4"],
-    "distributed_filter": ["k1", "k2", "k3"],
-    "velocity_feedback": ["k1"],
-}
+GAIN_NAMES = _cases.GAIN_NAMES
 BAD_GAINS = [0, 0.0, -1.0, -np.inf, np.nan, np.inf, True, False, None, "fast", [], 1j]
 
 

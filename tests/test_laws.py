@@ -9,13 +9,7 @@ import _cases
 import nashseek as ns
 from nashseek.laws import FullInformation, HighPassFilter, Observer, SeekingLaw
 
-GAIN_NAMES = {
-    "observer": ["k1", "k2", "k3"],
-    "filter": ["k1", "k2"],
-    "distributed_observer": ["k1", "k2", "k3", "k4"],
-    "distributed_filter": ["k1", "k2", "k3"],
-    "velocity_feedback": ["k1"],
-}
+GAIN_NAMES = _cases.GAIN_NAMES
 EQUATIONS = {
     "observer": "(d2)-(d3)",
     "filter": "(eq1)-(eq3)",
