@@ -70,6 +70,14 @@ def paper_player_gradients(Z: np.ndarray) -> np.ndarray:
     return 2 * _a_flat * own + _b_flat + 2 * (own - partner)
 
 
+def paper_player_gradients_jax(Z):
+    """:func:`paper_player_gradients` in jax.numpy, for plain diffrax references."""
+    r = np.arange(10)
+    own = Z[PAPER_OWNER, r]
+    partner = Z[PAPER_OWNER, _partner_coord]
+    return 2 * _a_flat * own + _b_flat + 2 * (own - partner)
+
+
 def paper_P(x: np.ndarray) -> np.ndarray:
     return paper_player_gradients(np.broadcast_to(x, (PAPER_N, 10)))
 

@@ -377,3 +377,23 @@ def test_unstable_consensus_gain_is_detected_and_grows(paper, paper_quadratic):
     # its share fades slowly and biases the slope (~1% observed); 15% tolerance
     assert growth == pytest.approx(alpha, rel=0.15)
     assert math.isfinite(growth)
+
+
+@pytest.mark.parametrize("kind", list(CENTRAL) + list(DISTRIBUTED))
+def test_labels_follow_the_flat_state(kind, g4, graph4):
+    """Label k names the entry that sits at index k of the flat state."""
+    law = CENTRAL[kind]() if kind in CENTRAL else DISTRIBUTED[kind]()
+    lin = ns.analysis.linearize(g4, law, graph4 if kind in DISTRIBUTED else None)
+    # give every entry a distinct value, then read each label's value by name
+    leaves, treedef = jax.tree_util.tree_flatten(lin.at)
+    counter = iter(range(1, 10**6))
+    valued = jax.tree_util.tree_unflatten(
+        treedef, [np.vectorize(lambda _: float(next(counter)))(np.asarray(a)) for a in leaves]
+    )
+    by_name = {"x": valued.x, "v": valued.v, **valued.gradient, **valued.velocity}
+    flat = np.asarray(ravel_pytree(valued)[0])
+    assert len(lin.labels) == flat.size
+    for k, label in enumerate(lin.labels):
+        name, idx = label[:-1].split("[")
+        index = tuple(int(i) for i in idx.split(","))
+        assert by_name[name][index] == flat[k], label

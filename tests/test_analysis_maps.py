@@ -120,13 +120,13 @@ def test_distributed_map_certified_cells(dobs_map, g4, graph4):
 
 def test_plot_returns_figure_and_axes(filter_map, dobs_map):
     for M in (filter_map, dobs_map):
-        fig, ax = M.plot()
+        fig, ax = ns.plotting.plot_stability_map(M)
         assert isinstance(fig, Figure) and isinstance(ax, Axes)
         assert ax.get_xscale() == "log" and ax.get_yscale() == "log"
         fig.savefig(io.BytesIO(), format="png", dpi=40)  # renders without error
     fig = Figure()
     ax0 = fig.add_subplot()
-    fig2, ax = filter_map.plot(ax=ax0, title="given")
+    fig2, ax = ns.plotting.plot_stability_map(filter_map, ax=ax0, title="given")
     assert fig2 is fig and ax is ax0 and ax.get_title() == "given"
 
 

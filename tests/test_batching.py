@@ -18,7 +18,7 @@ def test_vector_field_vmaps_over_gains():
     k1s = jnp.array([0.5, 1.0, 2.0, 4.0])
 
     def field_at(k1):
-        lp = eqx.tree_at(lambda l: l.law.k1, loop, k1)
+        lp = eqx.tree_at(lambda lp: lp.law.k1, loop, k1)
         return lp(0.0, s).v
 
     batched = jax.vmap(field_at)(k1s)
@@ -30,17 +30,3 @@ def test_vector_field_vmaps_over_gains():
     # u = -k1 (P(z) + y) is linear in k1 for fixed state
     per_unit_gain = np.asarray(batched / k1s[:, None])
     np.testing.assert_allclose(per_unit_gain, np.tile(per_unit_gain[0], (4, 1)), rtol=1e-12)
-
-
-def test_gain_change_does_not_recompile():
-    from nashseek import _simulate
-
-    game = ns.games.random_quadratic_game([1, 1], seed=0)
-    law = ns.filter_based(k1=1.0, k2=5.0)
-    ts = np.linspace(0, 1.0, 11)
-    r1 = ns.simulate(game, law, [1.0, -1.0], 1.0, ts=ts)  # compiles (or reuses) once
-    compiled = _simulate._integrate._cached._cache_size()
-    r2 = ns.simulate(game, law.with_gains(k1=2.0, k2=7.0), [1.0, -1.0], 1.0, ts=ts)
-    # gains are traced array leaves: the same compiled program serves new gains
-    assert _simulate._integrate._cached._cache_size() == compiled
-    assert not np.allclose(r1.x, r2.x)

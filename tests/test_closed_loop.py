@@ -68,7 +68,9 @@ def test_vector_field_matches_paper_equations(game_name, kind, graph_name, self_
         for k in want:
             np.testing.assert_allclose(got[k], want[k], rtol=1e-12, atol=1e-12, err_msg=k)
         # the control u = -k1 (∂f_i/∂x_i(ξ_i) + ŵ_i) is the v-derivative
-        np.testing.assert_allclose(loop.control(to_state(d)), want["v"], rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(
+            loop.control(0.0, to_state(d)), want["v"], rtol=1e-12, atol=1e-12
+        )
 
 
 @pytest.mark.parametrize("kind", _cases.ALL_LAWS)
@@ -107,7 +109,7 @@ def test_initial_state_defaults_and_overrides(paper_game, ring5):
 def test_filter_initial_output_is_k2_x0(paper_game):
     # x̂(0) = 0, so y(0) = -x̂(0) + k2 x(0) = k2 x(0) (NOTES.md)
     loop = ns.closed_loop(paper_game, _cases.make_law("filter"))
-    sig = loop.signals(loop.initial_state(ref.PAPER_X0))
+    sig = loop.signals(0.0, loop.initial_state(ref.PAPER_X0))
     np.testing.assert_allclose(sig["y"], 40.0 * ref.PAPER_X0)
     np.testing.assert_allclose(sig["w_hat"], 40.0 * ref.PAPER_X0)
 

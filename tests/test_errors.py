@@ -288,3 +288,15 @@ def test_nash_equilibrium_checks_x0_for_quadratic_games():
     game = ns.games.random_quadratic_game([1, 1], seed=0)
     with pytest.raises(InputError, match="x0"):
         ns.nash_equilibrium(game, x0=[0.0, 0.0, 0.0])
+
+
+def test_real_number_checker_checks_positivity():
+    from nashseek._validation import check_real
+
+    assert check_real("t1", 2) == 2.0
+    for bad in (-1.0, 0.0):
+        with pytest.raises(ns.errors.InputError, match="t1 must be positive"):
+            check_real("t1", bad, positive=True)
+    for bad in (True, "3", float("nan")):
+        with pytest.raises(ns.errors.InputError, match="t1"):
+            check_real("t1", bad)

@@ -127,7 +127,7 @@ def test_high_pass_filter_closed_form_for_a_sinusoid(omega):
 
     def rhs(t, xhat):
         x = jnp.full(1, np.sin(omega * t))
-        return np.asarray(filt.rhs({"xhat": jnp.asarray(xhat)}, x, None, None)["xhat"])
+        return np.asarray(filt.rhs(0.0, {"xhat": jnp.asarray(xhat)}, x, None, None)["xhat"])
 
     ts = np.linspace(0.0, 3.0, 31)
     sol = scipy.integrate.solve_ivp(
@@ -135,9 +135,9 @@ def test_high_pass_filter_closed_form_for_a_sinusoid(omega):
     )
     y = [
         float(
-            filt.output({"xhat": jnp.asarray(sol.y[:, i])}, jnp.full(1, np.sin(omega * t)), None)[
-                0
-            ]
+            filt.output(
+                0.0, {"xhat": jnp.asarray(sol.y[:, i])}, jnp.full(1, np.sin(omega * t)), None
+            )[0]
         )
         for i, t in enumerate(ts)
     ]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -263,3 +264,50 @@ def test_random_quadratic_game_is_strongly_monotone(dims, seed):
     again = ns.games.random_quadratic_game(dims, seed=seed, monotonicity=0.7)
     np.testing.assert_array_equal(again.A, q.A)
     np.testing.assert_array_equal(again.c, q.c)
+
+
+def test_public_games_are_exported():
+    for name in ("connectivity_game", "connectivity_game_quadratic", "random_quadratic_game"):
+        assert name in ns.games.__all__
+    namespace: dict = {}
+    exec("from nashseek.games import *", namespace)  # noqa: S102
+    assert "connectivity_game_quadratic" in namespace
+
+
+def test_games_are_pytrees_with_numbers_as_leaves():
+    q = ns.games.random_quadratic_game([1, 2], seed=0)
+    leaves = jax.tree_util.tree_leaves(q)
+    assert len(leaves) == 2 and leaves[0].shape == (3, 3)  # A and c, nothing else
+    g = ns.games.connectivity_game()
+    assert {a.shape for a in jax.tree_util.tree_leaves(g)} == {(5, 2), (5,)}
+    # two calls build games with equal structure: one compiled program serves both
+    assert jax.tree_util.tree_structure(g) == jax.tree_util.tree_structure(
+        ns.games.connectivity_game()
+    )
+
+
+def test_user_subclass_of_abstract_game():
+    class Spring(ns.AbstractGame):
+        """f_i = ½ w_i x_i² - x_i (x_{i+1 mod N} / 4 + 1), with weights as leaves."""
+
+        w: jax.Array
+        dims: tuple[int, ...] = eqx.field(static=True)
+
+        def __init__(self, w):
+            self.w = jnp.asarray(w)
+            self.dims = (1,) * len(w)
+
+        def player_gradients(self, points):
+            n = self.n
+            own = points[jnp.arange(n), jnp.arange(n)]
+            right = points[jnp.arange(n), (jnp.arange(n) + 1) % n]
+            return self.w * own - right / 4 - 1.0
+
+    game = Spring([2.0, 3.0, 4.0])
+    P = np.array([[2.0, -0.25, 0.0], [0.0, 3.0, -0.25], [-0.25, 0.0, 4.0]])
+    np.testing.assert_allclose(game.jacobian(np.zeros(3)), P, atol=1e-14)
+    np.testing.assert_allclose(ns.nash_equilibrium(game), np.linalg.solve(P, np.ones(3)))
+    res = ns.simulate(game, ns.observer_based(k1=2.0, k2=5.0, k3=6.0), np.zeros(3), 20.0)
+    np.testing.assert_allclose(res.x[-1], np.linalg.solve(P, np.ones(3)), atol=1e-7)
+    with pytest.raises(TypeError, match="abstract"):
+        ns.AbstractGame()

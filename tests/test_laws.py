@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -123,3 +124,72 @@ def test_paper_default_laws_reject_unknown_law_names():
         paper.default_laws({"observr": {"k1": 1.0}})
     laws = paper.default_laws({"filter": {"k2": 80.0}})
     assert laws["filter"].gains() == {"k1": 4.0, "k2": 80.0}
+
+
+# -- one law, unique names -------------------------------------------------
+class _NamedGain(ns.laws.AbstractVelocityEstimate):
+    """A test part whose gain is called like the consensus gain of a law."""
+
+    k3: object
+
+    def gains(self):
+        return {"k3": self.k3}
+
+    def output(self, t, state, x, v):
+        return v
+
+
+class _StateNamedZ(ns.laws.AbstractVelocityEstimate):
+    state_names = ("z",)
+
+    def init(self, x0, v0):
+        return {"z": x0}
+
+    def output(self, t, state, x, v):
+        return state["z"]
+
+
+def test_parts_with_colliding_gain_names_are_rejected_naming_both():
+    with pytest.raises(ns.errors.InputError) as info:
+        ns.SeekingLaw(1.0, ns.laws.ConsensusEstimate(2.0, label="k3"), _NamedGain(3.0))
+    msg = str(info.value)
+    assert "ConsensusEstimate" in msg and "_NamedGain" in msg and "k3" in msg
+
+
+def test_parts_with_colliding_state_names_are_rejected_naming_both():
+    with pytest.raises(ns.errors.InputError) as info:
+        ns.SeekingLaw(1.0, ns.laws.ConsensusEstimate(2.0, label="k4"), _StateNamedZ())
+    msg = str(info.value)
+    assert "ConsensusEstimate" in msg and "_StateNamedZ" in msg and "'z'" in msg
+
+
+def test_a_part_gain_named_k1_is_rejected():
+    with pytest.raises(ns.errors.InputError, match="k1"):
+        ns.SeekingLaw(1.0, ns.laws.ConsensusEstimate(2.0, label="k1"), ns.laws.Observer(1, 2))
+
+
+@pytest.mark.parametrize("kind", _cases.ALL_LAWS)
+def test_declared_state_names_are_the_states_parts_create(kind):
+    law = _cases.make_law(kind)
+    game = _cases.game("quad132")
+    x0 = jnp.zeros(game.n)
+    made = set(law.gradient_info.init(x0, game)) | set(law.velocity_estimate.init(x0, x0))
+    assert made == set(law.state_names)
+
+
+def test_repr_with_batched_gains():
+    law = ns.observer_based(k1=np.array([1.0, 2.0, 3.0]), k2=2.0, k3=5.0)
+    text = repr(law)
+    assert "k1=<batch (3,)>" in text and "k2=2" in text and "observer" in text
+
+
+def test_every_registered_law_describes_itself_once():
+    for name, spec in ns.laws.LAWS.items():
+        law = spec.default()
+        assert law.spec is spec and law.kind == name
+        assert law.requires_graph == spec.requires_graph
+        assert law.is_velocity_free == spec.velocity_free
+        assert set(spec.default_gains) == set(law.gains())
+        assert set(spec.map_axes) <= set(law.gains())
+        if spec.theorem is not None:
+            assert set(spec.theorem.bounded_gains) <= set(law.gains())

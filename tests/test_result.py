@@ -13,7 +13,12 @@ import _cases
 import _reference as ref
 import nashseek as ns
 from _cases import N_POINTS, T1
-from nashseek.plotting import LAW_TITLES
+from nashseek.plotting import (
+    LAW_TITLES,
+    plot_distance,
+    plot_positions,
+    plot_velocities,
+)
 
 
 @pytest.fixture(scope="module")
@@ -101,7 +106,7 @@ def test_consensus_error_needs_a_distributed_law(obs_res):
 
 # -- plots -----------------------------------------------------------------
 def test_plot_positions(obs_res, paper_x_star):
-    fig, ax = obs_res.plot_positions()
+    fig, ax = plot_positions(obs_res)
     assert isinstance(fig, Figure) and ax.figure is fig
     assert len(ax.lines) == 10  # one per coordinate x_ik
     np.testing.assert_array_equal(ax.lines[3].get_ydata(), obs_res.x[:, 3])
@@ -109,7 +114,7 @@ def test_plot_positions(obs_res, paper_x_star):
     assert ax.lines[3].get_label() == "$x_{22}$"
     assert ax.get_title() == LAW_TITLES["observer"]
     # with the equilibrium: one extra horizontal reference line per coordinate
-    fig, ax = obs_res.plot_positions(x_star=paper_x_star, title="custom")
+    fig, ax = plot_positions(obs_res, x_star=paper_x_star, title="custom")
     assert len(ax.lines) == 20
     assert ax.get_title() == "custom"
     refs = [ln for ln in ax.lines if ln.get_ydata()[0] == ln.get_ydata()[-1]]
@@ -119,7 +124,7 @@ def test_plot_positions(obs_res, paper_x_star):
 def test_plot_velocities_and_given_axes(obs_res):
     base_fig = Figure()
     axes = base_fig.subplots(1, 2)
-    fig, ax = obs_res.plot_velocities(ax=axes[1])
+    fig, ax = plot_velocities(obs_res, ax=axes[1])
     assert fig is base_fig and ax is axes[1]
     assert len(ax.lines) == 10
     np.testing.assert_array_equal(ax.lines[0].get_ydata(), obs_res.v[:, 0])
@@ -128,14 +133,14 @@ def test_plot_velocities_and_given_axes(obs_res):
 
 def test_plot_unequal_dims():
     res = _cases.run("quad132", "observer")
-    fig, ax = res.plot_positions()
+    fig, ax = plot_positions(res)
     assert len(ax.lines) == 6
     labels = [ln.get_label() for ln in ax.lines]
     assert labels == ["$x_{1}$", "$x_{21}$", "$x_{22}$", "$x_{23}$", "$x_{31}$", "$x_{32}$"]
 
 
 def test_plot_distance(obs_res, paper_x_star):
-    fig, ax = obs_res.plot_distance(paper_x_star)
+    fig, ax = plot_distance(obs_res, paper_x_star)
     assert isinstance(fig, Figure)
     assert len(ax.lines) == 1
     np.testing.assert_allclose(

@@ -146,3 +146,29 @@ def test_error_coordinates_integrate_the_same_dynamics(kind, paper_game, ring_ad
 def test_unknown_coordinates_are_rejected(paper_game):
     with pytest.raises(ns.errors.InputError, match="coordinates"):
         ns.simulate(paper_game, ns.velocity_feedback(k1=1.0), ref.PAPER_X0, 1.0, coordinates="x")
+
+
+def test_wall_time_includes_the_computation():
+    """The reported wall time waits for the result (JAX dispatches asynchronously)."""
+    import time
+
+    import jax
+
+    slept = {"done": False}
+
+    def nap():
+        if not slept["done"]:
+            slept["done"] = True
+            time.sleep(0.3)
+
+    def f0(x):
+        jax.debug.callback(nap)
+        return (x[0] - 1.0) ** 2
+
+    game = ns.Game([f0, lambda x: (x[1] + x[0]) ** 2], dims=[1, 1])
+    law = ns.observer_based(k1=1.0, k2=2.0, k3=3.0)
+    ns.simulate(game, law, [0.0, 0.0], 1.0, n_points=11)  # compile
+    slept["done"] = False
+    res = ns.simulate(game, law, [0.0, 0.0], 1.0, n_points=11)
+    assert slept["done"]
+    assert res.stats["wall_time_s"] >= 0.3

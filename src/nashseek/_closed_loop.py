@@ -1,8 +1,19 @@
-"""The closed loop: plant ``x' = v, v' = u`` (eq. d1) driven by a seeking law.
+"""The closed loop: the plant (eq. d1), what the law sees, the law, the actuator.
 
-:class:`ClosedLoop` is the one place where a law's parts meet the plant. It is
-a pure JAX vector field of the named :class:`~nashseek.laws.State`, shared by
-:func:`~nashseek.simulate` and the analysis (linearisation) code.
+:class:`ClosedLoop` is the one place where the parts meet. Per evaluation at
+time ``t`` and state ``s``:
+
+1. the measurement model gives the measured ``(x_m, v_m)`` of the plant's ``(x, v)``;
+2. the law commands ``u = -k1 (∂_i f_i(ξ_i) + ŵ_i)`` from the measured signals
+   and its parts' states (with the graph in force at ``t``);
+3. the actuator model turns ``u`` into the applied input ``u_a``;
+4. the plant moves, ``x' = v``, ``v' = u_a``, and each part's state evolves
+   (the observer integrates ``u_a``).
+
+It is a pure JAX vector field of the named :class:`~nashseek.laws.State`,
+an :class:`equinox.Module` whose numbers (gains, game parameters, graph
+weights) are leaves; :func:`~nashseek.solve`, :func:`~nashseek.simulate` and
+the analysis all use it.
 """
 
 from __future__ import annotations
@@ -14,62 +25,91 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._game import _GameBase
-from ._graph import Graph, GraphOperator
+from ._actuator import AbstractActuator, IdealActuator
+from ._game import AbstractGame
+from ._graph import Graph
+from ._measurement import AbstractMeasurement, ExactMeasurement
+from ._operator import AbstractTopology
+from ._plant import DoubleIntegrator
+from ._validation import is_traced
 from .errors import GraphError, InputError
-from .laws._base import SeekingLaw, State
+from .laws._base import SeekingLaw, State, zeros_like_dict
 
 __all__ = ["ClosedLoop", "closed_loop"]
 
 
 class ClosedLoop(eqx.Module):
-    """Vector field of a game, a seeking law and (for distributed laws) a graph."""
+    """Vector field of a game, a seeking law, a graph and the signal models.
 
+    Build it with :func:`closed_loop`, which validates the combination.
+    """
+
+    game: AbstractGame
     law: SeekingLaw
-    graph: GraphOperator | None
-    game: _GameBase = eqx.field(static=True)
+    graph: AbstractTopology | None
+    measurement: AbstractMeasurement
+    actuator: AbstractActuator
+    plant: DoubleIntegrator
 
-    def control(self, s: State) -> jax.Array:
-        """``u = -k1 (∂_i f_i(ξ_i) + ŵ_i)`` (eqs. d2, eq1, dd2, Y1)."""
-        grad = self.law.gradient_info.gradient(s.gradient, s.x, self.game)
-        w_hat = self.law.velocity_estimate.output(s.velocity, s.x, s.v)
-        return -self.law.k1 * (grad + w_hat)
+    # -- the vector field ------------------------------------------------
+    def measure(self, t: Any, s: State) -> tuple[jax.Array, jax.Array]:
+        """The measured ``(x, v)`` that the law sees."""
+        return self.measurement(t, s.measurement, s.x, s.v)
+
+    def control(self, t: Any, s: State) -> jax.Array:
+        """The commanded input ``u = -k1 (∂_i f_i(ξ_i) + ŵ_i)`` (eqs. d2, eq1, dd2, Y1)."""
+        xm, vm = self.measure(t, s)
+        return self.law.command(t, s.gradient, s.velocity, xm, vm, self.game)
 
     def __call__(self, t: Any, s: State, args: Any = None) -> State:
-        u = self.control(s)
+        graph = None if self.graph is None else self.graph.at(t)
+        xm, vm = self.measure(t, s)
+        u = self.law.command(t, s.gradient, s.velocity, xm, vm, self.game)
+        u_applied = self.actuator(t, u)
+        dx, dv = self.plant(t, s.x, s.v, u_applied)
         return State(
-            x=s.v,
-            v=u,
-            gradient=self.law.gradient_info.rhs(s.gradient, s.x, self.game, self.graph),
-            velocity=self.law.velocity_estimate.rhs(s.velocity, s.x, s.v, u),
+            x=dx,
+            v=dv,
+            gradient=self.law.gradient_info.rhs(t, s.gradient, xm, self.game, graph),
+            velocity=self.law.velocity_estimate.rhs(t, s.velocity, xm, vm, u_applied),
+            measurement=self.measurement.rhs(t, s.measurement, s.x, s.v),
+            hold=zeros_like_dict(s.hold),
         )
 
-    def signals(self, s: State) -> dict[str, jax.Array]:
-        """Derived signals recorded alongside the state: ``u``, ``w_hat``, ..."""
-        out = {
-            "u": self.control(s),
-            "w_hat": self.law.velocity_estimate.output(s.velocity, s.x, s.v),
+    def signals(self, t: Any, s: State) -> dict[str, jax.Array]:
+        """Derived signals recorded alongside the state.
+
+        ``u`` (commanded), ``u_applied`` (after the actuator), ``w_hat`` (the
+        velocity estimate fed back) and each velocity estimate's own signals
+        (e.g. the filter output ``y``).
+        """
+        xm, vm = self.measure(t, s)
+        u = self.law.command(t, s.gradient, s.velocity, xm, vm, self.game)
+        ve = self.law.velocity_estimate
+        return {
+            "u": u,
+            "u_applied": self.actuator(t, u),
+            "w_hat": ve.output(t, s.velocity, xm, vm),
+            **ve.signals(t, s.velocity, xm, vm),
         }
-        out.update(self.law.velocity_estimate.signals(s.velocity, s.x, s.v))
-        return out
+
+    def jump_times(self) -> jax.Array | None:
+        """Times at which the right-hand side jumps (the solver steps on them)."""
+        return None if self.graph is None else self.graph.jump_times()
 
     # -- error coordinates (for analysis) ----------------------------------
     def to_errors(self, s: State) -> State:
         """``(x, v, estimator errors)``: the linear change of coordinates used in
         the paper's proofs (``x̃ = x̄ - x``, ``ṽ = v̄ - v``, ``ȳ = y - v``,
         ``z - 1 ⊗ x``). Being linear, it maps states and their derivatives alike."""
-        return State(
-            x=s.x,
-            v=s.v,
+        return s._replace(
             gradient=self.law.gradient_info.to_errors(s.gradient, s.x),
             velocity=self.law.velocity_estimate.to_errors(s.velocity, s.x, s.v),
         )
 
     def from_errors(self, e: State) -> State:
         """Inverse of :meth:`to_errors`."""
-        return State(
-            x=e.x,
-            v=e.v,
+        return e._replace(
             gradient=self.law.gradient_info.from_errors(e.gradient, e.x),
             velocity=self.law.velocity_estimate.from_errors(e.velocity, e.x, e.v),
         )
@@ -83,53 +123,124 @@ class ClosedLoop(eqx.Module):
         """The initial state: ``x0``, ``v0`` (zero by default) and zeros elsewhere.
 
         ``init`` overrides the initial value of any estimator state by name
-        (``"xbar"``, ``"vbar"``, ``"xhat"``, ``"z"``).
+        (``"xbar"``, ``"vbar"``, ``"xhat"``, ``"z"``). ``x0`` and ``v0`` may be
+        traced (inside ``vmap``), so that a batch of initial states can be
+        built in one call.
         """
         game = self.game
-        x0 = jnp.asarray(game.check_action("x0", x0))
-        v0 = jnp.zeros_like(x0) if v0 is None else jnp.asarray(game.check_action("v0", v0))
+        x0 = jnp.asarray(game.check_action("x0", x0), dtype=jnp.float64)
+        v0 = (
+            jnp.zeros_like(x0)
+            if v0 is None
+            else jnp.asarray(game.check_action("v0", v0), dtype=jnp.float64)
+        )
         grad_state = self.law.gradient_info.init(x0, game)
         vel_state = self.law.velocity_estimate.init(x0, v0)
+        if init is not None and not isinstance(init, dict):
+            raise InputError(
+                "init must be a dict of estimator states by name, e.g. {'z': ...}, got "
+                f"{type(init).__name__}"
+            )
         init = dict(init or {})
         for part in (grad_state, vel_state):
             for name in list(part):
                 if name in init:
-                    value = np.asarray(init.pop(name), dtype=np.float64)
-                    expected = tuple(part[name].shape)
-                    if value.shape != expected:
-                        raise InputError(
-                            f"init[{name!r}] must have shape {expected}, got {value.shape}"
-                        )
-                    if not np.all(np.isfinite(value)):
-                        raise InputError(f"init[{name!r}] must be finite")
-                    part[name] = jnp.asarray(value)
+                    part[name] = _check_init(name, init.pop(name), tuple(part[name].shape))
         if init:
             names = sorted(set(grad_state) | set(vel_state))
             raise InputError(
                 f"init has unknown state name(s) {sorted(init)}; the {self.law.kind} law's "
                 f"estimator states are {names or 'none'}"
             )
-        return State(x=x0, v=v0, gradient=grad_state, velocity=vel_state)
+        return State(
+            x=x0,
+            v=v0,
+            gradient=grad_state,
+            velocity=vel_state,
+            measurement=self.measurement.init(x0, v0),
+            hold={},
+        )
 
     def equilibrium_state(self, x_star: Any) -> State:
         """The rest point: ``x = x*``, ``v = 0`` and estimators at their rest values."""
         x_star = jnp.asarray(x_star, dtype=jnp.float64)
+        v = jnp.zeros_like(x_star)
         return State(
             x=x_star,
-            v=jnp.zeros_like(x_star),
+            v=v,
             gradient=self.law.gradient_info.equilibrium(x_star, self.game),
             velocity=self.law.velocity_estimate.equilibrium(x_star),
+            measurement=self.measurement.init(x_star, v),
+            hold={},
         )
 
 
-def closed_loop(game: _GameBase, strategy: SeekingLaw, graph: Graph | None = None) -> ClosedLoop:
-    """Validate ``(game, strategy, graph)`` and assemble their :class:`ClosedLoop`."""
-    if not isinstance(game, _GameBase):
-        raise InputError(f"game must be a nashseek game, got {type(game).__name__}")
+def _check_init(name: str, value: Any, expected: tuple[int, ...]) -> jax.Array:
+    if is_traced(value):
+        if tuple(value.shape) != expected:
+            raise InputError(f"init[{name!r}] must have shape {expected}, got {value.shape}")
+        return value
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InputError(
+            f"init[{name!r}] must be an array of real numbers of shape {expected}, got {value!r}"
+        ) from None
+    if arr.shape != expected:
+        raise InputError(f"init[{name!r}] must have shape {expected}, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise InputError(f"init[{name!r}] must be finite")
+    return jnp.asarray(arr)
+
+
+def closed_loop(
+    game: AbstractGame,
+    strategy: SeekingLaw,
+    graph: Graph | None = None,
+    *,
+    measurement: AbstractMeasurement | None = None,
+    actuator: AbstractActuator | None = None,
+) -> ClosedLoop:
+    """Validate the parts and assemble their :class:`ClosedLoop`.
+
+    Parameters
+    ----------
+    game
+        The game (any :class:`~nashseek.AbstractGame`).
+    strategy
+        The seeking law.
+    graph
+        The communication graph; required by distributed laws.
+    measurement
+        What the law sees of ``(x, v)`` (an :class:`~nashseek.AbstractMeasurement`);
+        exact by default.
+    actuator
+        What the plant receives of the commanded input (an
+        :class:`~nashseek.AbstractActuator`); ideal by default.
+    """
+    if not isinstance(game, AbstractGame):
+        raise InputError(
+            "game must be a nashseek game (ns.Game, ns.QuadraticGame or a subclass of "
+            f"ns.AbstractGame), got {type(game).__name__}"
+        )
     if not isinstance(strategy, SeekingLaw):
         raise InputError(
             "strategy must be a seeking law such as ns.observer_based(k1=..., k2=..., k3=...), "
             f"got {type(strategy).__name__}"
+        )
+    if measurement is None:
+        measurement = ExactMeasurement()
+    elif not isinstance(measurement, AbstractMeasurement):
+        raise InputError(
+            "measurement must be a measurement model (a subclass of "
+            f"ns.AbstractMeasurement), got {type(measurement).__name__}"
+        )
+    if actuator is None:
+        actuator = IdealActuator()
+    elif not isinstance(actuator, AbstractActuator):
+        raise InputError(
+            "actuator must be an actuator model (a subclass of ns.AbstractActuator), got "
+            f"{type(actuator).__name__}"
         )
     op = None
     if strategy.requires_graph:
@@ -154,4 +265,11 @@ def closed_loop(game: _GameBase, strategy: SeekingLaw, graph: Graph | None = Non
         op = graph.operator()
     elif graph is not None and not isinstance(graph, Graph):
         raise GraphError(f"graph must be a nashseek Graph, got {type(graph).__name__}")
-    return ClosedLoop(law=strategy, graph=op, game=game)
+    return ClosedLoop(
+        game=game,
+        law=strategy,
+        graph=op,
+        measurement=measurement,
+        actuator=actuator,
+        plant=DoubleIntegrator(),
+    )

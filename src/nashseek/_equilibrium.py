@@ -8,18 +8,22 @@ from __future__ import annotations
 
 from typing import Any
 
-import jax
+import equinox as eqx
 import numpy as np
 import scipy.optimize
 
-from ._game import QuadraticGame, _GameBase
+from ._game import AbstractGame, QuadraticGame
 from .errors import EquilibriumNotFoundError, InputError
 
 __all__ = ["nash_equilibrium"]
 
+# compiled once per game structure: the game's numbers are traced arguments
+_pseudo_gradient = eqx.filter_jit(lambda game, x: game.pseudo_gradient(x))
+_jacobian = eqx.filter_jit(lambda game, x: game.jacobian(x))
+
 
 def nash_equilibrium(
-    game: _GameBase,
+    game: AbstractGame,
     x0: Any = None,
     *,
     tol: float = 1e-10,
@@ -49,7 +53,7 @@ def nash_equilibrium(
     EquilibriumNotFoundError
         If no method reaches ``‖P(x)‖∞ <= tol``.
     """
-    if not isinstance(game, _GameBase):
+    if not isinstance(game, AbstractGame):
         raise InputError(f"game must be a nashseek game, got {type(game).__name__}")
     if x0 is not None:
         game.check_action("x0", x0)
@@ -57,14 +61,11 @@ def nash_equilibrium(
         return game.nash_equilibrium()
     x = np.zeros(game.n) if x0 is None else game.check_action("x0", x0)
 
-    P = jax.jit(game.pseudo_gradient)
-    H = jax.jit(game.jacobian)
-
     def p(z):
-        return np.asarray(P(z))
+        return np.asarray(_pseudo_gradient(game, z))
 
     def h(z):
-        return np.asarray(H(z))
+        return np.asarray(_jacobian(game, z))
 
     best = x
     best_res = np.inf

@@ -10,27 +10,34 @@ action vector of length ``n = sum(dims)`` and player ``i`` owns the block
   own choosing, for the distributed laws where player ``i`` evaluates its
   gradient at its estimate ``z_i`` of ``x`` (eq. dd2).
 
-Both are pure JAX functions, so they can be jitted, vmapped and differentiated.
+Games are :class:`equinox.Module` pytrees. Their numbers (a quadratic game's
+``A`` and ``c``, a game's ``params``, any array a user's subclass holds) are
+leaves, so a new game of the same structure reuses the compiled simulation
+and games can be batched with ``vmap``; only the structure (``dims``, which
+functions) is static.
 """
 
 from __future__ import annotations
 
+import abc
 from collections.abc import Callable, Sequence
-from functools import cached_property
 from typing import Any
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .errors import InputError
+from ._validation import as_vector, is_traced
+from .errors import EquilibriumNotFoundError, InputError
 
-__all__ = ["Game", "QuadraticGame"]
+__all__ = ["AbstractGame", "Game", "QuadraticGame", "check_dims"]
 
-Cost = Callable[[jax.Array], jax.Array]
+Cost = Callable[..., jax.Array]
 
 
-def _check_dims(dims: Any, n_players: int | None) -> tuple[int, ...]:
+def check_dims(dims: Any, n_players: int | None) -> tuple[int, ...]:
+    """Validate ``dims`` (one positive action size per player)."""
     if dims is None:
         if n_players is None:
             raise InputError("dims must be given: one action size per player")
@@ -57,51 +64,18 @@ def _check_dims(dims: Any, n_players: int | None) -> tuple[int, ...]:
     return out
 
 
-class _GameBase:
-    """What every game offers: layout of the action vector and gradients.
+class AbstractGame(eqx.Module):
+    """What every game offers: the layout of the action vector and gradients.
 
-    Subclasses implement :meth:`player_gradients`.
+    Subclass it to write a game of your own: declare ``dims`` as a static
+    field (``dims: tuple[int, ...] = eqx.field(static=True)``), hold the
+    game's numbers as array fields, and implement :meth:`player_gradients`.
+    Everything else (pseudo-gradient, Jacobian, layout helpers) follows.
     """
 
-    dims: tuple[int, ...]
+    dims: eqx.AbstractVar[tuple[int, ...]]
 
-    def _init_layout(self, dims: tuple[int, ...]) -> None:
-        self.dims = dims
-        self.n_players = len(dims)
-        self.n = int(sum(dims))
-        self.offsets = np.concatenate([[0], np.cumsum(dims)]).astype(int)
-        owner = np.repeat(np.arange(self.n_players), dims)
-        owner.flags.writeable = False
-        self.owner = owner  # owner[c] = the player who controls coordinate c
-
-    # -- layout helpers --------------------------------------------------
-    def block(self, i: int) -> slice:
-        """The slice of the action vector that player ``i`` controls."""
-        if not 0 <= i < self.n_players:
-            raise InputError(f"player index must be in [0, {self.n_players}), got {i}")
-        return slice(int(self.offsets[i]), int(self.offsets[i + 1]))
-
-    def split(self, x: Any) -> list[np.ndarray]:
-        """Split a flat action vector (or a trajectory ``(..., n)``) into player blocks."""
-        x = np.asarray(x)
-        return [x[..., self.block(i)] for i in range(self.n_players)]
-
-    def coordinate_labels(self, symbol: str = "x") -> list[str]:
-        """Labels ``x1..xn`` in the order of the flat action vector."""
-        return [f"{symbol}{c + 1}" for c in range(self.n)]
-
-    def check_action(self, name: str, x: Any) -> np.ndarray:
-        """Validate a flat action vector against this game's layout."""
-        from ._validation import as_vector
-
-        return as_vector(
-            name,
-            x,
-            self.n,
-            what=f" (sum(dims) = {self.n} for dims {self.dims})",
-        )
-
-    # -- gradients -------------------------------------------------------
+    @abc.abstractmethod
     def player_gradients(self, points: jax.Array) -> jax.Array:
         """Each player's own partial gradient at a point of its own.
 
@@ -115,8 +89,49 @@ class _GameBase:
         -------
         Array of shape ``(n,)`` whose block ``i`` is ``∂f_i/∂x_i(points[i])``.
         """
-        raise NotImplementedError
 
+    # -- layout ------------------------------------------------------------
+    @property
+    def n_players(self) -> int:
+        return len(self.dims)
+
+    @property
+    def n(self) -> int:
+        """Length of the flat action vector, ``sum(dims)``."""
+        return int(sum(self.dims))
+
+    @property
+    def offsets(self) -> np.ndarray:
+        return np.concatenate([[0], np.cumsum(self.dims)]).astype(int)
+
+    @property
+    def owner(self) -> np.ndarray:
+        """``owner[c]``: the player who controls coordinate ``c`` (read-only)."""
+        owner = np.repeat(np.arange(self.n_players), self.dims)
+        owner.flags.writeable = False
+        return owner
+
+    def block(self, i: int) -> slice:
+        """The slice of the action vector that player ``i`` controls."""
+        if not 0 <= i < self.n_players:
+            raise InputError(f"player index must be in [0, {self.n_players}), got {i}")
+        off = self.offsets
+        return slice(int(off[i]), int(off[i + 1]))
+
+    def split(self, x: Any) -> list[np.ndarray]:
+        """Split a flat action vector (or a trajectory ``(..., n)``) into player blocks."""
+        x = np.asarray(x)
+        return [x[..., self.block(i)] for i in range(self.n_players)]
+
+    def coordinate_labels(self, symbol: str = "x") -> list[str]:
+        """Labels ``x1..xn`` in the order of the flat action vector."""
+        return [f"{symbol}{c + 1}" for c in range(self.n)]
+
+    def check_action(self, name: str, x: Any) -> np.ndarray:
+        """Validate a flat action vector against this game's layout."""
+        return as_vector(name, x, self.n, what=f" (sum(dims) = {self.n} for dims {self.dims})")
+
+    # -- gradients ---------------------------------------------------------
     def pseudo_gradient(self, x: jax.Array) -> jax.Array:
         """``P(x) = [∂f_1/∂x_1(x), ..., ∂f_N/∂x_N(x)]``, shape ``(n,)``."""
         x = jnp.asarray(x)
@@ -129,19 +144,30 @@ class _GameBase:
     def __repr__(self) -> str:
         return f"{type(self).__name__}(n_players={self.n_players}, dims={self.dims})"
 
+    # Hash by identity, so that ``jax.jit(game.pseudo_gradient)`` works: JAX
+    # hashes the function it compiles, and a game's array leaves are not
+    # hashable. The jitted method then treats the game's numbers as constants;
+    # ``eqx.filter_jit`` (or passing the game as an argument) traces them.
+    __hash__ = object.__hash__
 
-class Game(_GameBase):
+
+class Game(AbstractGame):
     """A game given by one cost function per player.
 
     Parameters
     ----------
     costs
-        ``N`` callables ``f_i(x) -> scalar``; ``x`` is the flat action vector of
-        length ``sum(dims)``. Write them with ``jax.numpy`` so that they can be
+        ``N`` callables ``f_i(x) -> scalar`` (or ``f_i(x, params)`` when
+        ``params`` is given); ``x`` is the flat action vector of length
+        ``sum(dims)``. Write them with ``jax.numpy`` so that they can be
         differentiated and compiled.
     dims
         Action size of each player. ``None`` means every player has a scalar
         action (the paper's setting).
+    params
+        Optional pytree of arrays passed to every cost as its second argument.
+        The numbers in it are leaves: a game with new ``params`` reuses the
+        compiled simulation, and games can be batched over them.
 
     Examples
     --------
@@ -153,7 +179,18 @@ class Game(_GameBase):
     [-2.0, 2.0]
     """
 
-    def __init__(self, costs: Sequence[Cost], dims: Sequence[int] | None = None):
+    dims: tuple[int, ...] = eqx.field(static=True)
+    params: Any
+    cost_functions: tuple[Cost, ...] = eqx.field(static=True)
+    indexed_cost: Cost | None = eqx.field(static=True)
+
+    def __init__(
+        self,
+        costs: Sequence[Cost],
+        dims: Sequence[int] | None = None,
+        *,
+        params: Any = None,
+    ):
         if callable(costs):
             raise InputError(
                 "costs must be a sequence of callables, one per player; "
@@ -170,17 +207,16 @@ class Game(_GameBase):
         for i, f in enumerate(costs):
             if not callable(f):
                 raise InputError(f"costs[{i}] must be callable, got {type(f).__name__}")
-        self._init_layout(_check_dims(dims, len(costs)))
-        self.costs = costs
-        self._indexed: Callable[[jax.Array, jax.Array], jax.Array] | None = None
-        for i, f in enumerate(costs):
-            self._check_scalar(f"costs[{i}]", f)
+        self.dims = check_dims(dims, len(costs))
+        self.params = _as_params(params)
+        self.cost_functions = costs
+        self.indexed_cost = None
+        for i in range(len(costs)):
+            self._check_scalar(f"costs[{i}]", i)
 
     @classmethod
-    def from_indexed_cost(
-        cls, cost: Callable[[jax.Array, jax.Array], jax.Array], dims: Sequence[int]
-    ) -> Game:
-        """Build a game from one cost ``cost(i, x)`` indexed by the player.
+    def from_indexed_cost(cls, cost: Cost, dims: Sequence[int], *, params: Any = None) -> Game:
+        """Build a game from one cost ``cost(i, x)`` (or ``cost(i, x, params)``).
 
         The cost is traced once and vectorised over players with ``vmap``,
         rather than traced once per player, which is what large games need.
@@ -189,25 +225,38 @@ class Game(_GameBase):
         """
         if not callable(cost):
             raise InputError(f"cost must be callable, got {type(cost).__name__}")
-        dims_t = _check_dims(dims, None)
-        game = cls.__new__(cls)
-        game._init_layout(dims_t)
-        game._indexed = cost
-        game.costs = tuple(
-            (lambda x, _i=i: cost(jnp.asarray(_i), x)) for i in range(game.n_players)
-        )
-        game._check_scalar("cost(i, x)", game.costs[0])
+        game = object.__new__(cls)
+        object.__setattr__(game, "dims", check_dims(dims, None))
+        object.__setattr__(game, "params", _as_params(params))
+        object.__setattr__(game, "cost_functions", ())
+        object.__setattr__(game, "indexed_cost", cost)
+        game._check_scalar("cost(i, x)", 0)
         return game
 
-    def _check_scalar(self, name: str, f: Cost) -> None:
+    # -- costs -------------------------------------------------------------
+    def cost(self, i: Any, x: jax.Array) -> jax.Array:
+        """``f_i(x)`` for player ``i`` (an int, or a traced int for indexed games)."""
+        if self.indexed_cost is not None:
+            args = (jnp.asarray(i), x) if self.params is None else (jnp.asarray(i), x, self.params)
+            return self.indexed_cost(*args)
+        f = self.cost_functions[i]
+        return f(x) if self.params is None else f(x, self.params)
+
+    @property
+    def costs(self) -> tuple[Callable[[jax.Array], jax.Array], ...]:
+        """One callable ``f_i(x)`` per player (with ``params`` bound)."""
+        return tuple((lambda x, _i=i: self.cost(_i, x)) for i in range(self.n_players))
+
+    def _check_scalar(self, name: str, i: int) -> None:
         probe = jax.ShapeDtypeStruct((self.n,), jnp.float64)
         try:
-            out = jax.eval_shape(f, probe)
+            out = jax.eval_shape(lambda x: self.cost(i, x), probe)
         except Exception as err:  # user code: report what failed and where
             raise InputError(
                 f"{name} could not be evaluated on an action vector of shape ({self.n},) "
                 f"(dims {self.dims}): {type(err).__name__}: {err}. Costs must be written "
-                "with jax.numpy and take the flat action vector x."
+                "with jax.numpy and take the flat action vector x"
+                + (" and params." if self.params is not None else ".")
             ) from err
         shape = getattr(out, "shape", None)
         if shape != ():
@@ -218,20 +267,43 @@ class Game(_GameBase):
 
     def player_gradients(self, points: jax.Array) -> jax.Array:
         points = jnp.asarray(points)
-        if self._indexed is not None:
-            cost = self._indexed
+        if self.indexed_cost is not None:
             players = jnp.arange(self.n_players)
-            full = jax.vmap(jax.grad(cost, argnums=1))(players, points)  # (N, n)
+            full = jax.vmap(jax.grad(self.cost, argnums=1))(players, points)  # (N, n)
             return full[jnp.asarray(self.owner), jnp.arange(self.n)]
-        parts = [jax.grad(f)(points[i])[self.block(i)] for i, f in enumerate(self.costs)]
+        parts = [
+            jax.grad(lambda x, i=i: self.cost(i, x))(points[i])[self.block(i)]
+            for i in range(self.n_players)
+        ]
         return jnp.concatenate(parts)
 
 
-class QuadraticGame(_GameBase):
+def _as_params(params: Any) -> Any:
+    """Arrays of a ``params`` pytree as float64 JAX arrays (ints kept as ints)."""
+    if params is None:
+        return None
+
+    def leaf(a):
+        if is_traced(a) or isinstance(a, jax.Array):
+            return a
+        arr = np.asarray(a)
+        if arr.dtype.kind in "biu":
+            return jnp.asarray(arr)
+        try:
+            return jnp.asarray(arr, dtype=jnp.float64)
+        except (TypeError, ValueError):
+            raise InputError(f"params must hold numbers or arrays, got {a!r}") from None
+
+    return jax.tree_util.tree_map(leaf, params)
+
+
+class QuadraticGame(AbstractGame):
     """A game whose pseudo-gradient is affine: ``P(x) = A x + c``.
 
     The Nash equilibrium is the solution of ``A x* = -c``, the closed loops
     of all laws are linear, and the analysis functions use exact values.
+    ``A`` and ``c`` are leaves: games of the same shape share one compiled
+    simulation and can be batched.
 
     Parameters
     ----------
@@ -244,51 +316,55 @@ class QuadraticGame(_GameBase):
         Action size of each player; ``None`` means ``n`` scalar players.
     """
 
+    A: jax.Array
+    c: jax.Array
+    dims: tuple[int, ...] = eqx.field(static=True)
+
     def __init__(self, A: Any, c: Any, dims: Sequence[int] | None = None):
+        if is_traced(A) or is_traced(c):  # inside jit/vmap: structure only
+            n = A.shape[-1]
+            self.dims = check_dims(dims, n if dims is None else None)
+            self.A, self.c = jnp.asarray(A), jnp.asarray(c)
+            return
         A = np.array(A, dtype=np.float64)
         if A.ndim != 2 or A.shape[0] != A.shape[1]:
             raise InputError(f"A must be a square matrix, got shape {A.shape}")
         n = A.shape[0]
         if not np.all(np.isfinite(A)):
             raise InputError("A must be finite")
-        dims_t = _check_dims(dims, n if dims is None else None)
+        dims_t = check_dims(dims, n if dims is None else None)
         if sum(dims_t) != n:
             raise InputError(
                 f"dims {dims_t} add up to {sum(dims_t)} but A is {n}x{n}: "
                 "sum(dims) must equal the size of A"
             )
-        from ._validation import as_vector
-
         c = as_vector("c", c, n, what=f" (A is {n}x{n})")
-        A.flags.writeable = False
-        c.flags.writeable = False
-        self.A = A
-        self.c = c
-        self._init_layout(dims_t)
+        self.A = jnp.asarray(A)
+        self.c = jnp.asarray(c)
+        self.dims = dims_t
 
-    @cached_property
+    @property
     def costs(self) -> tuple[Cost, ...]:
         """Costs whose pseudo-gradient is ``A x + c``.
 
         ``f_i(x) = ½ x_iᵀ A_ii x_i + x_iᵀ (Σ_{j≠i} A_ij x_j + c_i)``; this needs
         every diagonal block ``A_ii`` to be symmetric.
         """
+        A = np.asarray(self.A)
         out = []
         for i in range(self.n_players):
             b = self.block(i)
-            Aii = self.A[b, b]
+            Aii = A[b, b]
             if not np.allclose(Aii, Aii.T):
                 raise InputError(
                     f"A's diagonal block for player {i} is not symmetric, so no cost "
                     "function has this pseudo-gradient; the game is defined by P only"
                 )
-            rows = jnp.asarray(self.A[b])
-            Aii_j = jnp.asarray(Aii)
-            ci = jnp.asarray(self.c[b])
 
-            def f(x, b=b, rows=rows, Aii_j=Aii_j, ci=ci):
+            def f(x, b=b):
                 xi = x[b]
-                return 0.5 * xi @ Aii_j @ xi + xi @ (rows @ x - Aii_j @ xi + ci)
+                Aii_j = self.A[b, b]
+                return 0.5 * xi @ Aii_j @ xi + xi @ (self.A[b] @ x - Aii_j @ xi + self.c[b])
 
             out.append(f)
         return tuple(out)
@@ -296,23 +372,22 @@ class QuadraticGame(_GameBase):
     def player_gradients(self, points: jax.Array) -> jax.Array:
         points = jnp.asarray(points)
         own_points = points[jnp.asarray(self.owner)]  # (n, n): row c is owner(c)'s point
-        return jnp.einsum("cj,cj->c", jnp.asarray(self.A), own_points) + jnp.asarray(self.c)
+        return jnp.einsum("cj,cj->c", self.A, own_points) + self.c
 
     def pseudo_gradient(self, x: jax.Array) -> jax.Array:
-        return jnp.asarray(self.A) @ jnp.asarray(x) + jnp.asarray(self.c)
+        return self.A @ jnp.asarray(x) + self.c
 
     def jacobian(self, x: jax.Array | None = None) -> jax.Array:
         """``H = A`` (constant)."""
-        return jnp.asarray(self.A)
+        return self.A
 
     def nash_equilibrium(self) -> np.ndarray:
         """``x* = -A⁻¹ c`` by a direct linear solve."""
-        from .errors import EquilibriumNotFoundError
-
-        cond = np.linalg.cond(self.A)
+        A, c = np.asarray(self.A), np.asarray(self.c)
+        cond = np.linalg.cond(A)
         if not np.isfinite(cond) or cond > 1e13:
             raise EquilibriumNotFoundError(
                 f"A is singular or nearly so (condition number {cond:.3g}); the game "
                 "has no unique Nash equilibrium"
             )
-        return np.linalg.solve(self.A, -self.c)
+        return np.linalg.solve(A, -c)

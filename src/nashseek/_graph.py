@@ -8,8 +8,9 @@ repeats each ``a_ij`` once per coordinate of player ``j``.
 
 :class:`Graph` validates and stores the adjacency (NumPy, at the edges of the
 library). :meth:`Graph.operator` gives the sparse, JAX-side form the
-vector fields use: an edge list, so the cost of a consensus step is
-``O(|E| · n)`` rather than ``O(N² · n)``.
+vector fields use (:class:`~nashseek._operator.GraphOperator`): an edge list,
+so the cost of a consensus step is ``O(|E| · n)`` rather than ``O(N² · n)``.
+Drawing a graph is :func:`nashseek.plotting.plot_graph`.
 """
 
 from __future__ import annotations
@@ -17,39 +18,15 @@ from __future__ import annotations
 from collections.abc import Iterable
 from typing import Any
 
-import equinox as eqx
-import jax
 import jax.numpy as jnp
 import networkx as nx
 import numpy as np
 import scipy.sparse
 
+from ._operator import GraphOperator
 from .errors import GraphError, InputError
 
-__all__ = ["Graph", "GraphOperator"]
-
-
-class GraphOperator(eqx.Module):
-    """Edge-list form of a graph for use inside JAX vector fields.
-
-    ``receivers[e]`` hears ``senders[e]`` with weight ``weights[e]``; each
-    undirected edge appears once in each direction.
-    """
-
-    senders: jax.Array
-    receivers: jax.Array
-    weights: jax.Array
-    degree: jax.Array
-    adjacency: jax.Array  # dense (N, N); used for the anchoring weights a_ij
-    n_players: int = eqx.field(static=True)
-
-    def laplacian_apply(self, Z: jax.Array) -> jax.Array:
-        """``L @ Z`` for ``Z`` of shape ``(N, ...)``, by a segment sum over edges."""
-        w = self.weights.reshape((-1,) + (1,) * (Z.ndim - 1))
-        incoming = jax.ops.segment_sum(
-            w * Z[self.senders], self.receivers, num_segments=self.n_players
-        )
-        return self.degree.reshape((-1,) + (1,) * (Z.ndim - 1)) * Z - incoming
+__all__ = ["Graph"]
 
 
 class Graph:
@@ -247,8 +224,6 @@ class Graph:
             senders=jnp.asarray(send, dtype=jnp.int32),
             receivers=jnp.asarray(recv, dtype=jnp.int32),
             weights=jnp.asarray(self._A[recv, send]),
-            degree=jnp.asarray(self.degrees),
-            adjacency=jnp.asarray(self._A),
             n_players=self.n_players,
         )
 
@@ -265,12 +240,6 @@ class Graph:
                 f"{comps}); the distributed laws need a connected graph so that "
                 "L ⊗ I + A_0 is positive definite"
             )
-
-    def plot(self, ax=None, **kwargs):
-        """Draw the graph; see :func:`nashseek.plotting.plot_graph`."""
-        from .plotting import plot_graph
-
-        return plot_graph(self, ax=ax, **kwargs)
 
     def __eq__(self, other: object) -> bool:
         return isinstance(other, Graph) and np.array_equal(self._A, other._A)

@@ -1,20 +1,22 @@
-"""The result of a simulation: trajectories as NumPy arrays, plots, exports."""
+"""The result of a simulation: trajectories as NumPy arrays, summaries, exports.
+
+Figures of a result are drawn by :mod:`nashseek.plotting`
+(``plot_positions(result)``, ...): data classes do not import the view layer.
+"""
 
 from __future__ import annotations
 
 import csv
 import os
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
+from ._game import AbstractGame
+from ._graph import Graph
 from .errors import InputError
-
-if TYPE_CHECKING:
-    from ._game import _GameBase
-    from ._graph import Graph
-    from .laws._base import SeekingLaw
+from .laws._base import SeekingLaw
 
 __all__ = ["SimulationResult"]
 
@@ -30,7 +32,10 @@ class SimulationResult:
     x, v : ndarray, shape (T, n)
         Actions and velocities.
     u : ndarray, shape (T, n)
-        Control inputs.
+        The commanded control inputs.
+    u_applied : ndarray, shape (T, n)
+        The inputs the plant received (after the actuator model; equal to
+        ``u`` with the ideal actuator).
     w_hat : ndarray, shape (T, n)
         The velocity estimate the law fed back (``v̄``, ``y`` or ``v``).
     estimates : dict of ndarray
@@ -46,10 +51,11 @@ class SimulationResult:
     x: np.ndarray
     v: np.ndarray
     u: np.ndarray
+    u_applied: np.ndarray
     w_hat: np.ndarray
     estimates: dict[str, np.ndarray]
     strategy: SeekingLaw
-    game: _GameBase
+    game: AbstractGame
     graph: Graph | None = None
     stats: dict[str, Any] = field(default_factory=dict)
 
@@ -113,25 +119,6 @@ class SimulationResult:
         z = self.z
         return np.linalg.norm((z - self.x[:, None, :]).reshape(len(self.t), -1), axis=1)
 
-    # -- plots -----------------------------------------------------------
-    def plot_positions(self, ax=None, *, x_star=None, title=None):
-        """Plot the actions; returns ``(fig, ax)``. See :mod:`nashseek.plotting`."""
-        from .plotting import plot_trajectories
-
-        return plot_trajectories(self, "x", ax=ax, reference=x_star, title=title)
-
-    def plot_velocities(self, ax=None, *, title=None):
-        """Plot the velocities; returns ``(fig, ax)``."""
-        from .plotting import plot_trajectories
-
-        return plot_trajectories(self, "v", ax=ax, reference=None, title=title)
-
-    def plot_distance(self, x_star, ax=None, *, label=None):
-        """Semi-log plot of ``‖x - x*‖``; returns ``(fig, ax)``."""
-        from .plotting import plot_distance
-
-        return plot_distance({label or self.strategy.kind: self}, x_star, ax=ax)
-
     # -- exports ---------------------------------------------------------
     def columns(self, *, estimates: bool = False) -> dict[str, np.ndarray]:
         """Flat columns ``t, x1..xn, v1..vn`` (and, if asked, estimator states).
@@ -164,6 +151,7 @@ class SimulationResult:
             "x": (("t", "coordinate"), self.x),
             "v": (("t", "coordinate"), self.v),
             "u": (("t", "coordinate"), self.u),
+            "u_applied": (("t", "coordinate"), self.u_applied),
             "w_hat": (("t", "coordinate"), self.w_hat),
         }
         for name, arr in self.estimates.items():

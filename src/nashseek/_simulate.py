@@ -1,4 +1,9 @@
-"""Simulation of a closed loop with diffrax."""
+"""Simulation: the NumPy edge around the pure :func:`~nashseek.solve`.
+
+:func:`simulate` validates its arguments, assembles the closed loop, calls
+:func:`~nashseek.solve`, turns a failed solve into a typed exception and packs
+the arrays into a :class:`~nashseek.SimulationResult`.
+"""
 
 from __future__ import annotations
 
@@ -6,16 +11,17 @@ import time
 from typing import Any
 
 import diffrax
-import equinox as eqx
 import jax
-import jax.numpy as jnp
 import numpy as np
 
+from ._actuator import AbstractActuator
 from ._closed_loop import ClosedLoop, closed_loop
-from ._game import _GameBase
+from ._game import AbstractGame
 from ._graph import Graph
+from ._measurement import AbstractMeasurement
 from ._result import SimulationResult
-from ._validation import check_positive_time
+from ._solve import Outcome, Solution, default_controller, solve
+from ._validation import check_real
 from .errors import InputError, SimulationDivergedError, SimulationError
 from .laws._base import SeekingLaw, State
 
@@ -74,39 +80,8 @@ def _check_times(t0: float, t1: float, ts: Any, n_points: int) -> np.ndarray:
     return ts
 
 
-@eqx.filter_jit
-def _integrate(loop, s0, ts, t0, t1, solver, controller, max_steps, bound, meter, errors):
-    def diverging(t, y, args, **kwargs):
-        leaves = jax.tree_util.tree_leaves(y)
-        finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(leaf)) for leaf in leaves]))
-        biggest = jnp.max(jnp.stack([jnp.max(jnp.abs(leaf)) for leaf in leaves]))
-        return jnp.logical_or(~finite, biggest > bound)
-
-    if errors:  # integrate T F(T⁻¹ e) from T s0, then map back
-        term, y0 = diffrax.ODETerm(loop.error_field), loop.to_errors(s0)
-    else:
-        term, y0 = diffrax.ODETerm(loop), s0
-    sol = diffrax.diffeqsolve(
-        term,
-        solver,
-        t0,
-        t1,
-        None,
-        y0,
-        saveat=diffrax.SaveAt(ts=ts, t1=True),
-        stepsize_controller=controller,
-        event=diffrax.Event(diverging),
-        max_steps=max_steps,
-        throw=False,
-        progress_meter=meter,
-    )
-    ys = jax.vmap(loop.from_errors)(sol.ys) if errors else sol.ys
-    signals = jax.vmap(loop.signals)(ys)
-    return sol.ts, ys, signals, sol.result, sol.stats
-
-
 def simulate(
-    game: _GameBase,
+    game: AbstractGame,
     strategy: SeekingLaw,
     x0: Any,
     t1: float,
@@ -124,6 +99,8 @@ def simulate(
     divergence_bound: float = 1e8,
     coordinates: str = "state",
     progress: bool = False,
+    measurement: AbstractMeasurement | None = None,
+    actuator: AbstractActuator | None = None,
 ) -> SimulationResult:
     """Simulate players ``x' = v, v' = u`` (eq. d1) under a seeking law.
 
@@ -172,11 +149,19 @@ def simulate(
         as ``k4 (z - x)``, so stiff solvers can take long steps.
     progress
         Show a progress bar (tqdm) during the solve.
+    measurement
+        What the law sees of ``(x, v)``: an :class:`~nashseek.AbstractMeasurement`
+        (default: the exact values).
+    actuator
+        What the plant receives of the commanded input: an
+        :class:`~nashseek.AbstractActuator` (default: exactly the command). The
+        result records both ``u`` (commanded) and ``u_applied``.
 
     Returns
     -------
     SimulationResult
-        With ``t``, ``x``, ``v`` (NumPy), estimator states and plots.
+        With ``t``, ``x``, ``v``, ``u``, ``u_applied`` (NumPy) and the estimator
+        states; plot it with :mod:`nashseek.plotting`.
 
     Raises
     ------
@@ -187,10 +172,12 @@ def simulate(
     SimulationError
         If the solver runs out of steps (often a sign of stiffness).
     """
-    loop: ClosedLoop = closed_loop(game, strategy, graph)
+    loop: ClosedLoop = closed_loop(
+        game, strategy, graph, measurement=measurement, actuator=actuator
+    )
     s0: State = loop.initial_state(x0, v0, init)
-    t0 = check_positive_time("t0", t0)
-    t1 = check_positive_time("t1", t1)
+    t0 = check_real("t0", t0)
+    t1 = check_real("t1", t1)
     ts_np = _check_times(t0, t1, ts, n_points)
     solver_obj = resolve_solver(solver)
     for name, tol in (("rtol", rtol), ("atol", atol)):
@@ -202,68 +189,35 @@ def simulate(
         raise InputError(f"divergence_bound must be positive, got {divergence_bound!r}")
     if coordinates not in ("state", "errors"):
         raise InputError(f"coordinates must be 'state' or 'errors', got {coordinates!r}")
-    controller = diffrax.PIDController(rtol=rtol, atol=atol)
-    meter = diffrax.TqdmProgressMeter() if progress else diffrax.NoProgressMeter()
+    meter = diffrax.TqdmProgressMeter() if progress else None
 
     start = time.perf_counter()
-    ts_out, ys, signals, result, stats = _integrate(
-        loop,
-        s0,
-        jnp.asarray(ts_np),
-        t0,
-        t1,
-        solver_obj,
-        controller,
-        max_steps,
-        float(divergence_bound),
-        meter,
-        coordinates == "errors",
+    sol: Solution = jax.block_until_ready(
+        solve(
+            loop,
+            s0,
+            ts_np,
+            t0=t0,
+            t1=t1,
+            solver=solver_obj,
+            controller=default_controller(rtol, atol),
+            max_steps=max_steps,
+            divergence_bound=divergence_bound,
+            coordinates=coordinates,
+            progress_meter=meter,
+        )
     )
     wall = time.perf_counter() - start
-    # diffrax packs the SaveAt(t1=True) entry right after the last saved ``ts`` and
-    # pads the rest with inf when the solve stops early (event, max_steps), so the
-    # time reached is the last finite entry, not ts_out[-1].
-    ts_reached = np.asarray(ts_out)
-    t_end = float(ts_reached[np.isfinite(ts_reached)][-1])
-    n_saved = ts_np.size
-
-    hint = (
-        "Check the gains (see nashseek.analysis.theorem_conditions and spectral_abscissa) "
-        "or try an implicit solver, e.g. solver='kvaerno5'."
-    )
-    if result == diffrax.RESULTS.event_occurred:
-        raise SimulationDivergedError(
-            f"the simulation diverged at t = {t_end:.6g}: the state became non-finite or "
-            f"exceeded divergence_bound = {divergence_bound:g}. {hint}",
-            time=t_end,
-        )
-    if result == diffrax.RESULTS.max_steps_reached:
-        raise SimulationError(
-            f"the solver used all max_steps = {max_steps} steps and stopped at "
-            f"t = {t_end:.6g} < t1 = {t1:g}. The system may be stiff (large gains): try "
-            "solver='kvaerno5', or raise max_steps.",
-            time=t_end,
-        )
-    if result != diffrax.RESULTS.successful:
-        raise SimulationError(
-            f"the solver failed at t = {t_end:.6g}: {diffrax.RESULTS[result]}. {hint}",
-            time=t_end,
-        )
-
-    def head(tree):
-        return jax.tree_util.tree_map(lambda a: np.asarray(a[:n_saved]), tree)
-
-    ys = head(ys)
-    signals = head(signals)
-    estimates = {**ys.gradient, **ys.velocity}
-    estimates.update({k: v for k, v in signals.items() if k not in ("u", "w_hat")})
+    raise_for_outcome(sol, max_steps=max_steps, t1=t1, divergence_bound=divergence_bound)
+    sol = jax.tree_util.tree_map(np.asarray, sol)
     return SimulationResult(
         t=ts_np,
-        x=ys.x,
-        v=ys.v,
-        u=signals["u"],
-        w_hat=signals["w_hat"],
-        estimates=estimates,
+        x=sol.x,
+        v=sol.v,
+        u=sol.u,
+        u_applied=sol.u_applied,
+        w_hat=sol.w_hat,
+        estimates=dict(sol.estimates),
         strategy=strategy,
         game=game,
         graph=graph,
@@ -272,9 +226,40 @@ def simulate(
             "coordinates": coordinates,
             "rtol": rtol,
             "atol": atol,
-            "num_steps": int(stats["num_steps"]),
-            "num_accepted_steps": int(stats["num_accepted_steps"]),
-            "num_rejected_steps": int(stats["num_rejected_steps"]),
+            "num_steps": int(sol.num_steps),
+            "num_accepted_steps": int(sol.num_accepted_steps),
+            "num_rejected_steps": int(sol.num_rejected_steps),
             "wall_time_s": wall,
         },
+    )
+
+
+def raise_for_outcome(
+    sol: Solution, *, max_steps: int, t1: float, divergence_bound: float
+) -> None:
+    """Raise the typed error that a failed (unbatched) :class:`Solution` calls for."""
+    outcome = Outcome(int(sol.result))
+    if outcome == Outcome.SUCCESS:
+        return
+    t_end = float(sol.t_final)
+    hint = (
+        "Check the gains (see nashseek.analysis.theorem_conditions and spectral_abscissa) "
+        "or try an implicit solver, e.g. solver='kvaerno5'."
+    )
+    if outcome == Outcome.DIVERGED:
+        raise SimulationDivergedError(
+            f"the simulation diverged at t = {t_end:.6g}: the state became non-finite or "
+            f"exceeded divergence_bound = {divergence_bound:g}. {hint}",
+            time=t_end,
+        )
+    if outcome == Outcome.MAX_STEPS:
+        raise SimulationError(
+            f"the solver used all max_steps = {max_steps} steps and stopped at "
+            f"t = {t_end:.6g} < t1 = {t1:g}. The system may be stiff (large gains): try "
+            "solver='kvaerno5', or raise max_steps.",
+            time=t_end,
+        )
+    raise SimulationError(
+        f"the solver failed at t = {t_end:.6g}: {diffrax.RESULTS[sol.solver_result]}. {hint}",
+        time=t_end,
     )

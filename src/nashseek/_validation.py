@@ -44,7 +44,14 @@ def check_gain(name: str, value: Any) -> Any:
 
 
 def as_vector(name: str, value: Any, size: int, *, what: str = "") -> np.ndarray:
-    """Convert ``value`` to a finite float64 vector of length ``size``."""
+    """Convert ``value`` to a finite float64 vector of length ``size``.
+
+    A traced value (inside ``jit``/``vmap``) is only checked for its shape.
+    """
+    if is_traced(value):
+        if tuple(value.shape) != (size,):
+            raise InputError(f"{name} must have shape ({size},){what}, got shape {value.shape}")
+        return value
     try:
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):
@@ -58,11 +65,16 @@ def as_vector(name: str, value: Any, size: int, *, what: str = "") -> np.ndarray
     return arr
 
 
-def check_positive_time(name: str, value: Any) -> float:
+def check_real(name: str, value: Any, *, positive: bool = False) -> float:
+    """A finite real number (``positive=True``: also ``> 0``) as a Python float."""
+    if isinstance(value, bool | np.bool_) or isinstance(value, str | bytes):
+        raise InputError(f"{name} must be a real number, got {value!r}")
     try:
         out = float(value)
     except (TypeError, ValueError):
         raise InputError(f"{name} must be a real number, got {value!r}") from None
     if not math.isfinite(out):
         raise InputError(f"{name} must be finite, got {value!r}")
+    if positive and not out > 0:
+        raise InputError(f"{name} must be positive, got {value!r}")
     return out

@@ -16,7 +16,12 @@ import numpy as np
 from ._game import Game, QuadraticGame
 from .errors import InputError
 
-__all__ = ["connectivity_game", "random_quadratic_game", "PAPER_X0"]
+__all__ = [
+    "connectivity_game",
+    "connectivity_game_quadratic",
+    "random_quadratic_game",
+    "PAPER_X0",
+]
 
 #: The initial actions of the paper's example (Section V).
 PAPER_X0 = (-0.5, 0.5, -1.0, 0.0, 1.0, 0.0, 0.0, -1.0, -1.0, -1.5)
@@ -32,6 +37,14 @@ _CONNECTIVITY = [
 ]
 
 
+def _connectivity_cost(i, x, p):
+    """f_i of the connectivity game; ``p`` holds the coefficient table."""
+    X = x.reshape(-1, 2)
+    xi, xp = X[i], X[p["partner"][i]]
+    a, b = p["a"][i], p["b"][i]
+    return jnp.sum(a * xi**2 + b * xi) + p["const"][i] + jnp.sum((xi - xp) ** 2)
+
+
 def connectivity_game() -> Game:
     """The paper's numerical example: 5 mobile sensors, actions in R².
 
@@ -44,27 +57,21 @@ def connectivity_game() -> Game:
 
     with partners ``p = (3, 3, 1, 2, 4)`` and coefficients from Section V of
     the paper. The flat action vector is ``[x_11, x_12, x_21, ..., x_52]``.
-    Its pseudo-gradient is affine, which :mod:`nashseek.analysis` detects, so
-    the constants and rates it reports for this game are exact; the same game
-    written as ``P(x) = A x + c`` is :func:`connectivity_game_quadratic`.
+    The game is built from one indexed cost with the coefficients as
+    ``params`` (leaves), so every call returns a game that shares one
+    compiled simulation. Its pseudo-gradient is affine, which
+    :mod:`nashseek.analysis` detects, so the constants and rates it reports
+    for this game are exact; the same game written as ``P(x) = A x + c`` is
+    :func:`connectivity_game_quadratic`.
     """
-    costs = []
-    for i, (a1, b1, a2, b2, const, p) in enumerate(_CONNECTIVITY):
-
-        def f(x, i=i, a1=a1, b1=b1, a2=a2, b2=b2, const=const, p=p):
-            xi = x[2 * i : 2 * i + 2]
-            xp = x[2 * p : 2 * p + 2]
-            return (
-                a1 * xi[0] ** 2
-                + b1 * xi[0]
-                + a2 * xi[1] ** 2
-                + b2 * xi[1]
-                + const
-                + jnp.sum((xi - xp) ** 2)
-            )
-
-        costs.append(f)
-    return Game(costs, dims=[2] * 5)
+    table = np.array(_CONNECTIVITY)
+    params = {
+        "a": table[:, [0, 2]],
+        "b": table[:, [1, 3]],
+        "const": table[:, 4],
+        "partner": table[:, 5].astype(np.int32),
+    }
+    return Game.from_indexed_cost(_connectivity_cost, dims=[2] * 5, params=params)
 
 
 def connectivity_game_quadratic() -> QuadraticGame:

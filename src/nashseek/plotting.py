@@ -1,33 +1,43 @@
-"""Figures of trajectories, errors and graphs.
+"""Figures of trajectories, errors, graphs and stability maps.
 
-Every function returns ``(fig, ax)`` and never calls ``plt.show()``; when no
-``ax`` is given it creates a standalone :class:`matplotlib.figure.Figure`
-(no pyplot global state), which can be saved with ``fig.savefig(...)`` and
-displays in notebooks.
+This is the view layer: it reads results, graphs and maps, and nothing below
+it imports it. Every function returns ``(fig, ax)`` and never calls
+``plt.show()``; when no ``ax`` is given it creates a standalone
+:class:`matplotlib.figure.Figure` (no pyplot global state), which can be saved
+with ``fig.savefig(...)`` and displays in notebooks.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
+import networkx as nx
 import numpy as np
+from matplotlib.colors import TwoSlopeNorm
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch
 
-if TYPE_CHECKING:
-    from ._graph import Graph
-    from ._result import SimulationResult
+from ._graph import Graph
+from ._result import SimulationResult
+from .analysis.maps import StabilityMap
+from .errors import InputError
+from .laws import LAWS
 
-__all__ = ["plot_trajectories", "plot_distance", "plot_graph", "new_axes", "LAW_TITLES"]
+__all__ = [
+    "plot_trajectories",
+    "plot_positions",
+    "plot_velocities",
+    "plot_distance",
+    "plot_graph",
+    "plot_stability_map",
+    "new_axes",
+    "LAW_TITLES",
+]
 
-#: Human-readable titles for each law kind.
-LAW_TITLES = {
-    "observer": "observer-based law (d2)-(d3)",
-    "filter": "filter-based law (eq1)-(eq3)",
-    "distributed_observer": "distributed observer-based law (dd2)-(dd3)",
-    "distributed_filter": "distributed filter-based law (Y1)-(Y3)",
-    "velocity_feedback": "velocity feedback (measured v)",
-}
+#: Display titles of the named laws (a view of each law's :class:`~nashseek.laws.LawSpec`).
+LAW_TITLES = {name: spec.title for name, spec in LAWS.items()}
 
 _LINESTYLES = ["-", "--", ":", "-."]
 
@@ -71,7 +81,7 @@ def plot_trajectories(
     ``reference`` (e.g. the Nash equilibrium) is drawn as thin dotted lines.
     """
     if which not in ("x", "v"):
-        raise ValueError(f"which must be 'x' or 'v', got {which!r}")
+        raise InputError(f"which must be 'x' or 'v', got {which!r}")
     game = result.game
     data = result.x if which == "x" else result.v
     fig, ax = new_axes(ax)
@@ -94,7 +104,7 @@ def plot_trajectories(
     ax.set_xlim(result.t[0], result.t[-1])
     ax.grid(True, alpha=0.3)
     if title is None:
-        title = LAW_TITLES.get(result.strategy.kind, result.strategy.kind)
+        title = result.strategy.title
     if title:
         ax.set_title(title)
     if legend is None:
@@ -104,14 +114,27 @@ def plot_trajectories(
     return fig, ax
 
 
+def plot_positions(result: SimulationResult, ax=None, *, x_star=None, title=None):
+    """Plot the actions over time, with ``x_star`` as reference lines; ``(fig, ax)``."""
+    return plot_trajectories(result, "x", ax=ax, reference=x_star, title=title)
+
+
+def plot_velocities(result: SimulationResult, ax=None, *, title=None):
+    """Plot the velocities over time; ``(fig, ax)``."""
+    return plot_trajectories(result, "v", ax=ax, reference=None, title=title)
+
+
 def plot_distance(
-    results: Mapping[str, SimulationResult],
+    results: Mapping[str, SimulationResult] | SimulationResult,
     x_star: Any,
     ax=None,
     *,
     title: str | None = None,
+    label: str | None = None,
 ):
-    """Semi-log plot of ``‖x(t) - x*‖`` for several runs, keyed by label."""
+    """Semi-log plot of ``‖x(t) - x*‖`` for one run, or several keyed by label."""
+    if isinstance(results, SimulationResult):
+        results = {label or results.strategy.kind: results}
     fig, ax = new_axes(ax)
     for label, res in results.items():
         d = res.distance_to(x_star)
@@ -127,8 +150,6 @@ def plot_distance(
 
 def plot_graph(graph: Graph, ax=None, *, layout: str = "circular", title: str | None = None):
     """Draw a communication graph with players numbered from 1 (as in the paper)."""
-    import networkx as nx
-
     fig, ax = new_axes(ax, figsize=(3.6, 3.6))
     g = graph.to_networkx()
     if layout == "circular":
@@ -136,7 +157,7 @@ def plot_graph(graph: Graph, ax=None, *, layout: str = "circular", title: str | 
     elif layout == "spring":
         pos = nx.spring_layout(g, seed=0)
     else:
-        raise ValueError(f"layout must be 'circular' or 'spring', got {layout!r}")
+        raise InputError(f"layout must be 'circular' or 'spring', got {layout!r}")
     colors = _player_colors(graph.n_players)
     nx.draw_networkx_edges(g, pos, ax=ax, width=1.5, edge_color="0.4")
     nx.draw_networkx_nodes(g, pos, ax=ax, node_color=colors, node_size=550, edgecolors="k")
@@ -147,4 +168,72 @@ def plot_graph(graph: Graph, ax=None, *, layout: str = "circular", title: str | 
     ax.margins(0.15)
     ax.set_axis_off()
     ax.set_title(title if title is not None else (graph.name or "communication graph"))
+    return fig, ax
+
+
+def _gain_label(name: str) -> str:
+    return f"${name[0]}_{{{name[1:]}}}$"
+
+
+def plot_stability_map(smap: StabilityMap, ax=None, *, title: str | None = None):
+    """Heat map of a :class:`~nashseek.analysis.StabilityMap`.
+
+    The spectral abscissa ``α`` (blue stable, red unstable), the boundary
+    ``α = 0``, the theorem-certified region hatched, and any marked ``points``.
+    Returns ``(fig, ax)``.
+    """
+    spec = LAWS.get(smap.kind)
+    fig, ax = new_axes(ax, figsize=(6.0, 4.6))
+    A = np.clip(smap.abscissa, -1e6, 1e6)
+    lo, hi = float(np.min(A)), float(np.max(A))
+    norm = TwoSlopeNorm(vcenter=0.0, vmin=min(lo, -1e-9), vmax=max(hi, 1e-9))
+    X, Y = np.meshgrid(smap.x_values, smap.y_values)
+    mesh = ax.pcolormesh(X, Y, A, cmap="RdBu_r", norm=norm, shading="nearest")
+    cbar = fig.colorbar(mesh, ax=ax)
+    cbar.set_label(r"spectral abscissa $\alpha$ (negative: stable)")
+    handles = []
+    if lo < 0 < hi:
+        ax.contour(X, Y, A, levels=[0.0], colors="k", linewidths=1.5)
+        handles.append(Line2D([], [], color="k", lw=1.5, label=r"$\alpha = 0$"))
+    if smap.certified is not None and smap.certified.any():
+        C = smap.certified.astype(float)
+        ax.contourf(X, Y, C, levels=[0.5, 1.5], colors="none", hatches=["///"])
+        ax.contour(X, Y, C, levels=[0.5], colors="0.15", linewidths=1.0, linestyles="--")
+        theorem = spec.theorem.name if spec is not None and spec.theorem else "theorem"
+        handles.append(
+            Patch(facecolor="none", edgecolor="0.15", hatch="///", label=f"certified by {theorem}")
+        )
+    markers = {"default": "o", "tuned": "*", "certified": "s"}
+    for label, g in smap.points.items():
+        if smap.x_name in g and smap.y_name in g:
+            marker = markers.get(label, "D")
+            ax.plot(
+                g[smap.x_name],
+                g[smap.y_name],
+                marker,
+                color="gold",
+                mec="k",
+                ms=11 if label == "tuned" else 8,
+                label=label,
+                ls="none",
+            )
+            handles.append(
+                Line2D([], [], marker=marker, color="gold", mec="k", ls="none", label=label)
+            )
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel(_gain_label(smap.x_name))
+    ax.set_ylabel(_gain_label(smap.y_name))
+    fixed = ", ".join(
+        f"{k}={smap.tied[k][1]:g}·{smap.tied[k][0]}" if k in smap.tied else f"{k}={v:g}"
+        for k, v in smap.gains.items()
+        if k not in (smap.x_name, smap.y_name)
+    )
+    default_title = spec.title if spec is not None else smap.kind
+    ax.set_title(
+        title or default_title + (f"\n(other gains: {fixed})" if fixed else ""),
+        fontsize="medium",
+    )
+    if handles:
+        ax.legend(handles=handles, loc="lower right", fontsize="small", framealpha=0.85)
     return fig, ax

@@ -22,12 +22,13 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 import scipy.optimize
 
-from .._game import QuadraticGame, _GameBase
+from .._game import AbstractGame, QuadraticGame
 from ..errors import InputError
 
 __all__ = ["GameConstants", "game_constants", "as_quadratic"]
@@ -91,14 +92,14 @@ class GameConstants:
         }
 
 
-def _from_matrix(H: np.ndarray, game: _GameBase) -> tuple[float, float, np.ndarray]:
+def _from_matrix(H: np.ndarray, game: AbstractGame) -> tuple[float, float, np.ndarray]:
     m = float(np.linalg.eigvalsh((H + H.T) / 2)[0])
     h = float(np.linalg.norm(H, 2))
     l = np.array([np.linalg.norm(H[game.block(i)], 2) for i in range(game.n_players)])
     return m, h, l
 
 
-def as_quadratic(game: _GameBase, *, seed: int = 0, n_checks: int = 3) -> QuadraticGame | None:
+def as_quadratic(game: AbstractGame, *, seed: int = 0, n_checks: int = 3) -> QuadraticGame | None:
     """The game as ``P(x) = H x + P(0)`` if its Jacobian is constant, else None.
 
     Constancy is checked by the derivative of ``H`` (third derivatives of
@@ -108,14 +109,18 @@ def as_quadratic(game: _GameBase, *, seed: int = 0, n_checks: int = 3) -> Quadra
     if isinstance(game, QuadraticGame):
         return game
     rng = np.random.default_rng(seed)
-    dH = jax.jit(jax.jacfwd(game.jacobian))
     for _ in range(n_checks):
         x = rng.normal(size=game.n) * 3.0
-        if np.max(np.abs(np.asarray(dH(x)))) > 1e-12:
+        if np.max(np.abs(np.asarray(_jacobian_derivative(game, x)))) > 1e-12:
             return None
     H = np.asarray(game.jacobian(np.zeros(game.n)))
     c = np.asarray(game.pseudo_gradient(np.zeros(game.n)))
     return QuadraticGame(H, c, dims=game.dims)
+
+
+@eqx.filter_jit
+def _jacobian_derivative(game: AbstractGame, x: Any) -> jax.Array:
+    return jax.jacfwd(game.jacobian)(x)
 
 
 def _check_box(box: Any, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -139,7 +144,7 @@ def _check_box(box: Any, n: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def game_constants(
-    game: _GameBase,
+    game: AbstractGame,
     *,
     box: Any = None,
     n_samples: int = 256,
@@ -168,7 +173,7 @@ def game_constants(
     InputError
         If ``P`` is not affine and no ``box`` is given.
     """
-    if not isinstance(game, _GameBase):
+    if not isinstance(game, AbstractGame):
         raise InputError(f"game must be a nashseek game, got {type(game).__name__}")
     quad = as_quadratic(game, seed=seed)
     if quad is not None:

@@ -46,14 +46,10 @@ from jax.flatten_util import ravel_pytree
 
 from .._closed_loop import ClosedLoop, closed_loop
 from .._equilibrium import nash_equilibrium
-from .._game import _GameBase
+from .._game import AbstractGame
 from .._graph import Graph
 from ..errors import InputError, NumericalError
 from ..laws import SeekingLaw, State
-from ..laws.filter import HighPassFilter
-from ..laws.gradient import FullInformation
-from ..laws.measured import MeasuredVelocity
-from ..laws.observer import Observer
 
 __all__ = [
     "Linearization",
@@ -68,6 +64,7 @@ __all__ = [
     "abscissa_function",
     "block_eigenvalues",
     "structured_spectrum",
+    "state_labels",
 ]
 
 #: Largest state dimension for which ``method="auto"`` uses a dense eigen-solve.
@@ -104,12 +101,11 @@ class Linearization:
 
     @property
     def labels(self) -> list[str]:
-        """A name for each flat state index, e.g. ``"x[3]"``, ``"z[1,4]"``."""
-        names: list[str] = []
-        for name, arr in _named_leaves(self.at):
-            for idx in np.ndindex(*np.shape(arr)):
-                names.append(f"{name}[{','.join(map(str, idx))}]")
-        return names
+        """A name for each flat state index, e.g. ``"x[3]"``, ``"z[1,4]"``.
+
+        In the order of the flat state that :meth:`matrix` and :meth:`matvec` use.
+        """
+        return state_labels(self.at)
 
     def matvec(self, dv: Any, *, coordinates: str = "errors") -> np.ndarray:
         """``J @ dv`` by a Jacobian-vector product (no matrix is formed)."""
@@ -127,13 +123,19 @@ def _check_coordinates(coordinates: str) -> None:
         raise InputError(f"coordinates must be 'state' or 'errors', got {coordinates!r}")
 
 
-def _named_leaves(s: State):
-    yield "x", s.x
-    yield "v", s.v
-    for k, v in s.gradient.items():
-        yield k, v
-    for k, v in s.velocity.items():
-        yield k, v
+def state_labels(s: State) -> list[str]:
+    """A label per entry of ``ravel_pytree(s)``, read from the tree paths.
+
+    The flattening order is JAX's (dict keys sorted), so the labels follow the
+    flat state exactly rather than the order the parts declared their states.
+    """
+    names: list[str] = []
+    for path, leaf in jax.tree_util.tree_flatten_with_path(s)[0]:
+        key = path[-1]
+        name = getattr(key, "key", getattr(key, "name", str(key)))
+        for idx in np.ndindex(*np.shape(leaf)):
+            names.append(f"{name}[{','.join(map(str, idx))}]")
+    return names
 
 
 def _flat_field(loop: ClosedLoop, at: State, errors: bool):
@@ -191,7 +193,7 @@ def _rest_point(loop: ClosedLoop, at: Any) -> State:
 
 
 def linearize(
-    game: _GameBase, strategy: SeekingLaw, graph: Graph | None = None, at: Any = None
+    game: AbstractGame, strategy: SeekingLaw, graph: Graph | None = None, at: Any = None
 ) -> Linearization:
     """Linearise the closed loop at its rest point.
 
@@ -208,53 +210,32 @@ def linearize(
     return Linearization(loop=loop, at=rest, size=int(ravel_pytree(rest)[0].size))
 
 
-def _quadratic_roots(b: Any, c: Any) -> np.ndarray:
-    """Both roots of ``s² + b s + c`` for arrays ``c`` (vectorised, complex)."""
-    c = np.asarray(c, dtype=complex)
-    disc = np.sqrt(b * b / 4 - c + 0j)
-    return np.concatenate([-b / 2 + disc, -b / 2 - disc])
-
-
 def structured_spectrum(law: SeekingLaw, mus: np.ndarray, n: int | None = None) -> np.ndarray:
     """Closed-loop eigenvalues of a centralized law from the eigenvalues ``mus`` of H.
 
-    See the module docstring for the polynomials.
+    Asks the law (:meth:`~nashseek.laws.SeekingLaw.structured_spectrum`), which
+    asks its velocity estimate for its characteristic polynomials.
     """
-    n = len(mus) if n is None else n
-    k1 = float(law.k1)
-    ve = law.velocity_estimate
-    if isinstance(ve, MeasuredVelocity | Observer):
-        out = _quadratic_roots(k1, k1 * mus)
-        if isinstance(ve, Observer):
-            obs = _quadratic_roots(float(ve.k2), np.array([float(ve.k3)]))
-            out = np.concatenate([out, np.repeat(obs, n)])
-        return out
-    if isinstance(ve, HighPassFilter):
-        k2 = float(ve.k2)
-        # companion matrices of s³ + k2 s² + k1 (k2 + μ) s + k1 k2 μ, one per μ
-        comp = np.zeros((len(mus), 3, 3), dtype=complex)
-        comp[:, 0, 0] = -k2
-        comp[:, 0, 1] = -k1 * (k2 + mus)
-        comp[:, 0, 2] = -k1 * k2 * mus
-        comp[:, 1, 0] = 1.0
-        comp[:, 2, 1] = 1.0
-        return np.linalg.eigvals(comp).reshape(-1)
-    raise InputError(f"no structured spectrum for {type(ve).__name__}")  # pragma: no cover
+    out = law.structured_spectrum(mus, n)
+    if out is None:
+        raise InputError(
+            f"the {law.kind} law has no structured spectrum: it needs full information "
+            "(ξ = x) and a velocity estimate with characteristic polynomials"
+        )
+    return out
 
 
-def _structured_eigenvalues(game: _GameBase, law: SeekingLaw, x_star: np.ndarray) -> np.ndarray:
+def _structured_eigenvalues(game: AbstractGame, law: SeekingLaw, x_star: np.ndarray) -> np.ndarray:
     H = np.asarray(game.jacobian(jnp.asarray(x_star)))
     return structured_spectrum(law, np.linalg.eigvals(H), game.n)
 
 
 def _has_structure(law: SeekingLaw) -> bool:
-    return isinstance(law.gradient_info, FullInformation) and isinstance(
-        law.velocity_estimate, MeasuredVelocity | Observer | HighPassFilter
-    )
+    return law.has_structured_spectrum
 
 
 def eigenvalues(
-    game: _GameBase,
+    game: AbstractGame,
     strategy: SeekingLaw,
     graph: Graph | None = None,
     *,
@@ -301,7 +282,7 @@ def eigenvalues(
 
 
 def spectral_abscissa(
-    game: _GameBase, strategy: SeekingLaw, graph: Graph | None = None, **kwargs: Any
+    game: AbstractGame, strategy: SeekingLaw, graph: Graph | None = None, **kwargs: Any
 ) -> float:
     """``α = max Re λ(J)``: negative iff the rest point is exponentially stable.
 
@@ -311,7 +292,7 @@ def spectral_abscissa(
 
 
 def is_stable(
-    game: _GameBase,
+    game: AbstractGame,
     strategy: SeekingLaw,
     graph: Graph | None = None,
     *,
@@ -323,7 +304,7 @@ def is_stable(
 
 
 def convergence_rate(
-    game: _GameBase, strategy: SeekingLaw, graph: Graph | None = None, **kwargs: Any
+    game: AbstractGame, strategy: SeekingLaw, graph: Graph | None = None, **kwargs: Any
 ) -> float:
     """The asymptotic exponential rate ``-α``: ``‖x(t) - x*‖ ~ e^{-rate·t}``.
 
@@ -344,7 +325,7 @@ class Stiffness:
 
 
 def stiffness(
-    game: _GameBase,
+    game: AbstractGame,
     strategy: SeekingLaw,
     graph: Graph | None = None,
     *,
@@ -380,7 +361,7 @@ def stiffness(
 
 
 def abscissa_function(
-    game: _GameBase, law: SeekingLaw, graph: Graph | None, x_star: Any
+    game: AbstractGame, law: SeekingLaw, graph: Graph | None, x_star: Any
 ) -> Callable[[dict[str, float]], float]:
     """A fast ``gains -> α`` for one law structure, for sweeps and tuning.
 

@@ -10,10 +10,10 @@ import numpy as np
 import scipy.optimize
 
 from .._equilibrium import nash_equilibrium
-from .._game import _GameBase
+from .._game import AbstractGame
 from .._graph import Graph
 from ..errors import InputError
-from ..laws import LAWS, SeekingLaw, gains_for
+from ..laws import SeekingLaw, law_spec
 from .linear import abscissa_function
 
 __all__ = ["TuneResult", "tune", "DEFAULT_BOUNDS"]
@@ -53,7 +53,7 @@ class TuneResult:
         return -self.start_abscissa
 
     def strategy(self) -> SeekingLaw:
-        return LAWS[self.kind](**self.gains)
+        return law_spec(self.kind)(**self.gains)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -70,7 +70,7 @@ class TuneResult:
 
 
 def tune(
-    game: _GameBase,
+    game: AbstractGame,
     kind: str,
     graph: Graph | None = None,
     *,
@@ -110,7 +110,9 @@ def tune(
     x_star
         The Nash equilibrium, if already known.
     """
-    start_g = gains_for(kind, start, name="start")
+    spec = law_spec(kind)
+    kind = spec.name
+    start_g = spec.gains(start, name="start")
     names = sorted(start_g)
     bounds = dict(bounds or {})
     unknown = set(bounds) - set(names)
@@ -122,7 +124,7 @@ def tune(
         if not (0 < lo < hi < np.inf):
             raise InputError(f"bounds[{name!r}] must satisfy 0 < low < high, got {(lo, hi)}")
         box.append((float(lo), float(hi)))
-    law = LAWS[kind](**start_g)
+    law = spec(**start_g)
     x_star = nash_equilibrium(game) if x_star is None else game.check_action("x_star", x_star)
     alpha = abscissa_function(game, law, graph, x_star)
     log_box = [(np.log(lo), np.log(hi)) for lo, hi in box]

@@ -42,17 +42,13 @@ from ..analysis import (
     theorem_gains,
     tune,
 )
-from ..analysis.theorems import THEOREMS, leader_follower_lambda
+from ..analysis.theorems import leader_follower_lambda
 from ..games import PAPER_X0, connectivity_game
 from ..laws import LAWS
-from ..plotting import LAW_TITLES
+from ..plotting import plot_stability_map
 from . import paper
 
 __all__ = ["LawAnalysis", "AnalysisReport", "run", "save", "STIFF_TOLERANCES"]
-
-#: Gains tied to a mapped gain in the stability maps: the distributed filter map
-#: spans (k1, k3) with k2 = 10 k1, the defaults' ratio, because Theorem 4 needs k2 > k1.
-MAP_TIES = {"distributed_filter": {"k2": ("k1", 10.0)}}
 
 #: Tolerances used with the implicit solver for stiff (certified) gain sets.
 STIFF_TOLERANCES = {"rtol": 1e-5, "atol": 1e-7}
@@ -199,9 +195,10 @@ def run(
     ts = np.linspace(0.0, t1, 401)
     laws: dict[str, LawAnalysis] = {}
     for kind in kinds:
-        distributed = kind.startswith("distributed")
+        spec = LAWS[kind]
+        distributed = spec.requires_graph
         G = graph if distributed else None
-        default = LAWS[kind](**paper.DEFAULT_GAINS[kind])
+        default = spec(**paper.DEFAULT_GAINS[kind])
         say(f"{kind}: theorem check and certified gains")
         check = theorem_conditions(game, default, G, constants=K)
         cert = theorem_gains(game, kind, G, constants=K)
@@ -220,7 +217,7 @@ def run(
             x_star=x_star,
             x_range=(0.1, 1e6),
             y_range=(1.0, 1e14) if distributed else (0.1, 1e6),
-            tied=MAP_TIES.get(kind),
+            tied=dict(spec.map_ties) or None,
             points={"default": default.gains(), "tuned": tuned.gains, "certified": cert.gains},
         )
         say(f"{kind}: simulating default, tuned and certified gains")
@@ -233,7 +230,7 @@ def run(
             sims[label], solvers[label] = _simulate_gains(game, law, G, x0, t1, ts)
         laws[kind] = LawAnalysis(
             kind=kind,
-            theorem=THEOREMS[kind],
+            theorem=spec.theorem.name,
             default_gains=default.gains(),
             default_satisfies=check.satisfied,
             default_reasons=check.reasons,
@@ -267,7 +264,7 @@ def save(report: AnalysisReport, out_dir: str | os.PathLike, *, dpi: int = 200) 
             written.append(p)
 
     for kind, la in report.laws.items():
-        fig, _ = la.stability_map.plot()
+        fig, _ = plot_stability_map(la.stability_map)
         savefig(fig, f"stability_map_{kind}")
 
     kinds = list(report.laws)
@@ -282,7 +279,7 @@ def save(report: AnalysisReport, out_dir: str | os.PathLike, *, dpi: int = 200) 
             gains = ", ".join(f"{k}={v:.3g}" for k, v in res.strategy.gains().items())
             d = np.maximum(res.distance_to(report.x_star), 1e-300)
             ax.semilogy(res.t, d, ls=styles[label], lw=1.6, label=f"{label}: {gains}")
-        ax.set_title(LAW_TITLES[kind], fontsize="medium")
+        ax.set_title(LAWS[kind].title, fontsize="medium")
         ax.set_xlabel("time $t$")
         ax.set_ylabel(r"$\|x(t) - x^*\|$")
         ax.set_ylim(1e-12, 10)

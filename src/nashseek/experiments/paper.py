@@ -36,16 +36,8 @@ from .._result import SimulationResult
 from .._simulate import simulate
 from ..errors import InputError
 from ..games import PAPER_X0, connectivity_game
-from ..laws import DEFAULT_GAINS as LIBRARY_DEFAULTS
-from ..laws import (
-    SeekingLaw,
-    distributed_filter_based,
-    distributed_observer_based,
-    filter_based,
-    gains_for,
-    observer_based,
-)
-from ..plotting import LAW_TITLES, plot_distance, plot_graph
+from ..laws import LAWS, SeekingLaw
+from ..plotting import plot_distance, plot_graph, plot_positions, plot_velocities
 
 __all__ = [
     "DEFAULT_GAINS",
@@ -67,21 +59,14 @@ PAPER_NASH_EQUILIBRIUM = (
 #: Output names of the four laws, in the paper's order.
 LAW_NAMES = ("observer", "filter", "distributed_observer", "distributed_filter")
 
-#: Default gains of the four laws (the paper's gain names).
-DEFAULT_GAINS: dict[str, dict[str, float]] = {k: dict(LIBRARY_DEFAULTS[k]) for k in LAW_NAMES}
+#: Default gains of the four laws (the paper's gain names; each law's ``LawSpec``).
+DEFAULT_GAINS: dict[str, dict[str, float]] = {k: dict(LAWS[k].default_gains) for k in LAW_NAMES}
 
 #: Default simulation horizon.
 DEFAULT_T1 = 10.0
 
 #: Sampling step of the recorded trajectories (and of the CSV rows).
 DEFAULT_DT = 0.01
-
-_CONSTRUCTORS = {
-    "observer": observer_based,
-    "filter": filter_based,
-    "distributed_observer": distributed_observer_based,
-    "distributed_filter": distributed_filter_based,
-}
 
 
 def default_graph() -> Graph:
@@ -95,9 +80,7 @@ def default_laws(gains: Mapping[str, Mapping[str, float]] | None = None) -> dict
     if unknown:
         raise InputError(f"gains names unknown law(s) {sorted(unknown)}; laws are {LAW_NAMES}")
     return {
-        name: _CONSTRUCTORS[name](
-            **gains_for(name, (gains or {}).get(name), name=f"gains[{name!r}]")
-        )
+        name: LAWS[name](**LAWS[name].gains((gains or {}).get(name), name=f"gains[{name!r}]"))
         for name in LAW_NAMES
     }
 
@@ -210,10 +193,10 @@ def save(example: PaperExample, out_dir: str | os.PathLike, *, dpi: int = 200) -
             written.append(path)
 
     for name, res in example.results.items():
-        title = LAW_TITLES[name]
-        fig, _ = res.plot_positions(x_star=example.x_star, title=f"Actions: {title}")
+        title = LAWS[name].title
+        fig, _ = plot_positions(res, x_star=example.x_star, title=f"Actions: {title}")
         savefig(fig, f"{name}_positions")
-        fig, _ = res.plot_velocities(title=f"Velocities: {title}")
+        fig, _ = plot_velocities(res, title=f"Velocities: {title}")
         savefig(fig, f"{name}_velocities")
         path = out / f"{name}.csv"
         res.to_csv(path)

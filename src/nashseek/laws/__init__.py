@@ -1,27 +1,43 @@
-"""Seeking laws and their parts (gradient information, velocity estimate)."""
+"""Seeking laws and their parts (gradient information, velocity estimate).
 
-from ._base import GradientInformation as GradientInformation
+Each named law is described once by a :class:`LawSpec` in its own file;
+:data:`LAWS` lists them by name. A spec is callable: ``LAWS["observer"](k1=4,
+k2=10, k3=20)`` builds the law.
+"""
+
+from . import filter as _filter  # noqa: F401  (registers the filter laws)
+from . import measured as _measured  # noqa: F401  (registers velocity feedback)
+from . import observer as _observer  # noqa: F401  (registers the observer laws)
+from ._base import AbstractGradientInformation as AbstractGradientInformation
+from ._base import AbstractPart as AbstractPart
+from ._base import AbstractVelocityEstimate as AbstractVelocityEstimate
 from ._base import SeekingLaw as SeekingLaw
 from ._base import State as State
-from ._base import VelocityEstimate as VelocityEstimate
-from .defaults import DEFAULT_GAINS as DEFAULT_GAINS
-from .defaults import gains_for as gains_for
+from ._spec import LAWS as LAWS
+from ._spec import Constants as Constants
+from ._spec import LawSpec as LawSpec
+from ._spec import Theorem as Theorem
+from ._spec import law_spec as law_spec
+from .filter import DISTRIBUTED_FILTER as DISTRIBUTED_FILTER
+from .filter import FILTER as FILTER
 from .filter import HighPassFilter as HighPassFilter
 from .filter import distributed_filter_based as distributed_filter_based
 from .filter import filter_based as filter_based
 from .gradient import ConsensusEstimate as ConsensusEstimate
 from .gradient import FullInformation as FullInformation
+from .measured import VELOCITY_FEEDBACK as VELOCITY_FEEDBACK
 from .measured import MeasuredVelocity as MeasuredVelocity
 from .measured import velocity_feedback as velocity_feedback
+from .observer import DISTRIBUTED_OBSERVER as DISTRIBUTED_OBSERVER
+from .observer import OBSERVER as OBSERVER
 from .observer import Observer as Observer
 from .observer import distributed_observer_based as distributed_observer_based
 from .observer import observer_based as observer_based
 
-#: The constructors of the named laws, keyed by ``SeekingLaw.kind``.
-LAWS = {
-    "observer": observer_based,
-    "filter": filter_based,
-    "distributed_observer": distributed_observer_based,
-    "distributed_filter": distributed_filter_based,
-    "velocity_feedback": velocity_feedback,
-}
+#: The default gains of every named law (a view of each :class:`LawSpec`).
+DEFAULT_GAINS = {name: dict(spec.default_gains) for name, spec in LAWS.items()}
+
+
+def gains_for(kind, overrides=None, *, name="gains"):
+    """The default gains of law ``kind`` updated by ``overrides`` (see :meth:`LawSpec.gains`)."""
+    return law_spec(kind).gains(overrides, name=name)

@@ -6,84 +6,114 @@ Every law of the paper has the shape
 
 and is made of two swappable parts, each owning its state and dynamics:
 
-- :class:`GradientInformation` decides *where* player ``i`` evaluates its
-  partial gradient: at the true ``x`` (centralized, eqs. d2, eq1) or at its
-  consensus estimate ``z_i`` (distributed, eqs. dd2-dd3, Y1-Y2).
-- :class:`VelocityEstimate` produces ``ŵ_i``: the measured velocity (the
-  full-state baseline), the observer ``v̄_i`` (eq. d3) or the high-pass filter
-  output ``y_i`` (eqs. eq2-eq3).
+- :class:`AbstractGradientInformation` decides *where* player ``i``
+  evaluates its partial gradient: at the true ``x`` (centralized, eqs. d2,
+  eq1) or at its consensus estimate ``z_i`` (distributed, eqs. dd2-dd3,
+  Y1-Y2).
+- :class:`AbstractVelocityEstimate` produces ``ŵ_i``: the measured velocity
+  (the full-state baseline), the observer ``v̄_i`` (eq. d3) or the high-pass
+  filter output ``y_i`` (eqs. eq2-eq3).
 
-All parts are :class:`equinox.Module` pytrees: gains are array leaves (so a
-change of gain does not recompile, and gains can be vmapped), and the state of
-each part is a dict of named arrays.
+Both are abstract :class:`equinox.Module` classes: a new part subclasses one
+and implements its abstract methods. Gains are array leaves (a change of gain
+does not recompile, and gains can be vmapped); the state of each part is a
+dict of named arrays. Every method receives the time ``t`` and the *measured*
+signals (what the measurement model lets the law see), never the plant's
+true state.
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any, ClassVar, NamedTuple
+import abc
+from typing import Any, ClassVar, NamedTuple
 
 import equinox as eqx
 import jax
+import jax.numpy as jnp
+import numpy as np
 
 from .._validation import check_gain
 from ..errors import InputError
+from ._spec import LawSpec
 
-if TYPE_CHECKING:
-    from .._game import _GameBase
-    from .._graph import GraphOperator
-
-__all__ = ["State", "GradientInformation", "VelocityEstimate", "SeekingLaw"]
+__all__ = [
+    "State",
+    "AbstractPart",
+    "AbstractGradientInformation",
+    "AbstractVelocityEstimate",
+    "SeekingLaw",
+    "Gains",
+]
 
 Gains = dict[str, Any]
 
 
 class State(NamedTuple):
-    """The closed-loop state: the plant ``(x, v)`` and each part's own state."""
+    """The closed-loop state.
+
+    ``x`` and ``v`` are the plant (eq. d1); ``gradient`` and ``velocity``
+    the law parts' own states by name; ``measurement`` the measurement
+    model's state (empty for the exact measurement); ``hold`` an input held
+    between samples (empty in continuous time).
+    """
 
     x: jax.Array
     v: jax.Array
-    gradient: dict[str, jax.Array]
-    velocity: dict[str, jax.Array]
+    gradient: dict[str, jax.Array] = {}
+    velocity: dict[str, jax.Array] = {}
+    measurement: dict[str, jax.Array] = {}
+    hold: dict[str, jax.Array] = {}
 
 
-class _Part(eqx.Module):
-    """Common machinery of the two kinds of law parts."""
+class AbstractPart(eqx.Module):
+    """What every law part offers: its gains and the names of its states.
+
+    Concrete parts declare ``state_names`` (the keys of the dict their
+    ``init`` returns) and ``signal_names`` (derived signals they record), and
+    override :meth:`gains` and :meth:`with_gains` if they have gains.
+    """
+
+    state_names: ClassVar[tuple[str, ...]] = ()
+    signal_names: ClassVar[tuple[str, ...]] = ()
 
     def gains(self) -> Gains:
         """This part's gains, keyed by the paper's names."""
         return {}
 
-    def with_gains(self, gains: Gains) -> _Part:
+    def with_gains(self, gains: Gains) -> AbstractPart:
         """A copy with the gains named in ``gains`` (paper names) replaced."""
         return self
 
 
-class GradientInformation(_Part):
-    """Where each player evaluates its own partial gradient."""
+class AbstractGradientInformation(AbstractPart):
+    """Where each player evaluates its own partial gradient.
+
+    Implement :meth:`gradient`; stateful parts also implement :meth:`init`,
+    :meth:`equilibrium`, :meth:`rhs` and the error coordinates.
+    """
 
     #: whether the part needs a communication graph
     requires_graph: ClassVar[bool] = False
+    #: whether ``ξ_i = x`` exactly, so that the linearised closed loop is a
+    #: polynomial in ``H`` (see :meth:`SeekingLaw.structured_spectrum`)
+    uses_true_actions: ClassVar[bool] = False
 
-    def init(self, x0: jax.Array, game: _GameBase) -> dict[str, jax.Array]:
+    def init(self, x0: jax.Array, game: Any) -> dict[str, jax.Array]:
         """The default (zero) initial state."""
         return {}
 
-    def equilibrium(self, x_star: jax.Array, game: _GameBase) -> dict[str, jax.Array]:
+    def equilibrium(self, x_star: jax.Array, game: Any) -> dict[str, jax.Array]:
         """The part's state when the closed loop rests at ``x*``."""
         return {}
 
-    def gradient(self, state: dict[str, jax.Array], x: jax.Array, game: _GameBase) -> jax.Array:
-        """``[∂f_i/∂x_i(ξ_i)]_i``, shape ``(n,)``."""
-        raise NotImplementedError
+    @abc.abstractmethod
+    def gradient(self, t: Any, state: dict[str, jax.Array], x: jax.Array, game: Any) -> jax.Array:
+        """``[∂f_i/∂x_i(ξ_i)]_i``, shape ``(n,)``, from the measured actions ``x``."""
 
     def rhs(
-        self,
-        state: dict[str, jax.Array],
-        x: jax.Array,
-        game: _GameBase,
-        graph: GraphOperator | None,
+        self, t: Any, state: dict[str, jax.Array], x: jax.Array, game: Any, graph: Any
     ) -> dict[str, jax.Array]:
-        """Time derivative of the part's state."""
+        """Time derivative of the part's state; ``graph`` is the operator at ``t``."""
         return {}
 
     def to_errors(self, state: dict[str, jax.Array], x: jax.Array) -> dict[str, jax.Array]:
@@ -98,8 +128,14 @@ class GradientInformation(_Part):
         return dict(errors)
 
 
-class VelocityEstimate(_Part):
-    """The signal ``ŵ`` that stands in for the velocity in the control law."""
+class AbstractVelocityEstimate(AbstractPart):
+    """The signal ``ŵ`` that stands in for the velocity in the control law.
+
+    Implement :meth:`output`; stateful estimates also implement :meth:`init`,
+    :meth:`equilibrium`, :meth:`rhs` and the error coordinates, and
+    :meth:`characteristic_polynomials` where their linearised loop is a
+    polynomial in ``H``.
+    """
 
     #: whether the estimate uses the (unmeasurable) true velocity
     uses_velocity: ClassVar[bool] = False
@@ -110,19 +146,20 @@ class VelocityEstimate(_Part):
     def equilibrium(self, x_star: jax.Array) -> dict[str, jax.Array]:
         return {}
 
-    def output(self, state: dict[str, jax.Array], x: jax.Array, v: jax.Array) -> jax.Array:
-        """``ŵ``, shape ``(n,)``."""
-        raise NotImplementedError
+    @abc.abstractmethod
+    def output(self, t: Any, state: dict[str, jax.Array], x: jax.Array, v: jax.Array) -> jax.Array:
+        """``ŵ``, shape ``(n,)``, from the measured ``x`` (and ``v``)."""
 
     def signals(
-        self, state: dict[str, jax.Array], x: jax.Array, v: jax.Array
+        self, t: Any, state: dict[str, jax.Array], x: jax.Array, v: jax.Array
     ) -> dict[str, jax.Array]:
         """Named derived signals worth recording (e.g. the filter output ``y``)."""
         return {}
 
     def rhs(
-        self, state: dict[str, jax.Array], x: jax.Array, v: jax.Array, u: jax.Array
+        self, t: Any, state: dict[str, jax.Array], x: jax.Array, v: jax.Array, u: jax.Array
     ) -> dict[str, jax.Array]:
+        """Time derivative of the state; ``u`` is the input the plant receives."""
         return {}
 
     def to_errors(
@@ -137,6 +174,29 @@ class VelocityEstimate(_Part):
         """Inverse of :meth:`to_errors`."""
         return dict(errors)
 
+    def characteristic_polynomials(
+        self, k1: float, mus: np.ndarray, n: int
+    ) -> list[np.ndarray] | None:
+        """Polynomials whose roots are the closed loop's eigenvalues, or None.
+
+        With full information (``ξ = x``) and ``H = H(x*)`` with eigenvalues
+        ``mus``, the linearised loop of ``u = -k1 (P(x) + ŵ)`` decouples along
+        the eigenvectors of ``H``. Return a list of coefficient arrays of
+        shape ``(M, d + 1)`` (highest degree first); the spectrum is the union
+        of the roots of every row. ``n`` is the number of action coordinates.
+        """
+        return None
+
+
+def _gain_repr(value: Any) -> str:
+    try:
+        arr = np.asarray(value)
+    except Exception:  # traced values have no concrete value to show
+        return "<traced>"
+    if arr.ndim == 0:
+        return f"{float(arr):g}"
+    return f"<batch {arr.shape}>"
+
 
 class SeekingLaw(eqx.Module):
     """A seeking law ``u = -k1 (∂_i f_i(ξ_i) + ŵ_i)`` built from its two parts.
@@ -144,39 +204,79 @@ class SeekingLaw(eqx.Module):
     Use the constructors :func:`~nashseek.observer_based`,
     :func:`~nashseek.filter_based`, :func:`~nashseek.distributed_observer_based`,
     :func:`~nashseek.distributed_filter_based` and
-    :func:`~nashseek.velocity_feedback`, or compose your own.
+    :func:`~nashseek.velocity_feedback`, or compose your own from parts.
+
+    Parameters
+    ----------
+    k1
+        The gradient and damping gain.
+    gradient_info
+        An :class:`AbstractGradientInformation`.
+    velocity_estimate
+        An :class:`AbstractVelocityEstimate`.
+    spec
+        The :class:`~nashseek.laws.LawSpec` of a named law (set by its
+        constructor); None for a custom composition.
+    name
+        Display name of a custom composition (``kind``).
+
+    Raises
+    ------
+    InputError
+        If a part has the wrong type, or the two parts (or ``k1``) share a gain
+        name or a state name.
     """
 
     k1: jax.Array
-    gradient_info: GradientInformation
-    velocity_estimate: VelocityEstimate
-    kind: str = eqx.field(static=True, default="custom")
-    equations: str = eqx.field(static=True, default="")
+    gradient_info: AbstractGradientInformation
+    velocity_estimate: AbstractVelocityEstimate
+    spec: LawSpec | None = eqx.field(static=True, default=None)
+    name: str = eqx.field(static=True, default="custom")
 
     def __init__(
         self,
         k1: Any,
-        gradient_info: GradientInformation,
-        velocity_estimate: VelocityEstimate,
+        gradient_info: AbstractGradientInformation,
+        velocity_estimate: AbstractVelocityEstimate,
         *,
-        kind: str = "custom",
-        equations: str = "",
+        spec: LawSpec | None = None,
+        name: str = "custom",
     ):
-        if not isinstance(gradient_info, GradientInformation):
+        if not isinstance(gradient_info, AbstractGradientInformation):
             raise InputError(
-                "gradient_info must be a GradientInformation part, got "
+                "gradient_info must be a gradient-information part "
+                "(a subclass of nashseek.laws.AbstractGradientInformation), got "
                 f"{type(gradient_info).__name__}"
             )
-        if not isinstance(velocity_estimate, VelocityEstimate):
+        if not isinstance(velocity_estimate, AbstractVelocityEstimate):
             raise InputError(
-                "velocity_estimate must be a VelocityEstimate part, got "
+                "velocity_estimate must be a velocity-estimate part "
+                "(a subclass of nashseek.laws.AbstractVelocityEstimate), got "
                 f"{type(velocity_estimate).__name__}"
             )
+        if spec is not None and not isinstance(spec, LawSpec):
+            raise InputError(f"spec must be a LawSpec or None, got {type(spec).__name__}")
+        _check_disjoint(gradient_info, velocity_estimate)
         self.k1 = check_gain("k1", k1)
         self.gradient_info = gradient_info
         self.velocity_estimate = velocity_estimate
-        self.kind = kind
-        self.equations = equations
+        self.spec = spec
+        self.name = spec.name if spec is not None else str(name)
+
+    # -- identity ----------------------------------------------------------
+    @property
+    def kind(self) -> str:
+        """The law's name (``"observer"``, ...), or ``name`` for a custom law."""
+        return self.name
+
+    @property
+    def equations(self) -> str:
+        """The paper's equation labels, e.g. ``"(d2)-(d3)"``."""
+        return self.spec.equations if self.spec is not None else ""
+
+    @property
+    def title(self) -> str:
+        return self.spec.title if self.spec is not None else self.name
 
     @property
     def requires_graph(self) -> bool:
@@ -187,11 +287,29 @@ class SeekingLaw(eqx.Module):
         """True unless the law feeds back the measured velocity."""
         return not self.velocity_estimate.uses_velocity
 
-    def gains(self) -> dict[str, float]:
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        return self.gradient_info.state_names + self.velocity_estimate.state_names
+
+    # -- the control law ---------------------------------------------------
+    def command(
+        self,
+        t: Any,
+        gradient_state: dict[str, jax.Array],
+        velocity_state: dict[str, jax.Array],
+        x: jax.Array,
+        v: jax.Array,
+        game: Any,
+    ) -> jax.Array:
+        """``u = -k1 (∂_i f_i(ξ_i) + ŵ_i)`` (eqs. d2, eq1, dd2, Y1) from measured ``x, v``."""
+        grad = self.gradient_info.gradient(t, gradient_state, x, game)
+        w_hat = self.velocity_estimate.output(t, velocity_state, x, v)
+        return -self.k1 * (grad + w_hat)
+
+    # -- gains -------------------------------------------------------------
+    def gains(self) -> dict[str, Any]:
         """All gains, keyed by the paper's names (``k1``, ``k2``, ...)."""
-        out = {"k1": self.k1}
-        out.update(self.velocity_estimate.gains())
-        out.update(self.gradient_info.gains())
+        out = {"k1": self.k1, **self.velocity_estimate.gains(), **self.gradient_info.gains()}
         return {k: _to_float(v) for k, v in sorted(out.items())}
 
     def with_gains(self, **gains: Any) -> SeekingLaw:
@@ -210,16 +328,87 @@ class SeekingLaw(eqx.Module):
         if "k1" in gains:
             new = eqx.tree_at(lambda law: law.k1, new, check_gain("k1", gains["k1"]))
         new = eqx.tree_at(
-            lambda law: law.velocity_estimate,
-            new,
-            self.velocity_estimate.with_gains(gains),
+            lambda law: law.velocity_estimate, new, self.velocity_estimate.with_gains(gains)
         )
-        new = eqx.tree_at(lambda law: law.gradient_info, new, self.gradient_info.with_gains(gains))
-        return new
+        return eqx.tree_at(
+            lambda law: law.gradient_info, new, self.gradient_info.with_gains(gains)
+        )
+
+    # -- analysis ----------------------------------------------------------
+    @property
+    def has_structured_spectrum(self) -> bool:
+        """Whether :meth:`structured_spectrum` applies (full information and an
+        estimate with characteristic polynomials)."""
+        return self.gradient_info.uses_true_actions and (
+            self.velocity_estimate.characteristic_polynomials(1.0, np.zeros(1), 1) is not None
+        )
+
+    def structured_spectrum(self, mus: np.ndarray, n: int | None = None) -> np.ndarray | None:
+        """Closed-loop eigenvalues from the eigenvalues ``mus`` of ``H(x*)``, or None.
+
+        Available when the gradient part uses the true actions and the velocity
+        estimate provides :meth:`~AbstractVelocityEstimate.characteristic_polynomials`.
+        """
+        if not self.has_structured_spectrum:
+            return None
+        mus = np.asarray(mus)
+        polys = self.velocity_estimate.characteristic_polynomials(
+            float(self.k1), mus, len(mus) if n is None else n
+        )
+        if polys is None:
+            return None
+        return np.concatenate([polynomial_roots(p) for p in polys])
 
     def __repr__(self) -> str:
-        g = ", ".join(f"{k}={v:g}" for k, v in self.gains().items())
+        g = ", ".join(f"{k}={_gain_repr(v)}" for k, v in self.gains().items())
         return f"SeekingLaw({self.kind}: {g})"
+
+
+def polynomial_roots(coeffs: np.ndarray) -> np.ndarray:
+    """All roots of each row of ``coeffs`` (monic, highest degree first), flattened.
+
+    Quadratics use the closed form; higher degrees the companion matrix.
+    """
+    coeffs = np.atleast_2d(np.asarray(coeffs, dtype=complex))
+    coeffs = coeffs / coeffs[:, :1]
+    degree = coeffs.shape[1] - 1
+    if degree == 1:
+        return -coeffs[:, 1]
+    if degree == 2:
+        b, c = coeffs[:, 1], coeffs[:, 2]
+        disc = np.sqrt(b * b / 4 - c + 0j)
+        return np.concatenate([-b / 2 + disc, -b / 2 - disc])
+    comp = np.zeros((len(coeffs), degree, degree), dtype=complex)
+    comp[:, 0, :] = -coeffs[:, 1:]
+    comp[:, np.arange(1, degree), np.arange(degree - 1)] = 1.0
+    return np.linalg.eigvals(comp).reshape(-1)
+
+
+def _check_disjoint(gradient_info: AbstractPart, velocity_estimate: AbstractPart) -> None:
+    """Reject parts whose gain names or state names collide."""
+    g_name, v_name = type(gradient_info).__name__, type(velocity_estimate).__name__
+    for what, a, b in (
+        ("gain", set(gradient_info.gains()), set(velocity_estimate.gains())),
+        (
+            "state",
+            set(gradient_info.state_names + gradient_info.signal_names),
+            set(velocity_estimate.state_names + velocity_estimate.signal_names),
+        ),
+    ):
+        shared = a & b
+        if what == "gain":
+            for part, names in ((g_name, a), (v_name, b)):
+                if "k1" in names:
+                    raise InputError(
+                        f"the {part} part has a gain named 'k1', which is the law's own "
+                        "gradient gain: give the part's gain another name"
+                    )
+        if shared:
+            raise InputError(
+                f"the {g_name} and {v_name} parts both have a {what} named "
+                f"{sorted(shared)}: gain and state names must be unique within a law "
+                "(rename one, e.g. ConsensusEstimate(..., label='k4'))"
+            )
 
 
 def _to_float(v: Any) -> Any:
@@ -234,3 +423,8 @@ def replace_gain(part: eqx.Module, field: str, name: str, gains: Gains) -> eqx.M
     if name not in gains:
         return part
     return eqx.tree_at(lambda p: getattr(p, field), part, check_gain(name, gains[name]))
+
+
+def zeros_like_dict(d: dict[str, jax.Array]) -> dict[str, jax.Array]:
+    """A dict of zeros with the same keys and shapes (derivative of a held value)."""
+    return {k: jnp.zeros_like(v) for k, v in d.items()}

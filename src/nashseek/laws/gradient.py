@@ -15,26 +15,28 @@ import jax.numpy as jnp
 
 from .._validation import check_gain
 from ..errors import InputError
-from ._base import GradientInformation, replace_gain
+from ._base import AbstractGradientInformation, replace_gain
 
-__all__ = ["FullInformation", "ConsensusEstimate"]
+__all__ = ["FullInformation", "ConsensusEstimate", "SelfEstimate"]
 
 
-class FullInformation(GradientInformation):
+class FullInformation(AbstractGradientInformation):
     """Every player knows the whole action profile: ``ξ_i = x``.
 
     This is the centralized setting of Section III of the paper, eqs. (d2)
     and (eq1). No state.
     """
 
-    def gradient(self, state, x, game):
+    uses_true_actions: ClassVar[bool] = True
+
+    def gradient(self, t, state, x, game):
         return game.pseudo_gradient(x)
 
 
 SelfEstimate = Literal["consensus", "measured"]
 
 
-class ConsensusEstimate(GradientInformation):
+class ConsensusEstimate(AbstractGradientInformation):
     """Leader-following consensus estimates ``z_i`` of the action profile.
 
     Player ``i`` keeps ``z_i ∈ R^n``, its estimate of ``x``, and evaluates its
@@ -69,12 +71,15 @@ class ConsensusEstimate(GradientInformation):
     self_estimate: str = eqx.field(static=True, default="consensus")
 
     requires_graph: ClassVar[bool] = True
+    state_names: ClassVar[tuple[str, ...]] = ("z",)
 
     def __init__(self, gain: Any, *, label: str = "k", self_estimate: SelfEstimate = "consensus"):
         if self_estimate not in ("consensus", "measured"):
             raise InputError(
                 f"self_estimate must be 'consensus' or 'measured', got {self_estimate!r}"
             )
+        if not isinstance(label, str) or not label:
+            raise InputError(f"label must be a non-empty string, got {label!r}")
         self.gain = check_gain(label, gain)
         self.label = label
         self.self_estimate = self_estimate
@@ -98,7 +103,7 @@ class ConsensusEstimate(GradientInformation):
         own = jnp.asarray(game.owner)[None, :] == jnp.arange(game.n_players)[:, None]
         return jnp.where(own, x[None, :], z)
 
-    def gradient(self, state, x, game):
+    def gradient(self, t, state, x, game):
         return game.player_gradients(self.points(state["z"], x, game))
 
     def to_errors(self, state, x):
@@ -107,7 +112,7 @@ class ConsensusEstimate(GradientInformation):
     def from_errors(self, errors, x):
         return {"z": errors["z"] + x[None, :]}
 
-    def rhs(self, state, x, game, graph):
+    def rhs(self, t, state, x, game, graph):
         z = state["z"]
-        anchor = graph.adjacency[:, jnp.asarray(game.owner)]  # a_{i, owner(c)}
+        anchor = graph.anchor_weights(game.owner)  # a_{i, owner(c)}, shape (N, n)
         return {"z": -self.gain * (graph.laplacian_apply(z) + anchor * (z - x[None, :]))}

@@ -12,24 +12,41 @@ and feeds back ``v̄_i`` in place of the velocity (eq. d2):
 ``u_i = -k1 ∂f_i/∂x_i(x) - k1 v̄_i``. The observation error
 ``(x̃, ṽ) = (x̄ - x, v̄ - v)`` obeys the linear system
 ``x̃' = -k2 x̃ + ṽ``, ``ṽ' = -k3 x̃``, which is Hurwitz for all ``k2, k3 > 0``
-(proof of Theorem 1).
+(proof of Theorem 1). The observer integrates the input the plant actually
+receives (after the actuator model), so this error system stays exact under
+saturation.
+
+This file also holds the exact gain conditions of Theorem 1 and of Theorem 3
+with Lemma 1, and the descriptions (:class:`~nashseek.laws.LawSpec`) of both
+laws.
 """
 
 from __future__ import annotations
 
-from typing import Any
+import math
+from typing import Any, ClassVar
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from .._validation import check_gain
-from ._base import SeekingLaw, VelocityEstimate, replace_gain
+from ._base import AbstractVelocityEstimate, SeekingLaw, replace_gain
+from ._spec import LawSpec, Theorem, register
 from .gradient import ConsensusEstimate, FullInformation, SelfEstimate
 
-__all__ = ["Observer", "observer_based", "distributed_observer_based"]
+__all__ = [
+    "Observer",
+    "observer_based",
+    "distributed_observer_based",
+    "Theorem1",
+    "Theorem3",
+    "OBSERVER",
+    "DISTRIBUTED_OBSERVER",
+]
 
 
-class Observer(VelocityEstimate):
+class Observer(AbstractVelocityEstimate):
     """The velocity observer of eq. (d3); ``ŵ = v̄``.
 
     State: ``xbar`` (``x̄``) and ``vbar`` (``v̄``), one per action coordinate.
@@ -37,6 +54,8 @@ class Observer(VelocityEstimate):
 
     k2: jax.Array
     k3: jax.Array
+
+    state_names: ClassVar[tuple[str, ...]] = ("xbar", "vbar")
 
     def __init__(self, k2: Any, k3: Any):
         self.k2 = check_gain("k2", k2)
@@ -54,7 +73,7 @@ class Observer(VelocityEstimate):
     def equilibrium(self, x_star):
         return {"xbar": x_star, "vbar": jnp.zeros_like(x_star)}
 
-    def output(self, state, x, v):
+    def output(self, t, state, x, v):
         return state["vbar"]
 
     def to_errors(self, state, x, v):
@@ -63,12 +82,19 @@ class Observer(VelocityEstimate):
     def from_errors(self, errors, x, v):
         return {"xbar": errors["xbar"] + x, "vbar": errors["vbar"] + v}
 
-    def rhs(self, state, x, v, u):
+    def rhs(self, t, state, x, v, u):
         innovation = state["xbar"] - x
         return {
             "xbar": -self.k2 * innovation + state["vbar"],
             "vbar": -self.k3 * innovation + u,
         }
+
+    def characteristic_polynomials(self, k1, mus, n):
+        # plant with v̄ = v: s² + k1 s + k1 μ per eigenvalue μ of H; the observer
+        # error (x̃, ṽ) decouples with s² + k2 s + k3, once per coordinate
+        plant = np.stack([np.ones_like(mus), np.full_like(mus, k1), k1 * mus], axis=1)
+        error = np.tile([1.0, float(self.k2), float(self.k3)], (n, 1))
+        return [plant, error]
 
 
 def observer_based(*, k1: Any, k2: Any, k3: Any) -> SeekingLaw:
@@ -88,9 +114,7 @@ def observer_based(*, k1: Any, k2: Any, k3: Any) -> SeekingLaw:
     k2, k3
         Observer gains.
     """
-    return SeekingLaw(
-        k1, FullInformation(), Observer(k2, k3), kind="observer", equations="(d2)-(d3)"
-    )
+    return SeekingLaw(k1, FullInformation(), Observer(k2, k3), spec=OBSERVER)
 
 
 def distributed_observer_based(
@@ -121,6 +145,116 @@ def distributed_observer_based(
         k1,
         ConsensusEstimate(k4, label="k4", self_estimate=self_estimate),
         Observer(k2, k3),
-        kind="distributed_observer",
-        equations="(dd2)-(dd3)",
+        spec=DISTRIBUTED_OBSERVER,
     )
+
+
+class Theorem1(Theorem):
+    """Theorem 1 (observer law, d2-d3).
+
+    ``k1 > ε2 (2 ε1 h + c) / (ε1 (2 ε2 - 1))`` with ``0 < ε1 < 2m/c`` and
+    ``ε2 > 1/2``. The right side is ``ε2/(2ε2 - 1) · (2h + c/ε1)``, decreasing
+    in both ``ε``; its infimum over the admissible set is ``h + c²/(4m)``, not
+    attained. So the theorem holds iff ``k1 > h + c²/(4m)`` (and ``m > 0``);
+    ``k2, k3 > 0`` are free.
+    """
+
+    name = "Theorem 1"
+    bounded_gains = ("k1",)
+    free_gains = ("k2", "k3")
+
+    def bounds(self, K, lam, gains):
+        fail = self.not_monotone(K)
+        if fail is not None:
+            return fail
+        return {"k1": K.h + K.coupling**2 / (4 * K.m)}, []
+
+    def certify(self, K, lam, *, margin, free):
+        m, h, c = K.m, K.h, K.coupling
+        k1 = margin * (h + c**2 / (4 * m))
+        # ε1 in (c/(2(k1 - h)), 2m/c): take the geometric mean
+        e1 = math.sqrt(c / (2 * (k1 - h)) * (2 * m / c))
+        r = k1 / (2 * h + c / e1)  # > 1
+        eps = {"epsilon1": e1, "epsilon2": 2 * r / (2 * r - 1)}
+        return {"k1": k1, "k2": free["k2"], "k3": free["k3"]}, eps
+
+
+class Theorem3(Theorem):
+    """Theorem 3 with Lemma 1 (distributed observer law, dd2-dd3).
+
+    With ``a = k1 - h - (√N + L)/2`` and ``b = k4 λ - √N/2 - k1² L/2``, the
+    ``ε3``-condition on ``k1`` holds for some ``ε3 > 1/2`` iff ``ε1 > c/(2a)``
+    (needs ``a > 0``), the ``k4``-condition iff ``ε2 > N L/(2b)`` (needs
+    ``b > 0``), and the constraint ``c ε1/2 + N L ε2/2 < m`` then admits such
+    ``ε1, ε2`` iff ``c²/(4a) + N² L²/(4b) < m``. Binding bounds:
+    ``k1 > h + (√N + L)/2 + c²/(4m)`` and, for that ``k1``,
+    ``k4 > (√N/2 + k1² L/2 + N² L²/(4 (m - c²/(4a)))) / λ``.
+    """
+
+    name = "Theorem 3"
+    bounded_gains = ("k1", "k4")
+    free_gains = ("k2", "k3")
+
+    def bounds(self, K, lam, gains):
+        fail = self.not_monotone(K)
+        if fail is not None:
+            return fail
+        reasons = self.disconnected(lam)
+        if reasons is not None:
+            return {"k1": math.inf, "k4": math.inf}, reasons
+        m, h, L, N, c = K.m, K.h, K.l_max, K.n_players, K.coupling
+        rN = math.sqrt(N)
+        k1 = gains["k1"]
+        k1_bound = h + (rN + L) / 2 + c**2 / (4 * m)
+        if k1 > k1_bound:
+            slack = m - c**2 / (4 * (k1 - h - (rN + L) / 2))
+            k4_bound = (rN / 2 + k1**2 * L / 2 + (N * L) ** 2 / (4 * slack)) / lam
+        else:
+            k4_bound = math.inf
+        return {"k1": k1_bound, "k4": k4_bound}, []
+
+    def certify(self, K, lam, *, margin, free):
+        m, h, L, N, c = K.m, K.h, K.l_max, K.n_players, K.coupling
+        rN = math.sqrt(N)
+        k1 = margin * (h + (rN + L) / 2 + c**2 / (4 * m))
+        a = k1 - h - (rN + L) / 2
+        s1 = c**2 / (4 * a)
+        R = m - s1  # > 0
+        e1 = 2 * (s1 + R / 3) / c
+        e2 = 2 * R / (3 * N * L) if L > 0 else 1.0
+        k4 = margin * (rN / 2 + N * L / (2 * e2) + k1**2 * L / 2) / lam
+        r = k1 / (h + c / (2 * e1) + (rN + L) / 2)  # > 1
+        eps = {"epsilon1": e1, "epsilon2": e2, "epsilon3": r / (r - 1)}
+        return {"k1": k1, "k2": free["k2"], "k3": free["k3"], "k4": k4}, eps
+
+
+OBSERVER = register(
+    LawSpec(
+        name="observer",
+        title="observer-based law (d2)-(d3)",
+        equations="(d2)-(d3)",
+        build=observer_based,
+        # slowest plant modes at rate k1/2 = 2; observer poles (roots of
+        # s² + k2 s + k3) at -2.8 and -7.2
+        default_gains={"k1": 4.0, "k2": 10.0, "k3": 20.0},
+        requires_graph=False,
+        theorem=Theorem1(),
+        map_axes=("k1", "k2"),
+    )
+)
+
+DISTRIBUTED_OBSERVER = register(
+    LawSpec(
+        name="distributed_observer",
+        title="distributed observer-based law (dd2)-(dd3)",
+        equations="(dd2)-(dd3)",
+        build=distributed_observer_based,
+        # consensus fast enough that z settles before x (on the paper's ring,
+        # below about 50 the loop is unstable)
+        default_gains={"k1": 4.0, "k2": 10.0, "k3": 20.0, "k4": 200.0},
+        requires_graph=True,
+        theorem=Theorem3(),
+        map_axes=("k1", "k4"),
+        map_ranges=((0.1, 1e5), (1.0, 1e14)),
+    )
+)

@@ -1,0 +1,233 @@
+"""The pure core: integrate a closed loop, return a pytree of JAX arrays.
+
+:func:`solve` sits between validated inputs and a result. It takes a
+:class:`~nashseek.ClosedLoop` and an initial :class:`~nashseek.laws.State`
+(from :meth:`~nashseek.ClosedLoop.initial_state`) and returns a
+:class:`Solution`. It never raises inside a trace: a failed solve is
+reported by :attr:`Solution.result`, and the caller decides what to do
+(:func:`~nashseek.simulate` raises a typed error).
+
+Every number is a traced leaf: gains, game parameters, graph weights, initial
+states, ``t0``, ``t1``, the saved times, the tolerances and the divergence
+bound. So one compiled program serves them all, and ``jax.vmap`` batches over
+any of them::
+
+    loop = ns.closed_loop(game, law)
+    s0s = jax.vmap(loop.initial_state)(x0s)              # (B, n) initial actions
+    sols = jax.vmap(ns.solve, in_axes=(None, 0, None))(loop, s0s, ts)
+    sols.x.shape                                         # (B, T, n)
+"""
+
+from __future__ import annotations
+
+import enum
+from typing import Any
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from ._closed_loop import ClosedLoop
+from .laws._base import State
+
+__all__ = ["Solution", "Outcome", "solve", "default_controller"]
+
+
+class Outcome(enum.IntEnum):
+    """How a solve ended (the value of :attr:`Solution.result`)."""
+
+    #: reached ``t1``
+    SUCCESS = 0
+    #: the state became non-finite or exceeded the divergence bound
+    DIVERGED = 1
+    #: the solver used all ``max_steps`` steps
+    MAX_STEPS = 2
+    #: another solver failure (e.g. an implicit solver's Newton iteration)
+    FAILED = 3
+
+
+class Solution(eqx.Module):
+    """The result of :func:`solve`: JAX arrays only (batched under ``vmap``).
+
+    Attributes
+    ----------
+    ts : (T,)
+        The saved times.
+    x, v : (T, n)
+        Actions and velocities at ``ts``.
+    estimates : dict of arrays
+        The law's estimator states by name (``xbar``, ``vbar``, ``xhat``, ``z``
+        of shape ``(T, N, n)``) and its recorded signals (``y``).
+    u, u_applied : (T, n)
+        The commanded input and the input the plant received.
+    w_hat : (T, n)
+        The velocity estimate the law fed back.
+    result : int array
+        An :class:`Outcome` code. Saved values after a failure are not finite.
+    t_final : scalar
+        The time the solve reached (``t1`` on success).
+    final_state : State
+        The state at ``t_final``.
+    num_steps, num_accepted_steps, num_rejected_steps : int arrays
+        Solver statistics.
+    solver_result : diffrax.RESULTS
+        diffrax's own result, for its message.
+    """
+
+    ts: jax.Array
+    x: jax.Array
+    v: jax.Array
+    estimates: dict[str, jax.Array]
+    u: jax.Array
+    u_applied: jax.Array
+    w_hat: jax.Array
+    result: jax.Array
+    t_final: jax.Array
+    final_state: State
+    num_steps: jax.Array
+    num_accepted_steps: jax.Array
+    num_rejected_steps: jax.Array
+    solver_result: Any
+
+
+def default_controller(rtol: Any = 1e-8, atol: Any = 1e-10) -> diffrax.PIDController:
+    """The default adaptive step-size controller, with tolerances as array leaves."""
+    return diffrax.PIDController(
+        rtol=jnp.asarray(rtol, dtype=jnp.float64), atol=jnp.asarray(atol, dtype=jnp.float64)
+    )
+
+
+def solve(
+    loop: ClosedLoop,
+    state0: State,
+    ts: Any,
+    *,
+    t0: Any = 0.0,
+    t1: Any = None,
+    solver: diffrax.AbstractSolver | None = None,
+    controller: diffrax.AbstractStepSizeController | None = None,
+    max_steps: int = 200_000,
+    divergence_bound: Any = 1e8,
+    coordinates: str = "state",
+    progress_meter: diffrax.AbstractProgressMeter | None = None,
+    dt0: Any = None,
+) -> Solution:
+    """Integrate ``loop`` from ``state0`` and save at ``ts``.
+
+    Pure and unvalidated: check inputs first (as :func:`~nashseek.simulate`
+    does). ``jax.jit``- and ``jax.vmap``-able over every array leaf of
+    ``loop`` and ``state0`` and over ``ts``, ``t0``, ``t1`` and
+    ``divergence_bound``; only ``solver``, ``max_steps``, ``coordinates`` and
+    the structure of the loop are static.
+
+    Parameters
+    ----------
+    loop
+        The closed loop (:func:`~nashseek.closed_loop`).
+    state0
+        Initial state (:meth:`~nashseek.ClosedLoop.initial_state`).
+    ts
+        Times to save at, non-decreasing, within ``[t0, t1]``.
+    t0, t1
+        Start and end of the integration; ``t1`` defaults to ``ts[-1]``.
+    solver
+        A diffrax solver (default :class:`diffrax.Tsit5`).
+    controller
+        A diffrax step-size controller (default :func:`default_controller`:
+        PID with ``rtol = 1e-8``, ``atol = 1e-10``).
+    max_steps
+        Maximum number of solver steps.
+    divergence_bound
+        The solve stops with :attr:`Outcome.DIVERGED` as soon as a state entry
+        is not finite or exceeds this in magnitude.
+    coordinates
+        ``"state"``, or ``"errors"`` to integrate the same dynamics in the
+        paper's proof coordinates (see :meth:`~nashseek.ClosedLoop.to_errors`).
+    progress_meter
+        A diffrax progress meter (default none).
+    dt0
+        Initial step size; required with ``diffrax.ConstantStepSize()``, and
+        chosen automatically by adaptive controllers when None.
+    """
+    ts = jnp.asarray(ts, dtype=jnp.float64)
+    t0 = jnp.asarray(t0, dtype=jnp.float64)
+    t1 = ts[-1] if t1 is None else jnp.asarray(t1, dtype=jnp.float64)
+    bound = jnp.asarray(divergence_bound, dtype=jnp.float64)
+    solver = diffrax.Tsit5() if solver is None else solver
+    controller = default_controller() if controller is None else controller
+    jumps = loop.jump_times()
+    if jumps is not None:
+        controller = diffrax.ClipStepSizeController(controller, jump_ts=jumps)
+    meter = diffrax.NoProgressMeter() if progress_meter is None else progress_meter
+    dt0 = None if dt0 is None else jnp.asarray(dt0, dtype=jnp.float64)
+    return _solve(
+        loop, state0, ts, t0, t1, dt0, bound, solver, controller, meter, max_steps, coordinates
+    )
+
+
+def _diverging(t, y, args, **kwargs):
+    leaves = jax.tree_util.tree_leaves(y)
+    finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(leaf)) for leaf in leaves]))
+    biggest = jnp.max(jnp.stack([jnp.max(jnp.abs(leaf), initial=0.0) for leaf in leaves]))
+    return jnp.logical_or(~finite, biggest > args)
+
+
+@eqx.filter_jit
+def _solve(
+    loop, state0, ts, t0, t1, dt0, bound, solver, controller, meter, max_steps, coordinates
+):
+    errors = coordinates == "errors"
+    if errors:  # integrate T F(T⁻¹ e) from T s0, then map back
+        term, y0 = diffrax.ODETerm(loop.error_field), loop.to_errors(state0)
+    else:
+        term, y0 = diffrax.ODETerm(loop), state0
+    sol = diffrax.diffeqsolve(
+        term,
+        solver,
+        t0,
+        t1,
+        dt0,
+        y0,
+        args=bound,
+        saveat=diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts), diffrax.SubSaveAt(t1=True)]),
+        stepsize_controller=controller,
+        event=diffrax.Event(_diverging),
+        max_steps=max_steps,
+        throw=False,
+        progress_meter=meter,
+    )
+    ys, y_final = sol.ys
+    if errors:
+        ys = jax.vmap(loop.from_errors)(ys)
+        y_final = jax.vmap(loop.from_errors)(y_final)
+    final_state = jax.tree_util.tree_map(lambda a: a[0], y_final)
+    signals = jax.vmap(loop.signals)(ts, ys)
+    estimates = {**ys.gradient, **ys.velocity}
+    estimates.update({k: v for k, v in signals.items() if k not in ("u", "u_applied", "w_hat")})
+    r = sol.result
+    code = jnp.where(
+        r == diffrax.RESULTS.successful,
+        Outcome.SUCCESS,
+        jnp.where(
+            r == diffrax.RESULTS.event_occurred,
+            Outcome.DIVERGED,
+            jnp.where(r == diffrax.RESULTS.max_steps_reached, Outcome.MAX_STEPS, Outcome.FAILED),
+        ),
+    )
+    return Solution(
+        ts=ts,
+        x=ys.x,
+        v=ys.v,
+        estimates=estimates,
+        u=signals["u"],
+        u_applied=signals["u_applied"],
+        w_hat=signals["w_hat"],
+        result=code.astype(jnp.int32),
+        t_final=sol.ts[1][0],
+        final_state=final_state,
+        num_steps=sol.stats["num_steps"],
+        num_accepted_steps=sol.stats["num_accepted_steps"],
+        num_rejected_steps=sol.stats["num_rejected_steps"],
+        solver_result=r,
+    )

@@ -1,0 +1,371 @@
+"""The pure core ``ns.solve``: batching, no retracing, fidelity and the seams."""
+
+from __future__ import annotations
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import scipy.integrate
+import scipy.linalg
+
+import _cases
+import _reference as ref
+import nashseek as ns
+
+
+def stack(trees):
+    """Stack pytrees of the same structure along a new leading axis."""
+    return jax.tree_util.tree_map(lambda *a: jnp.stack(a), *trees)
+
+
+GAME3 = ns.games.random_quadratic_game([1, 2, 1], seed=7)
+PATH3 = ns.Graph.path(3)
+TS = np.linspace(0.0, 2.0, 21)
+
+
+def simulate3(law, x0, game=GAME3, graph=PATH3):
+    return ns.simulate(game, law, x0, 2.0, ts=TS, graph=graph if law.requires_graph else None)
+
+
+# ---------------------------------------------------------------------------
+# vmap over gains, initial conditions and games matches a loop of ns.simulate
+# ---------------------------------------------------------------------------
+def _gain_batch(law, loop, x0, **ranges):
+    rng = np.random.default_rng(0)
+    draws = {k: rng.uniform(lo, hi, 16) for k, (lo, hi) in ranges.items()}
+    laws = [law.with_gains(**{k: v[b] for k, v in draws.items()}) for b in range(16)]
+    s0 = loop.initial_state(x0)
+
+    def run(one_law):
+        return ns.solve(eqx.tree_at(lambda lp: lp.law, loop, one_law), s0, TS)
+
+    return laws, jax.vmap(run)(stack(laws))
+
+
+def test_vmap_over_16_gain_sets_matches_simulate_loop():
+    law = ns.observer_based(k1=1.0, k2=5.0, k3=6.0)
+    x0 = np.linspace(-1.0, 1.0, GAME3.n)
+    laws, sols = _gain_batch(
+        law, ns.closed_loop(GAME3, law), x0, k1=(0.5, 2.0), k2=(2.0, 8.0), k3=(3.0, 9.0)
+    )
+    assert sols.x.shape == (16, TS.size, GAME3.n)
+    assert np.all(np.asarray(sols.result) == ns.Outcome.SUCCESS)
+    for b, one in enumerate(laws):
+        res = simulate3(one, x0)
+        assert int(sols.num_steps[b]) == res.stats["num_steps"]
+        np.testing.assert_allclose(sols.x[b], res.x, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(sols.estimates["xbar"][b], res.xbar, rtol=0, atol=1e-12)
+
+
+def test_vmap_over_gains_of_a_distributed_law():
+    """Batched and looped runs are two compiled programs whose last bits differ;
+    the adaptive step controller amplifies that. Measured on this problem: a
+    2e-16 relative change of x0 alone moves x by up to 5e-11 and the step count
+    by one, so the two agree to the integration's own sensitivity, not to 1e-12
+    (the observer-law test above, whose step sequence is stable, does)."""
+    law = ns.distributed_filter_based(k1=1.0, k2=5.0, k3=20.0)
+    x0 = np.linspace(-1.0, 1.0, GAME3.n)
+    laws, sols = _gain_batch(law, ns.closed_loop(GAME3, law, PATH3), x0, k1=(0.5, 2.0),
+                             k3=(10.0, 40.0))  # fmt: skip
+    for b, one in enumerate(laws):
+        res = simulate3(one, x0)
+        assert abs(int(sols.num_steps[b]) - res.stats["num_steps"]) <= 3
+        np.testing.assert_allclose(sols.x[b], res.x, rtol=0, atol=1e-9)
+        # z moves fast: different step sequences interpolate it differently, to
+        # the integration's own accuracy
+        np.testing.assert_allclose(sols.estimates["z"][b], res.z, rtol=0, atol=1e-6)
+
+
+def test_vmap_over_16_initial_conditions_matches_simulate_loop():
+    law = ns.observer_based(k1=2.0, k2=5.0, k3=6.0)
+    loop = ns.closed_loop(GAME3, law)
+    x0s = np.random.default_rng(1).uniform(-2.0, 2.0, (16, GAME3.n))
+    s0s = jax.vmap(loop.initial_state)(jnp.asarray(x0s))
+    sols = jax.vmap(ns.solve, in_axes=(None, 0, None))(loop, s0s, TS)
+    for b in range(16):
+        res = simulate3(law, x0s[b])
+        np.testing.assert_allclose(sols.x[b], res.x, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(sols.v[b], res.v, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(sols.estimates["vbar"][b], res.vbar, rtol=0, atol=1e-12)
+
+
+def test_vmap_over_4_quadratic_games_matches_simulate_loop():
+    games = [ns.games.random_quadratic_game([1, 2, 1], seed=s) for s in range(4)]
+    law = ns.filter_based(k1=2.0, k2=10.0)
+    x0 = np.array([0.5, -0.5, 1.0, -1.0])
+    loops = [ns.closed_loop(g, law) for g in games]
+    s0 = loops[0].initial_state(x0)
+    sols = jax.vmap(ns.solve, in_axes=(0, None, None))(stack(loops), s0, TS)
+    for b, g in enumerate(games):
+        res = simulate3(law, x0, game=g)
+        np.testing.assert_allclose(sols.x[b], res.x, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(sols.estimates["y"][b], res.y, rtol=0, atol=1e-11)
+
+
+def test_vmap_over_graph_weights_on_a_fixed_edge_set():
+    law = ns.distributed_observer_based(k1=1.0, k2=4.0, k3=4.0, k4=30.0)
+    x0 = np.array([1.0, -1.0, 0.5, 0.0])
+    graphs = [
+        ns.Graph.from_adjacency(np.array([[0, w, 0], [w, 0, 2 - w], [0, 2 - w, 0]]))
+        for w in (0.5, 1.0, 1.5)
+    ]
+    loops = [ns.closed_loop(GAME3, law, g) for g in graphs]
+    loop = loops[0]
+    s0 = loop.initial_state(x0)
+
+    def run(weights):
+        graph = eqx.tree_at(lambda gr: gr.weights, loop.graph, weights)
+        return ns.solve(eqx.tree_at(lambda lp: lp.graph, loop, graph), s0, TS)
+
+    sols = jax.vmap(run)(stack([lp.graph.weights for lp in loops]))
+    for b, g in enumerate(graphs):
+        np.testing.assert_allclose(sols.x[b], simulate3(law, x0, graph=g).x, atol=1e-12)
+
+
+def test_solve_is_jittable_with_t1_as_an_argument():
+    law = ns.observer_based(k1=2.0, k2=5.0, k3=6.0)
+    loop = ns.closed_loop(GAME3, law)
+    s0 = loop.initial_state(np.ones(GAME3.n))
+
+    @jax.jit
+    def final_x(t1):
+        ts = jnp.linspace(0.0, t1, 3)
+        return ns.solve(loop, s0, ts, t1=t1).x[-1]
+
+    for t1 in (1.0, 2.0):
+        res = ns.simulate(GAME3, law, np.ones(GAME3.n), t1, n_points=3)
+        np.testing.assert_allclose(final_x(t1), res.x[-1], atol=1e-12)
+
+
+# ---------------------------------------------------------------------------
+# no retrace when t1, x0, gains or the game's parameters change
+# ---------------------------------------------------------------------------
+def test_no_retrace_when_numbers_change():
+    traces = {"n": 0}
+
+    def f0(x, p):
+        traces["n"] += 1  # a Python side effect: runs once per trace only
+        return p["a"][0] * (x[0] - p["b"][0]) ** 2 + p["c"] * x[0] * x[1]
+
+    def f1(x, p):
+        return p["a"][1] * (x[1] - p["b"][1]) ** 2 - p["c"] * x[0] * x[1]
+
+    def game(a, b, c):
+        params = {"a": np.array(a), "b": np.array(b), "c": np.array(c)}
+        return ns.Game([f0, f1], dims=[1, 1], params=params)
+
+    law = ns.filter_based(k1=2.0, k2=10.0)
+    g_a = game([1.0, 2.0], [0.5, -0.5], 0.3)
+    g_b = game([1.5, 0.7], [0.1, 0.2], -0.2)  # built (and shape-checked) before counting
+    first = ns.simulate(g_a, law, [1.0, -1.0], 3.0, n_points=7)
+    after_first = traces["n"]
+    assert after_first > 0
+    runs = [
+        ns.simulate(g_a, law, [1.0, -1.0], 5.0, n_points=7),  # new t1
+        ns.simulate(g_a, law, [0.2, 0.7], 3.0, n_points=7),  # new x0
+        ns.simulate(g_a, law.with_gains(k1=3.0, k2=8.0), [1.0, -1.0], 3.0, n_points=7),
+        ns.simulate(g_b, law, [1.0, -1.0], 3.0, n_points=7),  # new game parameters
+    ]
+    assert traces["n"] == after_first, "a change of number retraced the simulation"
+    for res in runs:  # the runs really used the new numbers
+        assert not np.allclose(res.x, first.x)
+    # the new parameters were used: the last game's equilibrium is where it ends
+    x_star = np.linalg.solve([[3.0, -0.2], [0.2, 1.4]], [3.0 * 0.1, 1.4 * 0.2])
+    long = ns.simulate(g_b, law, [1.0, -1.0], 30.0, n_points=7)
+    np.testing.assert_allclose(long.x[-1], x_star, atol=1e-6)
+
+
+def test_quadratic_games_of_one_shape_share_a_program():
+    law = ns.observer_based(k1=2.0, k2=5.0, k3=6.0)
+    loop_a = ns.closed_loop(ns.games.random_quadratic_game([1, 1], seed=0), law)
+    loop_b = ns.closed_loop(ns.games.random_quadratic_game([1, 1], seed=1), law)
+    # same structure: the static parts (and so the compiled program) are equal
+    assert jax.tree_util.tree_structure(loop_a) == jax.tree_util.tree_structure(loop_b)
+
+
+# ---------------------------------------------------------------------------
+# fidelity: ns.simulate equals a plain diffrax integration of the equations
+# ---------------------------------------------------------------------------
+def plain_field(kind, gains, adjacency):
+    """The paper's laws on its example, typed out on a dict state (no nashseek)."""
+    g = gains
+    A = jnp.asarray(adjacency)
+    anchor = A[:, ref.PAPER_OWNER]
+
+    def field(t, y, args):
+        x, v = y["x"], y["v"]
+        if "z" in y:
+            grad = ref.paper_player_gradients_jax(y["z"])
+        else:
+            grad = ref.paper_player_gradients_jax(jnp.broadcast_to(x, (5, 10)))
+        if "vbar" in y:
+            w_hat = y["vbar"]
+        elif "xhat" in y:
+            w_hat = -y["xhat"] + g["k2"] * x
+        else:
+            w_hat = v
+        u = -g["k1"] * grad - g["k1"] * w_hat
+        out = {"x": v, "v": u}
+        if "vbar" in y:
+            out["xbar"] = -g["k2"] * (y["xbar"] - x) + y["vbar"]
+            out["vbar"] = -g["k3"] * (y["xbar"] - x) + u
+        if "xhat" in y:
+            out["xhat"] = -g["k2"] * y["xhat"] + g["k2"] ** 2 * x
+        if "z" in y:
+            k = g["k4"] if "k4" in g else g["k3"]
+            Z = y["z"]
+            out["z"] = -k * (A.sum(1)[:, None] * Z - A @ Z + anchor * (Z - x[None, :]))
+        return out
+
+    return field
+
+
+def _plain_solve(kind, ts, controller, dt0=None):
+    adjacency = _cases.graph("ring", 5).adjacency
+    y0 = {"x": jnp.asarray(ref.PAPER_X0), "v": jnp.zeros(10)}
+    for name in ref.LAW_STATES[kind]:
+        y0[name] = jnp.zeros((5, 10) if name == "z" else (10,))
+    return diffrax.diffeqsolve(
+        diffrax.ODETerm(plain_field(kind, _cases.GAINS[kind], adjacency)),
+        diffrax.Tsit5(),
+        0.0,
+        float(ts[-1]),
+        dt0,
+        y0,
+        saveat=diffrax.SaveAt(ts=ts),
+        stepsize_controller=controller,
+        max_steps=200_000,
+    ).ys
+
+
+@pytest.mark.parametrize("kind", _cases.ALL_LAWS)
+def test_every_law_reproduces_the_plain_equations_step_for_step(kind):
+    """On the same fixed steps, ns.solve equals a plain diffrax run of the typed-out
+    equations to rounding: the parts, seams and state layout add nothing."""
+    graph = _cases.graph("ring", 5) if kind in _cases.DISTRIBUTED else None
+    loop = ns.closed_loop(_cases.game("paper"), _cases.make_law(kind), graph)
+    ts = jnp.linspace(0.0, 2.0, 21)
+    sol = ns.solve(
+        loop, loop.initial_state(ref.PAPER_X0), ts, controller=diffrax.ConstantStepSize(),
+        dt0=1e-3,
+    )  # fmt: skip
+    want = _plain_solve(kind, ts, diffrax.ConstantStepSize(), dt0=1e-3)
+    np.testing.assert_allclose(sol.x, want["x"], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(sol.v, want["v"], rtol=0, atol=1e-12)
+    for name in ref.LAW_STATES[kind]:
+        np.testing.assert_allclose(sol.estimates[name], want[name], rtol=0, atol=1e-12)
+    # the default models are exact: applied input = commanded input
+    np.testing.assert_array_equal(sol.u_applied, sol.u)
+
+
+@pytest.mark.parametrize("kind", _cases.ALL_LAWS)
+def test_every_law_reproduces_the_plain_equations_adaptively(kind):
+    """With adaptive steps the two programs' last-bit differences move the step
+    sequence (measured: a 2e-16 change of x0 moves x by up to 2e-11 on this
+    example), so the adaptive runs agree to 1e-10, far inside rtol = 1e-8."""
+    res = _cases.run("paper", kind, _cases.default_graph(kind))
+    ts = jnp.linspace(0.0, _cases.T1, _cases.N_POINTS)
+    want = _plain_solve(kind, ts, diffrax.PIDController(rtol=1e-8, atol=1e-10))
+    np.testing.assert_allclose(res.x, want["x"], rtol=0, atol=1e-10)
+    np.testing.assert_allclose(res.v, want["v"], rtol=0, atol=1e-8)  # |v| reaches 5
+
+
+# ---------------------------------------------------------------------------
+# seams: an actuator and a measurement model written here plug in unchanged
+# ---------------------------------------------------------------------------
+class Clip(ns.AbstractActuator):
+    """A test-file actuator: clip every entry to [-bound, bound]."""
+
+    bound: float = 0.5
+
+    def __call__(self, t, u):
+        return jnp.clip(u, -self.bound, self.bound)
+
+
+@pytest.fixture(scope="module")
+def clipped():
+    game = _cases.game("paper")
+    law = _cases.make_law("observer")
+    return ns.simulate(game, law, ref.PAPER_X0, 4.0, n_points=4001, actuator=Clip())
+
+
+def test_clip_actuator_plugs_in_and_bounds_the_applied_input(clipped):
+    assert np.max(np.abs(clipped.u_applied)) <= 0.5
+    assert np.max(np.abs(clipped.u)) > 2.0  # the command itself saturates
+    np.testing.assert_allclose(clipped.u_applied, np.clip(clipped.u, -0.5, 0.5), atol=1e-12)
+    # the plant receives the applied input: v(t) is its integral
+    dv = scipy.integrate.cumulative_trapezoid(clipped.u_applied, clipped.t, axis=0, initial=0)
+    np.testing.assert_allclose(clipped.v, dv, atol=2e-5)
+
+
+def test_observer_integrates_the_applied_input(clipped):
+    # with v̄' = -k3 x̃ + u_applied, the error (x̃, ṽ) obeys the input-free linear
+    # system [[-k2, 1], [-k3, 0]] whatever the plant receives (proof of Theorem 1)
+    k2, k3 = _cases.GAINS["observer"]["k2"], _cases.GAINS["observer"]["k3"]
+    M = np.array([[-k2, 1.0], [-k3, 0.0]])
+    e0 = np.stack([-ref.PAPER_X0, np.zeros(10)])  # x̄(0) = v̄(0) = 0, v(0) = 0
+    for k in (500, 2000, 4000):
+        want = scipy.linalg.expm(M * clipped.t[k]) @ e0
+        got = np.stack([clipped.xbar[k] - clipped.x[k], clipped.vbar[k] - clipped.v[k]])
+        np.testing.assert_allclose(got, want, atol=1e-8)
+
+
+class Offset(ns.AbstractMeasurement):
+    """A test-file measurement model: a constant bias on the measured position."""
+
+    bias: jax.Array
+
+    def __call__(self, t, state, x, v):
+        return x + self.bias, v
+
+
+def test_measurement_model_is_what_the_law_sees():
+    # a bias b on the measured x moves the rest point of u = -k1 (P(x + b) + ŵ)
+    # to x + b = x*, i.e. x -> x* - b
+    game = _cases.game("quad4")
+    bias = np.array([0.1, -0.2, 0.3, 0.05])
+    res = ns.simulate(
+        game, _cases.make_law("filter"), _cases.x0("quad4"), 20.0, n_points=5,
+        measurement=Offset(jnp.asarray(bias)),
+    )  # fmt: skip
+    np.testing.assert_allclose(res.x[-1], _cases.x_star("quad4") - bias, atol=1e-7)
+
+
+def test_bad_models_are_rejected_by_name():
+    game, law = _cases.game("quad4"), _cases.make_law("observer")
+    with pytest.raises(ns.errors.InputError, match="actuator"):
+        ns.simulate(game, law, np.zeros(4), 1.0, actuator=lambda t, u: u)
+    with pytest.raises(ns.errors.InputError, match="measurement"):
+        ns.simulate(game, law, np.zeros(4), 1.0, measurement="noisy")
+    with pytest.raises(TypeError, match="abstract"):
+        ns.AbstractActuator()
+
+
+# ---------------------------------------------------------------------------
+# the Solution pytree
+# ---------------------------------------------------------------------------
+def test_solution_reports_divergence_without_raising():
+    # on the ring the linearisation is unstable for k4 = 5 (Re λ ≈ +0.8)
+    law = _cases.make_law("distributed_observer", k4=5.0)
+    loop = ns.closed_loop(_cases.game("paper"), law, _cases.graph("ring", 5))
+    ts = jnp.linspace(0, 50.0, 6)
+    sol = ns.solve(loop, loop.initial_state(ref.PAPER_X0), ts, divergence_bound=1e3)
+    assert int(sol.result) == ns.Outcome.DIVERGED
+    assert 0 < float(sol.t_final) < 50.0
+    # the state it stopped at is the one that left the bound
+    leaves = jax.tree_util.tree_leaves(sol.final_state)
+    assert max(float(np.max(np.abs(leaf))) for leaf in leaves) > 1e3
+
+
+def test_solution_final_state_and_steps():
+    law = _cases.make_law("observer")
+    loop = ns.closed_loop(_cases.game("paper"), law)
+    ts = jnp.linspace(0.0, 3.0, 4)
+    sol = ns.solve(loop, loop.initial_state(ref.PAPER_X0), ts)
+    assert int(sol.result) == ns.Outcome.SUCCESS
+    assert float(sol.t_final) == 3.0
+    np.testing.assert_allclose(sol.final_state.x, sol.x[-1], atol=1e-14)
+    assert int(sol.num_steps) == int(sol.num_accepted_steps) + int(sol.num_rejected_steps)
