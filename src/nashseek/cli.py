@@ -12,19 +12,18 @@ import time
 from collections.abc import Sequence
 
 from . import __version__
+from ._graph import Graph
+from .errors import NashseekError
+from .experiments import analyze, paper
 
 GRAPHS = ("ring", "path", "complete", "star")
 
 
 def _graph(name: str):
-    from ._graph import Graph
-
     return getattr(Graph, name)(5)
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
-    from .experiments import paper
-
     start = time.perf_counter()
     graph = paper.default_graph() if args.graph is None else _graph(args.graph)
     print(f"nashseek {__version__}: the paper's example (Section V), graph {graph.name}")
@@ -54,8 +53,6 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def _cmd_analyze(args: argparse.Namespace) -> int:
-    from .experiments import analyze
-
     start = time.perf_counter()
     graph = None if args.graph is None else _graph(args.graph)
     print(f"nashseek {__version__}: analysis of the paper's example (Theorems 1-4)")
@@ -133,13 +130,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.func(args)
-    except Exception as err:  # report user-facing failures without a traceback
-        from .errors import NashseekError
-
-        if isinstance(err, NashseekError):
-            print(f"nashseek: error: {err}", file=sys.stderr)
-            return 2
-        raise
+    except NashseekError as err:  # report user-facing failures without a traceback
+        print(f"nashseek: error: {err}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":  # pragma: no cover

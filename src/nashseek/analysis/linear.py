@@ -42,6 +42,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+import scipy.sparse.linalg as spla
 from jax.flatten_util import ravel_pytree
 
 from .._closed_loop import ClosedLoop, closed_loop
@@ -267,8 +268,6 @@ def eigenvalues(
         return _structured_eigenvalues(game, strategy, np.asarray(lin.at.x))
     if method == "dense":
         return block_eigenvalues(lin.matrix(coordinates="errors"))
-    import scipy.sparse.linalg as spla
-
     op = spla.LinearOperator((lin.size, lin.size), matvec=lin.matvec, dtype=np.float64)
     k = min(k, lin.size - 2)
     try:

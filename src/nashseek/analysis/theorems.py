@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+import scipy.sparse.linalg
 
 from .._game import AbstractGame
 from .._graph import Graph
@@ -146,8 +147,6 @@ def leader_follower_lambda(graph: Graph, game: AbstractGame) -> float:
     M = graph.leader_follower_matrix(game.dims, sparse=True)
     if M.shape[0] <= 2000:
         return float(np.linalg.eigvalsh(M.toarray())[0])
-    import scipy.sparse.linalg
-
     return float(scipy.sparse.linalg.eigsh(M, k=1, sigma=0, which="LM")[0][0])
 
 
