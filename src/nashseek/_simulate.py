@@ -20,7 +20,7 @@ from ._game import AbstractGame
 from ._graph import Graph
 from ._measurement import AbstractMeasurement
 from ._result import SimulationResult
-from ._solve import Outcome, Solution, default_controller, solve
+from ._solve import Outcome, Solution, solve
 from ._validation import check_real
 from .errors import InputError, SimulationDivergedError, SimulationError
 from .laws._base import SeekingLaw, State
@@ -200,7 +200,8 @@ def simulate(
             t0=t0,
             t1=t1,
             solver=solver_obj,
-            controller=default_controller(rtol, atol),
+            rtol=rtol,
+            atol=atol,
             max_steps=max_steps,
             divergence_bound=divergence_bound,
             coordinates=coordinates,

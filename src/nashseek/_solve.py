@@ -27,6 +27,7 @@ import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from ._closed_loop import ClosedLoop
 from .laws._base import State
@@ -93,9 +94,15 @@ class Solution(eqx.Module):
 
 def default_controller(rtol: Any = 1e-8, atol: Any = 1e-10) -> diffrax.PIDController:
     """The default adaptive step-size controller, with tolerances as array leaves."""
-    return diffrax.PIDController(
-        rtol=jnp.asarray(rtol, dtype=jnp.float64), atol=jnp.asarray(atol, dtype=jnp.float64)
-    )
+    return diffrax.PIDController(rtol=_f64(rtol), atol=_f64(atol))
+
+
+def _f64(value: Any) -> Any:
+    """A float64 array leaf; traced values pass through. NumPy scalars are the
+    cheapest leaves to hand to a compiled call."""
+    if isinstance(value, jax.Array):
+        return value if value.dtype == jnp.float64 else value.astype(jnp.float64)
+    return np.asarray(value, dtype=np.float64)
 
 
 def solve(
@@ -112,6 +119,8 @@ def solve(
     coordinates: str = "state",
     progress_meter: diffrax.AbstractProgressMeter | None = None,
     dt0: Any = None,
+    rtol: Any = 1e-8,
+    atol: Any = 1e-10,
 ) -> Solution:
     """Integrate ``loop`` from ``state0`` and save at ``ts``.
 
@@ -134,8 +143,8 @@ def solve(
     solver
         A diffrax solver (default :class:`diffrax.Tsit5`).
     controller
-        A diffrax step-size controller (default :func:`default_controller`:
-        PID with ``rtol = 1e-8``, ``atol = 1e-10``).
+        A diffrax step-size controller; by default a PID controller with
+        ``rtol`` and ``atol`` (:func:`default_controller`).
     max_steps
         Maximum number of solver steps.
     divergence_bound
@@ -149,21 +158,21 @@ def solve(
     dt0
         Initial step size; required with ``diffrax.ConstantStepSize()``, and
         chosen automatically by adaptive controllers when None.
+    rtol, atol
+        Tolerances of the default controller (ignored when ``controller`` is given).
     """
-    ts = jnp.asarray(ts, dtype=jnp.float64)
-    t0 = jnp.asarray(t0, dtype=jnp.float64)
-    t1 = ts[-1] if t1 is None else jnp.asarray(t1, dtype=jnp.float64)
-    bound = jnp.asarray(divergence_bound, dtype=jnp.float64)
-    solver = diffrax.Tsit5() if solver is None else solver
-    controller = default_controller() if controller is None else controller
-    jumps = loop.jump_times()
-    if jumps is not None:
-        controller = diffrax.ClipStepSizeController(controller, jump_ts=jumps)
-    meter = diffrax.NoProgressMeter() if progress_meter is None else progress_meter
-    dt0 = None if dt0 is None else jnp.asarray(dt0, dtype=jnp.float64)
-    return _solve(
-        loop, state0, ts, t0, t1, dt0, bound, solver, controller, meter, max_steps, coordinates
-    )
+    ts = _f64(ts)
+    times = {
+        "t0": _f64(t0),
+        "t1": ts[-1] if t1 is None else _f64(t1),
+        "dt0": None if dt0 is None else _f64(dt0),
+        "bound": _f64(divergence_bound),
+        "rtol": _f64(rtol),
+        "atol": _f64(atol),
+    }
+    solver = _TSIT5 if solver is None else solver
+    meter = _NO_METER if progress_meter is None else progress_meter
+    return _solve(loop, state0, ts, times, solver, controller, meter, max_steps, coordinates)
 
 
 def _diverging(t, y, args, **kwargs):
@@ -173,10 +182,17 @@ def _diverging(t, y, args, **kwargs):
     return jnp.logical_or(~finite, biggest > args)
 
 
+_TSIT5 = diffrax.Tsit5()
+_NO_METER = diffrax.NoProgressMeter()
+
+
 @eqx.filter_jit
-def _solve(
-    loop, state0, ts, t0, t1, dt0, bound, solver, controller, meter, max_steps, coordinates
-):
+def _solve(loop, state0, ts, times, solver, controller, meter, max_steps, coordinates):
+    if controller is None:
+        controller = diffrax.PIDController(rtol=times["rtol"], atol=times["atol"])
+    jumps = loop.jump_times()
+    if jumps is not None:
+        controller = diffrax.ClipStepSizeController(controller, jump_ts=jumps)
     errors = coordinates == "errors"
     if errors:  # integrate T F(T⁻¹ e) from T s0, then map back
         term, y0 = diffrax.ODETerm(loop.error_field), loop.to_errors(state0)
@@ -185,11 +201,11 @@ def _solve(
     sol = diffrax.diffeqsolve(
         term,
         solver,
-        t0,
-        t1,
-        dt0,
+        times["t0"],
+        times["t1"],
+        times["dt0"],
         y0,
-        args=bound,
+        args=times["bound"],
         saveat=diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts), diffrax.SubSaveAt(t1=True)]),
         stepsize_controller=controller,
         event=diffrax.Event(_diverging),

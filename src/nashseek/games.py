@@ -37,12 +37,22 @@ _CONNECTIVITY = [
 ]
 
 
-def _connectivity_cost(i, x, p):
-    """f_i of the connectivity game; ``p`` holds the coefficient table."""
-    X = x.reshape(-1, 2)
-    xi, xp = X[i], X[p["partner"][i]]
-    a, b = p["a"][i], p["b"][i]
-    return jnp.sum(a * xi**2 + b * xi) + p["const"][i] + jnp.sum((xi - xp) ** 2)
+def _connectivity_cost(i: int, partner: int):
+    """f_i of the connectivity game; ``p`` holds the coefficient table (leaves)."""
+
+    def f(x, p):
+        xi, xp = x[2 * i : 2 * i + 2], x[2 * partner : 2 * partner + 2]
+        return (
+            jnp.sum(p["a"][i] * xi**2 + p["b"][i] * xi) + p["const"][i] + jnp.sum((xi - xp) ** 2)
+        )
+
+    return f
+
+
+# built once, so that every connectivity_game() has the same static structure
+_CONNECTIVITY_COSTS = tuple(
+    _connectivity_cost(i, int(row[5])) for i, row in enumerate(_CONNECTIVITY)
+)
 
 
 def connectivity_game() -> Game:
@@ -57,21 +67,16 @@ def connectivity_game() -> Game:
 
     with partners ``p = (3, 3, 1, 2, 4)`` and coefficients from Section V of
     the paper. The flat action vector is ``[x_11, x_12, x_21, ..., x_52]``.
-    The game is built from one indexed cost with the coefficients as
-    ``params`` (leaves), so every call returns a game that shares one
+    The coefficients are the game's ``params`` (leaves) and the cost
+    functions are built once, so every call returns a game that shares one
     compiled simulation. Its pseudo-gradient is affine, which
     :mod:`nashseek.analysis` detects, so the constants and rates it reports
     for this game are exact; the same game written as ``P(x) = A x + c`` is
     :func:`connectivity_game_quadratic`.
     """
     table = np.array(_CONNECTIVITY)
-    params = {
-        "a": table[:, [0, 2]],
-        "b": table[:, [1, 3]],
-        "const": table[:, 4],
-        "partner": table[:, 5].astype(np.int32),
-    }
-    return Game.from_indexed_cost(_connectivity_cost, dims=[2] * 5, params=params)
+    params = {"a": table[:, [0, 2]], "b": table[:, [1, 3]], "const": table[:, 4]}
+    return Game(_CONNECTIVITY_COSTS, dims=[2] * 5, params=params)
 
 
 def connectivity_game_quadratic() -> QuadraticGame:
