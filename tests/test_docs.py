@@ -54,3 +54,16 @@ def test_docstring_examples():
     for module in (ns._game,):
         failures, _ = doctest.testmod(module, verbose=False)
         assert failures == 0
+
+
+def test_readme_solve_example_batches_and_matches_simulate():
+    blocks = _python_blocks(ROOT / "README.md")
+    namespace: dict = {}
+    for block in blocks[:2]:
+        exec(compile(block, "README.md", "exec"), namespace)  # noqa: S102
+    sols = namespace["sols"]
+    assert sols.x.shape == (2, 151, 3)
+    assert list(np.asarray(sols.result)) == [ns.Outcome.SUCCESS] * 2
+    game, law, graph = namespace["game"], namespace["law"], namespace["graph"]
+    one = ns.simulate(game, law, [0.0, 2.0, -1.0], 15.0, graph=graph, n_points=151)
+    np.testing.assert_allclose(sols.x[1], one.x, atol=1e-8)
