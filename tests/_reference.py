@@ -179,7 +179,11 @@ LAW_STATES = {
 
 
 class HandLaw:
-    """Hand-written closed loop of one law; flat state for scipy's solve_ivp."""
+    """Hand-written closed loop of one law; flat state for scipy's solve_ivp.
+
+    ``xp`` is the array module of :meth:`rhs_dict` (NumPy, or jax.numpy for a
+    plain diffrax reference that shares no code with nashseek).
+    """
 
     def __init__(
         self,
@@ -189,7 +193,9 @@ class HandLaw:
         owner,
         adjacency=None,
         self_estimate="consensus",
+        xp=np,
     ):
+        self.xp = xp
         self.kind = kind
         self.g = dict(gains)
         self.player_gradients = player_gradients
@@ -226,15 +232,16 @@ class HandLaw:
         return self.pack(d)
 
     def rhs_dict(self, d):
-        g = self.g
+        g, xp = self.g, self.xp
         x, v = d["x"], d["v"]
         if self.distributed:
-            points = np.array(d["z"], dtype=float)
+            points = d["z"]
             if self.self_estimate == "measured":
-                points[self.owner, np.arange(self.n)] = x
+                own = self.owner[None, :] == np.arange(self.N)[:, None]
+                points = xp.where(own, x[None, :], points)
             grad = self.player_gradients(points)
         else:
-            grad = self.player_gradients(np.broadcast_to(x, (self.N, self.n)))
+            grad = self.player_gradients(xp.broadcast_to(x, (self.N, self.n)))
         if "vbar" in d:
             w_hat = d["vbar"]
         elif "xhat" in d:

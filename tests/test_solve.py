@@ -190,37 +190,11 @@ def test_quadratic_games_of_one_shape_share_a_program():
 # fidelity: ns.simulate equals a plain diffrax integration of the equations
 # ---------------------------------------------------------------------------
 def plain_field(kind, gains, adjacency):
-    """The paper's laws on its example, typed out on a dict state (no nashseek)."""
-    g = gains
-    A = jnp.asarray(adjacency)
-    anchor = A[:, ref.PAPER_OWNER]
-
-    def field(t, y, args):
-        x, v = y["x"], y["v"]
-        if "z" in y:
-            grad = ref.paper_player_gradients_jax(y["z"])
-        else:
-            grad = ref.paper_player_gradients_jax(jnp.broadcast_to(x, (5, 10)))
-        if "vbar" in y:
-            w_hat = y["vbar"]
-        elif "xhat" in y:
-            w_hat = -y["xhat"] + g["k2"] * x
-        else:
-            w_hat = v
-        u = -g["k1"] * grad - g["k1"] * w_hat
-        out = {"x": v, "v": u}
-        if "vbar" in y:
-            out["xbar"] = -g["k2"] * (y["xbar"] - x) + y["vbar"]
-            out["vbar"] = -g["k3"] * (y["xbar"] - x) + u
-        if "xhat" in y:
-            out["xhat"] = -g["k2"] * y["xhat"] + g["k2"] ** 2 * x
-        if "z" in y:
-            k = g["k4"] if "k4" in g else g["k3"]
-            Z = y["z"]
-            out["z"] = -k * (A.sum(1)[:, None] * Z - A @ Z + anchor * (Z - x[None, :]))
-        return out
-
-    return field
+    """The paper's laws on its example, typed out (tests/_reference.py) in jax.numpy."""
+    hand = ref.HandLaw(
+        kind, gains, ref.paper_player_gradients_jax, ref.PAPER_OWNER, adjacency, xp=jnp
+    )
+    return lambda t, y, args: hand.rhs_dict(y)
 
 
 def _plain_solve(kind, ts, controller, dt0=None):
