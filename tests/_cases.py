@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import functools
 
+import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
@@ -119,14 +120,19 @@ def logcosh_ne():
     return x
 
 
-def zero_cost(x):
-    return 0.0 * jnp.sum(x)
+class FrozenGame(ns.AbstractGame):
+    """Zero partial gradients everywhere (no cost reads its own action, so
+    ``ns.Game`` would refuse it): with x̄(0) = x(0), v̄(0) = v(0) = 0, x never moves."""
+
+    dims: tuple[int, ...] = eqx.field(static=True)
+
+    def player_gradients(self, points):
+        return jnp.zeros(self.n, dtype=points.dtype)
 
 
 @functools.cache
 def frozen_game():
-    """Costs with zero gradient: with x̄(0) = x(0), v̄(0) = v(0) = 0, x never moves."""
-    return ns.Game([zero_cost] * 4, dims=[1, 2, 1, 1])
+    return FrozenGame(dims=(1, 2, 1, 1))
 
 
 # ---------------------------------------------------------------------------

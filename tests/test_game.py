@@ -102,11 +102,16 @@ class ExplicitQuadratic:
         self.n = sum(dims)
         self.offsets = np.concatenate([[0], np.cumsum(dims)])
         self.Q, self.B, self.c = [], [], []
-        for d in dims:
+        for i, d in enumerate(dims):
             G = rng.normal(size=(d, d))
-            self.Q.append(G + G.T + 2 * d * np.eye(d))
+            Q = G + G.T + 2 * d * np.eye(d)
             self.B.append(rng.normal(size=(d, self.n)))
             self.c.append(rng.normal(size=d))
+            # shift Q so that player i's own Hessian Q + B_ii + B_iiᵀ is positive
+            # definite: its root of P is then a Nash equilibrium (own minimum)
+            Bii = self.B[-1][:, self.offsets[i] : self.offsets[i + 1]]
+            own = np.linalg.eigvalsh(Q + Bii + Bii.T)[0]
+            self.Q.append(Q + max(0.0, 1.0 - own) * np.eye(d))
 
     def blk(self, i):
         return slice(int(self.offsets[i]), int(self.offsets[i + 1]))

@@ -228,6 +228,14 @@ def closed_loop(
             "strategy must be a seeking law such as ns.observer_based(k1=..., k2=..., k3=...), "
             f"got {type(strategy).__name__}"
         )
+    for name, value in strategy.gains().items():
+        shape = np.shape(value)
+        if shape != ():
+            raise InputError(
+                f"gain {name} must be a single number for a simulation or an analysis, got an "
+                f"array of shape {shape}; a gain is never applied per coordinate. To run "
+                "several gains, vmap over ns.solve (see docs/architecture.md)"
+            )
     if measurement is None:
         measurement = ExactMeasurement()
     elif not isinstance(measurement, AbstractMeasurement):

@@ -1,25 +1,37 @@
-"""The Nash equilibrium as the root of the pseudo-gradient.
+"""The Nash equilibrium as a root of the pseudo-gradient, certified.
 
 Under Assumption 2 of the paper (strong monotonicity of ``P``), the Nash
-equilibrium is the unique solution of ``P(x) = 0``.
+equilibrium is the unique solution of ``P(x) = 0``. A root of ``P`` is only a
+candidate, though: every player's own cost must also be *minimal* in its own
+action there. :func:`nash_equilibrium` therefore checks, at the point it
+returns,
+
+- that ``P``, ``H`` and the costs are finite;
+- that the point is a root and not only a place where ``P`` is small because
+  it is flat: the Newton step ``H⁻¹ P`` must be small too;
+- the second-order condition: each player's own Hessian block ``H_ii`` is
+  positive definite (semidefinite passes with a warning).
 """
 
 from __future__ import annotations
 
+import warnings
 from typing import Any
 
 import equinox as eqx
 import numpy as np
 import scipy.optimize
 
-from ._game import AbstractGame, QuadraticGame
-from .errors import EquilibriumNotFoundError, InputError
+from ._game import AbstractGame, Game, QuadraticGame
+from ._validation import check_int, check_real
+from .errors import EquilibriumNotFoundError, InputError, NashseekWarning
 
-__all__ = ["nash_equilibrium"]
+__all__ = ["nash_equilibrium", "check_equilibrium"]
 
 # compiled once per game structure: the game's numbers are traced arguments
 _pseudo_gradient = eqx.filter_jit(lambda game, x: game.pseudo_gradient(x))
 _jacobian = eqx.filter_jit(lambda game, x: game.jacobian(x))
+_costs = eqx.filter_jit(lambda game, x: [f(x) for f in game.costs])
 
 
 def nash_equilibrium(
@@ -28,14 +40,16 @@ def nash_equilibrium(
     *,
     tol: float = 1e-10,
     max_iter: int = 200,
+    xtol: float = 1e-8,
 ) -> np.ndarray:
-    """Solve ``P(x) = 0`` for the Nash equilibrium ``x*``.
+    """Solve ``P(x) = 0`` for the Nash equilibrium ``x*`` and certify it.
 
     For a :class:`~nashseek.QuadraticGame` this is a direct linear solve.
     Otherwise it runs a damped Newton iteration with exact Jacobians ``H(x)``
     and a backtracking line search on ``½‖P(x)‖²``; if that stalls it falls
     back to MINPACK's hybrid method (``scipy.optimize.root``, ``"hybr"``) and
-    then Levenberg-Marquardt (``"lm"``).
+    then Levenberg-Marquardt (``"lm"``). The point returned is then checked
+    (:func:`check_equilibrium`).
 
     Parameters
     ----------
@@ -47,28 +61,59 @@ def nash_equilibrium(
         Required ``‖P(x*)‖∞``.
     max_iter
         Newton iterations before falling back.
+    xtol
+        Required Newton step ``‖H⁻¹ P‖∞ <= xtol (1 + ‖x‖∞)``: a point where
+        ``P`` is small only because it is flat is not a root.
 
     Raises
     ------
     EquilibriumNotFoundError
-        If no method reaches ``‖P(x)‖∞ <= tol``.
+        If no method reaches a root, or the root is not a Nash equilibrium
+        (a player's cost has a maximum or a saddle in its own action there,
+        or a cost is not finite there).
     """
     if not isinstance(game, AbstractGame):
         raise InputError(f"game must be a nashseek game, got {type(game).__name__}")
-    if x0 is not None:
-        game.check_action("x0", x0)
-    if isinstance(game, QuadraticGame):
-        return game.nash_equilibrium()
     x = np.zeros(game.n) if x0 is None else game.check_action("x0", x0)
+    tol = check_real("tol", tol, positive=True)
+    xtol = check_real("xtol", xtol, positive=True)
+    max_iter = check_int("max_iter", max_iter, minimum=1)
+    if isinstance(game, QuadraticGame):
+        x_star = game.nash_equilibrium()
+    else:
+        x_star = _find_root(game, x, tol, max_iter, xtol)
+    check_equilibrium(game, x_star)
+    return x_star
 
+
+def _newton_step(game: AbstractGame, x: np.ndarray, r: np.ndarray) -> np.ndarray | None:
+    H = np.asarray(_jacobian(game, x))
+    if not np.all(np.isfinite(H)):
+        return None
+    try:
+        step = np.linalg.solve(H, -r)
+    except np.linalg.LinAlgError:
+        return None
+    return step if np.all(np.isfinite(step)) else None
+
+
+def _is_root(game, x, r, tol, xtol) -> tuple[bool, float]:
+    """``‖P‖∞ <= tol`` and a small Newton step; also returns the step's size."""
+    if not (np.all(np.isfinite(r)) and np.max(np.abs(r)) <= tol):
+        return False, np.inf
+    step = _newton_step(game, x, r)
+    size = np.inf if step is None else float(np.max(np.abs(step)))
+    return size <= xtol * (1.0 + float(np.max(np.abs(x)))), size
+
+
+def _find_root(game, x, tol, max_iter, xtol) -> np.ndarray:
     def p(z):
         return np.asarray(_pseudo_gradient(game, z))
 
     def h(z):
         return np.asarray(_jacobian(game, z))
 
-    best = x
-    best_res = np.inf
+    best, best_res, flat_at = x, np.inf, None
     for _ in range(max_iter):
         r = p(x)
         res = float(np.max(np.abs(r)))
@@ -76,11 +121,13 @@ def nash_equilibrium(
             break
         if res < best_res:
             best, best_res = x, res
-        if res <= tol:
+        ok, size = _is_root(game, x, r, tol, xtol)
+        if ok:
             return x
-        try:
-            step = np.linalg.solve(h(x), -r)
-        except np.linalg.LinAlgError:
+        if res <= tol:
+            flat_at = (x, size)
+        step = _newton_step(game, x, r)
+        if step is None:
             break
         merit = 0.5 * float(r @ r)
         alpha = 1.0
@@ -97,12 +144,85 @@ def nash_equilibrium(
     attempts = [f"damped Newton: best ‖P‖∞ = {best_res:.3g}"]
     for method in ("hybr", "lm"):
         sol = scipy.optimize.root(p, best, jac=h, method=method, tol=tol * 1e-2)
-        res = float(np.max(np.abs(p(sol.x)))) if np.all(np.isfinite(sol.x)) else np.inf
-        if res <= tol:
-            return np.asarray(sol.x)
+        if np.all(np.isfinite(sol.x)):
+            r = p(sol.x)
+            ok, size = _is_root(game, sol.x, r, tol, xtol)
+            if ok:
+                return np.asarray(sol.x)
+            res = float(np.max(np.abs(r)))
+            if res <= tol:
+                flat_at = (sol.x, size)
+        else:
+            res = np.inf
         attempts.append(f"{method}: ‖P‖∞ = {res:.3g}")
+    if flat_at is not None:
+        where, size = flat_at
+        raise EquilibriumNotFoundError(
+            f"nash_equilibrium found no root of P: ‖P‖∞ <= tol = {tol:g} only where P is "
+            f"flat (at x = {np.array2string(np.asarray(where), precision=4)} the Newton step "
+            f"H⁻¹P still has size {size:.3g}), so P may have no root at all. The game may not "
+            "satisfy Assumption 2 (strong monotonicity) of the paper."
+        )
     raise EquilibriumNotFoundError(
         "nash_equilibrium did not converge to ‖P(x)‖∞ <= "
         f"{tol:g} ({'; '.join(attempts)}). The game may not satisfy Assumption 2 "
         "(strong monotonicity) of the paper; try another x0."
     )
+
+
+def check_equilibrium(game: AbstractGame, x: Any, *, rtol: float = 1e-9) -> None:
+    """Raise unless ``x`` can be a Nash equilibrium of ``game``.
+
+    Checks that ``P(x)``, ``H(x)`` and (for games given by costs) each cost
+    are finite, and the second-order condition: each player's own Hessian
+    block ``H_ii`` (symmetrised) is positive definite. An eigenvalue within
+    ``rtol · max(1, ‖H‖)`` of zero makes it only semidefinite: that passes
+    with a :class:`~nashseek.errors.NashseekWarning`.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    shown = np.array2string(x, precision=4)
+    P = np.asarray(_pseudo_gradient(game, x))
+    H = np.asarray(_jacobian(game, x))
+    if not (np.all(np.isfinite(P)) and np.all(np.isfinite(H))):
+        raise EquilibriumNotFoundError(
+            f"the pseudo-gradient or its Jacobian is not finite at x = {shown}"
+        )
+    if isinstance(game, Game):
+        values = np.asarray([float(v) for v in _costs(game, x)])
+        bad = np.flatnonzero(~np.isfinite(values))
+        if bad.size:
+            raise EquilibriumNotFoundError(
+                f"the cost of player(s) {bad.tolist()} is not finite at x = {shown} "
+                f"(values {values[bad].tolist()}): it cannot be a Nash equilibrium"
+            )
+    scale = rtol * max(1.0, float(np.linalg.norm(H, 2)))
+    weak = []
+    for i in range(game.n_players):
+        b = game.block(i)
+        block = H[b, b]
+        eig = np.linalg.eigvalsh((block + block.T) / 2)
+        if eig[0] > scale:
+            continue
+        if eig[0] >= -scale:
+            weak.append(i)
+            continue
+        if eig[-1] < -scale:
+            kind = "a maximum"
+        elif eig[-1] <= scale:
+            kind = "a maximum in some directions and is flat in the others"
+        else:
+            kind = "a saddle"
+        raise EquilibriumNotFoundError(
+            f"x = {shown} is a root of P but not a Nash equilibrium: player {i}'s cost has "
+            f"{kind} in its own action there (eigenvalues of its Hessian block "
+            f"{np.array2string(eig, precision=4)}), so player {i} would move away. The game "
+            "is not strongly monotone there; try another x0 or check the costs' signs."
+        )
+    if weak:
+        warnings.warn(
+            f"at x = {shown} the second-order condition holds only weakly for player(s) "
+            f"{weak}: their own Hessian block is singular (semidefinite), so the equilibrium "
+            "may not be strict",
+            NashseekWarning,
+            stacklevel=3,
+        )

@@ -28,7 +28,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._validation import as_vector, is_traced
+from ._validation import as_matrix, as_vector, is_traced
 from .errors import EquilibriumNotFoundError, InputError
 
 __all__ = ["AbstractGame", "Game", "QuadraticGame", "check_dims"]
@@ -213,6 +213,7 @@ class Game(AbstractGame):
         self.indexed_cost = None
         for i in range(len(costs)):
             self._check_scalar(f"costs[{i}]", i)
+        self._check_own_dependence("costs[{i}]")
 
     @classmethod
     def from_indexed_cost(cls, cost: Cost, dims: Sequence[int], *, params: Any = None) -> Game:
@@ -231,6 +232,7 @@ class Game(AbstractGame):
         object.__setattr__(game, "cost_functions", ())
         object.__setattr__(game, "indexed_cost", cost)
         game._check_scalar("cost(i, x)", 0)
+        game._check_own_dependence("cost(i, x) for player i = {i}")
         return game
 
     # -- costs -------------------------------------------------------------
@@ -264,6 +266,34 @@ class Game(AbstractGame):
                 f"{name} must return a scalar, but it returned shape {shape}; "
                 "sum or index the output so that each cost is a single number"
             )
+
+    def _check_own_dependence(self, name: str) -> None:
+        """Refuse a player whose cost never reads its own action.
+
+        Such a cost has a zero partial gradient everywhere (a typical cause is
+        an index past the end of ``x``, which JAX clamps), so every action is a
+        best response and the game has no Nash equilibrium to seek. Checked at
+        three seeded random points.
+        """
+        points = np.random.default_rng(0).normal(size=(3, self.n)) * np.array(
+            [[1.0], [3.0], [0.3]]
+        )
+        try:
+            P = np.asarray(jax.vmap(self.pseudo_gradient)(jnp.asarray(points)))
+        except Exception as err:  # user code: report what failed and where
+            raise InputError(
+                f"the costs' gradients could not be evaluated (dims {self.dims}): "
+                f"{type(err).__name__}: {err}"
+            ) from err
+        for i in range(self.n_players):
+            block = P[:, self.block(i)]
+            if np.all(block == 0):
+                raise InputError(
+                    f"{name.format(i=i)} does not depend on player {i}'s own action "
+                    f"x[{self.block(i).start}:{self.block(i).stop}]: its partial gradient is "
+                    "zero at every point tried. Check the indices into x (JAX clamps an index "
+                    f"past the end of an array of length {self.n})"
+                )
 
     def player_gradients(self, points: jax.Array) -> jax.Array:
         points = jnp.asarray(points)
@@ -326,12 +356,8 @@ class QuadraticGame(AbstractGame):
             self.dims = check_dims(dims, n if dims is None else None)
             self.A, self.c = jnp.asarray(A), jnp.asarray(c)
             return
-        A = np.array(A, dtype=np.float64)
-        if A.ndim != 2 or A.shape[0] != A.shape[1]:
-            raise InputError(f"A must be a square matrix, got shape {A.shape}")
+        A = as_matrix("A", A)
         n = A.shape[0]
-        if not np.all(np.isfinite(A)):
-            raise InputError("A must be finite")
         dims_t = check_dims(dims, n if dims is None else None)
         if sum(dims_t) != n:
             raise InputError(

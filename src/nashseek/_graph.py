@@ -15,7 +15,7 @@ Drawing a graph is :func:`nashseek.plotting.plot_graph`.
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from typing import Any
 
 import jax.numpy as jnp
@@ -24,9 +24,17 @@ import numpy as np
 import scipy.sparse
 
 from ._operator import GraphOperator
+from ._validation import as_matrix, check_int, check_real
 from .errors import GraphError, InputError
 
 __all__ = ["Graph"]
+
+
+def _check_players(n_players: Any, *, minimum: int = 1, what: str = "a graph") -> int:
+    try:
+        return check_int("n_players", n_players, minimum=minimum)
+    except InputError as err:
+        raise GraphError(f"{err} for {what}") from None
 
 
 class Graph:
@@ -39,13 +47,16 @@ class Graph:
     """
 
     def __init__(self, adjacency: Any, *, name: str | None = None):
-        A = np.array(adjacency, dtype=np.float64)
-        if A.ndim != 2 or A.shape[0] != A.shape[1]:
-            raise GraphError(f"adjacency must be a square matrix, got shape {A.shape}")
-        if A.shape[0] < 1:
-            raise GraphError("adjacency must have at least one player")
-        if not np.all(np.isfinite(A)) or np.any(A < 0):
-            raise GraphError("adjacency entries must be finite and non-negative")
+        if scipy.sparse.issparse(adjacency):
+            adjacency = adjacency.toarray()
+        try:
+            A = as_matrix("adjacency", adjacency)
+        except InputError as err:
+            raise GraphError(str(err)) from None
+        if np.any(A < 0):
+            raise GraphError("adjacency entries must be non-negative (they are link weights)")
+        if name is not None and not isinstance(name, str):
+            raise GraphError(f"name must be a string or None, got {name!r}")
         if not np.allclose(A, A.T, rtol=0, atol=1e-12):
             i, j = np.argwhere(~np.isclose(A, A.T, rtol=0, atol=1e-12))[0]
             raise GraphError(
@@ -67,18 +78,25 @@ class Graph:
         cls, n_players: int, edges: Iterable[tuple[int, int]], *, name: str | None = None
     ) -> Graph:
         """Graph with unit weights on the given undirected edges (0-based)."""
-        if isinstance(n_players, bool) or not isinstance(n_players, int | np.integer):
-            raise GraphError(f"n_players must be a positive integer, got {n_players!r}")
-        if n_players < 1:
-            raise GraphError(f"n_players must be a positive integer, got {n_players}")
+        n_players = _check_players(n_players)
+        if isinstance(edges, str | bytes | Mapping) or not isinstance(edges, Iterable):
+            raise GraphError(
+                f"edges must be a list of (i, j) pairs of player indices, got {edges!r}"
+            )
         A = np.zeros((n_players, n_players))
         for k, edge in enumerate(edges):
             try:
-                i, j = (int(e) for e in edge)
-            except (TypeError, ValueError):
+                pair = tuple(edge)
+            except TypeError:
+                pair = ()
+            if len(pair) != 2 or not all(
+                isinstance(e, int | np.integer) and not isinstance(e, bool | np.bool_)
+                for e in pair
+            ):
                 raise GraphError(
-                    f"edges[{k}] must be a pair of player indices, got {edge!r}"
-                ) from None
+                    f"edges[{k}] must be a pair of integer player indices, got {edge!r}"
+                )
+            i, j = (int(e) for e in pair)
             for p in (i, j):
                 if not 0 <= p < n_players:
                     raise GraphError(
@@ -95,8 +113,6 @@ class Graph:
     @classmethod
     def from_adjacency(cls, adjacency: Any, *, name: str | None = None) -> Graph:
         """Graph from a symmetric, non-negative adjacency matrix with zero diagonal."""
-        if scipy.sparse.issparse(adjacency):
-            adjacency = adjacency.toarray()
         return cls(adjacency, name=name)
 
     @classmethod
@@ -113,39 +129,59 @@ class Graph:
             )
         if graph.is_multigraph():
             raise GraphError("graph is a multigraph: give a simple undirected graph")
+        if graph.number_of_nodes() == 0:
+            raise GraphError("graph has no nodes: give at least one player")
+        if weight is not None:
+            if not isinstance(weight, str):
+                raise GraphError(f"weight must be an edge attribute name or None, got {weight!r}")
+            missing = [(u, v) for u, v, d in graph.edges(data=True) if weight not in d]
+            if missing:
+                raise GraphError(
+                    f"weight={weight!r} names an edge attribute that {len(missing)} edge(s) lack, "
+                    f"e.g. {missing[0]}; give every edge the attribute, or weight=None for unit "
+                    "weights"
+                )
         try:
             nodes = sorted(graph.nodes)
         except TypeError:
             nodes = list(graph.nodes)
-        A = nx.to_numpy_array(graph, nodelist=nodes, weight=weight, dtype=np.float64)
+        try:
+            A = nx.to_numpy_array(graph, nodelist=nodes, weight=weight)
+        except (TypeError, ValueError) as err:
+            raise GraphError(f"the edge attribute {weight!r} must be a number: {err}") from None
         return cls(A, name=graph.name or None)
 
     # convenient standard topologies (networkx generators underneath)
     @classmethod
     def ring(cls, n_players: int) -> Graph:
-        """The cycle ``0-1-...-(N-1)-0``."""
+        """The cycle ``0-1-...-(N-1)-0`` (``N >= 3``)."""
+        n_players = _check_players(n_players, minimum=3, what="a ring")
         return cls.from_networkx(nx.cycle_graph(n_players)).renamed(f"ring({n_players})")
 
     @classmethod
     def path(cls, n_players: int) -> Graph:
         """The path ``0-1-...-(N-1)``."""
+        n_players = _check_players(n_players)
         return cls.from_networkx(nx.path_graph(n_players)).renamed(f"path({n_players})")
 
     @classmethod
     def complete(cls, n_players: int) -> Graph:
         """Every player talks to every other."""
+        n_players = _check_players(n_players)
         return cls.from_networkx(nx.complete_graph(n_players)).renamed(f"complete({n_players})")
 
     @classmethod
     def star(cls, n_players: int) -> Graph:
         """Player 0 talks to everyone else."""
+        n_players = _check_players(n_players)
         return cls.from_networkx(nx.star_graph(n_players - 1)).renamed(f"star({n_players})")
 
     @classmethod
     def random_connected(cls, n_players: int, p: float, *, seed: int) -> Graph:
         """An Erdős-Rényi graph G(N, p), redrawn (deterministically) until connected."""
-        if not 0 < p <= 1:
-            raise InputError(f"p must be in (0, 1], got {p}")
+        n_players = _check_players(n_players)
+        p = check_real("p", p, positive=True, maximum=1.0)
+        seed = check_int("seed", seed, minimum=0)
         rng = np.random.default_rng(seed)
         for _ in range(1000):
             g = nx.gnp_random_graph(n_players, p, seed=int(rng.integers(2**31)))

@@ -21,7 +21,7 @@ from ._graph import Graph
 from ._measurement import AbstractMeasurement
 from ._result import SimulationResult
 from ._solve import Outcome, Solution, solve
-from ._validation import check_real
+from ._validation import check_choice, check_int, check_real, check_times
 from .errors import InputError, SimulationDivergedError, SimulationError
 from .laws._base import SeekingLaw, State
 
@@ -57,27 +57,6 @@ def resolve_solver(solver: Any) -> diffrax.AbstractSolver:
     raise InputError(
         f"solver must be a diffrax solver, a solver name or None, got {type(solver).__name__}"
     )
-
-
-def _check_times(t0: float, t1: float, ts: Any, n_points: int) -> np.ndarray:
-    if not t1 > t0:
-        raise InputError(f"t1 must be greater than t0 = {t0:g}, got t1 = {t1:g}")
-    if ts is None:
-        if isinstance(n_points, bool) or not isinstance(n_points, int) or n_points < 2:
-            raise InputError(f"n_points must be an integer >= 2, got {n_points!r}")
-        return np.linspace(t0, t1, n_points)
-    ts = np.asarray(ts, dtype=np.float64)
-    if ts.ndim != 1 or ts.size == 0:
-        raise InputError(f"ts must be a non-empty 1-D array of times, got shape {ts.shape}")
-    if not np.all(np.isfinite(ts)):
-        raise InputError("ts must be finite")
-    if np.any(np.diff(ts) < 0):
-        raise InputError("ts must be non-decreasing")
-    if ts[0] < t0 or ts[-1] > t1:
-        raise InputError(
-            f"ts must lie in [t0, t1] = [{t0:g}, {t1:g}], got [{ts[0]:g}, {ts[-1]:g}]"
-        )
-    return ts
 
 
 def simulate(
@@ -176,19 +155,15 @@ def simulate(
         game, strategy, graph, measurement=measurement, actuator=actuator
     )
     s0: State = loop.initial_state(x0, v0, init)
-    t0 = check_real("t0", t0)
-    t1 = check_real("t1", t1)
-    ts_np = _check_times(t0, t1, ts, n_points)
+    t0, t1, ts_np = check_times(t0, t1, ts, n_points)
     solver_obj = resolve_solver(solver)
-    for name, tol in (("rtol", rtol), ("atol", atol)):
-        if isinstance(tol, bool) or not (isinstance(tol, int | float) and 0 < tol < np.inf):
-            raise InputError(f"{name} must be a positive number, got {tol!r}")
-    if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1:
-        raise InputError(f"max_steps must be a positive integer, got {max_steps!r}")
-    if not divergence_bound > 0:
-        raise InputError(f"divergence_bound must be positive, got {divergence_bound!r}")
-    if coordinates not in ("state", "errors"):
-        raise InputError(f"coordinates must be 'state' or 'errors', got {coordinates!r}")
+    rtol = check_real("rtol", rtol, positive=True)
+    atol = check_real("atol", atol, positive=True)
+    max_steps = check_int("max_steps", max_steps, minimum=1)
+    divergence_bound = check_real("divergence_bound", divergence_bound, positive=True)
+    coordinates = check_choice("coordinates", coordinates, ("state", "errors"))
+    if not isinstance(progress, bool | np.bool_):
+        raise InputError(f"progress must be True or False, got {progress!r}")
     meter = diffrax.TqdmProgressMeter() if progress else None
 
     start = time.perf_counter()
@@ -209,7 +184,9 @@ def simulate(
         )
     )
     wall = time.perf_counter() - start
-    raise_for_outcome(sol, max_steps=max_steps, t1=t1, divergence_bound=divergence_bound)
+    raise_for_outcome(
+        sol, loop, solver=solver_obj, max_steps=max_steps, t1=t1, divergence_bound=divergence_bound
+    )
     sol = jax.tree_util.tree_map(np.asarray, sol)
     return SimulationResult(
         t=ts_np,
@@ -236,16 +213,34 @@ def simulate(
 
 
 def raise_for_outcome(
-    sol: Solution, *, max_steps: int, t1: float, divergence_bound: float
+    sol: Solution,
+    loop: ClosedLoop,
+    *,
+    solver: diffrax.AbstractSolver,
+    max_steps: int,
+    t1: float,
+    divergence_bound: float,
 ) -> None:
-    """Raise the typed error that a failed (unbatched) :class:`Solution` calls for."""
+    """Raise the typed error that a failed (unbatched) :class:`Solution` calls for.
+
+    A solve that runs out of steps or fails is first checked for a right-hand
+    side that is not finite near where it stopped (a cost whose gradient is
+    NaN or infinite there): that is reported with the time and the player,
+    rather than as stiffness.
+    """
     outcome = Outcome(int(sol.result))
     if outcome == Outcome.SUCCESS:
         return
     t_end = float(sol.t_final)
+    implicit = isinstance(solver, diffrax.AbstractImplicitSolver)
+    solver_hint = (
+        "raise max_steps or loosen rtol/atol"
+        if implicit
+        else "try an implicit solver, e.g. solver='kvaerno5'"
+    )
     hint = (
         "Check the gains (see nashseek.analysis.theorem_conditions and spectral_abscissa) "
-        "or try an implicit solver, e.g. solver='kvaerno5'."
+        f"or {solver_hint}."
     )
     if outcome == Outcome.DIVERGED:
         raise SimulationDivergedError(
@@ -253,14 +248,71 @@ def raise_for_outcome(
             f"exceeded divergence_bound = {divergence_bound:g}. {hint}",
             time=t_end,
         )
-    if outcome == Outcome.MAX_STEPS:
+    bad = nonfinite_rhs(loop, sol.t_final, sol.final_state)
+    if bad is not None:
         raise SimulationError(
-            f"the solver used all max_steps = {max_steps} steps and stopped at "
-            f"t = {t_end:.6g} < t1 = {t1:g}. The system may be stiff (large gains): try "
-            "solver='kvaerno5', or raise max_steps.",
+            f"the right-hand side became non-finite at t = {t_end:.6g}: {bad}. The solver "
+            "cannot step past it; check that every cost and its gradient are finite along "
+            "the trajectory.",
+            time=t_end,
+        )
+    if outcome == Outcome.MAX_STEPS:
+        stiff = (
+            "The system may be stiff (large gains): raise max_steps or loosen rtol/atol."
+            if implicit
+            else "The system may be stiff (large gains): try solver='kvaerno5', or raise "
+            "max_steps."
+        )
+        raise SimulationError(
+            f"the solver ({type(solver).__name__}) used all max_steps = {max_steps} steps and "
+            f"stopped at t = {t_end:.6g} < t1 = {t1:g}. {stiff}",
             time=t_end,
         )
     raise SimulationError(
-        f"the solver failed at t = {t_end:.6g}: {diffrax.RESULTS[sol.solver_result]}. {hint}",
+        f"the solver ({type(solver).__name__}) failed at t = {t_end:.6g}: "
+        f"{diffrax.RESULTS[sol.solver_result]}. {hint}",
         time=t_end,
     )
+
+
+def nonfinite_rhs(loop: ClosedLoop, t: Any, state: State) -> str | None:
+    """Where the vector field is not finite at, or just after, ``state``, in words.
+
+    Probes the state itself and small steps along the field; returns None if
+    every probe is finite.
+    """
+    field = jax.jit(lambda s, tt: loop(tt, s))
+    f0 = field(state, t)
+    probes = [(state, f0)]
+    if _all_finite(f0):
+        for h in (1e-12, 1e-9, 1e-6, 1e-3):
+            moved = jax.tree_util.tree_map(lambda y, dy, h=h: y + h * dy, state, f0)
+            probes.append((moved, field(moved, t + h)))
+    for _, f in probes:
+        if not _all_finite(f):
+            return _describe_nonfinite(loop, f)
+    return None
+
+
+def _all_finite(tree: Any) -> bool:
+    return all(bool(np.all(np.isfinite(np.asarray(a)))) for a in jax.tree_util.tree_leaves(tree))
+
+
+def _describe_nonfinite(loop: ClosedLoop, f: State) -> str:
+    game = loop.game
+    owner = np.asarray(game.owner)
+    dv = np.asarray(f.v)
+    bad = np.flatnonzero(~np.isfinite(dv))
+    if bad.size:
+        players = sorted({int(owner[c]) for c in bad})
+        return (
+            f"the control input of player(s) {players} (coordinates {bad.tolist()}) is not "
+            "finite, so their partial gradient ∂f_i/∂x_i is NaN or infinite there"
+        )
+    for part, states in (("gradient", f.gradient), ("velocity", f.velocity)):
+        for name, arr in states.items():
+            arr = np.asarray(arr)
+            if not np.all(np.isfinite(arr)):
+                idx = np.argwhere(~np.isfinite(arr))[0].tolist()
+                return f"the derivative of the {part} state {name!r} is not finite at {idx}"
+    return "the derivative of the measurement model's state is not finite"

@@ -13,10 +13,55 @@ from collections.abc import Sequence
 
 from . import __version__
 from ._graph import Graph
-from .errors import NashseekError
+from ._validation import check_int, check_output_dir, check_real
+from .errors import InputError, NashseekError
 from .experiments import analyze, paper
 
 GRAPHS = ("ring", "path", "complete", "star")
+
+
+def _flag(parse, what: str):
+    """An argparse type: a bad value becomes one line that names the flag."""
+
+    def wrapped(text: str):
+        try:
+            return parse(text)
+        except (InputError, ValueError) as err:
+            if isinstance(err, InputError):  # "value must be ..., got ..."
+                raise argparse.ArgumentTypeError(str(err).removeprefix("value ")) from None
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+
+    wrapped.__name__ = what
+    return wrapped
+
+
+def _positive(text: str) -> float:
+    value = check_real("value", float(text), positive=True)
+    return value
+
+
+def _at_least(minimum: int):
+    return lambda text: check_int("value", int(text), minimum=minimum)
+
+
+POSITIVE = _flag(_positive, "a positive number")
+DPI = _flag(_at_least(1), "an integer >= 1")
+SEED = _flag(_at_least(0), "an integer >= 0")
+MAP_POINTS = _flag(_at_least(2), "an integer >= 2")
+
+
+def OUT_DIR(text: str):  # noqa: N802  (an argparse type)
+    try:
+        return check_output_dir("directory", text)
+    except InputError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, but a bad argument is one line naming the flag (exit status 2)."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message}\n")
 
 
 def _graph(name: str):
@@ -73,9 +118,11 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
 
 def _add_common(p: argparse.ArgumentParser, out_default: str) -> None:
     """Options shared by the commands that run the paper's example."""
-    p.add_argument("--out", default=out_default, help="output directory (default: %(default)s)")
     p.add_argument(
-        "--t1", type=float, default=10.0, help="simulation horizon (default: %(default)s)"
+        "--out", type=OUT_DIR, default=out_default, help="output directory (default: %(default)s)"
+    )
+    p.add_argument(
+        "--t1", type=POSITIVE, default=10.0, help="simulation horizon (default: %(default)s)"
     )
     p.add_argument(
         "--graph",
@@ -83,11 +130,11 @@ def _add_common(p: argparse.ArgumentParser, out_default: str) -> None:
         default=None,
         help="5-player communication graph for the distributed laws (default: ring)",
     )
-    p.add_argument("--dpi", type=int, default=200, help="PNG resolution (default: %(default)s)")
+    p.add_argument("--dpi", type=DPI, default=200, help="PNG resolution (default: %(default)s)")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="nashseek",
         description="Velocity-free Nash equilibrium seeking for second-order players.",
     )
@@ -95,7 +142,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
 
-    rep = sub.add_parser(
+    rep = sub.add_parser(  # subparsers inherit the one-line errors of _Parser
         "reproduce",
         help="run the paper's numerical example with all four laws",
         description="Run the paper's 5-player example with the observer, filter, "
@@ -116,11 +163,11 @@ def build_parser() -> argparse.ArgumentParser:
     _add_common(ana, "nashseek-analyze")
     ana.add_argument(
         "--map-points",
-        type=int,
+        type=MAP_POINTS,
         default=25,
         help="grid points per axis of the stability maps (default: %(default)s)",
     )
-    ana.add_argument("--seed", type=int, default=0, help="tuning seed (default: %(default)s)")
+    ana.add_argument("--seed", type=SEED, default=0, help="tuning seed (default: %(default)s)")
     ana.set_defaults(func=_cmd_analyze)
     return parser
 

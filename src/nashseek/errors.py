@@ -16,6 +16,8 @@ __all__ = [
     "EquilibriumNotFoundError",
     "SimulationError",
     "SimulationDivergedError",
+    "PrecisionError",
+    "NashseekWarning",
 ]
 
 
@@ -55,3 +57,12 @@ class SimulationDivergedError(SimulationError):
 
     ``time`` holds the simulation time at which this was detected.
     """
+
+
+class PrecisionError(NumericalError):
+    """The answer cannot be resolved in double precision (e.g. gains so large
+    that rounding swamps the eigenvalues that decide stability)."""
+
+
+class NashseekWarning(UserWarning):
+    """A result holds, but only weakly or with a caveat worth knowing."""

@@ -29,6 +29,7 @@ import numpy as np
 import scipy.optimize
 
 from .._game import AbstractGame, QuadraticGame
+from .._validation import check_int
 from ..errors import InputError
 
 __all__ = ["GameConstants", "game_constants", "as_quadratic"]
@@ -175,6 +176,9 @@ def game_constants(
     """
     if not isinstance(game, AbstractGame):
         raise InputError(f"game must be a nashseek game, got {type(game).__name__}")
+    n_samples = check_int("n_samples", n_samples, minimum=1)
+    n_refine = check_int("n_refine", n_refine, minimum=0)
+    seed = check_int("seed", seed, minimum=0)
     quad = as_quadratic(game, seed=seed)
     if quad is not None:
         m, h, l = _from_matrix(np.asarray(quad.A), game)

@@ -49,8 +49,10 @@ from .._closed_loop import ClosedLoop, closed_loop
 from .._equilibrium import nash_equilibrium
 from .._game import AbstractGame
 from .._graph import Graph
-from ..errors import InputError, NumericalError
+from .._validation import check_choice, check_int, check_real
+from ..errors import InputError, NumericalError, PrecisionError
 from ..laws import SeekingLaw, State
+from ..laws._base import polynomial_roots
 
 __all__ = [
     "Linearization",
@@ -120,8 +122,7 @@ class Linearization:
 
 
 def _check_coordinates(coordinates: str) -> None:
-    if coordinates not in ("state", "errors"):
-        raise InputError(f"coordinates must be 'state' or 'errors', got {coordinates!r}")
+    check_choice("coordinates", coordinates, ("state", "errors"))
 
 
 def state_labels(s: State) -> list[str]:
@@ -250,10 +251,9 @@ def eigenvalues(
     All ``D`` eigenvalues for ``"structured"`` and ``"dense"``; the ``k``
     rightmost for ``"arnoldi"``. See the module docstring for the methods.
     """
-    if method not in ("auto", "structured", "dense", "arnoldi"):
-        raise InputError(
-            f"method must be 'auto', 'structured', 'dense' or 'arnoldi', got {method!r}"
-        )
+    method = check_choice("method", method, ("auto", "structured", "dense", "arnoldi"))
+    dense_limit = check_int("dense_limit", dense_limit, minimum=1)
+    k = check_int("k", k, minimum=1)
     lin = linearize(game, strategy, graph, at)
     if method == "auto":
         if _has_structure(strategy):
@@ -267,7 +267,14 @@ def eigenvalues(
             )
         return _structured_eigenvalues(game, strategy, np.asarray(lin.at.x))
     if method == "dense":
-        return block_eigenvalues(lin.matrix(coordinates="errors"))
+        J = lin.matrix(coordinates="errors")
+        if not np.all(np.isfinite(J)):
+            raise PrecisionError(
+                "the closed-loop Jacobian has non-finite entries: the gains "
+                f"({', '.join(f'{k}={v:g}' for k, v in strategy.gains().items())}) overflow "
+                "double precision"
+            )
+        return block_eigenvalues(J)
     op = spla.LinearOperator((lin.size, lin.size), matvec=lin.matvec, dtype=np.float64)
     k = min(k, lin.size - 2)
     try:
@@ -285,9 +292,71 @@ def spectral_abscissa(
 ) -> float:
     """``α = max Re λ(J)``: negative iff the rest point is exponentially stable.
 
-    Keyword arguments go to :func:`eigenvalues`.
+    Keyword arguments go to :func:`eigenvalues`. The value is checked against
+    rounding: the eigenvalues are recomputed from matrices (or polynomial
+    coefficients) perturbed at the level of double-precision rounding, and if
+    ``α`` moves by more than a quarter of its own size, or across zero, the
+    gains are beyond what float64 resolves and :class:`~nashseek.errors.PrecisionError`
+    is raised (with by how much), rather than returning a wrong number.
+
+    Raises
+    ------
+    PrecisionError
+        If double precision cannot resolve ``α`` for these gains.
     """
-    return float(np.max(eigenvalues(game, strategy, graph, **kwargs).real))
+    vals, perturbed = _eigenvalues_with_rounding(game, strategy, graph, **kwargs)
+    alpha = float(np.max(vals.real))
+    if not np.isfinite(alpha):
+        raise PrecisionError(
+            f"the spectral abscissa is not finite ({alpha}): the gains "
+            f"({', '.join(f'{k}={v:g}' for k, v in strategy.gains().items())}) overflow "
+            "double precision"
+        )
+    if perturbed is not None:
+        moved = max(abs(float(np.max(p.real)) - alpha) for p in perturbed)
+        if moved > 0.25 * abs(alpha) or any(
+            (np.max(p.real) >= 0) != (alpha >= 0) for p in perturbed
+        ):
+            gains = ", ".join(f"{k}={v:g}" for k, v in strategy.gains().items())
+            raise PrecisionError(
+                f"the gains ({gains}) are beyond what double precision can resolve: the "
+                f"spectral abscissa is computed as {alpha:.4g}, but rounding at the level of "
+                f"float64 moves it by {moved:.3g}, {moved / max(abs(alpha), 1e-300):.2g} times "
+                "its size. Reduce the largest gains (each factor of 10 in the stiffest gain "
+                "buys about one digit)."
+            )
+    return alpha
+
+
+def _eigenvalues_with_rounding(game, strategy, graph=None, *, method="auto", **kwargs):
+    """The eigenvalues, and those of two rounding-level perturbations (or None)."""
+    vals = eigenvalues(game, strategy, graph, method=method, **kwargs)
+    lin = linearize(game, strategy, graph, kwargs.get("at"))
+    if method == "auto":
+        method = "structured" if _has_structure(strategy) else (
+            "dense" if lin.size <= kwargs.get("dense_limit", DENSE_LIMIT) else "arnoldi"
+        )  # fmt: skip
+    rng = np.random.default_rng(0)
+    eps = 8 * np.finfo(float).eps
+    if method == "structured":
+        H = np.asarray(game.jacobian(jnp.asarray(lin.at.x)))
+        mus = np.linalg.eigvals(H)
+        polys = strategy.velocity_estimate.characteristic_polynomials(
+            float(strategy.k1), mus, game.n
+        )
+        perturbed = []
+        for _ in range(2):
+            noisy = [p * (1 + eps * rng.uniform(-1, 1, p.shape)) for p in polys]
+            perturbed.append(np.concatenate([polynomial_roots(p) for p in noisy]))
+        return vals, perturbed
+    if method == "dense":
+        J = lin.matrix(coordinates="errors")
+        perturbed = []
+        for _ in range(2):
+            E = rng.uniform(-1, 1, J.shape) * (J != 0)
+            perturbed.append(block_eigenvalues(J + eps * np.abs(J).max() * E * (J != 0)))
+        return vals, perturbed
+    return vals, None
 
 
 def is_stable(
@@ -299,6 +368,7 @@ def is_stable(
     **kwargs: Any,
 ) -> bool:
     """Whether the rest point is (locally) exponentially stable: ``α < -tol``."""
+    tol = check_real("tol", tol, minimum=0.0)
     return spectral_abscissa(game, strategy, graph, **kwargs) < -tol
 
 
@@ -338,6 +408,8 @@ def stiffness(
     ``ρ`` is the spectral radius of the Jacobian, so about ``ρ t1 / 3.5``
     steps. Above ``max_explicit_steps`` the implicit ``Kvaerno5`` is chosen.
     """
+    t1 = check_real("t1", t1, positive=True)
+    max_explicit_steps = check_real("max_explicit_steps", max_explicit_steps, positive=True)
     lam = eigenvalues(game, strategy, graph, **kwargs)
     rho = float(np.max(np.abs(lam)))
     steps = rho * t1 / 3.5

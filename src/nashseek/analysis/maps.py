@@ -11,6 +11,7 @@ import numpy as np
 from .._equilibrium import nash_equilibrium
 from .._game import AbstractGame
 from .._graph import Graph
+from .._validation import check_int, check_mapping, check_range, check_real
 from ..errors import InputError
 from ..laws import LAWS, law_spec
 from .constants import GameConstants, game_constants
@@ -77,6 +78,7 @@ def stability_map(
     x_star: Any = None,
     points: Mapping[str, Mapping[str, float]] | None = None,
     tied: Mapping[str, tuple[str, float]] | None = None,
+    box: Any = None,
 ) -> StabilityMap:
     """Compute the spectral abscissa over a log grid of two gains.
 
@@ -100,32 +102,43 @@ def stability_map(
         ``name = factor · other`` at every grid point; e.g.
         ``{"k2": ("k1", 10.0)}`` keeps the filter cut-off at ten times ``k1``
         (Theorems 2 and 4 need ``k2 > k1``).
+    box
+        ``(lower, upper)`` box over which :func:`game_constants` estimates the
+        constants of a game whose pseudo-gradient is not affine (for the
+        certified region).
     """
     spec = law_spec(kind)
     kind = spec.name
     base = spec.gains(gains, name="gains")
     dx, dy = spec.map_axes
-    x = x or dx
-    y = y or dy
-    for name in (x, y):
-        if name not in base:
-            raise InputError(f"{kind} has no gain {name!r}; its gains are {sorted(base)}")
+    x = dx if x is None else x
+    y = dy if y is None else y
+    for arg, name in (("x", x), ("y", y)):
+        if not isinstance(name, str) or name not in base:
+            raise InputError(
+                f"{arg} must name a gain of {kind}, one of {sorted(base)}, got {name!r}"
+            )
     if x == y:
         raise InputError("x and y must name two different gains")
-    tied = dict(tied or {})
-    for name, (other, factor) in tied.items():
-        if name not in base or other not in (x, y) or name in (x, y) or not factor > 0:
+    tied = check_mapping("tied", tied, what="(gain, factor) ties")
+    for name, tie in tied.items():
+        try:
+            other, factor = tie
+            factor = check_real(f"tied[{name!r}] factor", factor, positive=True)
+        except (TypeError, ValueError, InputError):
+            other, factor = None, None
+        if name not in base or other not in (x, y) or name in (x, y) or factor is None:
             raise InputError(
                 f"tied[{name!r}] must be (one of the mapped gains {x!r}, {y!r}, a positive "
-                f"factor) for a gain of {kind} that is not mapped, got {(other, factor)!r}"
+                f"factor) for a gain of {kind} that is not mapped, got {tie!r}"
             )
+        tied[name] = (other, factor)
     x_range = spec.map_ranges[0] if x_range is None else x_range
     y_range = spec.map_ranges[1] if y_range is None else y_range
-    for name, rng in (("x_range", x_range), ("y_range", y_range)):
-        if not (0 < rng[0] < rng[1]):
-            raise InputError(f"{name} must satisfy 0 < low < high, got {rng}")
-    if isinstance(n, bool) or not isinstance(n, int) or n < 2:
-        raise InputError(f"n must be an integer >= 2, got {n!r}")
+    x_range = check_range("x_range", x_range)
+    y_range = check_range("y_range", y_range)
+    n = check_int("n", n, minimum=2)
+    points = check_mapping("points", points, what="gain sets")
     xs = np.geomspace(*x_range, n)
     ys = np.geomspace(*y_range, n)
     law = spec(**base)
@@ -135,7 +148,7 @@ def stability_map(
     certified = None
     theorem = spec.theorem
     if theorem is not None:
-        K = constants if constants is not None else game_constants(game)
+        K = constants if constants is not None else game_constants(game, box=box)
         lam = graph_lambda(graph, game, kind) if spec.requires_graph else None
         certified = np.zeros((n, n), dtype=bool)
     for j, yv in enumerate(ys):

@@ -33,7 +33,8 @@ import scipy.sparse.linalg
 
 from .._game import AbstractGame
 from .._graph import Graph
-from ..errors import GraphError, InputError
+from .._validation import check_real
+from ..errors import GraphError, InputError, PrecisionError
 from ..laws import LAWS, LawSpec, SeekingLaw, Theorem, law_spec
 from .constants import GameConstants, game_constants
 
@@ -139,6 +140,15 @@ def _theorem_of(strategy: Any) -> tuple[LawSpec, Theorem]:
     return spec, spec.theorem
 
 
+def _check_pair(name: str, value: Any) -> tuple[float, float]:
+    if isinstance(value, str | bytes) or not hasattr(value, "__len__") or len(value) != 2:
+        raise InputError(f"{name} must be a pair (k2, k3) of positive numbers, got {value!r}")
+    return (
+        check_real(f"{name}[0]", value[0], positive=True),
+        check_real(f"{name}[1]", value[1], positive=True),
+    )
+
+
 def leader_follower_lambda(graph: Graph, game: AbstractGame) -> float:
     """``λ_min(L ⊗ I + A_0)`` for the game's action layout (zero if disconnected).
 
@@ -213,7 +223,11 @@ def theorem_conditions(
     K = _constants(constants, game, box)
     lam = graph_lambda(graph, game, spec.name) if spec.requires_graph else None
     gains = strategy.gains()
-    bounds, reasons = theorem.bounds(K, lam, gains)
+    # float64 arithmetic: a bound beyond the range of doubles is inf (no gain
+    # exceeds it), not an OverflowError
+    with np.errstate(over="ignore", invalid="ignore"):
+        bounds, reasons = theorem.bounds(K, lam, {k: np.float64(v) for k, v in gains.items()})
+    bounds = {k: float(v) for k, v in bounds.items()}
     reasons = list(reasons)
     if getattr(strategy.gradient_info, "self_estimate", "consensus") != "consensus":
         reasons.append(
@@ -223,7 +237,14 @@ def theorem_conditions(
     if not reasons:
         for name, bound in bounds.items():
             if not gains[name] > bound:
-                reasons.append(f"{name} = {gains[name]:.6g} is not above its bound {bound:.6g}")
+                why = (
+                    " (the bound exceeds the range of double precision)"
+                    if bound == math.inf
+                    else ""
+                )
+                reasons.append(
+                    f"{name} = {gains[name]:.6g} is not above its bound {bound:.6g}{why}"
+                )
     return TheoremCheck(
         theorem=theorem.name,
         kind=spec.name,
@@ -271,8 +292,10 @@ def theorem_gains(
         If a distributed law's graph is missing or disconnected.
     """
     spec, theorem = _theorem_of(kind)
+    margin = check_real("margin", margin)
     if not margin > 1:
         raise InputError(f"margin must be greater than 1, got {margin!r}")
+    observer_gains = _check_pair("observer_gains", observer_gains)
     K = _constants(constants, game, box)
     if K.m <= 0:
         raise InputError(
@@ -288,7 +311,15 @@ def theorem_gains(
                 f"{theorem.name} certifies no gains"
             )
     free = dict(zip(theorem.free_gains, observer_gains, strict=False))
-    gains, eps = theorem.certify(K, lam, margin=margin, free=free)
+    with np.errstate(over="ignore", invalid="ignore"):
+        gains, eps = theorem.certify(K, lam, margin=margin, free=free)
+    bad = [k for k, v in gains.items() if not np.isfinite(v)]
+    if bad:
+        raise PrecisionError(
+            f"the certified {', '.join(bad)} exceed(s) the range of double precision for this "
+            f"game and graph (m = {K.m:.3g}, h = {K.h:.3g}, λ = {lam}); {theorem.name} "
+            "certifies no representable gains"
+        )
     law = spec(**gains)
     bounds, _ = theorem.bounds(K, lam, law.gains())
     return TheoremGains(

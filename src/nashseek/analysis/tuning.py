@@ -12,6 +12,7 @@ import scipy.optimize
 from .._equilibrium import nash_equilibrium
 from .._game import AbstractGame
 from .._graph import Graph
+from .._validation import check_int, check_mapping, check_range
 from ..errors import InputError
 from ..laws import SeekingLaw, law_spec
 from .linear import abscissa_function
@@ -114,16 +115,14 @@ def tune(
     kind = spec.name
     start_g = spec.gains(start, name="start")
     names = sorted(start_g)
-    bounds = dict(bounds or {})
+    bounds = check_mapping("bounds", bounds, what="(low, high) ranges")
     unknown = set(bounds) - set(names)
     if unknown:
         raise InputError(f"bounds names unknown gain(s) {sorted(unknown)}; {kind} has {names}")
-    box = []
-    for name in names:
-        lo, hi = bounds.get(name, DEFAULT_BOUNDS[name])
-        if not (0 < lo < hi < np.inf):
-            raise InputError(f"bounds[{name!r}] must satisfy 0 < low < high, got {(lo, hi)}")
-        box.append((float(lo), float(hi)))
+    box = [check_range(f"bounds[{n!r}]", bounds.get(n, DEFAULT_BOUNDS[n])) for n in names]
+    seed = check_int("seed", seed, minimum=0)
+    maxiter = check_int("maxiter", maxiter, minimum=1)
+    popsize = check_int("popsize", popsize, minimum=1)
     law = spec(**start_g)
     x_star = nash_equilibrium(game) if x_star is None else game.check_action("x_star", x_star)
     alpha = abscissa_function(game, law, graph, x_star)

@@ -32,6 +32,7 @@ from .._equilibrium import nash_equilibrium
 from .._graph import Graph
 from .._result import SimulationResult
 from .._simulate import simulate
+from .._validation import check_int, check_real
 from ..analysis import (
     StabilityMap,
     game_constants,
@@ -43,10 +44,12 @@ from ..analysis import (
     tune,
 )
 from ..analysis.theorems import leader_follower_lambda
+from ..errors import InputError
 from ..games import PAPER_X0, connectivity_game
 from ..laws import LAWS
 from ..plotting import plot_stability_map
 from . import paper
+from ._files import output_directory
 
 __all__ = ["LawAnalysis", "AnalysisReport", "run", "save", "STIFF_TOLERANCES"]
 
@@ -185,6 +188,12 @@ def run(
     on_progress: Callable[[str], None] | None = None,
 ) -> AnalysisReport:
     """Analyse the four laws on the paper's example (see the module docstring)."""
+    t1 = check_real("t1", t1, positive=True)
+    map_points = check_int("map_points", map_points, minimum=2)
+    seed = check_int("seed", seed, minimum=0)
+    unknown = [k for k in kinds if k not in paper.LAW_NAMES]
+    if unknown:
+        raise InputError(f"kinds must be among {paper.LAW_NAMES}, got {unknown}")
     say = on_progress or (lambda msg: None)
     game = connectivity_game()
     graph = paper.default_graph() if graph is None else graph
@@ -251,11 +260,15 @@ def run(
 
 def save(report: AnalysisReport, out_dir: str | os.PathLike, *, dpi: int = 200) -> list[Path]:
     """Write ``analysis.json``, the stability maps and the convergence figure."""
-    from matplotlib.figure import Figure
-
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    dpi = check_int("dpi", dpi, minimum=1)
     written: list[Path] = []
+    with output_directory(out_dir, written) as out:
+        _write(report, out, dpi, written)
+    return written
+
+
+def _write(report, out: Path, dpi: int, written: list[Path]) -> None:
+    from matplotlib.figure import Figure
 
     def savefig(fig, stem):
         for ext in ("png", "pdf"):
@@ -292,4 +305,3 @@ def save(report: AnalysisReport, out_dir: str | os.PathLike, *, dpi: int = 200) 
     path = out / "analysis.json"
     path.write_text(json.dumps(report.to_dict(), indent=2) + "\n")
     written.append(path)
-    return written

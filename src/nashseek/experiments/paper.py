@@ -34,10 +34,12 @@ from .._equilibrium import nash_equilibrium
 from .._graph import Graph
 from .._result import SimulationResult
 from .._simulate import simulate
+from .._validation import check_int, check_real
 from ..errors import InputError
 from ..games import PAPER_X0, connectivity_game
 from ..laws import LAWS, SeekingLaw
 from ..plotting import plot_distance, plot_graph, plot_positions, plot_velocities
+from ._files import output_directory
 
 __all__ = [
     "DEFAULT_GAINS",
@@ -163,13 +165,19 @@ def run(
     simulate_options
         Passed on to :func:`nashseek.simulate` (``solver``, ``rtol``, ...).
     """
+    t1 = check_real("t1", t1, positive=True)
+    dt = check_real("dt", dt, positive=True)
+    if graph is not None and not isinstance(graph, Graph):
+        raise InputError(f"graph must be a nashseek Graph or None, got {type(graph).__name__}")
     game = connectivity_game()
     graph = default_graph() if graph is None else graph
+    laws = default_laws(gains)
     x_star = nash_equilibrium(game)
     x0 = np.asarray(PAPER_X0, dtype=float)
-    ts = np.linspace(0.0, t1, int(round(t1 / dt)) + 1)
+    # every dt, ending exactly at t1 (at least the two end points)
+    ts = np.linspace(0.0, t1, max(2, int(np.ceil(t1 / dt - 1e-9)) + 1))
     results = {}
-    for name, law in default_laws(gains).items():
+    for name, law in laws.items():
         res = simulate(game, law, x0, t1, graph=graph, ts=ts, **simulate_options)
         results[name] = res
         if on_result is not None:
@@ -182,9 +190,14 @@ def save(example: PaperExample, out_dir: str | os.PathLike, *, dpi: int = 200) -
 
     Returns the paths written.
     """
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    dpi = check_int("dpi", dpi, minimum=1)
     written: list[Path] = []
+    with output_directory(out_dir, written) as out:
+        _write(example, out, dpi, written)
+    return written
+
+
+def _write(example, out: Path, dpi: int, written: list[Path]) -> None:
 
     def savefig(fig, stem: str) -> None:
         for ext in ("png", "pdf"):
@@ -212,4 +225,3 @@ def save(example: PaperExample, out_dir: str | os.PathLike, *, dpi: int = 200) -
     path = out / "summary.json"
     path.write_text(json.dumps(example.summary(), indent=2) + "\n")
     written.append(path)
-    return written

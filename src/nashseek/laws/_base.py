@@ -375,9 +375,17 @@ def polynomial_roots(coeffs: np.ndarray) -> np.ndarray:
     if degree == 1:
         return -coeffs[:, 1]
     if degree == 2:
+        # the stable form: the larger root by the sign-matched formula, the
+        # smaller from the product of the roots (no cancellation for huge gains)
         b, c = coeffs[:, 1], coeffs[:, 2]
-        disc = np.sqrt(b * b / 4 - c + 0j)
-        return np.concatenate([-b / 2 + disc, -b / 2 - disc])
+        scale = np.maximum(np.maximum(np.abs(b), np.sqrt(np.abs(c))), 1e-300)  # no overflow
+        bs = b / scale
+        d = np.sqrt(bs * bs - 4 * (c / scale) / scale + 0j)
+        d = np.where((np.conj(bs) * d).real >= 0, d, -d)
+        q = -scale * (bs + d) / 2
+        safe = np.where(q == 0, 1.0, q)
+        small = np.where(q == 0, 0.0, c / safe)
+        return np.concatenate([q, small])
     comp = np.zeros((len(coeffs), degree, degree), dtype=complex)
     comp[:, 0, :] = -coeffs[:, 1:]
     comp[:, np.arange(1, degree), np.arange(degree - 1)] = 1.0
