@@ -23,6 +23,14 @@ settings.register_profile(
     derandomize=True,  # reproducible runs; the suite must not flake
     database=None,
 )
+settings.register_profile(
+    "hunt",  # a longer random search, for the fuzz suite: --hypothesis-profile=hunt
+    max_examples=200,
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow],
+    derandomize=False,
+    database=None,
+)
 settings.load_profile("nashseek")
 
 

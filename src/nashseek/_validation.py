@@ -89,7 +89,10 @@ def check_real(
         value = value.item()
     if not isinstance(value, int | float | np.integer | np.floating):
         raise InputError(f"{name} must be {what}, got {_show(value)}")
-    out = float(value)
+    try:
+        out = float(value)
+    except OverflowError:
+        raise InputError(f"{name} must be finite, got {_show(value)}") from None
     if not math.isfinite(out):
         raise InputError(f"{name} must be finite, got {out}")
     if positive and not out > 0:

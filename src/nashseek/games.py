@@ -13,8 +13,8 @@ from collections.abc import Sequence
 import jax.numpy as jnp
 import numpy as np
 
-from ._game import Game, QuadraticGame
-from .errors import InputError
+from ._game import Game, QuadraticGame, check_dims
+from ._validation import check_int, check_real
 
 __all__ = [
     "connectivity_game",
@@ -111,10 +111,11 @@ def random_quadratic_game(
     monotonicity``, so ``λ_min((A + Aᵀ)/2) >= m``. Each player's diagonal
     block stays symmetric, so the game has genuine costs.
     """
-    if not monotonicity > 0:
-        raise InputError(f"monotonicity must be positive, got {monotonicity}")
+    dims = check_dims(dims, None)
+    seed = check_int("seed", seed, minimum=0)
+    monotonicity = check_real("monotonicity", monotonicity, positive=True)
+    coupling = check_real("coupling", coupling, minimum=0.0)
     rng = np.random.default_rng(seed)
-    dims = tuple(int(d) for d in dims)
     n = sum(dims)
     G = rng.normal(size=(n, n)) / np.sqrt(n)
     S = G @ G.T

@@ -25,6 +25,7 @@ This module only dispatches: it computes the game's constants and the graph's
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -141,7 +142,11 @@ def _theorem_of(strategy: Any) -> tuple[LawSpec, Theorem]:
 
 
 def _check_pair(name: str, value: Any) -> tuple[float, float]:
-    if isinstance(value, str | bytes) or not hasattr(value, "__len__") or len(value) != 2:
+    if (
+        isinstance(value, str | bytes | Mapping)
+        or not isinstance(value, Sequence | np.ndarray)
+        or (len(value) != 2)
+    ):
         raise InputError(f"{name} must be a pair (k2, k3) of positive numbers, got {value!r}")
     return (
         check_real(f"{name}[0]", value[0], positive=True),

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any, Protocol
 
+from .._validation import check_real
 from ..errors import InputError
 
 __all__ = ["Constants", "Theorem", "LawSpec", "LAWS", "register", "law_spec"]
@@ -177,7 +178,8 @@ class LawSpec:
                 f"{name} names unknown gain(s) {sorted(unknown)}; the {self.name} law has "
                 f"{sorted(out)}"
             )
-        out.update(overrides or {})
+        for key, value in (overrides or {}).items():
+            out[key] = check_real(f"{name}[{key!r}]", value, positive=True)
         return out
 
     def default(self, **overrides: Any) -> Any:

@@ -1,0 +1,298 @@
+"""Fuzzing the public boundary with Hypothesis.
+
+For every public function and CLI flag, bad and edge-case arguments are
+generated one at a time, the others valid. The invariants:
+
+- only ``nashseek.errors`` exceptions escape;
+- an :class:`~nashseek.errors.InputError` names the argument at fault;
+- nothing bad is accepted silently.
+
+The default profile (tests/conftest.py) runs 15 derandomized examples per case,
+about a thousand in all; ``pytest tests/test_fuzz.py --hypothesis-profile=hunt``
+searches with 200 random ones each.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import math
+
+import networkx as nx
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+import _cases
+import nashseek as ns
+from nashseek import cli
+from nashseek.errors import InputError, NashseekError
+
+PAPER = _cases.game("paper")
+LAW = _cases.make_law("observer")
+X0 = _cases.x0("paper")
+RING = _cases.graph("ring", 5)
+
+# -- strategies of bad values -------------------------------------------------
+junk = st.one_of(
+    st.none(),
+    st.text(max_size=4),
+    st.booleans(),
+    st.complex_numbers(allow_nan=False, allow_infinity=False).filter(lambda z: z.imag != 0),
+    st.dictionaries(st.text(max_size=2), st.integers(), max_size=2),
+    st.just(object()),
+)
+non_finite = st.sampled_from([math.nan, math.inf, -math.inf])
+#: junk for arguments whose default is None (so None itself is valid)
+junk_not_none = junk.filter(lambda v: v is not None)
+
+
+def bad_positive():
+    return st.one_of(junk, non_finite, st.floats(max_value=0.0, allow_nan=False), st.lists(
+        st.floats(0.1, 1.0), min_size=2, max_size=3))  # fmt: skip
+
+
+def bad_real():
+    return st.one_of(junk, non_finite)
+
+
+def bad_int(minimum):
+    return st.one_of(
+        junk,
+        st.integers(max_value=minimum - 1),
+        st.floats(allow_nan=True),
+    )
+
+
+def bad_vector(n):
+    return st.one_of(
+        junk,
+        st.lists(st.floats(-1, 1), max_size=n + 2).filter(lambda v: len(v) != n),
+        st.lists(st.floats(-1, 1), min_size=n, max_size=n).map(lambda v: [math.nan] + v[1:]),
+        st.lists(st.text(max_size=2), min_size=n, max_size=n),
+        st.just([[0.0] * n]),
+        st.just(np.full(n, 1j)),
+    )
+
+
+def bad_choice(choices):
+    return st.one_of(junk, st.text(max_size=6).filter(lambda s: s not in choices), st.integers())
+
+
+def bad_range():
+    return st.one_of(
+        junk_not_none,
+        st.tuples(st.floats(0.1, 10)),
+        st.tuples(st.floats(1.0, 10), st.floats(0.01, 0.9)),  # high < low
+        st.tuples(st.floats(max_value=0.0, allow_nan=False), st.floats(1.0, 10)),
+        st.tuples(non_finite, st.floats(1.0, 10)),
+    )
+
+
+def bad_mapping():
+    return st.one_of(
+        st.text(max_size=3), st.integers(), st.lists(st.integers(), max_size=2), st.booleans()
+    )
+
+
+# -- the public functions, each with valid arguments and bad ones per argument --
+TARGETS = {
+    "simulate": (
+        lambda **kw: ns.simulate(
+            **{"game": PAPER, "strategy": LAW, "x0": X0, "t1": 1.0, "n_points": 3, **kw}
+        ),  # fmt: skip
+        {
+            "x0": bad_vector(10),
+            "v0": bad_vector(10).filter(lambda v: v is not None),
+            "t1": bad_real(),
+            "t0": bad_real(),
+            "ts": st.one_of(
+                junk_not_none,
+                st.just([]),
+                st.just([0.5, 0.2]),  # decreasing
+                st.just([0.0, 2.0]),  # beyond t1 = 1
+                st.just([[0.0, 0.5]]),
+                st.lists(st.text(max_size=2), min_size=1, max_size=3),
+                st.just([0.0, math.nan]),
+            ),
+            "n_points": bad_int(2),
+            "rtol": bad_positive(),
+            "atol": bad_positive(),
+            "max_steps": bad_int(1),
+            "divergence_bound": bad_positive(),
+            "coordinates": bad_choice(("state", "errors")),
+            "init": st.one_of(bad_mapping(), st.just({"nope": 1.0}), st.just({"xbar": [1.0]})),
+            "solver": bad_choice(sorted(ns._simulate.SOLVERS)).filter(lambda v: v is not None),
+            "progress": st.one_of(st.text(max_size=2), st.integers(2, 5)),
+            "graph": st.one_of(st.text(max_size=2), st.integers(), st.just(nx.path_graph(5))),
+            "measurement": junk_not_none,
+            "actuator": junk_not_none,
+        },
+    ),
+    "nash_equilibrium": (
+        lambda **kw: ns.nash_equilibrium(**{"game": PAPER, **kw}),
+        {
+            "x0": bad_vector(10).filter(lambda v: v is not None),
+            "tol": bad_positive(),
+            "max_iter": bad_int(1),
+            "xtol": bad_positive(),
+        },
+    ),
+    "Graph.from_edges": (
+        lambda **kw: ns.Graph.from_edges(**{"n_players": 3, "edges": [(0, 1)], **kw}),
+        {
+            "n_players": bad_int(1),
+            "edges": st.one_of(
+                junk, st.just([(0, 1.5)]), st.just([(0, 3)]), st.just([(1, 1)]), st.just([(0,)])
+            ),
+        },
+    ),
+    "Graph.from_adjacency": (
+        lambda **kw: ns.Graph.from_adjacency(**kw),
+        {
+            "adjacency": st.one_of(
+                junk,
+                st.just([[0, 1], [2, 0]]),
+                st.just([[0, -1], [-1, 0]]),
+                st.just([[1, 0], [0, 0]]),
+                st.just([[0, np.nan], [np.nan, 0]]),
+                st.just(np.zeros((0, 0))),
+            )
+        },
+    ),
+    "Graph.ring": (lambda **kw: ns.Graph.ring(**kw), {"n_players": bad_int(3)}),
+    "Graph.random_connected": (
+        lambda **kw: ns.Graph.random_connected(**{"n_players": 4, "p": 0.5, "seed": 0, **kw}),
+        {
+            "n_players": bad_int(1),
+            "p": st.one_of(bad_positive(), st.floats(1.01, 9)),
+            "seed": bad_int(0),
+        },  # fmt: skip
+    ),
+    "QuadraticGame": (
+        lambda **kw: ns.QuadraticGame(**{"A": np.eye(2), "c": [0.0, 1.0], **kw}),
+        {
+            "A": st.one_of(
+                junk, st.just([[1.0, 2.0]]), st.just([[np.inf, 0], [0, 1]]), st.just([])
+            ),  # fmt: skip
+            "c": bad_vector(2),
+            "dims": st.one_of(st.just([1]), st.just([0, 2]), st.just(2), st.just(["a", "b"])),
+        },
+    ),
+    "Game": (
+        lambda **kw: ns.Game(**{"costs": [lambda x: (x[0] - 1) ** 2], "dims": [1], **kw}),
+        {
+            "costs": st.one_of(junk, st.just([]), st.just([1.0]), st.just([lambda x: x])),
+            "dims": st.one_of(st.just([2, 1]), st.just([0]), st.just(1), st.just(["a"])),
+        },
+    ),
+    "stability_map": (
+        lambda **kw: ns.analysis.stability_map(**{"game": PAPER, "kind": "filter", "n": 2, **kw}),
+        {
+            "kind": bad_choice(sorted(ns.laws.LAWS)),
+            "x_range": bad_range(),
+            "y_range": bad_range(),
+            "n": bad_int(2),
+            "x": st.one_of(
+                st.text(max_size=3).filter(lambda s: s not in ("k1", "k2")), st.integers()
+            ),  # fmt: skip
+            "gains": st.one_of(bad_mapping(), st.just({"k9": 1.0}), st.just({"k1": -1.0})),
+            "tied": st.one_of(bad_mapping(), st.just({"k2": ("k1", -1.0)})),
+        },
+    ),
+    "tune": (
+        lambda **kw: ns.analysis.tune(
+            **{"game": PAPER, "kind": "filter", "maxiter": 1, "popsize": 1, **kw}
+        ),  # fmt: skip
+        {
+            "bounds": st.one_of(bad_mapping(), st.just({"k1": 5}), st.just({"k1": (5, 1)})),
+            "seed": bad_int(0),
+            "maxiter": bad_int(1),
+            "popsize": bad_int(1),
+            "start": st.one_of(bad_mapping(), st.just({"k7": 1.0})),
+        },
+    ),
+    "game_constants": (
+        lambda **kw: ns.analysis.game_constants(**{"game": PAPER, **kw}),
+        {"n_samples": bad_int(1), "n_refine": bad_int(0), "seed": bad_int(0)},
+    ),
+    "theorem_gains": (
+        lambda **kw: ns.analysis.theorem_gains(**{"game": PAPER, "kind": "observer", **kw}),
+        {
+            "margin": st.one_of(bad_real(), st.floats(-5, 1.0)),
+            "observer_gains": st.one_of(junk, st.just((1.0,)), st.just((1.0, -2.0))),
+        },
+    ),
+    "eigenvalues": (
+        lambda **kw: ns.analysis.eigenvalues(**{"game": PAPER, "strategy": LAW, **kw}),
+        {
+            "method": bad_choice(("auto", "structured", "dense", "arnoldi")),
+            "dense_limit": bad_int(1),
+            "k": bad_int(1),
+        },
+    ),
+    "random_quadratic_game": (
+        lambda **kw: ns.games.random_quadratic_game(**{"dims": [1, 1], "seed": 0, **kw}),
+        {
+            "dims": st.one_of(st.just([]), st.just([0]), st.just(3), st.just(["x"])),
+            "seed": bad_int(0),
+            "monotonicity": bad_positive(),
+            "coupling": st.one_of(bad_real(), st.floats(max_value=-0.1)),
+        },
+    ),
+}
+
+CASES = [(name, arg) for name, (_, args) in TARGETS.items() for arg in args]
+
+
+@pytest.mark.parametrize("target, arg", CASES, ids=[f"{t}-{a}" for t, a in CASES])
+@given(data=st.data())
+def test_bad_argument_gives_a_named_nashseek_error(target, arg, data):
+    call, strategies = TARGETS[target]
+    value = data.draw(strategies[arg], label=arg)
+    try:
+        call(**{arg: value})
+    except NashseekError as err:
+        if isinstance(err, InputError):
+            assert arg in str(err), f"{target}({arg}={value!r}): message does not name it: {err}"
+    else:
+        pytest.fail(f"{target} accepted {arg}={value!r}")
+
+
+# -- the command line ---------------------------------------------------------
+FLAGS = {
+    # (argparse itself reads "--t1=--" as no value at all, so "--" is left out)
+    "--t1": st.one_of(
+        st.sampled_from(["-1", "0", "nan", "inf", "x", "1e999"]),
+        st.text(alphabet="abc-", min_size=1, max_size=3).filter(lambda s: s != "--"),
+    ),  # fmt: skip
+    "--dpi": st.one_of(st.integers(max_value=0).map(str), st.sampled_from(["1.5", "x", ""])),
+    "--graph": st.text(max_size=5).filter(lambda s: s not in cli.GRAPHS),
+    "--out": st.sampled_from([__file__, "/proc/nashseek-test/x", ""]),
+}
+ANALYZE_FLAGS = {
+    "--seed": st.one_of(st.integers(max_value=-1).map(str), st.sampled_from(["x", "1.5"])),
+    "--map-points": st.one_of(st.integers(max_value=1).map(str), st.sampled_from(["x", "2.5"])),
+}
+CLI_CASES = [("reproduce", f) for f in FLAGS] + [("analyze", f) for f in (*FLAGS, *ANALYZE_FLAGS)]
+
+
+@pytest.mark.parametrize("command, flag", CLI_CASES, ids=[f"{c}{f}" for c, f in CLI_CASES])
+@given(data=st.data())
+def test_bad_flag_is_one_line_and_exit_2(command, flag, data):
+    value = data.draw({**FLAGS, **ANALYZE_FLAGS}[flag], label=flag)
+
+    def fail(*args, **kwargs):
+        raise AssertionError("computation started before the arguments were checked")
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(ns.experiments.paper, "run", fail)
+        mp.setattr(ns.experiments.analyze, "run", fail)
+        stderr = io.StringIO()
+        with pytest.raises(SystemExit) as info, contextlib.redirect_stderr(stderr):
+            cli.main([command, f"{flag}={value}"])
+    assert info.value.code == 2
+    err = stderr.getvalue().strip()
+    assert len(err.splitlines()) == 1, err
+    assert flag in err and "Traceback" not in err
