@@ -296,3 +296,24 @@ def test_bad_flag_is_one_line_and_exit_2(command, flag, data):
     err = stderr.getvalue().strip()
     assert len(err.splitlines()) == 1, err
     assert flag in err and "Traceback" not in err
+
+
+# -- valid but extreme numbers: a finite answer or a nashseek error -----------
+log_gain = st.floats(-6.0, 300.0).map(lambda e: 10.0**e)
+
+
+@pytest.mark.parametrize("kind", sorted(ns.laws.LAWS))
+@given(data=st.data())
+def test_extreme_gains_give_a_finite_abscissa_or_an_error(kind, data):
+    spec = ns.laws.LAWS[kind]
+    gains = {name: data.draw(log_gain, label=name) for name in spec.gain_names}
+    law = spec(**gains)
+    graph = RING if spec.requires_graph else None
+    try:
+        alpha = ns.analysis.spectral_abscissa(PAPER, law, graph)
+    except NashseekError:
+        return
+    assert math.isfinite(alpha)
+    if spec.theorem is not None:
+        check = ns.analysis.theorem_conditions(PAPER, law, graph)
+        assert all(not math.isnan(b) for b in check.bounds.values())

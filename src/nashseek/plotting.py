@@ -80,9 +80,13 @@ def plot_trajectories(
     (``x_{ik}`` is coordinate ``k`` of player ``i``, 1-based as in the paper).
     ``reference`` (e.g. the Nash equilibrium) is drawn as thin dotted lines.
     """
+    if not isinstance(result, SimulationResult):
+        raise InputError(f"result must be a SimulationResult, got {type(result).__name__}")
     if which not in ("x", "v"):
         raise InputError(f"which must be 'x' or 'v', got {which!r}")
     game = result.game
+    if reference is not None:
+        reference = game.check_action("x_star" if which == "x" else "reference", reference)
     data = result.x if which == "x" else result.v
     fig, ax = new_axes(ax)
     colors = _player_colors(game.n_players)

@@ -341,13 +341,14 @@ def _eigenvalues_with_rounding(game, strategy, graph=None, *, method="auto", **k
     if method == "structured":
         H = np.asarray(game.jacobian(jnp.asarray(lin.at.x)))
         mus = np.linalg.eigvals(H)
-        polys = strategy.velocity_estimate.characteristic_polynomials(
-            float(strategy.k1), mus, game.n
-        )
         perturbed = []
-        for _ in range(2):
-            noisy = [p * (1 + eps * rng.uniform(-1, 1, p.shape)) for p in polys]
-            perturbed.append(np.concatenate([polynomial_roots(p) for p in noisy]))
+        with np.errstate(over="ignore", invalid="ignore"):
+            polys = strategy.velocity_estimate.characteristic_polynomials(
+                float(strategy.k1), mus, game.n
+            )
+            for _ in range(2):
+                noisy = [p * (1 + eps * rng.uniform(-1, 1, p.shape)) for p in polys]
+                perturbed.append(np.concatenate([polynomial_roots(p) for p in noisy]))
         return vals, perturbed
     if method == "dense":
         J = lin.matrix(coordinates="errors")

@@ -33,7 +33,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._validation import check_gain
-from ..errors import InputError
+from ..errors import InputError, PrecisionError
 from ._spec import LawSpec
 
 __all__ = [
@@ -352,12 +352,13 @@ class SeekingLaw(eqx.Module):
         if not self.has_structured_spectrum:
             return None
         mus = np.asarray(mus)
-        polys = self.velocity_estimate.characteristic_polynomials(
-            float(self.k1), mus, len(mus) if n is None else n
-        )
-        if polys is None:
-            return None
-        return np.concatenate([polynomial_roots(p) for p in polys])
+        with np.errstate(over="ignore", invalid="ignore"):  # overflow: PrecisionError below
+            polys = self.velocity_estimate.characteristic_polynomials(
+                float(self.k1), mus, len(mus) if n is None else n
+            )
+            if polys is None:
+                return None
+            return np.concatenate([polynomial_roots(p) for p in polys])
 
     def __repr__(self) -> str:
         g = ", ".join(f"{k}={_gain_repr(v)}" for k, v in self.gains().items())
@@ -370,6 +371,11 @@ def polynomial_roots(coeffs: np.ndarray) -> np.ndarray:
     Quadratics use the closed form; higher degrees the companion matrix.
     """
     coeffs = np.atleast_2d(np.asarray(coeffs, dtype=complex))
+    if not np.all(np.isfinite(coeffs)):
+        raise PrecisionError(
+            "the characteristic polynomial's coefficients overflow double precision: the "
+            "gains are too large (their products exceed about 1.8e308)"
+        )
     coeffs = coeffs / coeffs[:, :1]
     degree = coeffs.shape[1] - 1
     if degree == 1:
