@@ -22,7 +22,7 @@ import equinox as eqx
 import numpy as np
 import scipy.optimize
 
-from ._game import AbstractGame, Game, QuadraticGame
+from ._game import AbstractGame, Game
 from ._validation import check_int, check_real
 from .errors import EquilibriumNotFoundError, InputError, NashseekWarning
 
@@ -44,8 +44,9 @@ def nash_equilibrium(
 ) -> np.ndarray:
     """Solve ``P(x) = 0`` for the Nash equilibrium ``x*`` and certify it.
 
-    For a :class:`~nashseek.QuadraticGame` this is a direct linear solve.
-    Otherwise it runs a damped Newton iteration with exact Jacobians ``H(x)``
+    A game that knows its equilibrium in closed form (a
+    :class:`~nashseek.QuadraticGame`: a linear solve; :class:`~nashseek.games.Cournot`)
+    gives it directly. Otherwise this runs a damped Newton iteration with exact Jacobians ``H(x)``
     and a backtracking line search on ``½‖P(x)‖²``; if that stalls it falls
     back to MINPACK's hybrid method (``scipy.optimize.root``, ``"hybr"``) and
     then Levenberg-Marquardt (``"lm"``). The point returned is then checked
@@ -78,9 +79,8 @@ def nash_equilibrium(
     tol = check_real("tol", tol, positive=True)
     xtol = check_real("xtol", xtol, positive=True)
     max_iter = check_int("max_iter", max_iter, minimum=1)
-    if isinstance(game, QuadraticGame):
-        x_star = game.nash_equilibrium()
-    else:
+    x_star = game.closed_form_equilibrium()
+    if x_star is None:
         x_star = _find_root(game, x, tol, max_iter, xtol)
     check_equilibrium(game, x_star)
     return x_star

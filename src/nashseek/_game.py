@@ -141,6 +141,14 @@ class AbstractGame(eqx.Module):
         """``H(x) = ∂P/∂x`` (shape ``(n, n)``), by forward-mode autodiff."""
         return jax.jacfwd(self.pseudo_gradient)(jnp.asarray(x, dtype=jnp.float64))
 
+    def closed_form_equilibrium(self) -> np.ndarray | None:
+        """The Nash equilibrium in closed form, if the game knows it (else None).
+
+        :func:`nashseek.nash_equilibrium` uses it instead of a root finder (and
+        still checks it).
+        """
+        return None
+
     def __repr__(self) -> str:
         return f"{type(self).__name__}(n_players={self.n_players}, dims={self.dims})"
 
@@ -406,6 +414,9 @@ class QuadraticGame(AbstractGame):
     def jacobian(self, x: jax.Array | None = None) -> jax.Array:
         """``H = A`` (constant)."""
         return self.A
+
+    def closed_form_equilibrium(self) -> np.ndarray:
+        return self.nash_equilibrium()
 
     def nash_equilibrium(self) -> np.ndarray:
         """``x* = -A⁻¹ c`` by a direct linear solve."""

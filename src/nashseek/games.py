@@ -4,21 +4,28 @@
   control game of five mobile sensors with actions in the plane.
 - :func:`random_quadratic_game`: strongly monotone random quadratic games,
   for tests and benchmarks.
+- :class:`Cournot`: a Cournot oligopoly with a closed-form equilibrium, for
+  large networks (the scale benchmark).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
+import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._game import Game, QuadraticGame, check_dims
-from ._validation import check_int, check_real
+from ._game import AbstractGame, Game, QuadraticGame, check_dims
+from ._validation import as_real_array, as_vector, check_int, check_real
+from .errors import InputError
 
 __all__ = [
     "connectivity_game",
     "connectivity_game_quadratic",
+    "Cournot",
     "random_quadratic_game",
     "PAPER_X0",
 ]
@@ -128,3 +135,76 @@ def random_quadratic_game(
     A = S + K + monotonicity * np.eye(n)
     c = rng.normal(size=n)
     return QuadraticGame(A, c, dims=dims)
+
+
+class Cournot(AbstractGame):
+    """A Cournot oligopoly: ``N`` firms choose quantities ``q_i`` (scalar actions).
+
+    Inverse demand ``p(Q) = a - b Q`` with ``Q = Σ_j q_j``; firm ``i`` pays
+    ``c_i q_i + d_i q_i²`` to produce, so its cost (to be minimised) is
+
+    .. math:: f_i(q) = c_i q_i + d_i q_i^2 - q_i (a - b Q),
+
+    with ``∂f_i/∂q_i = c_i + 2 d_i q_i - a + b Q + b q_i`` and
+    ``H = b 1 1ᵀ + diag(b + 2 d)``, strongly monotone for ``b, d_i > 0``. The
+    equilibrium is closed-form (Sherman-Morrison): ``q_i = (a - c_i - b Q)/(b + 2 d_i)``
+    with ``Q = S_1/(1 + b S_0)``, ``S_0 = Σ 1/(b + 2 d_i)``,
+    ``S_1 = Σ (a - c_i)/(b + 2 d_i)``.
+
+    The player gradients are one vectorised expression (a row sum and a
+    diagonal), never one traced function per player, so ``N`` in the
+    thousands is fine. ``a``, ``b``, ``c`` and ``d`` are leaves.
+
+    Parameters
+    ----------
+    a, b
+        Demand intercept and slope (``b > 0``).
+    c, d
+        Per-firm linear and quadratic cost coefficients, shape ``(N,)`` (``d > 0``).
+    """
+
+    a: jax.Array
+    b: jax.Array
+    c: jax.Array
+    d: jax.Array
+    dims: tuple[int, ...] = eqx.field(static=True)
+
+    def __init__(self, a: Any, b: Any, c: Any, d: Any):
+        self.a = jnp.asarray(check_real("a", a))
+        self.b = jnp.asarray(check_real("b", b, positive=True))
+        c = as_real_array("c", c, what="a vector of cost coefficients")
+        if c.ndim != 1 or c.size == 0:
+            raise InputError(f"c must be a non-empty vector, one entry per firm, got {c.shape}")
+        d = as_vector("d", d, c.size, what=" (one per firm, like c)")
+        if not np.all(d > 0):
+            raise InputError("d must be positive: each firm's cost must be strictly convex")
+        self.c, self.d = jnp.asarray(c), jnp.asarray(d)
+        self.dims = (1,) * c.size
+
+    @classmethod
+    def random(cls, n_players: int, *, seed: int, a: float = 20.0) -> Cournot:
+        """The benchmark market: ``b = 8/N``, ``c_i ~ U(1, 3)``, ``d_i ~ U(0.3, 0.6)``."""
+        n_players = check_int("n_players", n_players, minimum=1)
+        rng = np.random.default_rng(check_int("seed", seed, minimum=0))
+        c = rng.uniform(1.0, 3.0, n_players)
+        d = rng.uniform(0.3, 0.6, n_players)
+        return cls(a, 8.0 / n_players, c, d)
+
+    def player_gradients(self, points: jax.Array) -> jax.Array:
+        own = jnp.diagonal(points)  # z_ii: player i's point for its own quantity
+        return self.c + 2 * self.d * own - self.a + self.b * jnp.sum(points, axis=1) + self.b * own
+
+    def pseudo_gradient(self, x: jax.Array) -> jax.Array:
+        x = jnp.asarray(x)
+        return self.c + (2 * self.d + self.b) * x - self.a + self.b * jnp.sum(x)
+
+    def jacobian(self, x: jax.Array | None = None) -> jax.Array:
+        """``H = b 1 1ᵀ + diag(b + 2 d)`` (constant)."""
+        return self.b * jnp.ones((self.n, self.n)) + jnp.diag(self.b + 2 * self.d)
+
+    def closed_form_equilibrium(self) -> np.ndarray:
+        a, b = float(self.a), float(self.b)
+        c, d = np.asarray(self.c), np.asarray(self.d)
+        w = 1.0 / (b + 2 * d)
+        Q = np.sum((a - c) * w) / (1.0 + b * np.sum(w))
+        return (a - c - b * Q) * w

@@ -1,0 +1,336 @@
+"""Batches: many simulations of one law structure in one compiled call.
+
+:func:`simulate_batch` vmaps the pure core :func:`~nashseek.solve` over
+initial conditions and gains (any combination), in chunks of a fixed size so
+that memory stays bounded and every chunk reuses one compiled program. A
+member that fails is reported by its index; it never comes back as numbers.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import equinox as eqx
+import jax
+import numpy as np
+from tqdm.auto import tqdm
+
+from ._closed_loop import closed_loop
+from ._game import AbstractGame
+from ._graph import Graph
+from ._simulate import resolve_solver
+from ._solve import Outcome, solve
+from ._validation import (
+    as_real_array,
+    check_choice,
+    check_int,
+    check_mapping,
+    check_real,
+    check_times,
+)
+from .errors import InputError, NashseekWarning
+from .laws._base import SeekingLaw
+
+__all__ = ["BatchResult", "simulate_batch"]
+
+#: Trajectory memory per chunk when ``chunk_size`` is not given.
+CHUNK_BYTES = 256 * 2**20
+
+
+@dataclass(frozen=True, eq=False)
+class BatchResult:
+    """The results of :func:`simulate_batch`, member ``b`` along the first axis.
+
+    Attributes
+    ----------
+    t : ndarray, shape (T,)
+        Saved times.
+    x, v : ndarray, shape (B, T, n), or None
+        Trajectories (``save="trajectories"``); NaN for failed members.
+    final_x, final_v : ndarray, shape (B, n)
+        States at ``t1``; NaN for failed members.
+    outcome : ndarray of int, shape (B,)
+        :class:`~nashseek.Outcome` code per member.
+    t_final : ndarray, shape (B,)
+        Time each member reached.
+    num_steps : ndarray of int, shape (B,)
+        Solver steps per member.
+    x0s : ndarray, shape (B, n)
+        Initial actions.
+    gains : dict of ndarray, shape (B,)
+        Every gain of the law, per member.
+    stats : dict
+        Wall time, chunking, solver.
+    """
+
+    t: np.ndarray
+    x: np.ndarray | None
+    v: np.ndarray | None
+    final_x: np.ndarray
+    final_v: np.ndarray
+    outcome: np.ndarray
+    t_final: np.ndarray
+    num_steps: np.ndarray
+    x0s: np.ndarray
+    gains: dict[str, np.ndarray]
+    strategy: SeekingLaw
+    game: AbstractGame
+    stats: dict[str, Any] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.outcome)
+
+    @property
+    def ok(self) -> np.ndarray:
+        """Boolean mask of the members that reached ``t1``."""
+        return self.outcome == Outcome.SUCCESS
+
+    @property
+    def failed(self) -> np.ndarray:
+        """Indices of the members that did not reach ``t1``."""
+        return np.flatnonzero(~self.ok)
+
+    def failures(self) -> dict[int, str]:
+        """``{index: what happened}`` for every failed member."""
+        return {
+            int(b): f"{Outcome(int(self.outcome[b])).name.lower()} at t = {self.t_final[b]:.6g}"
+            for b in self.failed
+        }
+
+    def distance_to(self, x_star: Any) -> np.ndarray:
+        """``‖x(t) - x*‖`` per member and time, shape ``(B, T)`` (needs trajectories)."""
+        if self.x is None:
+            raise InputError("distance_to needs trajectories: run with save='trajectories'")
+        x_star = self.game.check_action("x_star", x_star)
+        return np.linalg.norm(self.x - x_star, axis=-1)
+
+    def final_distance_to(self, x_star: Any) -> np.ndarray:
+        """``‖x(t1) - x*‖`` per member, shape ``(B,)``."""
+        x_star = self.game.check_action("x_star", x_star)
+        return np.linalg.norm(self.final_x - x_star, axis=-1)
+
+    def __repr__(self) -> str:
+        return (
+            f"BatchResult({self.strategy!r}, B={len(self)}, T={len(self.t)}, "
+            f"failed={len(self.failed)})"
+        )
+
+
+def _batched_gains(law: SeekingLaw, gains: Any) -> tuple[dict[str, np.ndarray], int | None]:
+    gains = check_mapping("gains", gains, what="gain arrays")
+    known = law.gains()
+    unknown = set(gains) - set(known)
+    if unknown:
+        raise InputError(
+            f"gains names unknown gain(s) {sorted(unknown)} for the {law.kind} law; its gains "
+            f"are {sorted(known)}"
+        )
+    out, size = {}, None
+    for name, value in gains.items():
+        arr = as_real_array(f"gains[{name!r}]", value, what="an array of positive gains")
+        if arr.ndim > 1:
+            raise InputError(f"gains[{name!r}] must be a number or a 1-D array, got {arr.shape}")
+        if not np.all(arr > 0):
+            raise InputError(f"gains[{name!r}] must be positive")
+        if arr.ndim == 1:
+            if size is not None and arr.size != size:
+                raise InputError(
+                    f"gains[{name!r}] has {arr.size} entries but another batched argument has "
+                    f"{size}: every batched argument needs the same length B"
+                )
+            size = arr.size
+        out[name] = arr
+    return out, size
+
+
+@eqx.filter_jit
+def _run_chunk(base, gains, X0, V0, ts, numbers, solver, max_steps, coordinates, save):
+    """One chunk: ``solve`` vmapped over gain sets and initial states (compiled once
+    per law structure, chunk size and number of saved times)."""
+
+    def one(gain_values, x0, v0):
+        loop = eqx.tree_at(lambda lp: lp.law, base, base.law.with_gains(**gain_values))
+        sol = solve(
+            loop,
+            loop.initial_state(x0, v0),
+            ts,
+            t0=numbers["t0"],
+            t1=numbers["t1"],
+            solver=solver,
+            rtol=numbers["rtol"],
+            atol=numbers["atol"],
+            max_steps=max_steps,
+            divergence_bound=numbers["bound"],
+            coordinates=coordinates,
+        )
+        keep = (sol.x, sol.v) if save == "trajectories" else (None, None)
+        final = sol.final_state
+        return keep, final.x, final.v, sol.result, sol.t_final, sol.num_steps
+
+    return jax.vmap(one)(gains, X0, V0)
+
+
+def simulate_batch(
+    game: AbstractGame,
+    strategy: SeekingLaw,
+    x0s: Any,
+    t1: float,
+    *,
+    gains: Mapping[str, Any] | None = None,
+    graph: Graph | None = None,
+    v0s: Any = None,
+    ts: Any = None,
+    t0: float = 0.0,
+    n_points: int = 101,
+    solver: Any = None,
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
+    max_steps: int = 200_000,
+    divergence_bound: float = 1e8,
+    coordinates: str = "state",
+    save: str = "trajectories",
+    chunk_size: int | None = None,
+    progress: bool | None = None,
+) -> BatchResult:
+    """Simulate many initial conditions and gain sets in one compiled call.
+
+    The batch size ``B`` is the length of every batched argument: ``x0s`` of
+    shape ``(B, n)`` (or ``(n,)``, shared), ``v0s`` likewise, and each entry
+    of ``gains`` an array of shape ``(B,)`` (or a number, shared). Members run
+    in chunks of ``chunk_size``; each chunk is one vmapped :func:`~nashseek.solve`,
+    and every chunk (the last one padded) reuses the same compiled program.
+
+    Parameters
+    ----------
+    game, strategy, graph, t1, ts, t0, n_points
+        As for :func:`nashseek.simulate`.
+    solver, rtol, atol, max_steps, divergence_bound, coordinates
+        As for :func:`nashseek.simulate`.
+    x0s, v0s
+        Initial actions and velocities, ``(B, n)`` or ``(n,)``.
+    gains
+        Gains to vary by name (the paper's names), e.g. ``{"k1": np.geomspace(1, 10, B)}``;
+        the law's other gains are shared.
+    save
+        ``"trajectories"`` keeps ``x`` and ``v`` at every saved time; ``"final"``
+        keeps only the final states, for batches too large to hold.
+    chunk_size
+        Members per compiled call; by default as many as fit in about 256 MB of
+        trajectories.
+    progress
+        Show a progress bar over chunks (default: when there is more than one).
+
+    Returns
+    -------
+    BatchResult
+        Failed members are listed by index (:attr:`BatchResult.failed`) with a
+        :class:`~nashseek.errors.NashseekWarning`; their numbers are NaN.
+    """
+    base = closed_loop(game, strategy, graph)
+    n = game.n
+    batched, size = _batched_gains(strategy, gains)
+    x0s = as_real_array("x0s", x0s, what=f"initial actions of shape (B, {n}) or ({n},)")
+    v0s = np.zeros(n) if v0s is None else as_real_array("v0s", v0s, what="initial velocities")
+    for name, arr in (("x0s", x0s), ("v0s", v0s)):
+        if arr.shape[-1:] != (n,) or arr.ndim not in (1, 2):
+            raise InputError(f"{name} must have shape (B, {n}) or ({n},), got {arr.shape}")
+        if arr.ndim == 2:
+            if size is not None and arr.shape[0] != size:
+                raise InputError(
+                    f"{name} has {arr.shape[0]} rows but another batched argument has {size}: "
+                    "every batched argument needs the same length B"
+                )
+            size = arr.shape[0]
+    if size is None:
+        raise InputError(
+            "nothing to batch: give x0s of shape (B, n) or gains as arrays of shape (B,)"
+        )
+    if size < 1:
+        raise InputError("the batch is empty (B = 0)")
+    t0, t1, ts_np = check_times(t0, t1, ts, n_points)
+    solver_obj = resolve_solver(solver)
+    rtol = check_real("rtol", rtol, positive=True)
+    atol = check_real("atol", atol, positive=True)
+    max_steps = check_int("max_steps", max_steps, minimum=1)
+    divergence_bound = check_real("divergence_bound", divergence_bound, positive=True)
+    coordinates = check_choice("coordinates", coordinates, ("state", "errors"))
+    save = check_choice("save", save, ("trajectories", "final"))
+    per_member = ts_np.size * n * 8 * 6  # x, v, u, u_applied, w_hat and one estimate
+    if chunk_size is None:
+        chunk_size = int(max(1, min(size, CHUNK_BYTES // max(per_member, 1))))
+    chunk_size = min(check_int("chunk_size", chunk_size, minimum=1), size)
+    if progress is not None and not isinstance(progress, bool):
+        raise InputError(f"progress must be True, False or None, got {progress!r}")
+
+    # every member's full gain set, x0 and v0
+    all_gains = {
+        k: np.broadcast_to(batched.get(k, v), (size,)).astype(float)
+        for k, v in strategy.gains().items()
+    }
+    X0 = np.broadcast_to(x0s, (size, n))
+    V0 = np.broadcast_to(v0s, (size, n))
+
+    numbers = {k: np.float64(v) for k, v in (("t0", t0), ("t1", t1), ("rtol", rtol),
+               ("atol", atol), ("bound", divergence_bound))}  # fmt: skip
+    static = (solver_obj, max_steps, coordinates, save)
+    chunks = range(0, size, chunk_size)
+    show = len(chunks) > 1 if progress is None else progress
+    parts = []
+    start = time.perf_counter()
+    for lo in tqdm(chunks, disable=not show, desc="batch", unit="chunk"):
+        idx = np.minimum(np.arange(lo, lo + chunk_size), size - 1)  # pad the last chunk
+        out = _run_chunk(
+            base,
+            {k: v[idx] for k, v in all_gains.items()},
+            X0[idx],
+            V0[idx],
+            ts_np,
+            numbers,
+            *static,
+        )
+        out = jax.tree_util.tree_map(np.asarray, out)
+        take = slice(0, min(chunk_size, size - lo))
+        parts.append(jax.tree_util.tree_map(lambda a, take=take: a[take], out))
+    wall = time.perf_counter() - start
+    (xs, vs), fx, fv, outcome, t_final, steps = jax.tree_util.tree_map(
+        lambda *a: np.concatenate(a), *parts
+    )
+    outcome = outcome.astype(int)
+    bad = outcome != Outcome.SUCCESS
+    fx, fv = np.where(bad[:, None], np.nan, fx), np.where(bad[:, None], np.nan, fv)
+    if xs is not None:
+        xs = np.where(bad[:, None, None], np.nan, xs)
+        vs = np.where(bad[:, None, None], np.nan, vs)
+    result = BatchResult(
+        t=ts_np,
+        x=xs,
+        v=vs,
+        final_x=fx,
+        final_v=fv,
+        outcome=outcome,
+        t_final=t_final,
+        num_steps=steps.astype(int),
+        x0s=np.array(X0),
+        gains={k: np.array(v) for k, v in all_gains.items()},
+        strategy=strategy,
+        game=game,
+        stats={
+            "solver": type(solver_obj).__name__,
+            "chunk_size": chunk_size,
+            "chunks": len(chunks),
+            "wall_time_s": wall,
+        },
+    )
+    if bad.any():
+        shown = dict(list(result.failures().items())[:5])
+        warnings.warn(
+            f"{int(bad.sum())} of {size} batch members did not reach t1 = {t1:g} (their "
+            f"numbers are NaN); e.g. {shown}. See BatchResult.failures().",
+            NashseekWarning,
+            stacklevel=2,
+        )
+    return result

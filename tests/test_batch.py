@@ -1,0 +1,121 @@
+"""simulate_batch against single runs, and the Cournot game against its closed form."""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import _cases
+import nashseek as ns
+from nashseek.errors import InputError, NashseekWarning
+
+PAPER = _cases.game("paper")
+RING = _cases.graph("ring", 5)
+X0S = np.random.default_rng(3).uniform(-2.0, 2.0, (7, 10))
+
+
+def test_batch_over_initial_conditions_matches_single_runs():
+    law = _cases.make_law("observer")
+    batch = ns.simulate_batch(PAPER, law, X0S, 5.0, n_points=11)
+    assert batch.x.shape == (7, 11, 10) and batch.ok.all()
+    for b in range(7):
+        one = ns.simulate(PAPER, law, X0S[b], 5.0, n_points=11)
+        np.testing.assert_allclose(batch.x[b], one.x, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(batch.v[b], one.v, rtol=0, atol=1e-9)
+        assert batch.num_steps[b] == one.stats["num_steps"]
+
+
+def test_batch_over_gains_and_initial_conditions_at_once():
+    law = _cases.make_law("distributed_filter")
+    k3s = np.linspace(100.0, 400.0, 7)
+    batch = ns.simulate_batch(PAPER, law, X0S, 3.0, gains={"k3": k3s}, graph=RING, n_points=7)
+    np.testing.assert_array_equal(batch.gains["k3"], k3s)
+    np.testing.assert_array_equal(batch.gains["k1"], 4.0)
+    for b in (0, 3, 6):
+        one = ns.simulate(PAPER, law.with_gains(k3=k3s[b]), X0S[b], 3.0, graph=RING, n_points=7)
+        np.testing.assert_allclose(batch.x[b], one.x, rtol=0, atol=1e-9)
+
+
+def test_chunks_give_the_same_results():
+    law = _cases.make_law("filter")
+    whole = ns.simulate_batch(PAPER, law, X0S, 2.0, n_points=5)
+    chunked = ns.simulate_batch(PAPER, law, X0S, 2.0, n_points=5, chunk_size=3, progress=False)
+    assert chunked.stats["chunks"] == 3 and chunked.stats["chunk_size"] == 3
+    np.testing.assert_array_equal(chunked.x, whole.x)
+    final = ns.simulate_batch(PAPER, law, X0S, 2.0, n_points=5, save="final")
+    assert final.x is None
+    # the state saved at t1 against the trajectory interpolated at ts[-1] = t1
+    np.testing.assert_allclose(final.final_x, whole.x[:, -1], rtol=0, atol=1e-14)
+
+
+def test_failed_member_is_reported_by_index():
+    law = _cases.make_law("distributed_observer")
+    k4s = np.array([200.0, 5.0, 200.0])  # k4 = 5 is unstable on the ring
+    with pytest.warns(NashseekWarning, match="1 of 3 batch members"):
+        batch = ns.simulate_batch(
+            PAPER, law, X0S[0], 40.0, gains={"k4": k4s}, graph=RING, n_points=5,
+            divergence_bound=1e3,
+        )  # fmt: skip
+    assert list(batch.failed) == [1]
+    assert batch.outcome[1] == ns.Outcome.DIVERGED
+    assert "diverged" in batch.failures()[1]
+    assert np.all(np.isnan(batch.x[1])) and np.all(np.isnan(batch.final_x[1]))
+    x_star = _cases.x_star("paper")
+    assert np.all(batch.final_distance_to(x_star)[[0, 2]] < 1e-6)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"x0s": np.zeros((3, 10)), "gains": {"k1": [1.0, 2.0]}}, "same length B"),
+        ({"x0s": np.zeros(10), "gains": {"k9": [1.0]}}, "unknown gain"),
+        ({"x0s": np.zeros(10)}, "nothing to batch"),
+        ({"x0s": np.zeros((3, 9))}, "x0s"),
+        ({"x0s": np.zeros(10), "gains": {"k1": [1.0, -2.0]}}, "positive"),
+        ({"x0s": np.zeros((2, 10)), "save": "all"}, "save"),
+    ],
+)
+def test_bad_batches(kwargs, match):
+    with pytest.raises(InputError, match=match):
+        ns.simulate_batch(PAPER, _cases.make_law("observer"), t1=1.0, **kwargs)
+
+
+# ---------------------------------------------------------------------------
+# the Cournot game
+# ---------------------------------------------------------------------------
+def cournot_costs(a, b, c, d):
+    """The same market as a list of costs, typed out."""
+
+    def cost(i):
+        return lambda q: c[i] * q[i] + d[i] * q[i] ** 2 - q[i] * (a - b * jnp.sum(q))
+
+    return [cost(i) for i in range(len(c))]
+
+
+def test_cournot_matches_the_list_of_costs_and_its_closed_form(rng):
+    game = ns.games.Cournot.random(6, seed=2)
+    a, b = float(game.a), float(game.b)
+    c, d = np.asarray(game.c), np.asarray(game.d)
+    explicit = ns.Game(cournot_costs(a, b, c, d), dims=[1] * 6)
+    for _ in range(3):
+        Z = rng.normal(size=(6, 6))
+        np.testing.assert_allclose(game.player_gradients(Z), explicit.player_gradients(Z),
+                                   atol=1e-12)  # fmt: skip
+    x = rng.normal(size=6)
+    np.testing.assert_allclose(game.jacobian(x), explicit.jacobian(x), atol=1e-12)
+    # closed form against a dense linear solve of H q = a - c
+    H = b * np.ones((6, 6)) + np.diag(b + 2 * d)
+    np.testing.assert_allclose(ns.nash_equilibrium(game), np.linalg.solve(H, a - c), atol=1e-12)
+    np.testing.assert_allclose(ns.nash_equilibrium(explicit), np.linalg.solve(H, a - c),
+                               atol=1e-9)  # fmt: skip
+
+
+def test_cournot_benchmark_market_and_validation():
+    game = ns.games.Cournot.random(100, seed=0)
+    assert float(game.b) == pytest.approx(0.08) and game.n == 100
+    assert np.all((1 <= np.asarray(game.c)) & (np.asarray(game.c) <= 3))
+    with pytest.raises(InputError, match="d must be positive"):
+        ns.games.Cournot(20.0, 1.0, [1.0, 2.0], [0.5, 0.0])
+    with pytest.raises(InputError, match="b"):
+        ns.games.Cournot(20.0, -1.0, [1.0], [0.5])
