@@ -15,7 +15,7 @@ from . import __version__
 from ._graph import Graph
 from ._validation import check_int, check_output_dir, check_real
 from .errors import InputError, NashseekError
-from .experiments import analyze, paper
+from .experiments import analyze, bench, paper
 
 GRAPHS = ("ring", "path", "complete", "star")
 
@@ -123,6 +123,19 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_bench(args: argparse.Namespace) -> int:
+    start = time.perf_counter()
+    mode = "quick" if args.quick else "full"
+    print(f"nashseek {__version__}: benchmarks against scipy solve_ivp ({mode})")
+    report = bench.run(quick=args.quick, on_progress=lambda msg: print(f"  {msg}", flush=True))
+    written = bench.save(report, args.out)
+    print()
+    print(report.table())
+    print()
+    print(f"wrote {len(written)} files to {args.out} in {time.perf_counter() - start:.1f} s")
+    return 0
+
+
 def _add_common(p: argparse.ArgumentParser, out_default: str) -> None:
     """Options shared by the commands that run the paper's example."""
     p.add_argument(
@@ -176,6 +189,22 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ana.add_argument("--seed", type=SEED, default=0, help="tuning seed (default: %(default)s)")
     ana.set_defaults(func=_cmd_analyze)
+
+    ben = sub.add_parser(
+        "bench",
+        help="time nashseek against a scipy solve_ivp baseline (paper, batch, scale)",
+        description="Benchmarks: the paper's four laws, a batch of runs, and the distributed "
+        "filter law on Cournot markets of growing size, each against a vectorised scipy "
+        "solve_ivp implementation of the same equations. Writes bench.json and a scaling plot.",
+    )
+    ben.add_argument(
+        "--out",
+        type=OUT_DIR,
+        default="nashseek-bench",
+        help="output directory (default: %(default)s)",
+    )
+    ben.add_argument("--quick", action="store_true", help="small sizes (about a minute)")
+    ben.set_defaults(func=_cmd_bench)
     return parser
 
 

@@ -1,0 +1,418 @@
+"""``nashseek bench``: speed against a plain scipy ``solve_ivp`` baseline.
+
+Three benchmarks, each timed against an honest, vectorised NumPy
+implementation of the same equations integrated by ``scipy.integrate.solve_ivp``
+(RK45) at the same tolerances, in the same run:
+
+- **paper**: one run of each of the paper's four laws on its example
+  (``t1 = 30``, 301 saved times), after compilation; plus, in full mode, the
+  end-to-end wall time of ``nashseek reproduce``.
+- **batch**: many runs of the observer law on the paper's example from seeded
+  random initial conditions in ``[-2, 2]^10``, as one :func:`~nashseek.simulate_batch`,
+  against the baseline's loop (a subset of it is timed, and the figure scaled).
+- **scale**: the distributed filter law on :class:`~nashseek.games.Cournot`
+  markets of ``N`` scalar players on a seeded random 6-regular graph, from the
+  zero state to ``t1 = 100``, with ``k1 = 1``, ``k2 = 6`` and a consensus gain
+  ``4N``. Each size runs in its own process, so that its peak memory is its own.
+
+Compute (:func:`run`) is separate from writing files (:func:`save`).
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import os
+import platform
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import networkx as nx
+import numpy as np
+import scipy.integrate
+import scipy.sparse
+
+from .._batch import simulate_batch
+from .._graph import Graph
+from .._simulate import simulate
+from ..games import PAPER_X0, Cournot, connectivity_game_quadratic
+from ..laws import LAWS
+from . import paper
+from ._files import output_directory
+
+__all__ = ["BenchReport", "run", "save", "baseline_field", "SCALE_SIZES", "QUICK_SIZES"]
+
+RTOL, ATOL = 1e-8, 1e-10
+SCALE_SIZES = (10, 30, 100, 300, 1000)
+QUICK_SIZES = (10, 30)
+#: explicit solver steps allowed in a scale run
+MAX_SCALE_STEPS = 2e6
+#: estimated steps × states above which a scale run is not attempted (hours here)
+MAX_SCALE_WORK = 5e10
+
+
+# ---------------------------------------------------------------------------
+# the baseline: the laws on an affine game P(x) = A x + c, in NumPy
+# ---------------------------------------------------------------------------
+def baseline_field(kind: str, gains: dict[str, float], A, c, adjacency=None, dims=None):
+    """``(rhs, y0_builder)`` of one law for ``solve_ivp``, vectorised NumPy.
+
+    The state is flat ``[x, v, (x̄, v̄ | x̂), (z)]``. The consensus term uses a
+    sparse adjacency, so a step costs ``O(|E| n)``, as in nashseek.
+    """
+    A = np.asarray(A, dtype=float)
+    c = np.asarray(c, dtype=float)
+    n = A.shape[0]
+    dims = [1] * n if dims is None else list(dims)
+    N = len(dims)
+    owner = np.repeat(np.arange(N), dims)
+    distributed = LAWS[kind].requires_graph
+    observer = kind in ("observer", "distributed_observer")
+    k1, k2 = gains["k1"], gains.get("k2")
+    k_obs = gains.get("k3") if observer else None
+    kc = gains.get("k4") if kind == "distributed_observer" else gains.get("k3")
+    if distributed:
+        Adj = scipy.sparse.csr_matrix(np.asarray(adjacency, dtype=float))
+        deg = np.asarray(Adj.sum(axis=1)).ravel()
+        anchor = np.asarray(adjacency, dtype=float)[:, owner]  # a_{i, owner(c)}
+    sizes = [n, n] + ([n, n] if observer else [n]) + ([N * n] if distributed else [])
+
+    def rhs(t, y):
+        parts = np.split(y, np.cumsum(sizes)[:-1])
+        x, v = parts[0], parts[1]
+        if distributed:
+            Z = parts[-1].reshape(N, n)
+            grad = np.einsum("cj,cj->c", A, Z[owner]) + c  # row c at its owner's z
+        else:
+            grad = A @ x + c
+        if observer:
+            xbar, vbar = parts[2], parts[3]
+            w = vbar
+        elif kind == "velocity_feedback":
+            w = v
+        else:
+            xhat = parts[2]
+            w = -xhat + k2 * x
+        u = -k1 * (grad + w)
+        out = [v, u]
+        if observer:
+            out += [-k2 * (xbar - x) + vbar, -k_obs * (xbar - x) + u]
+        elif kind != "velocity_feedback":
+            out += [-k2 * xhat + k2**2 * x]
+        if distributed:
+            dz = -kc * (deg[:, None] * Z - Adj @ Z + anchor * (Z - x[None, :]))
+            out.append(dz.ravel())
+        return np.concatenate(out)
+
+    def initial(x0):
+        y0 = np.zeros(sum(sizes))
+        y0[:n] = x0
+        return y0
+
+    return rhs, initial
+
+
+def _baseline_solve(kind, gains, game, graph, x0, t1, ts):
+    rhs, initial = baseline_field(
+        kind, gains, np.asarray(game.A), np.asarray(game.c), graph.adjacency if graph else None,
+        game.dims,
+    )  # fmt: skip
+    return scipy.integrate.solve_ivp(
+        rhs, (0.0, t1), initial(x0), t_eval=ts, rtol=RTOL, atol=ATOL, method="RK45"
+    )
+
+
+def _median_time(fn: Callable[[], Any], repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return float(np.median(times))
+
+
+# ---------------------------------------------------------------------------
+# the benchmarks
+# ---------------------------------------------------------------------------
+def bench_paper(*, quick: bool, say: Callable[[str], None]) -> dict[str, Any]:
+    game = connectivity_game_quadratic()
+    graph = paper.default_graph()
+    x0 = np.asarray(PAPER_X0)
+    t1, ts = 30.0, np.linspace(0.0, 30.0, 301)
+    rows = {}
+    for name, law in paper.default_laws().items():
+        g = graph if law.requires_graph else None
+        compile_start = time.perf_counter()
+        res = simulate(game, law, x0, t1, graph=g, ts=ts)
+        first = time.perf_counter() - compile_start
+        ours = _median_time(lambda law=law, g=g: simulate(game, law, x0, t1, graph=g, ts=ts), 5)
+        base = _median_time(
+            lambda name=name, law=law, g=g: _baseline_solve(
+                name, law.gains(), game, g, x0, t1, ts
+            ),
+            1 if quick else 3,
+        )
+        check = _baseline_solve(name, law.gains(), game, g, x0, t1, ts)
+        rows[name] = {
+            "nashseek_s": ours,
+            "first_call_s": first,
+            "baseline_s": base,
+            "speedup": base / ours,
+            "steps": res.stats["num_steps"],
+            "baseline_rhs_evaluations": int(check.nfev),
+            "max_abs_difference": float(np.max(np.abs(check.y[:10].T - res.x))),
+        }
+        say(f"paper {name}: {ours * 1e3:.1f} ms vs scipy {base * 1e3:.0f} ms ({base / ours:.1f}x)")
+    out: dict[str, Any] = {"t1": t1, "saved_times": len(ts), "laws": rows}
+    if not quick:
+        with tempfile.TemporaryDirectory() as tmp:
+            start = time.perf_counter()
+            subprocess.run(
+                [sys.executable, "-m", "nashseek.cli", "reproduce", "--out", tmp],
+                check=True,
+                capture_output=True,
+            )
+            out["reproduce_wall_s"] = time.perf_counter() - start
+        say(f"paper: nashseek reproduce end to end in {out['reproduce_wall_s']:.1f} s")
+    return out
+
+
+def bench_batch(*, quick: bool, say: Callable[[str], None]) -> dict[str, Any]:
+    game = connectivity_game_quadratic()
+    law = LAWS["observer"].default()
+    size = 100 if quick else 1000
+    subset = 5 if quick else 20
+    x0s = np.random.default_rng(0).uniform(-2.0, 2.0, (size, game.n))
+    t1, ts = 30.0, np.linspace(0.0, 30.0, 301)
+    simulate_batch(game, law, x0s[:2], t1, ts=ts, chunk_size=min(size, 1000))  # warm other shapes
+    start = time.perf_counter()
+    batch = simulate_batch(game, law, x0s, t1, ts=ts, chunk_size=min(size, 1000), progress=False)
+    first = time.perf_counter() - start
+    ours = _median_time(
+        lambda: simulate_batch(
+            game, law, x0s, t1, ts=ts, chunk_size=min(size, 1000), progress=False
+        ),  # fmt: skip
+        3,
+    )
+    start = time.perf_counter()
+    for b in range(subset):
+        _baseline_solve("observer", law.gains(), game, None, x0s[b], t1, ts)
+    base_each = (time.perf_counter() - start) / subset
+    base = base_each * size
+    say(
+        f"batch of {size}: {ours:.2f} s vs scipy loop {base:.1f} s "
+        f"(timed on {subset} runs, scaled) = {base / ours:.0f}x"
+    )
+    return {
+        "runs": size,
+        "nashseek_s": ours,
+        "first_call_s": first,
+        "baseline_s": base,
+        "baseline_timed_runs": subset,
+        "baseline_note": f"the scipy loop was timed on {subset} runs and scaled to {size}",
+        "throughput_ratio": base / ours,
+        "failed": int(len(batch.failed)),
+    }
+
+
+def _scale_problem(N: int):
+    game = Cournot.random(N, seed=0)
+    graph = Graph.from_networkx(nx.random_regular_graph(6, N, seed=0))
+    law = LAWS["distributed_filter"](k1=1.0, k2=6.0, k3=4.0 * N)
+    return game, graph, law
+
+
+def _scale_child(N: int, t1: float, queue) -> None:
+    """Run one size in a fresh process; report wall, steps, memory and error."""
+    try:
+        start = time.perf_counter()
+        game, graph, law = _scale_problem(N)
+        x_star = game.closed_form_equilibrium()
+        res = simulate(
+            game, law, np.zeros(N), t1, graph=graph, n_points=11, max_steps=int(MAX_SCALE_STEPS)
+        )
+        wall = time.perf_counter() - start
+        err = float(np.linalg.norm(res.final_x - x_star) / np.linalg.norm(x_star))
+        queue.put(
+            {
+                "wall_s": wall,
+                "steps": res.stats["num_steps"],
+                "solver": res.stats["solver"],
+                "relative_error": err,
+                "peak_memory_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+            }
+        )
+    except Exception as err:  # reported, not raised: the other sizes still run
+        queue.put({"error": f"{type(err).__name__}: {err}"})
+
+
+def _baseline_child(N: int, t1: float, queue) -> None:
+    game, graph, law = _scale_problem(N)
+    A = np.asarray(game.jacobian())
+    c = np.asarray(game.c) - float(game.a)
+    rhs, initial = baseline_field("distributed_filter", law.gains(), A, c, graph.adjacency)
+    start = time.perf_counter()
+    sol = scipy.integrate.solve_ivp(rhs, (0.0, t1), initial(np.zeros(N)), rtol=RTOL, atol=ATOL)
+    queue.put({"wall_s": time.perf_counter() - start, "nfev": int(sol.nfev)})
+
+
+def _in_child(target, N: int, t1: float, cap: float) -> dict[str, Any]:
+    ctx = multiprocessing.get_context("spawn")
+    queue = ctx.Queue()
+    proc = ctx.Process(target=target, args=(N, t1, queue))
+    proc.start()
+    proc.join(cap)
+    if proc.is_alive():
+        proc.terminate()
+        proc.join()
+        return {"skipped": f"did not finish within the cap of {cap:g} s"}
+    return queue.get() if not queue.empty() else {"error": f"exit code {proc.exitcode}"}
+
+
+def _memory_bandwidth() -> float:
+    """Measured copy bandwidth of this machine, bytes/s (read + write)."""
+    a = np.ones(2**25)  # 256 MB
+    b = np.empty_like(a)
+    np.copyto(b, a)
+    best = min(_median_time(lambda: np.copyto(b, a), 1) for _ in range(3))
+    return 2 * a.nbytes / best
+
+
+def bench_scale(*, quick: bool, say: Callable[[str], None], sizes=None) -> dict[str, Any]:
+    sizes = tuple(QUICK_SIZES if quick else SCALE_SIZES) if sizes is None else tuple(sizes)
+    t1 = 100.0
+    cap = 60.0 if quick else 600.0
+    base_cap = 20.0 if quick else 300.0
+    bandwidth = _memory_bandwidth()
+    rows = {}
+    for N in sizes:
+        game, graph, law = _scale_problem(N)
+        lam_max = float(np.linalg.eigvalsh(graph.leader_follower_matrix(sparse=False))[-1]) if (
+            N <= 300) else 2 * 6 + 1  # fmt: skip
+        rho = 4.0 * N * lam_max
+        est_steps = rho * t1 / 3.5
+        row: dict[str, Any] = {"consensus_gain": 4.0 * N, "stiffness_rho": rho,
+                               "explicit_steps_estimate": est_steps}  # fmt: skip
+        if est_steps > MAX_SCALE_STEPS or est_steps * (N * N + 3 * N) > MAX_SCALE_WORK:
+            row["nashseek"] = {
+                "skipped": f"an explicit solver needs about {est_steps:.2g} steps of "
+                f"{N * N + 3 * N} states; not attempted"
+            }
+        else:
+            row["nashseek"] = _in_child(_scale_child, N, t1, cap)
+            if "steps" in row["nashseek"]:
+                state_bytes = (N * N + 3 * N) * 8
+                bytes_moved = state_bytes * 7 * row["nashseek"]["steps"]  # ~7 reads per step
+                row["nashseek"]["bandwidth_bound_s"] = bytes_moved / bandwidth
+        row["baseline"] = (
+            _in_child(_baseline_child, N, t1, base_cap) if N <= (30 if quick else 100) else
+            {"skipped": "not attempted at this size"}
+        )  # fmt: skip
+        rows[str(N)] = row
+        say(f"scale N = {N}: nashseek {row['nashseek']}, baseline {row['baseline']}")
+    done = [
+        (int(n), r["nashseek"]["wall_s"]) for n, r in rows.items() if "wall_s" in r["nashseek"]
+    ]
+    exponent = None
+    if len(done) >= 2:
+        ns_, ts_ = np.log([d[0] for d in done]), np.log([d[1] for d in done])
+        exponent = float(np.polyfit(ns_, ts_, 1)[0])
+    return {"t1": t1, "sizes": rows, "time_exponent": exponent,
+            "memory_bandwidth_gb_s": bandwidth / 1e9}  # fmt: skip
+
+
+@dataclass(frozen=True)
+class BenchReport:
+    """Everything ``nashseek bench`` measured."""
+
+    paper: dict[str, Any]
+    batch: dict[str, Any]
+    scale: dict[str, Any]
+    machine: dict[str, Any] = field(default_factory=dict)
+    quick: bool = False
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"machine": self.machine, "quick": self.quick, "paper": self.paper,
+                "batch": self.batch, "scale": self.scale}  # fmt: skip
+
+    def table(self) -> str:
+        lines = [f"{'law':<22} {'nashseek':>10} {'scipy':>10} {'speedup':>8}"]
+        for name, row in self.paper["laws"].items():
+            lines.append(
+                f"{name:<22} {row['nashseek_s'] * 1e3:>8.1f}ms {row['baseline_s'] * 1e3:>8.0f}ms "
+                f"{row['speedup']:>7.1f}x"
+            )
+        b = self.batch
+        lines.append(
+            f"batch of {b['runs']}: {b['nashseek_s']:.2f} s vs {b['baseline_s']:.1f} s "
+            f"({b['throughput_ratio']:.0f}x; {b['baseline_note']})"
+        )
+        for N, row in self.scale["sizes"].items():
+            ours = row["nashseek"]
+            text = (f"{ours['wall_s']:.1f} s, {ours['steps']} steps, rel. error "
+                    f"{ours['relative_error']:.1e}, {ours['peak_memory_mb']:.0f} MB") if (
+                "wall_s" in ours) else ours.get("skipped", ours.get("error"))  # fmt: skip
+            base = row["baseline"]
+            btext = f"{base['wall_s']:.1f} s" if "wall_s" in base else base.get("skipped", "-")
+            lines.append(f"scale N = {N:>5}: nashseek {text}; scipy {btext}")
+        if self.scale.get("time_exponent") is not None:
+            lines.append(f"fitted time ~ N^{self.scale['time_exponent']:.2f}")
+        return "\n".join(lines)
+
+
+def run(
+    *, quick: bool = False, on_progress: Callable[[str], None] | None = None, sizes=None
+) -> BenchReport:
+    """Run the three benchmarks (``quick``: smaller sizes, for CI)."""
+    say = on_progress or (lambda msg: None)
+    import jax
+
+    machine = {
+        "python": platform.python_version(),
+        "platform": platform.platform(),
+        "cpus": os.cpu_count(),
+        "jax": jax.__version__,
+        "device": str(jax.devices()[0].platform),
+    }
+    return BenchReport(
+        paper=bench_paper(quick=quick, say=say),
+        batch=bench_batch(quick=quick, say=say),
+        scale=bench_scale(quick=quick, say=say, sizes=sizes),
+        machine=machine,
+        quick=quick,
+    )
+
+
+def save(report: BenchReport, out_dir: str | os.PathLike, *, dpi: int = 150) -> list[Path]:
+    """Write ``bench.json`` and the scaling plot (PNG and PDF)."""
+    from matplotlib.figure import Figure
+
+    written: list[Path] = []
+    with output_directory(out_dir, written) as out:
+        path = out / "bench.json"
+        path.write_text(json.dumps(report.to_dict(), indent=2, default=float) + "\n")
+        written.append(path)
+        fig = Figure(figsize=(5.5, 4.0), layout="constrained")
+        ax = fig.add_subplot()
+        for key, label, marker in (("nashseek", "nashseek", "o"), ("baseline", "scipy RK45", "s")):
+            pts = [(int(N), r[key]["wall_s"]) for N, r in report.scale["sizes"].items()
+                   if "wall_s" in r[key]]  # fmt: skip
+            if pts:
+                ax.loglog(*zip(*pts, strict=True), marker=marker, label=label)
+        ax.set_xlabel("players $N$ (estimates $N^2$)")
+        ax.set_ylabel("wall time to $t_1 = 100$ [s]")
+        ax.set_title("distributed filter law on a Cournot market, 6-regular graph")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(frameon=False)
+        for ext in ("png", "pdf"):
+            p = out / f"scaling.{ext}"
+            fig.savefig(p, dpi=dpi)
+            written.append(p)
+    return written

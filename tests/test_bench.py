@@ -1,0 +1,62 @@
+"""The benchmark's scipy baseline is the same mathematics, and `nashseek bench --quick` runs."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import _cases
+import nashseek as ns
+from nashseek import cli
+from nashseek.experiments import bench
+
+
+@pytest.mark.parametrize("kind", _cases.ALL_LAWS)
+def test_baseline_field_is_the_same_vector_field(kind, rng):
+    game = ns.games.connectivity_game_quadratic()
+    graph = _cases.graph("weighted", 5) if kind in _cases.DISTRIBUTED else None
+    law = _cases.make_law(kind)
+    rhs, initial = bench.baseline_field(
+        kind, law.gains(), np.asarray(game.A), np.asarray(game.c),
+        None if graph is None else graph.adjacency, game.dims,
+    )  # fmt: skip
+    loop = ns.closed_loop(game, law, graph)
+    for _ in range(2):
+        s = loop.initial_state(rng.normal(size=10), v0=rng.normal(size=10))
+        s = s._replace(
+            gradient={k: rng.normal(size=np.shape(a)) for k, a in s.gradient.items()},
+            velocity={k: rng.normal(size=np.shape(a)) for k, a in s.velocity.items()},
+        )
+        names = ["xbar", "vbar"] if "vbar" in s.velocity else list(s.velocity)
+        flat = np.concatenate(
+            [s.x, s.v] + [s.velocity[k] for k in names] + [np.ravel(s.gradient.get("z", []))]
+        )
+        f = loop(0.0, s)
+        want = np.concatenate(
+            [f.x, f.v] + [f.velocity[k] for k in names] + [np.ravel(f.gradient.get("z", []))]
+        )
+        np.testing.assert_allclose(rhs(0.0, flat), want, rtol=1e-12, atol=1e-12)
+    assert initial(np.ones(10))[:10].tolist() == [1.0] * 10
+
+
+def test_cournot_scale_problem_is_the_benchmark_market():
+    game, graph, law = bench._scale_problem(20)
+    assert game.n == 20 and set(graph.degrees) == {6.0}
+    assert law.gains() == {"k1": 1.0, "k2": 6.0, "k3": 80.0}
+
+
+@pytest.mark.slow
+def test_bench_quick_writes_its_report(tmp_path, capsys):
+    assert cli.main(["bench", "--quick", "--out", str(tmp_path / "b")]) == 0
+    report = json.loads((tmp_path / "b" / "bench.json").read_text())
+    assert set(report) >= {"machine", "paper", "batch", "scale"}
+    assert set(report["paper"]["laws"]) == set(ns.experiments.paper.LAW_NAMES)
+    for row in report["paper"]["laws"].values():
+        assert row["speedup"] > 1 and row["max_abs_difference"] < 1e-6
+    assert report["batch"]["failed"] == 0
+    for row in report["scale"]["sizes"].values():
+        assert row["nashseek"]["relative_error"] < 1e-6
+    assert (tmp_path / "b" / "scaling.png").stat().st_size > 0
+    assert "speedup" in capsys.readouterr().out
