@@ -176,10 +176,13 @@ def test_to_csv_with_estimates(dist_res, tmp_path):
         data = np.array(list(reader), dtype=float)
     assert header[:21] == HEADER
     col = {name: i for i, name in enumerate(header)}
-    assert len(header) == 21 + 10 + 10 + 50  # xhat, y, z
+    assert len(header) == 21 + 1 + 10 + 10 + 50  # consensus_error, xhat, y, z
     np.testing.assert_array_equal(data[:, col["xhat3"]], dist_res.xhat[:, 2])
     np.testing.assert_array_equal(data[:, col["y10"]], dist_res.y[:, 9])
     np.testing.assert_array_equal(data[:, col["z2_5"]], dist_res.z[:, 1, 4])
+    # the recorded consensus error is max_i ‖z_i - x‖, computed here from z itself
+    worst = np.max(np.linalg.norm(dist_res.z - dist_res.x[:, None, :], axis=2), axis=1)
+    np.testing.assert_allclose(data[:, col["consensus_error"]], worst, rtol=1e-12, atol=1e-15)
 
 
 def test_to_csv_bad_path(obs_res, tmp_path):

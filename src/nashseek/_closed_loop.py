@@ -80,8 +80,8 @@ class ClosedLoop(eqx.Module):
         """Derived signals recorded alongside the state.
 
         ``u`` (commanded), ``u_applied`` (after the actuator), ``w_hat`` (the
-        velocity estimate fed back) and each velocity estimate's own signals
-        (e.g. the filter output ``y``).
+        velocity estimate fed back) and each part's own signals (the filter
+        output ``y``, the consensus error ``max_i ‖z_i - x‖``).
         """
         xm, vm = self.measure(t, s)
         u = self.law.command(t, s.gradient, s.velocity, xm, vm, self.game)
@@ -91,6 +91,7 @@ class ClosedLoop(eqx.Module):
             "u_applied": self.actuator(t, u),
             "w_hat": ve.output(t, s.velocity, xm, vm),
             **ve.signals(t, s.velocity, xm, vm),
+            **self.law.gradient_info.signals(t, s.gradient, s.x),
         }
 
     def jump_times(self) -> jax.Array | None:

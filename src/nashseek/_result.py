@@ -64,6 +64,11 @@ class SimulationResult:
         try:
             return self.estimates[name]
         except KeyError:
+            if name in self.strategy.state_names:
+                raise AttributeError(
+                    f"the estimator state {name!r} was not saved (save="
+                    f"{self.stats.get('save', 'signals')!r}); simulate with save='all' to keep it"
+                ) from None
             have = sorted(self.estimates) or ["none"]
             raise AttributeError(
                 f"the {self.strategy.kind} law has no estimator state {name!r}; "
@@ -115,7 +120,11 @@ class SimulationResult:
         return np.linalg.norm(self.v, axis=1)
 
     def consensus_error(self) -> np.ndarray:
-        """``‖z(t) - 1 ⊗ x(t)‖`` at every recorded time (distributed laws only)."""
+        """``‖z(t) - 1 ⊗ x(t)‖`` at every recorded time (distributed laws only).
+
+        Needs the estimates (``save="all"``); ``estimates["consensus_error"]``
+        holds ``max_i ‖z_i - x‖`` either way.
+        """
         z = self.z
         return np.linalg.norm((z - self.x[:, None, :]).reshape(len(self.t), -1), axis=1)
 
@@ -132,7 +141,9 @@ class SimulationResult:
                 out[f"{name}{c + 1}"] = arr[:, c]
         if estimates:
             for name, arr in sorted(self.estimates.items()):
-                if arr.ndim == 2:
+                if arr.ndim == 1:  # a scalar signal, e.g. the consensus error
+                    out[name] = arr
+                elif arr.ndim == 2:
                     for c in range(arr.shape[1]):
                         out[f"{name}{c + 1}"] = arr[:, c]
                 else:
@@ -155,7 +166,7 @@ class SimulationResult:
             "w_hat": (("t", "coordinate"), self.w_hat),
         }
         for name, arr in self.estimates.items():
-            dims = ("t", "coordinate") if arr.ndim == 2 else ("t", "player", "coordinate")
+            dims = {1: ("t",), 2: ("t", "coordinate")}.get(arr.ndim, ("t", "player", "coordinate"))
             data[name] = (dims, arr)
         return {
             "coords": {

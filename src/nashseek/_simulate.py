@@ -40,6 +40,10 @@ SOLVERS = {
 }
 
 
+#: Estimator-state numbers (times × states) above which ``save="auto"`` keeps only signals.
+AUTO_SAVE_LIMIT = 2 * 10**7
+
+
 def resolve_solver(solver: Any) -> diffrax.AbstractSolver:
     """A diffrax solver from an instance, ``None`` (Tsit5) or a name in :data:`SOLVERS`."""
     if solver is None:
@@ -80,6 +84,7 @@ def simulate(
     progress: bool = False,
     measurement: AbstractMeasurement | None = None,
     actuator: AbstractActuator | None = None,
+    save: str = "auto",
 ) -> SimulationResult:
     """Simulate players ``x' = v, v' = u`` (eq. d1) under a seeking law.
 
@@ -135,6 +140,12 @@ def simulate(
         What the plant receives of the commanded input: an
         :class:`~nashseek.AbstractActuator` (default: exactly the command). The
         result records both ``u`` (commanded) and ``u_applied``.
+    save
+        ``"all"`` records every estimator state at the saved times;
+        ``"signals"`` only ``x``, ``v`` and the signals (``u``, the filter
+        output ``y``, the consensus error ``max_i ‖z_i - x‖``), for large
+        networks whose estimate matrices would not fit; ``"auto"`` (default)
+        records everything unless that exceeds 2·10⁷ numbers.
 
     Returns
     -------
@@ -165,6 +176,10 @@ def simulate(
     if not isinstance(progress, bool | np.bool_):
         raise InputError(f"progress must be True or False, got {progress!r}")
     meter = diffrax.TqdmProgressMeter() if progress else None
+    save = check_choice("save", save, ("auto", "all", "signals"))
+    if save == "auto":
+        estimate_size = sum(int(np.size(a)) for a in jax.tree_util.tree_leaves(s0)) - 2 * game.n
+        save = "all" if estimate_size * ts_np.size <= AUTO_SAVE_LIMIT else "signals"
 
     start = time.perf_counter()
     sol: Solution = jax.block_until_ready(
@@ -181,6 +196,7 @@ def simulate(
             divergence_bound=divergence_bound,
             coordinates=coordinates,
             progress_meter=meter,
+            save=save,
         )
     )
     wall = time.perf_counter() - start
@@ -202,6 +218,7 @@ def simulate(
         stats={
             "solver": type(solver_obj).__name__,
             "coordinates": coordinates,
+            "save": save,
             "rtol": rtol,
             "atol": atol,
             "num_steps": int(sol.num_steps),

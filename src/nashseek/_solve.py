@@ -31,6 +31,7 @@ import numpy as np
 from jax.flatten_util import ravel_pytree
 
 from ._closed_loop import ClosedLoop
+from ._validation import check_choice
 from .laws._base import State
 
 __all__ = ["Solution", "Outcome", "solve", "default_controller"]
@@ -122,6 +123,7 @@ def solve(
     dt0: Any = None,
     rtol: Any = 1e-8,
     atol: Any = 1e-10,
+    save: str = "all",
 ) -> Solution:
     """Integrate ``loop`` from ``state0`` and save at ``ts``.
 
@@ -161,6 +163,10 @@ def solve(
         chosen automatically by adaptive controllers when None.
     rtol, atol
         Tolerances of the default controller (ignored when ``controller`` is given).
+    save
+        ``"all"`` records the estimator states at ``ts``; ``"signals"`` only
+        ``x``, ``v`` and the signals (``u``, ``y``, the consensus error ...),
+        which is what a large network can afford.
     """
     ts = _f64(ts)
     times = {
@@ -173,7 +179,8 @@ def solve(
     }
     solver = _TSIT5 if solver is None else solver
     meter = _NO_METER if progress_meter is None else progress_meter
-    return _solve(loop, state0, ts, times, solver, controller, meter, max_steps, coordinates)
+    save = check_choice("save", save, ("all", "signals"))
+    return _solve(loop, state0, ts, times, solver, controller, meter, max_steps, coordinates, save)
 
 
 def _diverging(t, y, args, **kwargs):
@@ -188,7 +195,7 @@ _NO_METER = diffrax.NoProgressMeter()
 
 
 @eqx.filter_jit
-def _solve(loop, state0, ts, times, solver, controller, meter, max_steps, coordinates):
+def _solve(loop, state0, ts, times, solver, controller, meter, max_steps, coordinates, save):
     if controller is None:
         controller = diffrax.PIDController(rtol=times["rtol"], atol=times["atol"])
     jumps = loop.jump_times()
@@ -202,9 +209,20 @@ def _solve(loop, state0, ts, times, solver, controller, meter, max_steps, coordi
     # integrate one flat vector: the solver's per-leaf work then runs once, not
     # once per named state (about twice as fast; the error norm is the same)
     y0, unravel = ravel_pytree(start)
+    back = loop.from_errors if errors else (lambda state: state)
 
     def flat_field(t, y, args):
         return ravel_pytree(field(t, unravel(y), args))[0]
+
+    def record(t, y, args):
+        """What is kept at each saved time: the plant, the signals and (save="all")
+        the estimator states; never more than asked, so large networks need not
+        hold their estimate matrices."""
+        state = back(unravel(y))
+        out = {"x": state.x, "v": state.v, "signals": loop.signals(t, state)}
+        if save == "all":
+            out["states"] = {**state.gradient, **state.velocity}
+        return out
 
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(flat_field),
@@ -214,20 +232,19 @@ def _solve(loop, state0, ts, times, solver, controller, meter, max_steps, coordi
         times["dt0"],
         y0,
         args=times["bound"],
-        saveat=diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts), diffrax.SubSaveAt(t1=True)]),
+        saveat=diffrax.SaveAt(
+            subs=[diffrax.SubSaveAt(ts=ts, fn=record), diffrax.SubSaveAt(t1=True)]
+        ),
         stepsize_controller=controller,
         event=diffrax.Event(_diverging),
         max_steps=max_steps,
         throw=False,
         progress_meter=meter,
     )
-    ys, y_final = jax.vmap(unravel)(sol.ys[0]), jax.vmap(unravel)(sol.ys[1])
-    if errors:
-        ys = jax.vmap(loop.from_errors)(ys)
-        y_final = jax.vmap(loop.from_errors)(y_final)
-    final_state = jax.tree_util.tree_map(lambda a: a[0], y_final)
-    signals = jax.vmap(loop.signals)(ts, ys)
-    estimates = {**ys.gradient, **ys.velocity}
+    saved, y_final = sol.ys
+    final_state = back(unravel(y_final[0]))
+    signals = saved["signals"]
+    estimates = dict(saved.get("states", {}))
     estimates.update({k: v for k, v in signals.items() if k not in ("u", "u_applied", "w_hat")})
     r = sol.result
     code = jnp.where(
@@ -241,8 +258,8 @@ def _solve(loop, state0, ts, times, solver, controller, meter, max_steps, coordi
     )
     return Solution(
         ts=ts,
-        x=ys.x,
-        v=ys.v,
+        x=saved["x"],
+        v=saved["v"],
         estimates=estimates,
         u=signals["u"],
         u_applied=signals["u_applied"],

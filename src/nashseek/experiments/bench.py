@@ -294,8 +294,8 @@ def bench_scale(*, quick: bool, say: Callable[[str], None], sizes=None) -> dict[
     rows = {}
     for N in sizes:
         game, graph, law = _scale_problem(N)
-        lam_max = float(np.linalg.eigvalsh(graph.leader_follower_matrix(sparse=False))[-1]) if (
-            N <= 300) else 2 * 6 + 1  # fmt: skip
+        # λ_max(L ⊗ I + A_0) <= λ_max(L) + max a_ij, the fastest consensus mode
+        lam_max = float(np.linalg.eigvalsh(graph.laplacian)[-1]) + float(graph.adjacency.max())
         rho = 4.0 * N * lam_max
         est_steps = rho * t1 / 3.5
         row: dict[str, Any] = {"consensus_gain": 4.0 * N, "stiffness_rho": rho,

@@ -116,6 +116,10 @@ class AbstractGradientInformation(AbstractPart):
         """Time derivative of the part's state; ``graph`` is the operator at ``t``."""
         return {}
 
+    def signals(self, t: Any, state: dict[str, jax.Array], x: jax.Array) -> dict[str, jax.Array]:
+        """Named derived signals worth recording (e.g. the consensus error)."""
+        return {}
+
     def to_errors(self, state: dict[str, jax.Array], x: jax.Array) -> dict[str, jax.Array]:
         """Linear map to estimation-error coordinates (zero at rest), e.g. ``z - 1 ⊗ x``.
 

@@ -72,6 +72,7 @@ class ConsensusEstimate(AbstractGradientInformation):
 
     requires_graph: ClassVar[bool] = True
     state_names: ClassVar[tuple[str, ...]] = ("z",)
+    signal_names: ClassVar[tuple[str, ...]] = ("consensus_error",)
 
     def __init__(self, gain: Any, *, label: str = "k", self_estimate: SelfEstimate = "consensus"):
         if self_estimate not in ("consensus", "measured"):
@@ -105,6 +106,10 @@ class ConsensusEstimate(AbstractGradientInformation):
 
     def gradient(self, t, state, x, game):
         return game.player_gradients(self.points(state["z"], x, game))
+
+    def signals(self, t, state, x):
+        # max_i ‖z_i - x‖: how far the worst-informed player's estimate is
+        return {"consensus_error": jnp.max(jnp.linalg.norm(state["z"] - x[None, :], axis=1))}
 
     def to_errors(self, state, x):
         return {"z": state["z"] - x[None, :]}  # z - 1 ⊗ x
