@@ -19,6 +19,8 @@ from . import laws as laws  # noqa: E402
 from . import plotting as plotting  # noqa: E402
 from ._actuator import AbstractActuator as AbstractActuator  # noqa: E402
 from ._actuator import IdealActuator as IdealActuator  # noqa: E402
+from ._actuator import Saturation as Saturation  # noqa: E402
+from ._actuator import saturation as saturation  # noqa: E402
 from ._batch import BatchResult as BatchResult  # noqa: E402
 from ._batch import simulate_batch as simulate_batch  # noqa: E402
 from ._closed_loop import ClosedLoop as ClosedLoop  # noqa: E402

@@ -12,8 +12,11 @@ from typing import Any
 
 import equinox as eqx
 import jax
+import jax.numpy as jnp
 
-__all__ = ["AbstractActuator", "IdealActuator"]
+from ._validation import check_choice, check_gain
+
+__all__ = ["AbstractActuator", "IdealActuator", "Saturation", "saturation"]
 
 
 class AbstractActuator(eqx.Module):
@@ -29,3 +32,34 @@ class IdealActuator(AbstractActuator):
 
     def __call__(self, t, u):
         return u
+
+
+class Saturation(AbstractActuator):
+    """Bounded inputs: each entry of ``u`` limited to ``[-bound, bound]``.
+
+    ``kind="clip"`` applies ``clip(u, -ū, ū)``; ``kind="tanh"`` the smooth
+    ``ū tanh(u/ū)``, which is close to ``u`` for ``|u| ≪ ū``. Build it with
+    :func:`nashseek.saturation`. The bound is a leaf (a new bound does not
+    recompile).
+    """
+
+    bound: jax.Array
+    kind: str = eqx.field(static=True, default="clip")
+
+    def __init__(self, bound: Any, kind: str = "clip"):
+        self.bound = check_gain("bound", bound)
+        self.kind = check_choice("kind", kind, ("clip", "tanh"))
+
+    def __call__(self, t, u):
+        if self.kind == "clip":
+            return jnp.clip(u, -self.bound, self.bound)
+        return self.bound * jnp.tanh(u / self.bound)
+
+
+def saturation(bound: Any, kind: str = "clip") -> Saturation:
+    """An actuator that bounds each input entry by ``bound`` (see :class:`Saturation`).
+
+    Use it as ``ns.simulate(..., actuator=ns.saturation(1.0))``; the result's
+    ``u_applied`` is the bounded input, and the observer (d3) integrates it.
+    """
+    return Saturation(bound, kind)

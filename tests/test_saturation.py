@@ -1,0 +1,52 @@
+"""Bounded inputs: ns.saturation as the actuator."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+import _cases
+import _reference as ref
+import nashseek as ns
+from nashseek.errors import InputError
+
+PAPER = _cases.game("paper")
+
+
+@pytest.mark.parametrize("kind", ["clip", "tanh"])
+@pytest.mark.parametrize("law", ["observer", "distributed_filter"])
+def test_applied_input_never_exceeds_the_bound(kind, law):
+    graph = _cases.graph("ring", 5) if law == "distributed_filter" else None
+    res = ns.simulate(
+        PAPER, _cases.make_law(law), ref.PAPER_X0, 60.0, graph=graph, n_points=601,
+        actuator=ns.saturation(0.8, kind=kind),
+    )  # fmt: skip
+    assert np.max(np.abs(res.u_applied)) <= 0.8 + 1e-12
+    assert np.max(np.abs(res.u)) > 0.8  # the command does saturate
+    want = np.clip(res.u, -0.8, 0.8) if kind == "clip" else 0.8 * np.tanh(res.u / 0.8)
+    np.testing.assert_allclose(res.u_applied, want, rtol=0, atol=1e-12)
+    # with the bound the paper's example still converges, later (measured: ‖x - x*‖ is
+    # 0.8 at t = 10 and about 1e-5 at t = 30 for the observer law, 1e-9 at t = 50 for
+    # the distributed filter law)
+    assert res.distance_to(_cases.x_star("paper"))[-1] < 1e-6
+
+
+def test_observer_error_is_input_free_under_tanh_saturation():
+    res = ns.simulate(
+        PAPER, _cases.make_law("observer"), ref.PAPER_X0, 3.0, n_points=301,
+        actuator=ns.saturation(0.5, kind="tanh"),
+    )  # fmt: skip
+    k2, k3 = _cases.GAINS["observer"]["k2"], _cases.GAINS["observer"]["k3"]
+    e0 = np.stack([-ref.PAPER_X0, np.zeros(10)])
+    for k in (100, 300):
+        want = scipy.linalg.expm(np.array([[-k2, 1.0], [-k3, 0.0]]) * res.t[k]) @ e0
+        got = np.stack([res.xbar[k] - res.x[k], res.vbar[k] - res.v[k]])
+        np.testing.assert_allclose(got, want, atol=1e-8)
+
+
+def test_saturation_validation():
+    with pytest.raises(InputError, match="bound"):
+        ns.saturation(-1.0)
+    with pytest.raises(InputError, match="kind"):
+        ns.saturation(1.0, kind="soft")
