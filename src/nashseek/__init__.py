@@ -36,6 +36,7 @@ from ._operator import AbstractTopology as AbstractTopology  # noqa: E402
 from ._operator import GraphOperator as GraphOperator  # noqa: E402
 from ._plant import DoubleIntegrator as DoubleIntegrator  # noqa: E402
 from ._result import SimulationResult as SimulationResult  # noqa: E402
+from ._schedule import GraphSchedule as GraphSchedule  # noqa: E402
 from ._simulate import simulate as simulate  # noqa: E402
 from ._solve import Outcome as Outcome  # noqa: E402
 from ._solve import Solution as Solution  # noqa: E402

@@ -230,7 +230,8 @@ def simulate_batch(
         Failed members are listed by index (:attr:`BatchResult.failed`) with a
         :class:`~nashseek.errors.NashseekWarning`; their numbers are NaN.
     """
-    base = closed_loop(game, strategy, graph)
+    t0, t1, ts_np = check_times(t0, t1, ts, n_points)
+    base = closed_loop(game, strategy, graph, horizon=t1)
     n = game.n
     batched, size = _batched_gains(strategy, gains)
     x0s = as_real_array("x0s", x0s, what=f"initial actions of shape (B, {n}) or ({n},)")
@@ -251,7 +252,6 @@ def simulate_batch(
         )
     if size < 1:
         raise InputError("the batch is empty (B = 0)")
-    t0, t1, ts_np = check_times(t0, t1, ts, n_points)
     solver_obj = resolve_solver(solver)
     rtol = check_real("rtol", rtol, positive=True)
     atol = check_real("atol", atol, positive=True)

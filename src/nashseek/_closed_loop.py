@@ -31,6 +31,7 @@ from ._graph import Graph
 from ._measurement import AbstractMeasurement, ExactMeasurement
 from ._operator import AbstractTopology
 from ._plant import DoubleIntegrator
+from ._schedule import GraphSchedule
 from ._validation import is_traced
 from .errors import GraphError, InputError
 from .laws._base import SeekingLaw, State, zeros_like_dict
@@ -194,6 +195,24 @@ def _check_init(name: str, value: Any, expected: tuple[int, ...]) -> jax.Array:
     return jnp.asarray(arr)
 
 
+def _check_schedule(schedule: GraphSchedule, n_players: int, horizon: Any) -> None:
+    if schedule.n_players != n_players:
+        raise GraphError(
+            f"the schedule's graphs have {schedule.n_players} players but the game has "
+            f"{n_players}: they must match"
+        )
+    if not schedule.union_connected:
+        raise GraphError(
+            "no graph of the schedule is connected and neither is their union: the players' "
+            "estimates can never agree (the distributed laws need the union to be connected)"
+        )
+    if horizon is None:
+        raise InputError(
+            "horizon must be given with a GraphSchedule: it places the switches up to the "
+            "final time (ns.simulate passes t1)"
+        )
+
+
 def closed_loop(
     game: AbstractGame,
     strategy: SeekingLaw,
@@ -201,6 +220,7 @@ def closed_loop(
     *,
     measurement: AbstractMeasurement | None = None,
     actuator: AbstractActuator | None = None,
+    horizon: float | None = None,
 ) -> ClosedLoop:
     """Validate the parts and assemble their :class:`ClosedLoop`.
 
@@ -211,13 +231,16 @@ def closed_loop(
     strategy
         The seeking law.
     graph
-        The communication graph; required by distributed laws.
+        The communication graph, or a :class:`~nashseek.GraphSchedule` of graphs
+        that switch over time; required by distributed laws.
     measurement
         What the law sees of ``(x, v)`` (an :class:`~nashseek.AbstractMeasurement`);
         exact by default.
     actuator
         What the plant receives of the commanded input (an
         :class:`~nashseek.AbstractActuator`); ideal by default.
+    horizon
+        The final time, needed to place the switches of a schedule.
     """
     if not isinstance(game, AbstractGame):
         raise InputError(
@@ -258,9 +281,14 @@ def closed_loop(
                 f"the {strategy.kind} law is distributed and needs a communication graph: "
                 "pass graph=ns.Graph.from_edges(...)"
             )
-        if not isinstance(graph, Graph):
-            raise GraphError(f"graph must be a nashseek Graph, got {type(graph).__name__}")
-        graph.check_for_distributed_law(game.n_players)
+        if isinstance(graph, GraphSchedule):
+            _check_schedule(graph, game.n_players, horizon)
+        elif isinstance(graph, Graph):
+            graph.check_for_distributed_law(game.n_players)
+        else:
+            raise GraphError(
+                f"graph must be a nashseek Graph or GraphSchedule, got {type(graph).__name__}"
+            )
         if (
             game.n_players == 1
             and getattr(strategy.gradient_info, "self_estimate", None) == "consensus"
@@ -271,8 +299,8 @@ def closed_loop(
                 "players: with a single player a_11 = 0, so L ⊗ I + A_0 = 0 and the "
                 "estimate z never follows x; use self_estimate='measured'"
             )
-        op = graph.operator()
-    elif graph is not None and not isinstance(graph, Graph):
+        op = graph.operator(horizon) if isinstance(graph, GraphSchedule) else graph.operator()
+    elif graph is not None and not isinstance(graph, Graph | GraphSchedule):
         raise GraphError(f"graph must be a nashseek Graph, got {type(graph).__name__}")
     return ClosedLoop(
         game=game,

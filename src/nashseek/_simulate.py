@@ -99,7 +99,9 @@ def simulate(
     t1
         Final time.
     graph
-        Communication graph; required by the distributed laws.
+        Communication graph, or a :class:`~nashseek.GraphSchedule` of graphs
+        that switch over time; required by the distributed laws. The solver
+        steps on every switching instant.
     v0
         Initial velocities; zero by default (as in the paper's example).
     ts
@@ -162,11 +164,11 @@ def simulate(
     SimulationError
         If the solver runs out of steps (often a sign of stiffness).
     """
+    t0, t1, ts_np = check_times(t0, t1, ts, n_points)
     loop: ClosedLoop = closed_loop(
-        game, strategy, graph, measurement=measurement, actuator=actuator
+        game, strategy, graph, measurement=measurement, actuator=actuator, horizon=t1
     )
     s0: State = loop.initial_state(x0, v0, init)
-    t0, t1, ts_np = check_times(t0, t1, ts, n_points)
     solver_obj = resolve_solver(solver)
     rtol = check_real("rtol", rtol, positive=True)
     atol = check_real("atol", atol, positive=True)
