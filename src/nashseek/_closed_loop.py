@@ -95,6 +95,31 @@ class ClosedLoop(eqx.Module):
             **self.law.gradient_info.signals(t, s.gradient, s.x),
         }
 
+    def sampled_step(self, t: Any, s: State, dt: Any) -> State:
+        """Sampled-data control: the state ``dt`` after a sample taken at ``t``.
+
+        At the sample each player measures its position, computes
+        ``u = -k1 (∂_i f_i(ξ_i) + ŵ_i)`` from its estimator states and holds the
+        applied input; then every part advances by the exact zero-order-hold
+        solution of its own linear dynamics with its outside inputs held (the
+        sampled positions, the held input, the neighbours' last estimates), and
+        the plant by the exact double-integrator step. ``hold["u"]`` is the
+        commanded input, held.
+        """
+        graph = None if self.graph is None else self.graph.at(t)
+        xm, vm = self.measure(t, s)
+        u = self.law.command(t, s.gradient, s.velocity, xm, vm, self.game)
+        u_applied = self.actuator(t, u)
+        x, v = self.plant.step(s.x, s.v, u_applied, dt)
+        return State(
+            x=x,
+            v=v,
+            gradient=self.law.gradient_info.sampled_step(s.gradient, xm, self.game, graph, dt),
+            velocity=self.law.velocity_estimate.sampled_step(s.velocity, xm, vm, u_applied, dt),
+            measurement=s.measurement,
+            hold={"u": u},
+        )
+
     def jump_times(self) -> jax.Array | None:
         """Times at which the right-hand side jumps (the solver steps on them)."""
         return None if self.graph is None else self.graph.jump_times()

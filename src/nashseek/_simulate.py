@@ -20,6 +20,7 @@ from ._game import AbstractGame
 from ._graph import Graph
 from ._measurement import AbstractMeasurement
 from ._result import SimulationResult
+from ._sampled import solve_sampled
 from ._solve import Outcome, Solution, solve
 from ._validation import check_choice, check_int, check_real, check_times
 from .errors import InputError, SimulationDivergedError, SimulationError
@@ -85,6 +86,7 @@ def simulate(
     measurement: AbstractMeasurement | None = None,
     actuator: AbstractActuator | None = None,
     save: str = "auto",
+    sample_period: float | None = None,
 ) -> SimulationResult:
     """Simulate players ``x' = v, v' = u`` (eq. d1) under a seeking law.
 
@@ -148,6 +150,12 @@ def simulate(
         output ``y``, the consensus error ``max_i ‖z_i - x‖``), for large
         networks whose estimate matrices would not fit; ``"auto"`` (default)
         records everything unless that exceeds 2·10⁷ numbers.
+    sample_period
+        Run every controller in discrete time with this period (sampled-data
+        control, exact zero-order hold; see :func:`nashseek._sampled.solve_sampled`):
+        inputs are computed at ``t0 + k·sample_period`` and held, estimators
+        advance by their exact discretisation, the plant exactly. No ODE solver
+        runs, so ``solver``, ``rtol``, ``atol`` and ``max_steps`` do not apply.
 
     Returns
     -------
@@ -183,6 +191,10 @@ def simulate(
         estimate_size = sum(int(np.size(a)) for a in jax.tree_util.tree_leaves(s0)) - 2 * game.n
         save = "all" if estimate_size * ts_np.size <= AUTO_SAVE_LIMIT else "signals"
 
+    if sample_period is not None:
+        return _simulate_sampled(
+            loop, s0, game, strategy, graph, t0, t1, ts_np, sample_period, divergence_bound
+        )
     start = time.perf_counter()
     sol: Solution = jax.block_until_ready(
         solve(
@@ -226,6 +238,56 @@ def simulate(
             "num_steps": int(sol.num_steps),
             "num_accepted_steps": int(sol.num_accepted_steps),
             "num_rejected_steps": int(sol.num_rejected_steps),
+            "wall_time_s": wall,
+        },
+    )
+
+
+def _simulate_sampled(loop, s0, game, strategy, graph, t0, t1, ts_np, sample_period, bound):
+    sample_period = check_real("sample_period", sample_period, positive=True)
+    if jax.tree_util.tree_leaves(s0.measurement):
+        raise InputError(
+            "sample_period needs a memoryless measurement model: this one has a state "
+            f"({sorted(s0.measurement)}) that sampled-data control does not advance"
+        )
+    try:
+        start = time.perf_counter()
+        sol = jax.block_until_ready(
+            solve_sampled(
+                loop, s0, ts_np, sample_period=sample_period, t0=t0, t1=t1, divergence_bound=bound
+            )  # fmt: skip
+        )
+        wall = time.perf_counter() - start
+    except NotImplementedError as err:
+        raise InputError(f"the {strategy.kind} law cannot run with sample_period: {err}") from None
+    if int(sol.result) != Outcome.SUCCESS:
+        t_end = float(sol.t_final)
+        raise SimulationDivergedError(
+            f"the sampled-data run diverged at the sample t = {t_end:.6g}: the state became "
+            f"non-finite or exceeded divergence_bound = {bound:g}. The sample period "
+            f"{sample_period:g} may be too long for these gains (see "
+            "nashseek.analysis.max_sample_period).",
+            time=t_end,
+        )
+    sol = jax.tree_util.tree_map(np.asarray, sol)
+    return SimulationResult(
+        t=ts_np,
+        x=sol.x,
+        v=sol.v,
+        u=sol.u,
+        u_applied=sol.u_applied,
+        w_hat=sol.w_hat,
+        estimates=dict(sol.estimates),
+        strategy=strategy,
+        game=game,
+        graph=graph,
+        stats={
+            "solver": "sampled-data (exact zero-order hold)",
+            "sample_period": sample_period,
+            "num_steps": int(sol.num_steps),
+            "num_accepted_steps": int(sol.num_steps),
+            "num_rejected_steps": 0,
+            "save": "all",
             "wall_time_s": wall,
         },
     )

@@ -8,6 +8,7 @@
 - :func:`tune`: gains of fastest local convergence.
 - :func:`stability_map`: the spectral abscissa over two gains, with the
   certified region.
+- :func:`max_sample_period`: the longest stable period of sampled-data control.
 """
 
 from .constants import GameConstants as GameConstants
@@ -23,6 +24,8 @@ from .linear import spectral_abscissa as spectral_abscissa
 from .linear import stiffness as stiffness
 from .maps import StabilityMap as StabilityMap
 from .maps import stability_map as stability_map
+from .sampling import SamplePeriodBound as SamplePeriodBound
+from .sampling import max_sample_period as max_sample_period
 from .theorems import THEOREMS as THEOREMS
 from .theorems import TheoremCheck as TheoremCheck
 from .theorems import TheoremGains as TheoremGains

@@ -120,6 +120,22 @@ class AbstractGradientInformation(AbstractPart):
         """Named derived signals worth recording (e.g. the consensus error)."""
         return {}
 
+    def sampled_step(
+        self, state: dict[str, jax.Array], x: jax.Array, game: Any, graph: Any, dt: Any
+    ) -> dict[str, jax.Array]:
+        """The state after ``dt`` of sampled-data control (zero-order hold).
+
+        Every input from outside the part (the sampled actions ``x``, the
+        neighbours' estimates read through ``graph``) is held at its value at
+        the sample; the part's own linear dynamics are integrated exactly.
+        Stateless parts keep the default.
+        """
+        if self.state_names:
+            raise NotImplementedError(
+                f"{type(self).__name__} has no sampled-data form: implement sampled_step"
+            )
+        return {}
+
     def to_errors(self, state: dict[str, jax.Array], x: jax.Array) -> dict[str, jax.Array]:
         """Linear map to estimation-error coordinates (zero at rest), e.g. ``z - 1 ⊗ x``.
 
@@ -177,6 +193,19 @@ class AbstractVelocityEstimate(AbstractPart):
     ) -> dict[str, jax.Array]:
         """Inverse of :meth:`to_errors`."""
         return dict(errors)
+
+    def sampled_step(
+        self, state: dict[str, jax.Array], x: jax.Array, v: jax.Array, u: jax.Array, dt: Any
+    ) -> dict[str, jax.Array]:
+        """The state after ``dt`` with ``x``, ``v`` and the applied ``u`` held (exact ZOH).
+
+        Stateless estimates keep the default.
+        """
+        if self.state_names:
+            raise NotImplementedError(
+                f"{type(self).__name__} has no sampled-data form: implement sampled_step"
+            )
+        return {}
 
     def characteristic_polynomials(
         self, k1: float, mus: np.ndarray, n: int

@@ -84,6 +84,11 @@ class HighPassFilter(AbstractVelocityEstimate):
     def rhs(self, t, state, x, v, u):
         return {"xhat": -self.k2 * state["xhat"] + self.k2**2 * x}
 
+    def sampled_step(self, state, x, v, u, dt):
+        # x̂' = -k2 x̂ + k2² x with x held: x̂(dt) = e^{-k2 dt} x̂ + (1 - e^{-k2 dt}) k2 x
+        decay = jnp.exp(-self.k2 * dt)
+        return {"xhat": decay * state["xhat"] + (1.0 - decay) * self.k2 * x}
+
     def characteristic_polynomials(self, k1, mus, n):
         # s³ + k2 s² + k1 (k2 + μ) s + k1 k2 μ per eigenvalue μ of H
         k2 = float(self.k2)

@@ -111,6 +111,20 @@ class ConsensusEstimate(AbstractGradientInformation):
         # max_i ‖z_i - x‖: how far the worst-informed player's estimate is
         return {"consensus_error": jnp.max(jnp.linalg.norm(state["z"] - x[None, :], axis=1))}
 
+    def sampled_step(self, state, x, game, graph, dt):
+        # player i's own estimate z_ic decays at rate r_ic = k (d_i + a_{i,owner(c)})
+        # towards its held inputs, the neighbours' last broadcast estimates and
+        # actions: b_ic = k (Σ_j a_ij z_jc + a_{i,owner(c)} x_c), so exactly
+        # z_ic(dt) = e^{-r dt} z_ic + (1 - e^{-r dt}) b_ic / r  (z stays where r = 0)
+        z = state["z"]
+        anchor = graph.anchor_weights(game.owner)
+        rate = self.gain * (graph.degree[:, None] + anchor)
+        neighbours = graph.degree[:, None] * z - graph.laplacian_apply(z)  # Σ_j a_ij z_j
+        drive = self.gain * (neighbours + anchor * x[None, :])
+        decay = jnp.exp(-rate * dt)
+        safe = jnp.where(rate > 0, rate, 1.0)
+        return {"z": jnp.where(rate > 0, decay * z + (1.0 - decay) * drive / safe, z)}
+
     def to_errors(self, state, x):
         return {"z": state["z"] - x[None, :]}  # z - 1 ⊗ x
 

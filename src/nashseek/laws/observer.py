@@ -28,6 +28,7 @@ from typing import Any, ClassVar
 
 import jax
 import jax.numpy as jnp
+import jax.scipy.linalg
 import numpy as np
 
 from .._validation import check_gain
@@ -87,6 +88,22 @@ class Observer(AbstractVelocityEstimate):
         return {
             "xbar": -self.k2 * innovation + state["vbar"],
             "vbar": -self.k3 * innovation + u,
+        }
+
+    def sampled_step(self, state, x, v, u, dt):
+        # [x̄, v̄]' = F [x̄, v̄] + g with F = [[-k2, 1], [-k3, 0]] and g = [k2 x, k3 x + u]
+        # held: [x̄, v̄](dt) = e^{F dt} [x̄, v̄] + F⁻¹ (e^{F dt} - I) g, in closed form
+        # (F has the eigenvalues of s² + k2 s + k3; F⁻¹ = [[0, -1/k3], [1, -k2/k3]])
+        k2, k3 = self.k2, self.k3
+        F = jnp.array([[-k2, 1.0], [-k3, 0.0]])
+        E = jax.scipy.linalg.expm(F * dt)
+        Finv = jnp.array([[0.0, -1.0 / k3], [1.0, -k2 / k3]])
+        G = Finv @ (E - jnp.eye(2))
+        xb, vb = state["xbar"], state["vbar"]
+        g1, g2 = k2 * x, k3 * x + u
+        return {
+            "xbar": E[0, 0] * xb + E[0, 1] * vb + G[0, 0] * g1 + G[0, 1] * g2,
+            "vbar": E[1, 0] * xb + E[1, 1] * vb + G[1, 0] * g1 + G[1, 1] * g2,
         }
 
     def characteristic_polynomials(self, k1, mus, n):

@@ -1,0 +1,112 @@
+"""Sampled-data control: each controller runs in discrete time with period ``Ts``.
+
+At every sample ``t_k = t0 + k Ts`` each player reads its sampled position
+(and its neighbours' last broadcast estimates), computes its input from its
+estimator states and holds it until ``t_{k+1}``; its estimator states advance
+by the exact zero-order-hold solution of their linear dynamics, and the plant
+by the exact double-integrator step (:meth:`~nashseek.ClosedLoop.sampled_step`).
+There is no ODE solver: the run is a scan of one-period maps, exact between
+samples, and states between samples come from the same map over part of a
+period.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._closed_loop import ClosedLoop
+from ._solve import Outcome, Solution
+from .laws._base import State
+
+__all__ = ["solve_sampled", "period_map"]
+
+
+def period_map(loop: ClosedLoop, t: Any, s: State, dt: Any) -> State:
+    """One sample-and-hold period, with the held input dropped (state to state)."""
+    return loop.sampled_step(t, s, dt)._replace(hold={})
+
+
+@eqx.filter_jit
+def _run(loop, state0, ts, t0, t1, period, n_periods, bound):
+    def body(s, k):
+        t = t0 + k * period
+        return period_map(loop, t, s, period), s
+
+    last, samples = jax.lax.scan(body, state0, jnp.arange(n_periods))
+    samples = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b[None]]), samples, last)
+    # the state at each saved time: from its last sample, over part of a period
+    k = jnp.clip(jnp.floor((ts - t0) / period + 1e-9).astype(jnp.int32), 0, n_periods)
+    tau = ts - (t0 + k * period)
+
+    def at(kj, tj):
+        s = jax.tree_util.tree_map(lambda a: a[kj], samples)
+        t_k = t0 + kj * period
+        moved = loop.sampled_step(t_k, s, tj)
+        held = loop.signals(t_k, s)  # u, u_applied, w_hat: what the period holds
+        now = loop.signals(t_k + tj, moved._replace(hold={}))  # y, consensus error at t
+        return moved, {**now, **{key: held[key] for key in ("u", "u_applied", "w_hat")}}
+
+    states, held = jax.vmap(at)(k, tau)
+    leaves = jax.tree_util.tree_leaves(samples)
+    ok = jnp.stack([jnp.all(jnp.isfinite(a) & (jnp.abs(a) <= bound), axis=tuple(range(1, a.ndim)))
+                    for a in leaves]).all(axis=0)  # fmt: skip
+    first_bad = jnp.argmin(ok)  # 0 if all ok (guarded below)
+    diverged = ~jnp.all(ok)
+    t_final = jnp.where(diverged, t0 + first_bad * period, t1)
+    estimates = {**states.gradient, **states.velocity}
+    estimates.update({k_: v for k_, v in held.items() if k_ not in ("u", "u_applied", "w_hat")})
+    final = jax.tree_util.tree_map(lambda a: a[-1], samples)
+    final = loop.sampled_step(t0 + n_periods * period, final, t1 - (t0 + n_periods * period))
+    return Solution(
+        ts=ts,
+        x=states.x,
+        v=states.v,
+        estimates=estimates,
+        u=held["u"],
+        u_applied=held["u_applied"],
+        w_hat=held["w_hat"],
+        result=jnp.where(diverged, Outcome.DIVERGED, Outcome.SUCCESS).astype(jnp.int32),
+        t_final=t_final,
+        final_state=final._replace(hold={}),
+        num_steps=jnp.asarray(n_periods),
+        num_accepted_steps=jnp.asarray(n_periods),
+        num_rejected_steps=jnp.asarray(0),
+        solver_result=None,
+    )
+
+
+def solve_sampled(
+    loop: ClosedLoop,
+    state0: State,
+    ts: Any,
+    *,
+    sample_period: float,
+    t0: float = 0.0,
+    t1: float | None = None,
+    divergence_bound: float = 1e8,
+) -> Solution:
+    """Sampled-data control from ``state0`` (see the module docstring).
+
+    ``num_steps`` of the :class:`~nashseek.Solution` counts the periods. A
+    state that leaves ``divergence_bound`` or becomes non-finite at a sample
+    gives :attr:`~nashseek.Outcome.DIVERGED` with that sample's time.
+    """
+    ts = np.asarray(ts, dtype=np.float64)
+    t1 = float(ts[-1]) if t1 is None else float(t1)
+    n_periods = int(np.floor((t1 - t0) / sample_period + 1e-9))
+    state0 = state0._replace(hold={})
+    return _run(
+        loop,
+        state0,
+        ts,
+        np.float64(t0),
+        np.float64(t1),
+        np.float64(sample_period),
+        n_periods,
+        np.float64(divergence_bound),
+    )

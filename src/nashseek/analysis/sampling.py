@@ -1,0 +1,146 @@
+"""The longest sample period for which sampled-data control stays stable.
+
+With sampled-data control (``ns.simulate(..., sample_period=Ts)``) one period
+is a map ``s_k ↦ s_{k+1} = Φ_Ts(s_k)``. At the Nash equilibrium its Jacobian
+``M(Ts)`` decides stability: the closed loop is exponentially stable iff the
+spectral radius ``ρ(M(Ts)) < 1``. For games with an affine pseudo-gradient the
+map is affine, so this is exact; otherwise it holds for the linearisation at
+the equilibrium (locally).
+
+:func:`max_sample_period` scans ``Ts`` on a geometric grid from very short
+periods (where ``ρ`` is just below 1 when the continuous loop is stable) and
+bisects the first crossing of ``ρ = 1``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.flatten_util import ravel_pytree
+
+from .._closed_loop import closed_loop
+from .._equilibrium import nash_equilibrium
+from .._game import AbstractGame
+from .._graph import Graph
+from .._sampled import period_map
+from .._validation import check_real
+from ..errors import InputError, NumericalError
+from ..laws import SeekingLaw
+from .constants import as_quadratic
+
+__all__ = ["SamplePeriodBound", "max_sample_period", "period_spectral_radius"]
+
+
+@dataclass(frozen=True)
+class SamplePeriodBound:
+    """The longest stable sample period and how it was found.
+
+    Attributes
+    ----------
+    period : float
+        ``Ts*``: for every ``Ts`` in ``(0, Ts*)`` scanned, ``ρ(M(Ts)) < 1``.
+    exact : bool
+        True for an affine pseudo-gradient (the map is affine); False when it
+        holds for the linearisation at the equilibrium.
+    grid : ndarray
+        The periods scanned; ``spectral_radius`` is ``ρ(M)`` at each.
+    spectral_radius : ndarray
+    note : str
+    """
+
+    period: float
+    exact: bool
+    grid: np.ndarray
+    spectral_radius: np.ndarray
+    note: str
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "period": self.period,
+            "exact": self.exact,
+            "grid": self.grid.tolist(),
+            "spectral_radius": self.spectral_radius.tolist(),
+            "note": self.note,
+        }
+
+
+@eqx.filter_jit
+def _period_jacobian(loop, at, dt):
+    flat, unravel = ravel_pytree(at)
+
+    def step(y):
+        return ravel_pytree(period_map(loop, 0.0, unravel(y), dt))[0]
+
+    return jax.jacfwd(step)(flat)
+
+
+def period_spectral_radius(loop, at, dt: float) -> float:
+    """``ρ`` of the Jacobian of one sample-and-hold period of ``dt`` at ``at``."""
+    M = np.asarray(_period_jacobian(loop, at, jnp.asarray(dt, dtype=jnp.float64)))
+    if not np.all(np.isfinite(M)):
+        return np.inf
+    return float(np.max(np.abs(np.linalg.eigvals(M))))
+
+
+def max_sample_period(
+    game: AbstractGame,
+    strategy: SeekingLaw,
+    graph: Graph | None = None,
+    *,
+    at: Any = None,
+    shortest: float = 1e-4,
+    longest: float = 10.0,
+    rtol: float = 1e-6,
+) -> SamplePeriodBound:
+    """The largest ``Ts`` such that sampled-data control is stable for all ``Ts`` below it.
+
+    Parameters
+    ----------
+    game, strategy, graph
+        As for :func:`nashseek.simulate` (a fixed graph).
+    at
+        The equilibrium ``x*`` (computed if not given).
+    shortest, longest
+        The scanned range of periods. If the loop is unstable already at
+        ``shortest`` (the continuous loop is unstable), an error is raised; if
+        it is stable up to ``longest``, ``period = longest`` with a note.
+    rtol
+        Relative accuracy of the bisection.
+    """
+    shortest = check_real("shortest", shortest, positive=True)
+    longest = check_real("longest", longest, positive=True)
+    if not longest > shortest:
+        raise InputError(f"longest must exceed shortest = {shortest:g}, got {longest:g}")
+    rtol = check_real("rtol", rtol, positive=True)
+    loop = closed_loop(game, strategy, graph)
+    x_star = nash_equilibrium(game) if at is None else game.check_action("at", at)
+    rest = loop.equilibrium_state(x_star)
+    exact = as_quadratic(game) is not None
+    grid = np.geomspace(shortest, longest, 60)
+    rho = np.array([period_spectral_radius(loop, rest, T) for T in grid])
+    how = "exact: the pseudo-gradient is affine" if exact else (
+        "at the linearisation about the Nash equilibrium (local)")  # fmt: skip
+    if rho[0] >= 1:
+        raise NumericalError(
+            f"sampled-data control is unstable even at Ts = {shortest:g} (spectral radius "
+            f"{rho[0]:.6g}): the continuous closed loop is not stable with these gains"
+        )
+    unstable = np.flatnonzero(rho >= 1)
+    if unstable.size == 0:
+        return SamplePeriodBound(
+            longest, exact, grid, rho,
+            f"stable for every period scanned up to {longest:g}; {how}",
+        )  # fmt: skip
+    lo, hi = grid[unstable[0] - 1], grid[unstable[0]]
+    while hi - lo > rtol * hi:
+        mid = 0.5 * (lo + hi)
+        if period_spectral_radius(loop, rest, mid) < 1:
+            lo = mid
+        else:
+            hi = mid
+    return SamplePeriodBound(float(lo), exact, grid, rho, f"first crossing of ρ = 1; {how}")
