@@ -217,6 +217,28 @@ def simulate(
     raise_for_outcome(
         sol, loop, solver=solver_obj, max_steps=max_steps, t1=t1, divergence_bound=divergence_bound
     )
+    return _pack(
+        sol,
+        ts_np,
+        strategy,
+        game,
+        graph,
+        {
+            "solver": type(solver_obj).__name__,
+            "coordinates": coordinates,
+            "save": save,
+            "rtol": rtol,
+            "atol": atol,
+            "num_steps": int(sol.num_steps),
+            "num_accepted_steps": int(sol.num_accepted_steps),
+            "num_rejected_steps": int(sol.num_rejected_steps),
+            "wall_time_s": wall,
+        },
+    )
+
+
+def _pack(sol, ts_np, strategy, game, graph, stats) -> SimulationResult:
+    """The NumPy result of a successful (unbatched) solve."""
     sol = jax.tree_util.tree_map(np.asarray, sol)
     return SimulationResult(
         t=ts_np,
@@ -229,17 +251,7 @@ def simulate(
         strategy=strategy,
         game=game,
         graph=graph,
-        stats={
-            "solver": type(solver_obj).__name__,
-            "coordinates": coordinates,
-            "save": save,
-            "rtol": rtol,
-            "atol": atol,
-            "num_steps": int(sol.num_steps),
-            "num_accepted_steps": int(sol.num_accepted_steps),
-            "num_rejected_steps": int(sol.num_rejected_steps),
-            "wall_time_s": wall,
-        },
+        stats=stats,
     )
 
 
@@ -269,19 +281,13 @@ def _simulate_sampled(loop, s0, game, strategy, graph, t0, t1, ts_np, sample_per
             "nashseek.analysis.max_sample_period).",
             time=t_end,
         )
-    sol = jax.tree_util.tree_map(np.asarray, sol)
-    return SimulationResult(
-        t=ts_np,
-        x=sol.x,
-        v=sol.v,
-        u=sol.u,
-        u_applied=sol.u_applied,
-        w_hat=sol.w_hat,
-        estimates=dict(sol.estimates),
-        strategy=strategy,
-        game=game,
-        graph=graph,
-        stats={
+    return _pack(
+        sol,
+        ts_np,
+        strategy,
+        game,
+        graph,
+        {
             "solver": "sampled-data (exact zero-order hold)",
             "sample_period": sample_period,
             "num_steps": int(sol.num_steps),
