@@ -22,14 +22,13 @@ from tqdm.auto import tqdm
 from ._closed_loop import closed_loop
 from ._game import AbstractGame
 from ._graph import Graph
-from ._simulate import resolve_solver
+from ._simulate import check_solver_options
 from ._solve import Outcome, solve
 from ._validation import (
     as_real_array,
     check_choice,
     check_int,
     check_mapping,
-    check_real,
     check_times,
 )
 from .errors import InputError, NashseekWarning
@@ -252,12 +251,9 @@ def simulate_batch(
         )
     if size < 1:
         raise InputError("the batch is empty (B = 0)")
-    solver_obj = resolve_solver(solver)
-    rtol = check_real("rtol", rtol, positive=True)
-    atol = check_real("atol", atol, positive=True)
-    max_steps = check_int("max_steps", max_steps, minimum=1)
-    divergence_bound = check_real("divergence_bound", divergence_bound, positive=True)
-    coordinates = check_choice("coordinates", coordinates, ("state", "errors"))
+    solver_obj, rtol, atol, max_steps, divergence_bound, coordinates = check_solver_options(
+        solver, rtol, atol, max_steps, divergence_bound, coordinates
+    )
     save = check_choice("save", save, ("trajectories", "final"))
     per_member = ts_np.size * n * 8 * 6  # x, v, u, u_applied, w_hat and one estimate
     if chunk_size is None:

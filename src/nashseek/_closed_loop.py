@@ -220,6 +220,18 @@ def _check_init(name: str, value: Any, expected: tuple[int, ...]) -> jax.Array:
     return jnp.asarray(arr)
 
 
+def _model(name: str, value: Any, base: type, default: type) -> Any:
+    """A signal model: ``default()`` when None, else an instance of ``base``."""
+    if value is None:
+        return default()
+    if not isinstance(value, base):
+        raise InputError(
+            f"{name} must be an instance of a subclass of ns.{base.__name__}, got "
+            f"{type(value).__name__}"
+        )
+    return value
+
+
 def _check_schedule(schedule: GraphSchedule, n_players: int, horizon: Any) -> None:
     if schedule.n_players != n_players:
         raise GraphError(
@@ -285,20 +297,8 @@ def closed_loop(
                 f"array of shape {shape}; a gain is never applied per coordinate. To run "
                 "several gains, vmap over ns.solve (see docs/architecture.md)"
             )
-    if measurement is None:
-        measurement = ExactMeasurement()
-    elif not isinstance(measurement, AbstractMeasurement):
-        raise InputError(
-            "measurement must be a measurement model (a subclass of "
-            f"ns.AbstractMeasurement), got {type(measurement).__name__}"
-        )
-    if actuator is None:
-        actuator = IdealActuator()
-    elif not isinstance(actuator, AbstractActuator):
-        raise InputError(
-            "actuator must be an actuator model (a subclass of ns.AbstractActuator), got "
-            f"{type(actuator).__name__}"
-        )
+    measurement = _model("measurement", measurement, AbstractMeasurement, ExactMeasurement)
+    actuator = _model("actuator", actuator, AbstractActuator, IdealActuator)
     op = None
     if strategy.requires_graph:
         if graph is None:

@@ -64,6 +64,18 @@ def resolve_solver(solver: Any) -> diffrax.AbstractSolver:
     )
 
 
+def check_solver_options(solver, rtol, atol, max_steps, divergence_bound, coordinates):
+    """The solver and its options, validated (shared by simulate and simulate_batch)."""
+    return (
+        resolve_solver(solver),
+        check_real("rtol", rtol, positive=True),
+        check_real("atol", atol, positive=True),
+        check_int("max_steps", max_steps, minimum=1),
+        check_real("divergence_bound", divergence_bound, positive=True),
+        check_choice("coordinates", coordinates, ("state", "errors")),
+    )
+
+
 def simulate(
     game: AbstractGame,
     strategy: SeekingLaw,
@@ -177,12 +189,9 @@ def simulate(
         game, strategy, graph, measurement=measurement, actuator=actuator, horizon=t1
     )
     s0: State = loop.initial_state(x0, v0, init)
-    solver_obj = resolve_solver(solver)
-    rtol = check_real("rtol", rtol, positive=True)
-    atol = check_real("atol", atol, positive=True)
-    max_steps = check_int("max_steps", max_steps, minimum=1)
-    divergence_bound = check_real("divergence_bound", divergence_bound, positive=True)
-    coordinates = check_choice("coordinates", coordinates, ("state", "errors"))
+    solver_obj, rtol, atol, max_steps, divergence_bound, coordinates = check_solver_options(
+        solver, rtol, atol, max_steps, divergence_bound, coordinates
+    )
     if not isinstance(progress, bool | np.bool_):
         raise InputError(f"progress must be True or False, got {progress!r}")
     meter = diffrax.TqdmProgressMeter() if progress else None

@@ -227,11 +227,6 @@ def structured_spectrum(law: SeekingLaw, mus: np.ndarray, n: int | None = None) 
     return out
 
 
-def _structured_eigenvalues(game: AbstractGame, law: SeekingLaw, x_star: np.ndarray) -> np.ndarray:
-    H = np.asarray(game.jacobian(jnp.asarray(x_star)))
-    return structured_spectrum(law, np.linalg.eigvals(H), game.n)
-
-
 def _has_structure(law: SeekingLaw) -> bool:
     return law.has_structured_spectrum
 
@@ -251,6 +246,12 @@ def eigenvalues(
     All ``D`` eigenvalues for ``"structured"`` and ``"dense"``; the ``k``
     rightmost for ``"arnoldi"``. See the module docstring for the methods.
     """
+    return _spectrum(game, strategy, graph, at, method, dense_limit, k)[0]
+
+
+def _spectrum(game, strategy, graph, at, method, dense_limit, k):
+    """``(eigenvalues, method used, what they came from)``: the eigenvalues of ``H``
+    for the structured method, the error-coordinate Jacobian for the dense one."""
     method = check_choice("method", method, ("auto", "structured", "dense", "arnoldi"))
     dense_limit = check_int("dense_limit", dense_limit, minimum=1)
     k = check_int("k", k, minimum=1)
@@ -265,7 +266,8 @@ def eigenvalues(
             raise InputError(
                 f"method='structured' covers the centralized laws only, not {strategy.kind}"
             )
-        return _structured_eigenvalues(game, strategy, np.asarray(lin.at.x))
+        mus = np.linalg.eigvals(np.asarray(game.jacobian(jnp.asarray(lin.at.x))))
+        return structured_spectrum(strategy, mus, game.n), method, mus
     if method == "dense":
         J = lin.matrix(coordinates="errors")
         if not np.all(np.isfinite(J)):
@@ -274,7 +276,7 @@ def eigenvalues(
                 f"({', '.join(f'{k}={v:g}' for k, v in strategy.gains().items())}) overflow "
                 "double precision"
             )
-        return block_eigenvalues(J)
+        return block_eigenvalues(J), method, J
     op = spla.LinearOperator((lin.size, lin.size), matvec=lin.matvec, dtype=np.float64)
     k = min(k, lin.size - 2)
     try:
@@ -284,7 +286,7 @@ def eigenvalues(
             "ARPACK did not converge to the rightmost eigenvalues; try method='dense' "
             "if the problem fits in memory"
         ) from err
-    return np.asarray(vals)
+    return np.asarray(vals), method, None
 
 
 def spectral_abscissa(
@@ -328,30 +330,25 @@ def spectral_abscissa(
     return alpha
 
 
-def _eigenvalues_with_rounding(game, strategy, graph=None, *, method="auto", **kwargs):
+def _eigenvalues_with_rounding(
+    game, strategy, graph=None, *, at=None, method="auto", dense_limit=DENSE_LIMIT, k=6
+):
     """The eigenvalues, and those of two rounding-level perturbations (or None)."""
-    vals = eigenvalues(game, strategy, graph, method=method, **kwargs)
-    lin = linearize(game, strategy, graph, kwargs.get("at"))
-    if method == "auto":
-        method = "structured" if _has_structure(strategy) else (
-            "dense" if lin.size <= kwargs.get("dense_limit", DENSE_LIMIT) else "arnoldi"
-        )  # fmt: skip
+    vals, method, source = _spectrum(game, strategy, graph, at, method, dense_limit, k)
     rng = np.random.default_rng(0)
     eps = 8 * np.finfo(float).eps
     if method == "structured":
-        H = np.asarray(game.jacobian(jnp.asarray(lin.at.x)))
-        mus = np.linalg.eigvals(H)
         perturbed = []
         with np.errstate(over="ignore", invalid="ignore"):
             polys = strategy.velocity_estimate.characteristic_polynomials(
-                float(strategy.k1), mus, game.n
+                float(strategy.k1), source, game.n
             )
             for _ in range(2):
                 noisy = [p * (1 + eps * rng.uniform(-1, 1, p.shape)) for p in polys]
                 perturbed.append(np.concatenate([polynomial_roots(p) for p in noisy]))
         return vals, perturbed
     if method == "dense":
-        J = lin.matrix(coordinates="errors")
+        J = source
         perturbed = []
         for _ in range(2):
             E = rng.uniform(-1, 1, J.shape) * (J != 0)
