@@ -32,6 +32,7 @@ from ._game import QuadraticGame as QuadraticGame  # noqa: E402
 from ._graph import Graph as Graph  # noqa: E402
 from ._measurement import AbstractMeasurement as AbstractMeasurement  # noqa: E402
 from ._measurement import ExactMeasurement as ExactMeasurement  # noqa: E402
+from ._measurement import MeasurementNoise as MeasurementNoise  # noqa: E402
 from ._operator import AbstractTopology as AbstractTopology  # noqa: E402
 from ._operator import GraphOperator as GraphOperator  # noqa: E402
 from ._plant import DoubleIntegrator as DoubleIntegrator  # noqa: E402

@@ -8,7 +8,7 @@ velocity estimates that integrate it (the observer of eq. d3).
 from __future__ import annotations
 
 import abc
-from typing import Any
+from typing import Any, ClassVar
 
 import equinox as eqx
 import jax
@@ -22,6 +22,9 @@ __all__ = ["AbstractActuator", "IdealActuator", "Saturation", "saturation"]
 class AbstractActuator(eqx.Module):
     """Maps the commanded input to the applied one. Implement :meth:`__call__`."""
 
+    #: whether the map is linear (white measurement noise passes through it)
+    is_linear: ClassVar[bool] = False
+
     @abc.abstractmethod
     def __call__(self, t: Any, u: jax.Array) -> jax.Array:
         """The applied input, same shape as ``u``."""
@@ -29,6 +32,8 @@ class AbstractActuator(eqx.Module):
 
 class IdealActuator(AbstractActuator):
     """The identity: the plant receives exactly the commanded input."""
+
+    is_linear: ClassVar[bool] = True
 
     def __call__(self, t, u):
         return u

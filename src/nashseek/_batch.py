@@ -22,7 +22,8 @@ from tqdm.auto import tqdm
 from ._closed_loop import closed_loop
 from ._game import AbstractGame
 from ._graph import Graph
-from ._simulate import check_solver_options
+from ._measurement import MeasurementNoise
+from ._simulate import check_noise_options, check_solver_options, noise_measurement, noise_stats
 from ._solve import Outcome, solve
 from ._validation import (
     as_real_array,
@@ -147,11 +148,11 @@ def _batched_gains(law: SeekingLaw, gains: Any) -> tuple[dict[str, np.ndarray], 
 
 
 @eqx.filter_jit
-def _run_chunk(base, gains, X0, V0, ts, numbers, solver, max_steps, coordinates, save):
-    """One chunk: ``solve`` vmapped over gain sets and initial states (compiled once
-    per law structure, chunk size and number of saved times)."""
+def _run_chunk(base, gains, X0, V0, seeds, ts, numbers, solver, max_steps, coordinates, save):
+    """One chunk: ``solve`` vmapped over gain sets, initial states and seeds
+    (compiled once per law structure, chunk size and number of saved times)."""
 
-    def one(gain_values, x0, v0):
+    def one(gain_values, x0, v0, seed):
         loop = eqx.tree_at(lambda lp: lp.law, base, base.law.with_gains(**gain_values))
         sol = solve(
             loop,
@@ -165,12 +166,14 @@ def _run_chunk(base, gains, X0, V0, ts, numbers, solver, max_steps, coordinates,
             max_steps=max_steps,
             divergence_bound=numbers["bound"],
             coordinates=coordinates,
+            key=None if seed is None else jax.random.key(seed),
+            dt0=numbers.get("dt"),
         )
         keep = (sol.x, sol.v) if save == "trajectories" else (None, None)
         final = sol.final_state
         return keep, final.x, final.v, sol.result, sol.t_final, sol.num_steps
 
-    return jax.vmap(one)(gains, X0, V0)
+    return jax.vmap(one)(gains, X0, V0, seeds)
 
 
 def simulate_batch(
@@ -194,6 +197,9 @@ def simulate_batch(
     save: str = "trajectories",
     chunk_size: int | None = None,
     progress: bool | None = None,
+    noise: MeasurementNoise | None = None,
+    seeds: Any = None,
+    dt: float | None = None,
 ) -> BatchResult:
     """Simulate many initial conditions and gain sets in one compiled call.
 
@@ -222,6 +228,14 @@ def simulate_batch(
         trajectories.
     progress
         Show a progress bar over chunks (default: when there is more than one).
+    noise, dt
+        Measurement noise and the constant step of the noisy runs, as for
+        :func:`nashseek.simulate`.
+    seeds
+        Seeds of the members' Brownian paths, non-negative integers of shape
+        ``(B,)`` (or one, shared); by default ``0, 1, ..., B-1``, so that every
+        member sees its own noise. Member ``b`` equals
+        ``ns.simulate(..., noise=noise, key=seeds[b])``.
 
     Returns
     -------
@@ -230,9 +244,25 @@ def simulate_batch(
         :class:`~nashseek.errors.NashseekWarning`; their numbers are NaN.
     """
     t0, t1, ts_np = check_times(t0, t1, ts, n_points)
-    base = closed_loop(game, strategy, graph, horizon=t1)
+    base = closed_loop(
+        game, strategy, graph, measurement=noise_measurement(noise, None), horizon=t1
+    )
     n = game.n
     batched, size = _batched_gains(strategy, gains)
+    noisy = base.brownian_dim() > 0
+    if seeds is not None:
+        seeds = as_real_array("seeds", seeds, what="non-negative integer seeds of shape (B,)")
+        if seeds.ndim > 1 or np.any(seeds < 0) or np.any(seeds != np.round(seeds)):
+            raise InputError(
+                f"seeds must be non-negative integers of shape (B,) or one integer, got {seeds!r}"
+            )
+        if seeds.ndim == 1:
+            if size is not None and seeds.size != size:
+                raise InputError(
+                    f"seeds has {seeds.size} entries but another batched argument has {size}: "
+                    "every batched argument needs the same length B"
+                )
+            size = seeds.size
     x0s = as_real_array("x0s", x0s, what=f"initial actions of shape (B, {n}) or ({n},)")
     v0s = np.zeros(n) if v0s is None else as_real_array("v0s", v0s, what="initial velocities")
     for name, arr in (("x0s", x0s), ("v0s", v0s)):
@@ -252,7 +282,10 @@ def simulate_batch(
     if size < 1:
         raise InputError("the batch is empty (B = 0)")
     solver_obj, rtol, atol, max_steps, divergence_bound, coordinates = check_solver_options(
-        solver, rtol, atol, max_steps, divergence_bound, coordinates
+        solver, rtol, atol, max_steps, divergence_bound, coordinates, stochastic=noisy
+    )
+    _, dt = check_noise_options(
+        base, base.initial_state(np.broadcast_to(x0s, (size, n))[0]), 0, dt, t0, t1, max_steps
     )
     save = check_choice("save", save, ("trajectories", "final"))
     per_member = ts_np.size * n * 8 * 6  # x, v, u, u_applied, w_hat and one estimate
@@ -269,9 +302,17 @@ def simulate_batch(
     }
     X0 = np.broadcast_to(x0s, (size, n))
     V0 = np.broadcast_to(v0s, (size, n))
+    if not noisy:
+        seeds_all = None
+    elif seeds is None:
+        seeds_all = np.arange(size, dtype=np.uint32)
+    else:
+        seeds_all = np.broadcast_to(seeds, (size,)).astype(np.uint32)
 
     numbers = {k: np.float64(v) for k, v in (("t0", t0), ("t1", t1), ("rtol", rtol),
                ("atol", atol), ("bound", divergence_bound))}  # fmt: skip
+    if dt is not None:
+        numbers["dt"] = np.float64(dt)
     static = (solver_obj, max_steps, coordinates, save)
     chunks = range(0, size, chunk_size)
     show = len(chunks) > 1 if progress is None else progress
@@ -284,6 +325,7 @@ def simulate_batch(
             {k: v[idx] for k, v in all_gains.items()},
             X0[idx],
             V0[idx],
+            None if seeds_all is None else seeds_all[idx],
             ts_np,
             numbers,
             *static,
@@ -319,6 +361,8 @@ def simulate_batch(
             "chunk_size": chunk_size,
             "chunks": len(chunks),
             "wall_time_s": wall,
+            **noise_stats(base, dt),
+            **({} if seeds_all is None else {"seeds": seeds_all.tolist()}),
         },
     )
     if bad.any():

@@ -28,7 +28,7 @@ import numpy as np
 from ._actuator import AbstractActuator, IdealActuator
 from ._game import AbstractGame
 from ._graph import Graph
-from ._measurement import AbstractMeasurement, ExactMeasurement
+from ._measurement import AbstractMeasurement, ExactMeasurement, MeasurementNoise
 from ._operator import AbstractTopology
 from ._plant import DoubleIntegrator
 from ._schedule import GraphSchedule
@@ -63,8 +63,14 @@ class ClosedLoop(eqx.Module):
         return self.law.command(t, s.gradient, s.velocity, xm, vm, self.game)
 
     def __call__(self, t: Any, s: State, args: Any = None) -> State:
+        return self._field(t, s, None)
+
+    def _field(self, t: Any, s: State, offset: tuple[jax.Array, jax.Array] | None) -> State:
+        """The vector field with ``offset = (δx, δv)`` added to the measurement."""
         graph = None if self.graph is None else self.graph.at(t)
         xm, vm = self.measure(t, s)
+        if offset is not None:
+            xm, vm = xm + offset[0], vm + offset[1]
         u = self.law.command(t, s.gradient, s.velocity, xm, vm, self.game)
         u_applied = self.actuator(t, u)
         dx, dv = self.plant(t, s.x, s.v, u_applied)
@@ -75,6 +81,45 @@ class ClosedLoop(eqx.Module):
             velocity=self.law.velocity_estimate.rhs(t, s.velocity, xm, vm, u_applied),
             measurement=self.measurement.rhs(t, s.measurement, s.x, s.v),
             hold=zeros_like_dict(s.hold),
+        )
+
+    # -- measurement noise -------------------------------------------------
+    @property
+    def noise_kind(self) -> str:
+        """``"none"``, ``"white"`` or ``"coloured"``: how the measurement is noisy."""
+        return self.measurement.noise_kind
+
+    def brownian_dim(self) -> int:
+        """Entries of the Brownian motion driving the loop (0: an ODE)."""
+        return self.measurement.brownian_dim(self.game.n)
+
+    def diffusion(self, t: Any, s: State, dw: jax.Array) -> State:
+        """``G(t, s) dW``: how a Brownian increment moves the state.
+
+        White offsets of the measurement act through the exact derivative of
+        the vector field with respect to the measured signals (the loop reads
+        them affinely, so this is the whole effect); a coloured-noise model's
+        own state takes its kick directly. The noise is additive: ``G`` does
+        not depend on ``s``.
+        """
+        zero = jax.tree_util.tree_map(jnp.zeros_like, s)
+        offsets = self.measurement.offsets(dw)
+        if offsets is None:
+            out = zero
+        else:
+            null = (jnp.zeros_like(s.x), jnp.zeros_like(s.v))
+            out = jax.jvp(lambda o: self._field(t, s, o), (null,), (offsets,))[1]
+        return out._replace(
+            measurement=self.measurement.state_diffusion(s.measurement, dw),
+            hold=zero.hold,
+        )
+
+    def reads_measurement_affinely(self) -> bool:
+        """Whether the field is affine in the measured ``(x, v)``: the gradient
+        part reads it affinely and the actuator is linear (the velocity
+        estimates are linear filters)."""
+        return self.actuator.is_linear and self.law.gradient_info.reads_measurement_affinely(
+            self.game
         )
 
     def signals(self, t: Any, s: State) -> dict[str, jax.Array]:
@@ -232,6 +277,26 @@ def _model(name: str, value: Any, base: type, default: type) -> Any:
     return value
 
 
+def _resolve_noise(noise, game, strategy, actuator) -> MeasurementNoise:
+    """White noise where the loop reads the measurement affinely, else coloured."""
+    if not actuator.is_linear:
+        why = f"the actuator ({type(actuator).__name__}) is nonlinear"
+    elif not strategy.gradient_info.reads_measurement_affinely(game):
+        why = (
+            f"the {strategy.kind} law evaluates the game's gradient, which is not affine, "
+            "at the measured positions"
+        )
+    else:
+        return noise.with_kind("white")
+    if noise.kind == "white":
+        raise InputError(
+            f"noise kind='white' is not defined here: {why}, and a nonlinear function of "
+            "white noise is not defined. Use kind='coloured' (an Ornstein-Uhlenbeck state "
+            "with correlation time tau) or kind='auto'"
+        )
+    return noise.with_kind("coloured")
+
+
 def _check_schedule(schedule: GraphSchedule, n_players: int, horizon: Any) -> None:
     if schedule.n_players != n_players:
         raise GraphError(
@@ -272,7 +337,9 @@ def closed_loop(
         that switch over time; required by distributed laws.
     measurement
         What the law sees of ``(x, v)`` (an :class:`~nashseek.AbstractMeasurement`);
-        exact by default.
+        exact by default. A :class:`~nashseek.MeasurementNoise` of
+        ``kind="auto"`` becomes white where the loop reads the measurement
+        affinely and coloured elsewhere.
     actuator
         What the plant receives of the commanded input (an
         :class:`~nashseek.AbstractActuator`); ideal by default.
@@ -299,6 +366,8 @@ def closed_loop(
             )
     measurement = _model("measurement", measurement, AbstractMeasurement, ExactMeasurement)
     actuator = _model("actuator", actuator, AbstractActuator, IdealActuator)
+    if isinstance(measurement, MeasurementNoise) and measurement.kind != "coloured":
+        measurement = _resolve_noise(measurement, game, strategy, actuator)
     op = None
     if strategy.requires_graph:
         if graph is None:

@@ -141,6 +141,21 @@ class AbstractGame(eqx.Module):
         """``H(x) = ∂P/∂x`` (shape ``(n, n)``), by forward-mode autodiff."""
         return jax.jacfwd(self.pseudo_gradient)(jnp.asarray(x, dtype=jnp.float64))
 
+    def is_affine(self, *, seed: int = 0, n_checks: int = 3) -> bool:
+        """Whether the pseudo-gradient is affine, ``P(x) = H x + P(0)``.
+
+        Checked by the derivative of ``H`` (the costs' third derivatives)
+        vanishing at ``n_checks`` random points, which for polynomial costs
+        means degree at most two. Games that know they are affine say so
+        without the check.
+        """
+        rng = np.random.default_rng(seed)
+        for _ in range(n_checks):
+            x = rng.normal(size=self.n) * 3.0
+            if np.max(np.abs(np.asarray(_jacobian_derivative(self, x))), initial=0.0) > 1e-12:
+                return False
+        return True
+
     def closed_form_equilibrium(self) -> np.ndarray | None:
         """The Nash equilibrium in closed form, if the game knows it (else None).
 
@@ -316,6 +331,11 @@ class Game(AbstractGame):
         return jnp.concatenate(parts)
 
 
+@eqx.filter_jit
+def _jacobian_derivative(game: AbstractGame, x: Any) -> jax.Array:
+    return jax.jacfwd(game.jacobian)(x)
+
+
 def _as_params(params: Any) -> Any:
     """Arrays of a ``params`` pytree as float64 JAX arrays (ints kept as ints)."""
     if params is None:
@@ -414,6 +434,9 @@ class QuadraticGame(AbstractGame):
     def jacobian(self, x: jax.Array | None = None) -> jax.Array:
         """``H = A`` (constant)."""
         return self.A
+
+    def is_affine(self, *, seed: int = 0, n_checks: int = 3) -> bool:
+        return True
 
     def closed_form_equilibrium(self) -> np.ndarray:
         return self.nash_equilibrium()

@@ -2,8 +2,15 @@
 
 The closed loop passes the plant's true state through a measurement model and
 gives the law only what comes out. The exact measurement is the default. A
-model with its own dynamics (for example a coloured-noise state) keeps them
-in ``State.measurement``.
+model with its own dynamics (the coloured-noise state of
+:class:`MeasurementNoise`) keeps them in ``State.measurement``.
+
+A *stochastic* model also says how a Brownian increment ``dW`` (of
+:meth:`~AbstractMeasurement.brownian_dim` entries) enters the loop: as a
+white offset of the measured signals (:meth:`~AbstractMeasurement.offsets`),
+which the closed loop propagates through the law, or as a kick to the
+model's own state (:meth:`~AbstractMeasurement.state_diffusion`). The run is
+then a stochastic differential equation solved by diffrax.
 """
 
 from __future__ import annotations
@@ -13,15 +20,24 @@ from typing import Any
 
 import equinox as eqx
 import jax
+import jax.numpy as jnp
 
-__all__ = ["AbstractMeasurement", "ExactMeasurement"]
+from ._validation import check_choice, check_gain, check_real, is_traced
+from .errors import InputError
+
+__all__ = ["AbstractMeasurement", "ExactMeasurement", "MeasurementNoise", "NOISE_KINDS"]
+
+#: How :class:`MeasurementNoise` enters: ``"auto"`` picks white where the loop
+#: reads the measurement affinely and coloured elsewhere.
+NOISE_KINDS = ("auto", "white", "coloured")
 
 
 class AbstractMeasurement(eqx.Module):
     """What the law sees of ``(x, v)``.
 
     Implement :meth:`__call__`; a model with a state also implements
-    :meth:`init` and :meth:`rhs`.
+    :meth:`init` and :meth:`rhs`, and a stochastic one :meth:`brownian_dim`
+    with :meth:`offsets` and/or :meth:`state_diffusion`.
     """
 
     def init(self, x0: jax.Array, v0: jax.Array) -> dict[str, jax.Array]:
@@ -37,8 +53,27 @@ class AbstractMeasurement(eqx.Module):
     def rhs(
         self, t: Any, state: dict[str, jax.Array], x: jax.Array, v: jax.Array
     ) -> dict[str, jax.Array]:
-        """Time derivative of the model's state."""
+        """Time derivative of the model's state (its drift, for a stochastic model)."""
         return {}
+
+    # -- noise ---------------------------------------------------------------
+    def brownian_dim(self, n: int) -> int:
+        """Entries of the Brownian motion driving the model (0: deterministic)."""
+        return 0
+
+    def offsets(self, dw: jax.Array) -> tuple[jax.Array, jax.Array] | None:
+        """White offsets ``(δx, δv)`` added to the measurement per increment ``dw``
+        (None: the measurement carries no white noise)."""
+        return None
+
+    def state_diffusion(self, state: dict[str, jax.Array], dw: jax.Array) -> dict[str, jax.Array]:
+        """The increment ``dw``'s kick to the model's own state (zero by default)."""
+        return jax.tree_util.tree_map(jnp.zeros_like, state)
+
+    @property
+    def noise_kind(self) -> str:
+        """``"none"``, ``"white"`` or ``"coloured"``."""
+        return "none"
 
 
 class ExactMeasurement(AbstractMeasurement):
@@ -46,3 +81,112 @@ class ExactMeasurement(AbstractMeasurement):
 
     def __call__(self, t, state, x, v):
         return x, v
+
+
+class MeasurementNoise(AbstractMeasurement):
+    """Additive noise on the measured positions and velocities.
+
+    The law sees ``x + n_x`` and ``v + n_v``. Every law reads the position;
+    only the full-state baseline (:func:`~nashseek.velocity_feedback`) reads
+    the velocity, so ``sigma_v`` never reaches the velocity-free laws.
+
+    Two kinds, chosen by :func:`~nashseek.closed_loop` when ``kind="auto"``:
+
+    ``"white"``
+        ``n_x = sigma_x ξ_x`` and ``n_v = sigma_v ξ_v`` with ``ξ`` unit white
+        noise (``ξ dt = dW``). Defined only where the loop reads the
+        measurement affinely (every velocity estimate, every law on a game
+        with an affine pseudo-gradient, the consensus laws whose players
+        evaluate gradients at their estimates, with an ideal actuator): the
+        run is then an SDE with additive noise, ``dX = F(X) dt + G dW``,
+        whose ``G`` is the loop's exact derivative with respect to the
+        measurement.
+    ``"coloured"``
+        ``n`` is an Ornstein–Uhlenbeck state, ``dn = -n/tau dt + (sigma/tau) dW``,
+        started at zero: noise of stationary standard deviation
+        ``sigma / sqrt(2 tau)`` and correlation time ``tau``, whose spectrum
+        at frequencies below ``1/tau`` equals that of the white noise of the
+        same ``sigma`` (it tends to it as ``tau → 0``). Used where a gradient
+        (or a saturating actuator) reads the measurement nonlinearly, since a
+        nonlinear function of white noise is not defined.
+
+    Parameters
+    ----------
+    sigma_x, sigma_v
+        Noise intensities (non-negative; units of the signal times √time).
+    tau
+        Correlation time of the coloured noise (positive).
+    kind
+        ``"auto"`` (default), ``"white"`` (an error where it is not defined)
+        or ``"coloured"``.
+    """
+
+    sigma_x: jax.Array
+    sigma_v: jax.Array
+    tau: jax.Array
+    kind: str = eqx.field(static=True, default="auto")
+
+    def __init__(self, sigma_x: Any = 0.0, sigma_v: Any = 0.0, *, tau: Any = 0.01,
+                 kind: str = "auto"):  # fmt: skip
+        self.sigma_x = _intensity("sigma_x", sigma_x)
+        self.sigma_v = _intensity("sigma_v", sigma_v)
+        self.tau = check_gain("tau", tau)
+        self.kind = check_choice("kind", kind, NOISE_KINDS)
+
+    @property
+    def noise_kind(self) -> str:
+        if self.kind == "auto":
+            raise InputError(
+                "this MeasurementNoise has kind='auto', which ns.closed_loop resolves for a "
+                "given game and law; use the noise model of the closed loop"
+            )
+        return self.kind
+
+    def with_kind(self, kind: str) -> MeasurementNoise:
+        """The same noise, entering as ``kind``."""
+        return MeasurementNoise(self.sigma_x, self.sigma_v, tau=self.tau, kind=kind)
+
+    @property
+    def is_zero(self) -> bool:
+        """Whether both intensities are (concretely) zero."""
+        return all(
+            not is_traced(s) and float(s) == 0.0
+            for s in (self.sigma_x, self.sigma_v)
+        )
+
+    def brownian_dim(self, n):
+        return 2 * n
+
+    def _split(self, dw):
+        n = dw.shape[-1] // 2
+        return self.sigma_x * dw[..., :n], self.sigma_v * dw[..., n:]
+
+    def init(self, x0, v0):
+        if self.kind != "coloured":
+            return {}
+        return {"noise_x": jnp.zeros_like(x0), "noise_v": jnp.zeros_like(v0)}
+
+    def __call__(self, t, state, x, v):
+        if self.kind != "coloured":
+            return x, v
+        return x + state["noise_x"], v + state["noise_v"]
+
+    def rhs(self, t, state, x, v):
+        if self.kind != "coloured":
+            return {}
+        return {k: -s / self.tau for k, s in state.items()}
+
+    def offsets(self, dw):
+        return self._split(dw) if self.kind == "white" else None
+
+    def state_diffusion(self, state, dw):
+        if self.kind != "coloured":
+            return {}
+        dx, dv = self._split(dw)
+        return {"noise_x": dx / self.tau, "noise_v": dv / self.tau}
+
+
+def _intensity(name: str, value: Any) -> Any:
+    if is_traced(value):
+        return value
+    return jnp.asarray(check_real(name, value, minimum=0.0))

@@ -18,10 +18,10 @@ from ._actuator import AbstractActuator
 from ._closed_loop import ClosedLoop, closed_loop
 from ._game import AbstractGame
 from ._graph import Graph
-from ._measurement import AbstractMeasurement
+from ._measurement import AbstractMeasurement, MeasurementNoise
 from ._result import SimulationResult
 from ._sampled import solve_sampled
-from ._solve import Outcome, Solution, solve
+from ._solve import Outcome, Solution, solve, stiffness
 from ._validation import check_choice, check_int, check_real, check_times
 from .errors import InputError, SimulationDivergedError, SimulationError
 from .laws._base import SeekingLaw, State
@@ -64,10 +64,21 @@ def resolve_solver(solver: Any) -> diffrax.AbstractSolver:
     )
 
 
-def check_solver_options(solver, rtol, atol, max_steps, divergence_bound, coordinates):
+def check_solver_options(
+    solver, rtol, atol, max_steps, divergence_bound, coordinates, *, stochastic=False
+):
     """The solver and its options, validated (shared by simulate and simulate_batch)."""
+    if stochastic:
+        if solver is not None and not isinstance(solver, diffrax.AbstractSolver):
+            raise InputError(
+                "a noisy run needs a diffrax SDE solver instance (default ShARK), got "
+                f"{solver!r}"
+            )
+        resolved = diffrax.ShARK() if solver is None else solver
+    else:
+        resolved = resolve_solver(solver)
     return (
-        resolve_solver(solver),
+        resolved,
         check_real("rtol", rtol, positive=True),
         check_real("atol", atol, positive=True),
         check_int("max_steps", max_steps, minimum=1),
@@ -99,6 +110,9 @@ def simulate(
     actuator: AbstractActuator | None = None,
     save: str = "auto",
     sample_period: float | None = None,
+    noise: MeasurementNoise | None = None,
+    key: Any = 0,
+    dt: float | None = None,
 ) -> SimulationResult:
     """Simulate players ``x' = v, v' = u`` (eq. d1) under a seeking law.
 
@@ -168,6 +182,22 @@ def simulate(
         inputs are computed at ``t0 + k·sample_period`` and held, estimators
         advance by their exact discretisation, the plant exactly. No ODE solver
         runs, so ``solver``, ``rtol``, ``atol`` and ``max_steps`` do not apply.
+    noise
+        Measurement noise (:class:`~nashseek.MeasurementNoise`), the same as
+        ``measurement=noise``. The run is then a stochastic differential
+        equation with additive noise, white where the loop reads the
+        measurement affinely and coloured (an Ornstein-Uhlenbeck state)
+        elsewhere; ``result.stats["noise"]`` says which ran. Zero intensities
+        run the noiseless simulation.
+    key
+        The seed (an integer) or ``jax.random`` key of the Brownian path; the
+        same key gives the same path.
+    dt
+        The constant step of a noisy run (default: ``min(0.005, 1/ρ)`` with
+        ``ρ`` an estimate of the spectral radius of the field's Jacobian at
+        the start, so that the explicit SDE solver stays stable). With
+        ``solver`` an SDE solver of diffrax may be chosen (default ShARK,
+        strong order 1.5 for additive noise).
 
     Returns
     -------
@@ -185,13 +215,15 @@ def simulate(
         If the solver runs out of steps (often a sign of stiffness).
     """
     t0, t1, ts_np = check_times(t0, t1, ts, n_points)
+    measurement = noise_measurement(noise, measurement)
     loop: ClosedLoop = closed_loop(
         game, strategy, graph, measurement=measurement, actuator=actuator, horizon=t1
     )
     s0: State = loop.initial_state(x0, v0, init)
     solver_obj, rtol, atol, max_steps, divergence_bound, coordinates = check_solver_options(
-        solver, rtol, atol, max_steps, divergence_bound, coordinates
+        solver, rtol, atol, max_steps, divergence_bound, coordinates, stochastic=_noisy(loop)
     )
+    key_arr, dt = check_noise_options(loop, s0, key, dt, t0, t1, max_steps, sample_period)
     if not isinstance(progress, bool | np.bool_):
         raise InputError(f"progress must be True or False, got {progress!r}")
     meter = diffrax.TqdmProgressMeter() if progress else None
@@ -220,6 +252,8 @@ def simulate(
             coordinates=coordinates,
             progress_meter=meter,
             save=save,
+            key=key_arr,
+            dt0=dt,
         )
     )
     wall = time.perf_counter() - start
@@ -236,14 +270,79 @@ def simulate(
             "solver": type(solver_obj).__name__,
             "coordinates": coordinates,
             "save": save,
-            "rtol": rtol,
-            "atol": atol,
+            **({} if _noisy(loop) else {"rtol": rtol, "atol": atol}),
             "num_steps": int(sol.num_steps),
             "num_accepted_steps": int(sol.num_accepted_steps),
             "num_rejected_steps": int(sol.num_rejected_steps),
             "wall_time_s": wall,
+            **noise_stats(loop, dt),
         },
     )
+
+
+def noise_measurement(noise: Any, measurement: Any) -> Any:
+    """The measurement model from ``noise=`` and ``measurement=`` (at most one)."""
+    if noise is None:
+        return measurement
+    if not isinstance(noise, MeasurementNoise):
+        raise InputError(
+            f"noise must be an ns.MeasurementNoise(sigma_x=..., sigma_v=...), got "
+            f"{type(noise).__name__}"
+        )
+    if measurement is not None:
+        raise InputError("give noise= or measurement=, not both (noise is a measurement model)")
+    return None if noise.is_zero else noise
+
+
+def _noisy(loop: ClosedLoop) -> bool:
+    return loop.brownian_dim() > 0
+
+
+def check_noise_options(loop, s0, key, dt, t0, t1, max_steps, sample_period=None):
+    """The Brownian key and the constant step of a noisy loop (None, None otherwise)."""
+    if not _noisy(loop):
+        if dt is not None:
+            check_real("dt", dt, positive=True)
+        return None, None
+    if sample_period is not None:
+        raise InputError(
+            "noise cannot be combined with sample_period: white noise has no value at a "
+            "sampling instant. Run the noisy loop in continuous time"
+        )
+    key_arr = as_key("key", key)
+    if dt is None:
+        rho = float(stiffness(loop, s0, t0))
+        dt = min(0.005, 1.0 / rho) if np.isfinite(rho) and rho > 0 else 0.005
+    dt = check_real("dt", dt, positive=True)
+    if dt > t1 - t0:
+        raise InputError(f"dt = {dt:g} must not exceed t1 - t0 = {t1 - t0:g}")
+    if (t1 - t0) / dt > max_steps:
+        raise InputError(
+            f"the noisy run takes (t1 - t0)/dt = {(t1 - t0) / dt:.0f} constant steps, more "
+            f"than max_steps = {max_steps}: raise max_steps or dt"
+        )
+    return key_arr, dt
+
+
+def as_key(name: str, key: Any) -> jax.Array:
+    """A ``jax.random`` key from a seed or a key."""
+    if isinstance(key, jax.Array) and jax.dtypes.issubdtype(key.dtype, jax.dtypes.prng_key):
+        if key.shape != ():
+            raise InputError(f"{name} must be a single key, got keys of shape {key.shape}")
+        return key
+    return jax.random.key(check_int(name, key, minimum=0))
+
+
+def noise_stats(loop: ClosedLoop, dt: float | None) -> dict[str, Any]:
+    """What a result records about its noise."""
+    kind = loop.noise_kind
+    if kind == "none":
+        return {"noise": "none"}
+    m = loop.measurement
+    out = {"noise": kind, "sigma_x": float(m.sigma_x), "sigma_v": float(m.sigma_v), "dt": dt}
+    if kind == "coloured":
+        out["tau"] = float(m.tau)
+    return out
 
 
 def _pack(sol, ts_np, strategy, game, graph, stats) -> SimulationResult:
@@ -338,6 +437,12 @@ def raise_for_outcome(
         "Check the gains (see nashseek.analysis.theorem_conditions and spectral_abscissa) "
         f"or {solver_hint}."
     )
+    if outcome == Outcome.DIVERGED and loop.brownian_dim() > 0:
+        hint = (
+            "A noisy run uses an explicit SDE solver with a constant step: a step dt above "
+            "about 1/ρ, with ρ the spectral radius of the field's Jacobian, is unstable; "
+            "leave dt to its default or shorten it. Otherwise check the gains."
+        )
     if outcome == Outcome.DIVERGED:
         raise SimulationDivergedError(
             f"the simulation diverged at t = {t_end:.6g}: the state became non-finite or "

@@ -34,7 +34,7 @@ from ._closed_loop import ClosedLoop
 from ._validation import check_choice
 from .laws._base import State
 
-__all__ = ["Solution", "Outcome", "solve", "default_controller"]
+__all__ = ["Solution", "Outcome", "solve", "default_controller", "stiffness"]
 
 
 class Outcome(enum.IntEnum):
@@ -99,6 +99,27 @@ def default_controller(rtol: Any = 1e-8, atol: Any = 1e-10) -> diffrax.PIDContro
     return diffrax.PIDController(rtol=_f64(rtol), atol=_f64(atol))
 
 
+@eqx.filter_jit
+def stiffness(loop: ClosedLoop, state: State, t: Any = 0.0, iterations: int = 40) -> jax.Array:
+    """An estimate of the spectral radius of the field's Jacobian at ``state``.
+
+    Power iteration with Jacobian-vector products (no matrix is formed), from a
+    fixed start; it sets the constant step of an explicit SDE solver.
+    """
+    y0, unravel = ravel_pytree(state)
+
+    def flat(y):
+        return ravel_pytree(loop(t, unravel(y)))[0]
+
+    def step(_, q):
+        w = jax.jvp(flat, (y0,), (q,))[1]
+        return w / jnp.maximum(jnp.linalg.norm(w), 1e-300)
+
+    q0 = jnp.cos(jnp.arange(y0.size, dtype=jnp.float64) * 1.3) + 0.5
+    q = jax.lax.fori_loop(0, iterations, step, q0 / jnp.linalg.norm(q0))
+    return jnp.linalg.norm(jax.jvp(flat, (y0,), (q,))[1])
+
+
 def _f64(value: Any) -> Any:
     """A float64 array leaf; traced values pass through. NumPy scalars are the
     cheapest leaves to hand to a compiled call."""
@@ -124,6 +145,7 @@ def solve(
     rtol: Any = 1e-8,
     atol: Any = 1e-10,
     save: str = "all",
+    key: Any = None,
 ) -> Solution:
     """Integrate ``loop`` from ``state0`` and save at ``ts``.
 
@@ -167,6 +189,14 @@ def solve(
         ``"all"`` records the estimator states at ``ts``; ``"signals"`` only
         ``x``, ``v`` and the signals (``u``, ``y``, the consensus error ...),
         which is what a large network can afford.
+    key
+        A ``jax.random`` key for the Brownian path of a noisy measurement
+        (``loop.brownian_dim() > 0``); required then, ignored otherwise. The
+        same key gives the same path. A noisy loop is an SDE with additive
+        noise: by default it runs the ShARK solver (strong order 1.5 for
+        additive noise) with the constant step ``dt0`` on a
+        :class:`diffrax.VirtualBrownianTree`, so the path is the same Brownian
+        motion whatever the step.
     """
     ts = _f64(ts)
     times = {
@@ -177,10 +207,21 @@ def solve(
         "rtol": _f64(rtol),
         "atol": _f64(atol),
     }
-    solver = _TSIT5 if solver is None else solver
+    stochastic = loop.brownian_dim() > 0
+    if stochastic:
+        if key is None or dt0 is None:
+            raise ValueError("a noisy loop needs key= and dt0= (its constant step)")
+        solver = _SHARK if solver is None else solver
+        if controller is None:
+            controller = _CONSTANT
+    else:
+        key = None
+        solver = _TSIT5 if solver is None else solver
     meter = _NO_METER if progress_meter is None else progress_meter
     save = check_choice("save", save, ("all", "signals"))
-    return _solve(loop, state0, ts, times, solver, controller, meter, max_steps, coordinates, save)
+    return _solve(
+        loop, state0, ts, times, solver, controller, meter, max_steps, coordinates, save, key
+    )
 
 
 def _diverging(t, y, args, **kwargs):
@@ -191,15 +232,54 @@ def _diverging(t, y, args, **kwargs):
 
 
 _TSIT5 = diffrax.Tsit5()
+_SHARK = diffrax.ShARK()
+_CONSTANT = diffrax.ConstantStepSize()
 _NO_METER = diffrax.NoProgressMeter()
 
 
+def _noise_term(loop, start, times, key, solver, errors):
+    """The additive-noise term on a Brownian tree (the same path whatever the step)."""
+    wanted = getattr(solver, "minimal_levy_area", diffrax.AbstractBrownianIncrement)
+    levy = next(
+        concrete
+        for concrete in (diffrax.BrownianIncrement, diffrax.SpaceTimeLevyArea,
+                         diffrax.SpaceTimeTimeLevyArea)  # fmt: skip
+        if issubclass(concrete, wanted)
+    )
+    brownian = diffrax.VirtualBrownianTree(
+        times["t0"], times["t1"], tol=times["dt0"] / 4, shape=(loop.brownian_dim(),),
+        key=key, levy_area=levy,
+    )  # fmt: skip
+    m = loop.brownian_dim()
+
+    def g_dw(t, dw):
+        if errors:  # G is linear in dW, and so is the change of coordinates
+            g = loop.to_errors(loop.diffusion(t, loop.from_errors(start), dw))
+        else:
+            g = loop.diffusion(t, start, dw)
+        return ravel_pytree(g)[0]
+
+    def matrix(t, y, args):
+        # the additive noise's G (the loop reads the measurement with coefficients
+        # that do not depend on the state, so G is taken at the start state; the
+        # solvers for additive noise check that it does not depend on y)
+        return jax.jacfwd(lambda dw: g_dw(t, dw))(jnp.zeros(m, dtype=jnp.float64))
+
+    return diffrax.ControlTerm(matrix, brownian)
+
+
 @eqx.filter_jit
-def _solve(loop, state0, ts, times, solver, controller, meter, max_steps, coordinates, save):
+def _solve(loop, state0, ts, times, solver, controller, meter, max_steps, coordinates, save, key):
     if controller is None:
         controller = diffrax.PIDController(rtol=times["rtol"], atol=times["atol"])
     jumps = loop.jump_times()
     if jumps is not None:
+        if isinstance(controller, diffrax.ConstantStepSize):
+            # a noisy loop's constant step, shortened to land on every switch: an
+            # adaptive controller that accepts every step, capped at dt0
+            controller = diffrax.PIDController(
+                rtol=1e30, atol=1e30, dtmax=times["dt0"], factormax=1e30
+            )
         controller = diffrax.ClipStepSizeController(controller, jump_ts=jumps)
     errors = coordinates == "errors"
     if errors:  # integrate T F(T⁻¹ e) from T s0, then map back
@@ -214,6 +294,10 @@ def _solve(loop, state0, ts, times, solver, controller, meter, max_steps, coordi
     def flat_field(t, y, args):
         return ravel_pytree(field(t, unravel(y), args))[0]
 
+    terms = diffrax.ODETerm(flat_field)
+    if key is not None:
+        terms = diffrax.MultiTerm(terms, _noise_term(loop, start, times, key, solver, errors))
+
     def record(t, y, args):
         """What is kept at each saved time: the plant, the signals and (save="all")
         the estimator states; never more than asked, so large networks need not
@@ -225,7 +309,7 @@ def _solve(loop, state0, ts, times, solver, controller, meter, max_steps, coordi
         return out
 
     sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(flat_field),
+        terms,
         solver,
         times["t0"],
         times["t1"],

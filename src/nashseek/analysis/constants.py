@@ -109,19 +109,11 @@ def as_quadratic(game: AbstractGame, *, seed: int = 0, n_checks: int = 3) -> Qua
     """
     if isinstance(game, QuadraticGame):
         return game
-    rng = np.random.default_rng(seed)
-    for _ in range(n_checks):
-        x = rng.normal(size=game.n) * 3.0
-        if np.max(np.abs(np.asarray(_jacobian_derivative(game, x)))) > 1e-12:
-            return None
+    if not game.is_affine(seed=seed, n_checks=n_checks):
+        return None
     H = np.asarray(game.jacobian(np.zeros(game.n)))
     c = np.asarray(game.pseudo_gradient(np.zeros(game.n)))
     return QuadraticGame(H, c, dims=game.dims)
-
-
-@eqx.filter_jit
-def _jacobian_derivative(game: AbstractGame, x: Any) -> jax.Array:
-    return jax.jacfwd(game.jacobian)(x)
 
 
 def _check_box(box: Any, n: int) -> tuple[np.ndarray, np.ndarray]:

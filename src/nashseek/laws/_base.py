@@ -110,6 +110,12 @@ class AbstractGradientInformation(AbstractPart):
     def gradient(self, t: Any, state: dict[str, jax.Array], x: jax.Array, game: Any) -> jax.Array:
         """``[∂f_i/∂x_i(ξ_i)]_i``, shape ``(n,)``, from the measured actions ``x``."""
 
+    def reads_measurement_affinely(self, game: Any) -> bool:
+        """Whether :meth:`gradient` and :meth:`rhs` are affine in the measured ``x``
+        (so that white measurement noise is defined). By default: where the
+        game's pseudo-gradient is affine."""
+        return bool(game.is_affine())
+
     def rhs(
         self, t: Any, state: dict[str, jax.Array], x: jax.Array, game: Any, graph: Any
     ) -> dict[str, jax.Array]:

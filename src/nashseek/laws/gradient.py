@@ -107,6 +107,11 @@ class ConsensusEstimate(AbstractGradientInformation):
     def gradient(self, t, state, x, game):
         return game.player_gradients(self.points(state["z"], x, game))
 
+    def reads_measurement_affinely(self, game):
+        # with self_estimate="consensus" the measured x enters only the linear
+        # anchor term of eq. (dd3); "measured" puts it inside the gradient
+        return self.self_estimate == "consensus" or bool(game.is_affine())
+
     def signals(self, t, state, x):
         # max_i ‖z_i - x‖: how far the worst-informed player's estimate is
         return {"consensus_error": jnp.max(jnp.linalg.norm(state["z"] - x[None, :], axis=1))}

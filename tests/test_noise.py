@@ -1,0 +1,226 @@
+"""Measurement noise: white (an SDE with additive noise) and coloured (an OU state).
+
+The statistics are checked against the stationary covariance of the linear
+closed loop, written out by hand and solved as a Lyapunov equation
+``A P + P Aᵀ + G Gᵀ = 0`` (an independent truth); the path properties
+(zero noise, keys, which signals reach which law) exactly.
+"""
+
+from __future__ import annotations
+
+import jax
+import numpy as np
+import pytest
+import scipy.linalg
+
+import _cases
+import _reference as ref
+import nashseek as ns
+from nashseek.errors import InputError
+
+PAPER = _cases.game("paper")
+LAWS = ["velocity_feedback", "observer", "filter", "distributed_observer", "distributed_filter"]
+
+# one player, f(x) = a x²/2 + c x: x* = -c/a
+A_COST, C_COST = 1.5, 0.6
+SCALAR = ns.QuadraticGame([[A_COST]], [C_COST])
+X_STAR = -C_COST / A_COST
+
+
+def _run(law, **kw):
+    graph = _cases.graph("ring", 5) if "distributed" in law else None
+    return ns.simulate(
+        PAPER, _cases.make_law(law), ref.PAPER_X0, 4.0, graph=graph, n_points=41, **kw
+    )
+
+
+@pytest.mark.parametrize("law", LAWS)
+def test_zero_noise_is_the_noiseless_simulation_exactly(law):
+    quiet = _run(law)
+    zero = _run(law, noise=ns.MeasurementNoise(0.0, 0.0), key=7)
+    np.testing.assert_array_equal(zero.x, quiet.x)
+    assert zero.stats["noise"] == "none"
+
+
+def test_same_key_same_path_and_different_keys_differ():
+    noise = ns.MeasurementNoise(sigma_x=0.01)
+    a, b = _run("observer", noise=noise, key=3), _run("observer", noise=noise, key=3)
+    c = _run("observer", noise=noise, key=4)
+    np.testing.assert_array_equal(a.x, b.x)
+    assert np.max(np.abs(a.x - c.x)) > 1e-4
+    key = _run("observer", noise=noise, key=jax.random.key(3))
+    np.testing.assert_array_equal(key.x, a.x)
+
+
+@pytest.mark.parametrize("law", ["observer", "filter", "distributed_observer", "distributed_filter"])
+def test_velocity_noise_never_reaches_a_velocity_free_law(law):
+    small = _run(law, noise=ns.MeasurementNoise(sigma_v=1e-3), key=1)
+    large = _run(law, noise=ns.MeasurementNoise(sigma_v=1.0), key=1)
+    np.testing.assert_array_equal(small.x, large.x)
+    assert small.stats["noise"] == "white"
+
+
+def test_velocity_noise_reaches_the_baseline():
+    small = _run("velocity_feedback", noise=ns.MeasurementNoise(sigma_v=1e-3), key=1)
+    large = _run("velocity_feedback", noise=ns.MeasurementNoise(sigma_v=1.0), key=1)
+    assert np.max(np.abs(small.x - large.x)) > 1e-2
+
+
+def _stationary(A, G):
+    return scipy.linalg.solve_continuous_lyapunov(np.asarray(A), -np.outer(G, G))
+
+
+def _late_samples(law, noise, t1=14.0, seeds=256):
+    batch = ns.simulate_batch(
+        SCALAR, law, [0.3], t1, noise=noise, seeds=np.arange(seeds), ts=[0.0, t1 - 2.0, t1]
+    )
+    assert batch.ok.all()
+    return batch
+
+
+def _check_covariance(samples, P, *, rtol=0.35):
+    """Sample covariance of (x, v) at late times against P (256 samples: the
+    variance estimate has a relative spread of about sqrt(2/256) = 9%)."""
+    emp = np.cov(samples.T)
+    np.testing.assert_allclose(np.diag(emp), np.diag(P), rtol=rtol)
+    assert abs(emp[0, 1] - P[0, 1]) < rtol * np.sqrt(P[0, 0] * P[1, 1]) + 1e-12
+
+
+@pytest.mark.slow
+def test_white_velocity_noise_matches_the_lyapunov_covariance():
+    # u = -k1 (a x + c + v + σ ξ): states (x, v), G = (0, -k1 σ)
+    k1, sigma = 3.0, 0.2
+    batch = _late_samples(ns.velocity_feedback(k1=k1), ns.MeasurementNoise(sigma_v=sigma))
+    assert batch.stats["noise"] == "white"
+    A = [[0.0, 1.0], [-k1 * A_COST, -k1]]
+    P = _stationary(A, [0.0, -k1 * sigma])
+    samples = np.stack([batch.x[:, -1, 0] - X_STAR, batch.v[:, -1, 0]], axis=1)
+    assert abs(samples[:, 0].mean()) < 4 * np.sqrt(P[0, 0] / len(samples))
+    _check_covariance(samples, P)
+
+
+@pytest.mark.slow
+def test_white_position_noise_through_the_observer_matches_the_lyapunov_covariance():
+    # the gradient and the observer both read x + σ ξ (eqs. d2, d3):
+    # u = -k1 a (x + n) - k1 c - k1 v̄, x̄' = -k2 (x̄ - x - n) + v̄, v̄' = -k3 (x̄ - x - n) + u
+    k1, k2, k3, sigma = 2.0, 3.0, 4.0, 0.05
+    law = ns.observer_based(k1=k1, k2=k2, k3=k3)
+    batch = _late_samples(law, ns.MeasurementNoise(sigma_x=sigma))
+    assert batch.stats["noise"] == "white"
+    a = A_COST
+    A = [
+        [0.0, 1.0, 0.0, 0.0],
+        [-k1 * a, 0.0, 0.0, -k1],
+        [k2, 0.0, -k2, 1.0],
+        [k3 - k1 * a, 0.0, -k3, -k1],
+    ]
+    P = _stationary(A, sigma * np.array([0.0, -k1 * a, k2, k3 - k1 * a]))
+    samples = np.stack([batch.x[:, -1, 0] - X_STAR, batch.v[:, -1, 0]], axis=1)
+    _check_covariance(samples, P[:2, :2])
+
+
+@pytest.mark.slow
+def test_coloured_velocity_noise_matches_the_lyapunov_covariance_of_the_augmented_loop():
+    # an Ornstein-Uhlenbeck state η: η' = -η/τ + (σ/τ) ξ, u = -k1 (a x + c + v + η)
+    k1, sigma, tau = 3.0, 0.2, 0.25
+    noise = ns.MeasurementNoise(sigma_v=sigma, tau=tau, kind="coloured")
+    batch = _late_samples(ns.velocity_feedback(k1=k1), noise)
+    assert batch.stats["noise"] == "coloured" and batch.stats["tau"] == tau
+    A = [[0.0, 1.0, 0.0], [-k1 * A_COST, -k1, -k1], [0.0, 0.0, -1.0 / tau]]
+    P = _stationary(A, [0.0, 0.0, sigma / tau])
+    samples = np.stack([batch.x[:, -1, 0] - X_STAR, batch.v[:, -1, 0]], axis=1)
+    _check_covariance(samples, P[:2, :2])
+
+
+def test_kind_is_white_where_the_loop_reads_the_measurement_affinely():
+    quartic = ns.Game([lambda x: x[0] ** 4 / 4 + x[0] * x[1], lambda x: (x[1] - 1.0) ** 2],
+                      dims=[1, 1])  # fmt: skip
+    noise = ns.MeasurementNoise(sigma_x=0.1)
+
+    def kind(game, law, graph=None, actuator=None):
+        return ns.closed_loop(game, law, graph, measurement=noise, actuator=actuator).noise_kind
+
+    assert kind(PAPER, _cases.make_law("observer")) == "white"
+    assert kind(quartic, ns.observer_based(k1=1, k2=2, k3=3)) == "coloured"
+    path = ns.Graph.from_edges(2, [(0, 1)])
+    # at their estimates z the players' gradients never read the measurement
+    assert kind(quartic, ns.distributed_observer_based(k1=1, k2=2, k3=3, k4=50), path) == "white"
+    assert (
+        kind(quartic, ns.distributed_observer_based(k1=1, k2=2, k3=3, k4=50,
+                                                    self_estimate="measured"), path)  # fmt: skip
+        == "coloured"
+    )
+    assert kind(PAPER, _cases.make_law("observer"), actuator=ns.saturation(1.0)) == "coloured"
+
+
+def test_coloured_noise_runs_on_a_nonlinear_game_and_says_so():
+    quartic = ns.Game([lambda x: x[0] ** 4 / 4 + x[0] ** 2 / 2], dims=[1])
+    res = ns.simulate(quartic, ns.observer_based(k1=2, k2=3, k3=4), [1.0], 6.0,
+                      noise=ns.MeasurementNoise(sigma_x=0.01, tau=0.05), key=0)  # fmt: skip
+    assert res.stats["noise"] == "coloured" and res.stats["tau"] == 0.05
+    assert np.all(np.isfinite(res.x)) and abs(res.x[-1, 0]) < 0.1
+
+
+def test_bad_noise_input_gets_a_clear_error():
+    quartic = ns.Game([lambda x: x[0] ** 4 / 4 + x[0] ** 2 / 2], dims=[1])
+    law = ns.observer_based(k1=2, k2=3, k3=4)
+    with pytest.raises(InputError, match="kind='white' is not defined here"):
+        ns.simulate(quartic, law, [1.0], 1.0, noise=ns.MeasurementNoise(0.1, kind="white"))
+    with pytest.raises(InputError, match="sigma_x must be >= 0"):
+        ns.MeasurementNoise(sigma_x=-1.0)
+    with pytest.raises(InputError, match="sigma_v must be a finite"):
+        ns.MeasurementNoise(sigma_v="a")
+    with pytest.raises(InputError, match="tau must be a positive"):
+        ns.MeasurementNoise(0.1, tau=0.0)
+    with pytest.raises(InputError, match="kind must be one of"):
+        ns.MeasurementNoise(0.1, kind="pink")
+    with pytest.raises(InputError, match="noise must be an ns.MeasurementNoise"):
+        ns.simulate(SCALAR, law, [1.0], 1.0, noise=0.1)
+    with pytest.raises(InputError, match="not both"):
+        ns.simulate(SCALAR, law, [1.0], 1.0, noise=ns.MeasurementNoise(0.1),
+                    measurement=ns.ExactMeasurement())  # fmt: skip
+    with pytest.raises(InputError, match="cannot be combined with sample_period"):
+        ns.simulate(SCALAR, law, [1.0], 1.0, noise=ns.MeasurementNoise(0.1), sample_period=0.01)
+    with pytest.raises(InputError, match="key must be an integer >= 0"):
+        ns.simulate(SCALAR, law, [1.0], 1.0, noise=ns.MeasurementNoise(0.1), key=-1)
+    with pytest.raises(InputError, match="max_steps"):
+        ns.simulate(SCALAR, law, [1.0], 10.0, noise=ns.MeasurementNoise(0.1), dt=1e-3,
+                    max_steps=100)  # fmt: skip
+    with pytest.raises(InputError, match="seeds"):
+        ns.simulate_batch(SCALAR, law, [1.0], 1.0, noise=ns.MeasurementNoise(0.1),
+                          seeds=[1.5, 2])  # fmt: skip
+
+
+def test_batch_member_equals_the_single_run_with_its_seed():
+    noise = ns.MeasurementNoise(sigma_x=0.02, sigma_v=0.05)
+    law = ns.velocity_feedback(k1=3.0)
+    batch = ns.simulate_batch(SCALAR, law, [0.3], 3.0, noise=noise, seeds=[5, 9], n_points=31)
+    one = ns.simulate(SCALAR, law, [0.3], 3.0, noise=noise, key=9, n_points=31)
+    np.testing.assert_allclose(batch.x[1], one.x, rtol=0, atol=1e-12)
+
+
+def test_sde_step_converges_strongly_on_one_brownian_path():
+    # the same Brownian motion at two steps: the error to a fine reference falls
+    # by more than the step ratio (strong order ≥ 1 for additive noise)
+    law = ns.velocity_feedback(k1=3.0)
+    noise = ns.MeasurementNoise(sigma_v=0.3)
+    run = lambda dt: ns.simulate(SCALAR, law, [0.3], 2.0, noise=noise, key=2, dt=dt, ts=[2.0])  # noqa: E731
+    fine = run(1e-4).x[-1, 0]
+    e1, e2 = abs(run(0.02).x[-1, 0] - fine), abs(run(0.005).x[-1, 0] - fine)
+    assert e2 < e1 / 4
+
+
+def test_noise_on_a_switching_schedule_steps_on_every_switch():
+    # no graph of the schedule is connected; their union is. With a tiny noise the
+    # run must follow the noiseless one, which needs every switch stepped on
+    g1 = ns.Graph.from_edges(5, [(0, 1), (2, 3)])
+    g2 = ns.Graph.from_edges(5, [(1, 2), (3, 4)])
+    schedule = ns.GraphSchedule.periodic([g1, g2], 0.05)
+    law = _cases.make_law("distributed_filter")
+    kw = dict(graph=schedule, n_points=31)
+    quiet = ns.simulate(PAPER, law, ref.PAPER_X0, 1.5, **kw)
+    noisy = ns.simulate(PAPER, law, ref.PAPER_X0, 1.5, noise=ns.MeasurementNoise(1e-9),
+                        key=0, **kw)  # fmt: skip
+    steps = int(np.ceil(1.5 / noisy.stats["dt"]))
+    assert noisy.stats["num_steps"] >= steps + 20  # every dt, plus extra steps at the switches
+    np.testing.assert_allclose(noisy.x, quiet.x, atol=2e-3)
