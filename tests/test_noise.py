@@ -52,7 +52,7 @@ def test_same_key_same_path_and_different_keys_differ():
     np.testing.assert_array_equal(key.x, a.x)
 
 
-@pytest.mark.parametrize("law", ["observer", "filter", "distributed_observer", "distributed_filter"])
+@pytest.mark.parametrize("law", LAWS[1:])
 def test_velocity_noise_never_reaches_a_velocity_free_law(law):
     small = _run(law, noise=ns.MeasurementNoise(sigma_v=1e-3), key=1)
     large = _run(law, noise=ns.MeasurementNoise(sigma_v=1.0), key=1)
@@ -146,8 +146,11 @@ def test_kind_is_white_where_the_loop_reads_the_measurement_affinely():
     # at their estimates z the players' gradients never read the measurement
     assert kind(quartic, ns.distributed_observer_based(k1=1, k2=2, k3=3, k4=50), path) == "white"
     assert (
-        kind(quartic, ns.distributed_observer_based(k1=1, k2=2, k3=3, k4=50,
-                                                    self_estimate="measured"), path)  # fmt: skip
+        kind(
+            quartic,
+            ns.distributed_observer_based(k1=1, k2=2, k3=3, k4=50, self_estimate="measured"),
+            path,
+        )  # fmt: skip
         == "coloured"
     )
     assert kind(PAPER, _cases.make_law("observer"), actuator=ns.saturation(1.0)) == "coloured"

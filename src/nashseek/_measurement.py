@@ -149,10 +149,7 @@ class MeasurementNoise(AbstractMeasurement):
     @property
     def is_zero(self) -> bool:
         """Whether both intensities are (concretely) zero."""
-        return all(
-            not is_traced(s) and float(s) == 0.0
-            for s in (self.sigma_x, self.sigma_v)
-        )
+        return all(not is_traced(s) and float(s) == 0.0 for s in (self.sigma_x, self.sigma_v))
 
     def brownian_dim(self, n):
         return 2 * n

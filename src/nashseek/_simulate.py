@@ -71,8 +71,7 @@ def check_solver_options(
     if stochastic:
         if solver is not None and not isinstance(solver, diffrax.AbstractSolver):
             raise InputError(
-                "a noisy run needs a diffrax SDE solver instance (default ShARK), got "
-                f"{solver!r}"
+                f"a noisy run needs a diffrax SDE solver instance (default ShARK), got {solver!r}"
             )
         resolved = diffrax.ShARK() if solver is None else solver
     else:

@@ -242,8 +242,11 @@ def _noise_term(loop, start, times, key, solver, errors):
     wanted = getattr(solver, "minimal_levy_area", diffrax.AbstractBrownianIncrement)
     levy = next(
         concrete
-        for concrete in (diffrax.BrownianIncrement, diffrax.SpaceTimeLevyArea,
-                         diffrax.SpaceTimeTimeLevyArea)  # fmt: skip
+        for concrete in (
+            diffrax.BrownianIncrement,
+            diffrax.SpaceTimeLevyArea,
+            diffrax.SpaceTimeTimeLevyArea,
+        )  # fmt: skip
         if issubclass(concrete, wanted)
     )
     brownian = diffrax.VirtualBrownianTree(

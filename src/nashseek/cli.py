@@ -1,7 +1,9 @@
 """The ``nashseek`` command line.
 
 ``nashseek reproduce [--out DIR]`` runs the paper's numerical example with all
-four laws and writes figures, CSV data and ``summary.json``.
+four laws and writes figures, CSV data and ``summary.json``; ``analyze`` checks
+the theorems, ``bench`` times the solver and ``study NAME`` runs a robustness
+study.
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ from . import __version__
 from ._graph import Graph
 from ._validation import check_int, check_output_dir, check_real
 from .errors import InputError, NashseekError
-from .experiments import analyze, bench, paper
+from .experiments import analyze, bench, paper, studies
 
 GRAPHS = ("ring", "path", "complete", "star")
 
@@ -136,6 +138,24 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_study(args: argparse.Namespace) -> int:
+    start = time.perf_counter()
+    study = studies.STUDIES[args.name]
+    mode = " (quick)" if args.quick else ""
+    print(f"nashseek {__version__}: study {study.name}, {study.title}, on the paper's example"
+          f"{mode}")  # fmt: skip
+    report = studies.run(
+        args.name, quick=args.quick, progress=lambda msg: print(f"  {msg}", flush=True)
+    )
+    out = args.out if args.out is not None else check_output_dir("--out", f"nashseek-{args.name}")
+    written = studies.save(report, out, dpi=args.dpi)
+    print()
+    print(report.table)
+    print()
+    print(f"wrote {len(written)} files to {out} in {time.perf_counter() - start:.1f} s")
+    return 0
+
+
 def _add_common(p: argparse.ArgumentParser, out_default: str) -> None:
     """Options shared by the commands that run the paper's example."""
     p.add_argument(
@@ -205,6 +225,22 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ben.add_argument("--quick", action="store_true", help="small sizes (about a minute)")
     ben.set_defaults(func=_cmd_bench)
+
+    stu = sub.add_parser(
+        "study",
+        help="robustness studies: noise, switching graphs, saturation, sampled data",
+        description="Run one robustness study on the paper's example and its default graph: "
+        + "; ".join(f"{s.name}: {s.title}" for s in studies.STUDIES.values())
+        + ". Writes figures (PNG, PDF) and study.json, and prints a table.",
+    )
+    stu.add_argument("name", choices=tuple(studies.STUDIES), metavar="NAME",
+                     help="the study: " + ", ".join(studies.STUDIES))  # fmt: skip
+    stu.add_argument("--out", type=OUT_DIR, default=None,
+                     help="output directory (default: nashseek-NAME)")  # fmt: skip
+    stu.add_argument("--quick", action="store_true",
+                     help="fewer points, seeds and a shorter horizon")  # fmt: skip
+    stu.add_argument("--dpi", type=DPI, default=200, help="PNG resolution (default: %(default)s)")
+    stu.set_defaults(func=_cmd_study)
     return parser
 
 

@@ -32,6 +32,7 @@ __all__ = [
     "plot_distance",
     "plot_graph",
     "plot_stability_map",
+    "plot_sweep",
     "new_axes",
     "LAW_TITLES",
 ]
@@ -240,4 +241,47 @@ def plot_stability_map(smap: StabilityMap, ax=None, *, title: str | None = None)
     )
     if handles:
         ax.legend(handles=handles, loc="lower right", fontsize="small", framealpha=0.85)
+    return fig, ax
+
+
+def plot_sweep(
+    x: Any,
+    curves: Mapping[str, Any],
+    ax=None,
+    *,
+    spread: Mapping[str, tuple[Any, Any]] | None = None,
+    xlabel: str = "",
+    ylabel: str = "",
+    title: str | None = None,
+    logx: bool = True,
+    logy: bool = True,
+    marker: str = "o",
+):
+    """One curve per label over a swept parameter, with an optional shaded spread.
+
+    ``curves`` maps a label (a law's name is shown as its title) to values at
+    ``x``; ``spread`` maps a label to ``(low, high)`` arrays, drawn as a band.
+    Values that are not finite (a run that did not converge) are left out.
+    """
+    fig, ax = new_axes(ax)
+    x = np.asarray(x, dtype=float)
+    for label, values in curves.items():
+        y = np.asarray(values, dtype=float)
+        ok = np.isfinite(y)
+        (line,) = ax.plot(x[ok], y[ok], marker=marker, ms=4, lw=1.5,
+                          label=LAW_TITLES.get(label, label))  # fmt: skip
+        if spread and label in spread:
+            lo, hi = (np.asarray(a, dtype=float) for a in spread[label])
+            band = ok & np.isfinite(lo) & np.isfinite(hi)
+            ax.fill_between(x[band], lo[band], hi[band], color=line.get_color(), alpha=0.2, lw=0)
+    if logx:
+        ax.set_xscale("log")
+    if logy:
+        ax.set_yscale("log")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.grid(True, which="both", alpha=0.3)
+    if title:
+        ax.set_title(title)
+    ax.legend(fontsize="small", frameon=False)
     return fig, ax

@@ -1,0 +1,345 @@
+"""Robustness studies on the paper's example: noise, switching, saturation, sampling.
+
+Each study runs the five laws (or the ones it concerns) on the paper's game
+with their ``nashseek reproduce`` gains and its default graph, and returns a
+:class:`StudyReport`: the numbers behind its figures (``study.json``), the
+figures themselves and a short table. :data:`STUDIES` names them, in one
+place; ``nashseek study NAME`` runs one.
+
+- ``velocity-noise``: steady-state RMS of ``‖x - x*‖`` against the intensity
+  of white noise on the measured velocity, for the baseline that reads it and
+  the two laws that never do.
+- ``position-noise``: the same against noise on the measured positions, for
+  all five laws.
+- ``switching``: the distributed laws under a periodic schedule of two graphs,
+  neither connected, whose union is the ring, against the dwell time.
+- ``saturation``: the time to reach ``‖x - x*‖ < 1e-3`` against the input bound.
+- ``sampling``: the longest stable sample period per law
+  (:func:`~nashseek.analysis.max_sample_period`), and runs at 50% and 95% of it.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .._actuator import saturation
+from .._batch import simulate_batch
+from .._equilibrium import nash_equilibrium
+from .._graph import Graph
+from .._measurement import MeasurementNoise
+from .._schedule import GraphSchedule
+from .._simulate import simulate
+from .._validation import check_choice, check_int
+from ..analysis.sampling import max_sample_period
+from ..errors import InputError, SimulationError
+from ..games import PAPER_X0, connectivity_game
+from ..laws import LAWS
+from ..plotting import new_axes, plot_sweep
+from ._files import output_directory
+
+__all__ = ["STUDIES", "Study", "StudyReport", "run", "save", "FIVE_LAWS"]
+
+#: The five laws, the full-state baseline first.
+FIVE_LAWS = ("velocity_feedback", "observer", "filter", "distributed_observer",
+             "distributed_filter")  # fmt: skip
+
+Progress = Callable[[str], None]
+
+
+@dataclass(frozen=True)
+class StudyReport:
+    """What a study found: ``data`` is ``study.json``, ``figures`` by file stem."""
+
+    name: str
+    data: dict[str, Any]
+    figures: dict[str, Any]
+    table: str
+    notes: list[str] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class Study:
+    """One named study: a title and the function that runs it."""
+
+    name: str
+    title: str
+    compute: Callable[..., StudyReport]
+
+
+def _example():
+    game = connectivity_game()
+    return game, nash_equilibrium(game), np.asarray(PAPER_X0, dtype=float), Graph.ring(5)
+
+
+def _law(name: str):
+    return LAWS[name].default()
+
+
+def _quiet(msg: str) -> None:
+    pass
+
+
+def _table(head: list[str], rows: list[list[str]]) -> str:
+    widths = [max(len(r[i]) for r in [head, *rows]) for i in range(len(head))]
+
+    def line(row: list[str]) -> str:
+        pairs = enumerate(zip(row, widths, strict=True))
+        cells = [c.rjust(w) if i else c.ljust(w) for i, (c, w) in pairs]
+        return "  ".join(cells)
+
+    return "\n".join([line(head), "-" * len(line(head)), *map(line, rows)])
+
+
+def _fmt(value: float) -> str:
+    return "—" if value is None or not np.isfinite(value) else f"{value:.3g}"
+
+
+# -- noise ---------------------------------------------------------------------
+def _noise_study(name, signal, laws, quick, progress) -> StudyReport:
+    game, x_star, x0, graph = _example()
+    sigmas = np.geomspace(1e-3, 1.0, 3 if quick else 7)
+    seeds = 2 if quick else 8
+    t1, window = (6.0, 2.0) if quick else (20.0, 10.0)
+    ts = np.linspace(t1 - window, t1, 201)
+    mean, low, high = {}, {}, {}
+    for law_name in laws:
+        law = _law(law_name)
+        rms = np.empty((sigmas.size, seeds))
+        for k, sigma in enumerate(sigmas):
+            noise = MeasurementNoise(**{signal: float(sigma)})
+            batch = simulate_batch(
+                game, law, x0, t1, ts=ts, noise=noise, seeds=np.arange(seeds),
+                graph=graph if law.requires_graph else None, progress=False,
+            )  # fmt: skip
+            dist = np.linalg.norm(batch.x - x_star, axis=2)  # (seeds, T); NaN if failed
+            rms[k] = np.sqrt(np.mean(dist**2, axis=1))
+        mean[law_name] = rms.mean(axis=1)
+        low[law_name], high[law_name] = rms.min(axis=1), rms.max(axis=1)
+        progress(f"{law_name}: RMS {_fmt(mean[law_name][0])} .. {_fmt(mean[law_name][-1])}")
+    symbol = "v" if signal == "sigma_v" else "x"
+    fig, _ = plot_sweep(
+        sigmas, mean, spread={k: (low[k], high[k]) for k in mean},
+        xlabel=rf"noise intensity $\sigma_{symbol}$",
+        ylabel=rf"steady-state RMS of $\|x - x^*\|$ over $t \in [{t1 - window:g}, {t1:g}]$",
+        title=f"Noise on the measured {'velocity' if symbol == 'v' else 'position'}",
+    )  # fmt: skip
+    rows = [[law_name, *(_fmt(v) for v in mean[law_name])] for law_name in laws]
+    table = _table(["law", *(f"σ={s:.2g}" for s in sigmas)], rows)
+    data = {
+        "sigma": sigmas.tolist(),
+        "rms_error": {k: v.tolist() for k, v in mean.items()},
+        "rms_error_min": {k: v.tolist() for k, v in low.items()},
+        "rms_error_max": {k: v.tolist() for k, v in high.items()},
+        "seeds": seeds,
+        "window": [t1 - window, t1],
+        "noise": "white",
+    }
+    return StudyReport(name, data, {name.replace("-", "_"): fig}, table)
+
+
+def velocity_noise(*, quick: bool = False, progress: Progress = _quiet) -> StudyReport:
+    """RMS error against white noise on the measured velocity: the baseline reads it,
+    the observer and filter laws never do."""
+    return _noise_study("velocity-noise", "sigma_v",
+                        ("velocity_feedback", "observer", "filter"), quick, progress)  # fmt: skip
+
+
+def position_noise(*, quick: bool = False, progress: Progress = _quiet) -> StudyReport:
+    """RMS error against white noise on the measured positions, for all five laws."""
+    return _noise_study("position-noise", "sigma_x", FIVE_LAWS, quick, progress)
+
+
+# -- switching -------------------------------------------------------------------
+def switching_graphs() -> list[Graph]:
+    """Two graphs on the paper's five players, neither connected, whose union is the
+    ring 1-2-3-4-5-1."""
+    return [Graph.from_edges(5, [(0, 1), (2, 3)]), Graph.from_edges(5, [(1, 2), (3, 4), (4, 0)])]
+
+
+def switching(*, quick: bool = False, progress: Progress = _quiet) -> StudyReport:
+    """The distributed laws when the graph switches between two disconnected halves
+    of the ring, against the dwell time on each."""
+    game, x_star, x0, _ = _example()
+    dwells = np.array([0.01, 1.0]) if quick else np.geomspace(0.01, 3.0, 6)
+    t1 = 6.0 if quick else 30.0
+    ts = np.linspace(0.0, t1, 601)
+    laws = ("distributed_observer", "distributed_filter")
+    final = {k: np.full(dwells.size, np.nan) for k in laws}
+    outcome: dict[str, list[str]] = {k: [] for k in laws}
+    traces = {}
+    fig_t, ax_t = new_axes(figsize=(6.4, 4.4))
+    for law_name in laws:
+        law = _law(law_name)
+        for k, dwell in enumerate(dwells):
+            schedule = GraphSchedule.periodic(switching_graphs(), float(dwell))
+            try:
+                res = simulate(game, law, x0, t1, graph=schedule, ts=ts, save="signals")
+            except SimulationError as err:
+                outcome[law_name].append(f"diverged at t = {err.time:.3g}")
+                continue
+            d = res.distance_to(x_star)
+            final[law_name][k] = d[-1]
+            outcome[law_name].append("converged" if d[-1] < 1e-3 else "not converged")
+            traces[(law_name, float(dwell))] = d
+        progress(f"{law_name}: final errors {', '.join(_fmt(v) for v in final[law_name])}")
+    shown = [dwells[0], dwells[len(dwells) // 2], dwells[-1]]
+    for (law_name, dwell), d in traces.items():
+        if dwell in shown:
+            style = "-" if law_name == "distributed_observer" else "--"
+            ax_t.semilogy(ts, np.maximum(d, 1e-300), style, lw=1.3,
+                          label=f"{LAWS[law_name].title}, dwell {dwell:g}")  # fmt: skip
+    ax_t.set_xlabel("time $t$")
+    ax_t.set_ylabel(r"$\|x(t) - x^*\|$")
+    ax_t.grid(True, which="both", alpha=0.3)
+    ax_t.set_title("Switching between two disconnected halves of the ring")
+    ax_t.legend(fontsize="x-small", frameon=False)
+    fig_s, _ = plot_sweep(dwells, final, xlabel="dwell time on each graph",
+                          ylabel=rf"$\|x(t_1) - x^*\|$ at $t_1 = {t1:g}$",
+                          title="Final error against the dwell time")  # fmt: skip
+    rows = [[law_name, *(_fmt(v) for v in final[law_name])] for law_name in laws]
+    table = _table(["law", *(f"dwell={d:.2g}" for d in dwells)], rows)
+    data = {
+        "dwell": dwells.tolist(),
+        "t1": t1,
+        "graphs": [[list(e) for e in g.edges] for g in switching_graphs()],
+        "each_connected": [bool(c) for c in
+                           GraphSchedule.periodic(switching_graphs(), 1.0).each_connected],
+        "final_error": {k: v.tolist() for k, v in final.items()},
+        "outcome": outcome,
+    }  # fmt: skip
+    return StudyReport("switching", data, {"switching_distance": fig_t, "switching_final": fig_s},
+                       table)  # fmt: skip
+
+
+# -- saturation --------------------------------------------------------------------
+def _first_below(t: np.ndarray, d: np.ndarray, level: float) -> float:
+    """The first time after which ``d`` stays below ``level`` (inf if it never does)."""
+    above = np.flatnonzero(d >= level)
+    if above.size == 0:
+        return float(t[0])
+    if above[-1] == d.size - 1:
+        return float("inf")
+    return float(t[above[-1] + 1])
+
+
+def saturation_study(*, quick: bool = False, progress: Progress = _quiet) -> StudyReport:
+    """Time to reach ``‖x - x*‖ < 1e-3`` against the input bound ``ū`` (clip)."""
+    game, x_star, x0, graph = _example()
+    bounds = np.geomspace(0.05, 5.0, 3 if quick else 9)
+    t1 = 20.0 if quick else 200.0
+    ts = np.linspace(0.0, t1, 4001)
+    level = 1e-3
+    reach = {k: np.full(bounds.size, np.inf) for k in FIVE_LAWS}
+    free = {}
+    for law_name in FIVE_LAWS:
+        law = _law(law_name)
+        g = graph if law.requires_graph else None
+        res = simulate(game, law, x0, t1, graph=g, ts=ts, save="signals")
+        free[law_name] = _first_below(ts, res.distance_to(x_star), level)
+        for k, bound in enumerate(bounds):
+            try:
+                res = simulate(game, law, x0, t1, graph=g, ts=ts, save="signals",
+                               actuator=saturation(float(bound)))  # fmt: skip
+            except SimulationError:
+                continue
+            reach[law_name][k] = _first_below(ts, res.distance_to(x_star), level)
+        progress(f"{law_name}: {_fmt(reach[law_name][0])} s at ū={bounds[0]:g}, "
+                 f"{_fmt(free[law_name])} s unbounded")  # fmt: skip
+    fig, ax = plot_sweep(bounds, reach, xlabel=r"input bound $\bar u$ (clip)",
+                         ylabel=r"time to reach $\|x - x^*\| < 10^{-3}$",
+                         title="Bounded inputs", logy=True)  # fmt: skip
+    for line, law_name in zip(ax.get_lines(), FIVE_LAWS, strict=False):
+        ax.axhline(free[law_name], color=line.get_color(), ls=":", lw=1)
+    rows = [[k, *(_fmt(v) for v in reach[k]), _fmt(free[k])] for k in FIVE_LAWS]
+    table = _table(["law", *(f"ū={b:.2g}" for b in bounds), "unbounded"], rows)
+    as_json = lambda a: [None if not np.isfinite(v) else float(v) for v in a]  # noqa: E731
+    data = {
+        "bound": bounds.tolist(),
+        "level": level,
+        "t1": t1,
+        "time_to_reach": {k: as_json(v) for k, v in reach.items()},
+        "time_to_reach_unbounded": {k: free[k] for k in FIVE_LAWS},
+        "note": "null: not within 1e-3 by t1 (or diverged)",
+    }
+    return StudyReport("saturation", data, {"saturation": fig}, table)
+
+
+# -- sampling ------------------------------------------------------------------------
+def sampling(*, quick: bool = False, progress: Progress = _quiet) -> StudyReport:
+    """The longest stable sample period per law, and runs at 50% and 95% of it."""
+    game, x_star, x0, graph = _example()
+    t1 = 8.0 if quick else 30.0
+    ts = np.linspace(0.0, t1, 801 if quick else 1501)
+    periods, finals = {}, {}
+    fig, axes = new_axes(figsize=(6.4, 4.4))
+    colors = {}
+    for law_name in FIVE_LAWS:
+        law = _law(law_name)
+        g = graph if law.requires_graph else None
+        bound = max_sample_period(game, law, g, rtol=1e-4 if quick else 1e-6)
+        periods[law_name] = bound.period
+        finals[law_name] = {}
+        for frac, style in ((0.5, "-"), (0.95, "--")):
+            res = simulate(game, law, x0, t1, graph=g, ts=ts, sample_period=frac * bound.period)
+            d = res.distance_to(x_star)
+            finals[law_name][str(frac)] = float(d[-1])
+            kw = {"color": colors[law_name]} if law_name in colors else {}
+            (line,) = axes.semilogy(ts, np.maximum(d, 1e-300), style, lw=1.2, **kw,
+                                    label=f"{LAWS[law_name].title}, {frac:.0%}")  # fmt: skip
+            colors[law_name] = line.get_color()
+        progress(f"{law_name}: Ts* = {bound.period:.4g}")
+    axes.set_xlabel("time $t$")
+    axes.set_ylabel(r"$\|x(t) - x^*\|$")
+    axes.grid(True, which="both", alpha=0.3)
+    axes.set_title(r"Sampled-data control at 50% (solid) and 95% (dashed) of $T_s^*$")
+    axes.legend(fontsize="x-small", frameon=False, ncol=2)
+    rows = [[k, f"{periods[k]:.4g}", _fmt(finals[k]["0.5"]), _fmt(finals[k]["0.95"])]
+            for k in FIVE_LAWS]  # fmt: skip
+    table = _table(["law", "Ts*", f"|x-x*| at t={t1:g}, 50%", "95%"], rows)
+    data = {"max_sample_period": periods, "t1": t1, "final_error": finals,
+            "exact": True}  # fmt: skip
+    return StudyReport("sampling", data, {"sampling": fig}, table)
+
+
+#: Every study by its command-line name.
+STUDIES: dict[str, Study] = {
+    s.name: s
+    for s in (
+        Study("velocity-noise", "noise on the measured velocity", velocity_noise),
+        Study("position-noise", "noise on the measured positions", position_noise),
+        Study("switching", "switching graphs, none connected on its own", switching),
+        Study("saturation", "bounded inputs", saturation_study),
+        Study("sampling", "sampled-data control", sampling),
+    )
+}
+
+
+def run(name: str, *, quick: bool = False, progress: Progress = _quiet) -> StudyReport:
+    """Run the study ``name`` (one of :data:`STUDIES`)."""
+    name = check_choice("study", name, tuple(STUDIES))
+    if not isinstance(quick, bool):
+        raise InputError(f"quick must be True or False, got {quick!r}")
+    return STUDIES[name].compute(quick=quick, progress=progress)
+
+
+def save(report: StudyReport, out_dir: str | os.PathLike, *, dpi: int = 200) -> list[Path]:
+    """Write the figures (PNG and PDF) and ``study.json``; returns the paths."""
+    dpi = check_int("dpi", dpi, minimum=1)
+    written: list[Path] = []
+    with output_directory(out_dir, written) as out:
+        for stem, fig in report.figures.items():
+            for ext in ("png", "pdf"):
+                path = out / f"{stem}.{ext}"
+                fig.savefig(path, dpi=dpi)
+                written.append(path)
+        path = out / "study.json"
+        path.write_text(json.dumps({"study": report.name, **report.data}, indent=2) + "\n")
+        written.append(path)
+    return written

@@ -1,0 +1,100 @@
+"""``nashseek study NAME``: each study runs (quick), writes its figures and study.json."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from nashseek import cli
+from nashseek.experiments import studies
+
+FIGURES = {
+    "velocity-noise": ["velocity_noise"],
+    "position-noise": ["position_noise"],
+    "switching": ["switching_distance", "switching_final"],
+    "saturation": ["saturation"],
+    "sampling": ["sampling"],
+}
+
+
+def test_every_study_has_its_figures_listed():
+    assert set(FIGURES) == set(studies.STUDIES)
+
+
+def _run(name, tmp_path, capsys):
+    out = tmp_path / name
+    assert cli.main(["study", name, "--quick", "--out", str(out), "--dpi", "40"]) == 0
+    printed = capsys.readouterr().out
+    assert f"wrote {2 * len(FIGURES[name]) + 1} files" in printed
+    for stem in FIGURES[name]:
+        assert (out / f"{stem}.png").stat().st_size > 0
+        assert (out / f"{stem}.pdf").stat().st_size > 0
+    data = json.loads((out / "study.json").read_text())
+    assert data["study"] == name
+    return data, printed
+
+
+@pytest.mark.slow
+def test_velocity_noise_study(tmp_path, capsys):
+    data, printed = _run("velocity-noise", tmp_path, capsys)
+    assert set(data["rms_error"]) == {"velocity_feedback", "observer", "filter"}
+    assert len(data["sigma"]) == len(data["rms_error"]["observer"])
+    base = np.array(data["rms_error"]["velocity_feedback"])
+    assert np.all(np.diff(base) > 0)  # the baseline reads the noise
+    for law in ("observer", "filter"):  # the velocity-free laws never do
+        assert len(set(data["rms_error"][law])) == 1
+    assert "velocity_feedback" in printed
+
+
+@pytest.mark.slow
+def test_position_noise_study(tmp_path, capsys):
+    data, _ = _run("position-noise", tmp_path, capsys)
+    assert set(data["rms_error"]) == set(studies.FIVE_LAWS)
+    for values in data["rms_error"].values():
+        assert np.all(np.diff(values) > 0)
+
+
+@pytest.mark.slow
+def test_switching_study(tmp_path, capsys):
+    data, _ = _run("switching", tmp_path, capsys)
+    assert data["each_connected"] == [False, False]
+    assert set(data["final_error"]) == {"distributed_observer", "distributed_filter"}
+    assert all(len(v) == len(data["dwell"]) for v in data["outcome"].values())
+
+
+@pytest.mark.slow
+def test_saturation_study(tmp_path, capsys):
+    data, _ = _run("saturation", tmp_path, capsys)
+    assert set(data["time_to_reach"]) == set(studies.FIVE_LAWS)
+    for law, times in data["time_to_reach"].items():
+        reached = [t for t in times if t is not None]
+        # a larger bound is never slower than the unbounded law by less than nothing
+        assert all(t >= data["time_to_reach_unbounded"][law] - 1e-9 for t in reached)
+
+
+@pytest.mark.slow
+def test_sampling_study(tmp_path, capsys):
+    data, _ = _run("sampling", tmp_path, capsys)
+    periods = data["max_sample_period"]
+    assert set(periods) == set(studies.FIVE_LAWS)
+    # measured: the distributed laws need periods about ten times shorter
+    assert periods["distributed_observer"] < periods["observer"] / 5
+    for law in studies.FIVE_LAWS:
+        assert data["final_error"][law]["0.5"] < 1e-2
+
+
+def test_unknown_study_is_one_line_with_status_2(capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["study", "wind"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "invalid choice: 'wind'" in err
+
+
+def test_run_rejects_a_bad_name_and_flag():
+    with pytest.raises(Exception, match="study must be one of"):
+        studies.run("wind")
+    with pytest.raises(Exception, match="quick must be True or False"):
+        studies.run("sampling", quick="yes")
