@@ -51,4 +51,4 @@ from .laws import filter_based as filter_based  # noqa: E402
 from .laws import observer_based as observer_based  # noqa: E402
 from .laws import velocity_feedback as velocity_feedback  # noqa: E402
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"

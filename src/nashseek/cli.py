@@ -1,9 +1,10 @@
 """The ``nashseek`` command line.
 
-``nashseek reproduce [--out DIR]`` runs the paper's numerical example with all
-four laws and writes figures, CSV data and ``summary.json``; ``analyze`` checks
-the theorems, ``bench`` times the solver and ``study NAME`` runs a robustness
-study.
+``nashseek reproduce [--out DIR] [--animate]`` runs the paper's numerical example
+with all four laws and writes figures, CSV data and ``summary.json`` (and GIF
+animations of the sensors with ``--animate``); ``analyze`` checks
+the theorems, ``bench`` times the solver, ``study NAME`` runs a robustness
+study and ``run EXPERIMENT.toml`` runs an experiment file.
 """
 
 from __future__ import annotations
@@ -12,12 +13,13 @@ import argparse
 import sys
 import time
 from collections.abc import Sequence
+from pathlib import Path
 
 from . import __version__
 from ._graph import Graph
 from ._validation import check_int, check_output_dir, check_real
 from .errors import InputError, NashseekError
-from .experiments import analyze, bench, paper, studies
+from .experiments import analyze, bench, config, paper, studies
 
 GRAPHS = ("ring", "path", "complete", "star")
 
@@ -90,7 +92,9 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         )
 
     example = paper.run(graph=graph, t1=args.t1, on_result=report)
-    written = paper.save(example, args.out, dpi=args.dpi)
+    if args.animate:
+        print("  writing the animations (one GIF per law)", flush=True)
+    written = paper.save(example, args.out, dpi=args.dpi, animate=args.animate)
     print()
     print(example.table())
     print()
@@ -156,6 +160,29 @@ def _cmd_study(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_run(args: argparse.Namespace) -> int:
+    start = time.perf_counter()
+    experiment = config.load(args.experiment)  # every check, before anything runs or is written
+    out = args.out
+    if out is None:
+        out = check_output_dir("--out", f"nashseek-run-{Path(args.experiment).stem}")
+    runs = experiment.n_runs
+    how = "one batch" if experiment.batched else "one by one"
+    print(f"nashseek {__version__}: {args.experiment}, the {experiment.law.name} law, "
+          f"{runs} run{'s' if runs > 1 else ''} ({how})")  # fmt: skip
+    result = config.run(experiment, progress=lambda msg: print(f"  {msg}", flush=True))
+    written = config.save(result, out, dpi=args.dpi)
+    print()
+    print(result.table())
+    print()
+    print(f"wrote {len(written)} files to {out} in {time.perf_counter() - start:.1f} s")
+    failed = [r.index for r in result.runs if not r.ok]
+    if failed:
+        print(f"warning: {len(failed)} of {runs} runs failed: {failed}")
+        return 1
+    return 0
+
+
 def _add_common(p: argparse.ArgumentParser, out_default: str) -> None:
     """Options shared by the commands that run the paper's example."""
     p.add_argument(
@@ -186,10 +213,17 @@ def build_parser() -> argparse.ArgumentParser:
         "reproduce",
         help="run the paper's numerical example with all four laws",
         description="Run the paper's 5-player example with the observer, filter, "
-        "distributed observer and distributed filter laws; write figures (PNG, PDF), "
-        "one CSV per law and summary.json.",
+        "distributed observer and distributed filter laws; write figures (PNG, PDF: "
+        "actions, velocities and the sensors' paths in the plane per law, the graph, the "
+        "distance to the Nash equilibrium), one CSV per law and summary.json.",
     )
     _add_common(rep, "nashseek-reproduce")
+    rep.add_argument(
+        "--animate",
+        action="store_true",
+        help="also write LAW.gif per law: the sensors moving in the plane with their links "
+        "(up to 120 frames, at most 100 dpi; adds some seconds per law)",
+    )
     rep.set_defaults(func=_cmd_reproduce)
 
     ana = sub.add_parser(
@@ -241,6 +275,22 @@ def build_parser() -> argparse.ArgumentParser:
                      help="fewer points, seeds and a shorter horizon")  # fmt: skip
     stu.add_argument("--dpi", type=DPI, default=200, help="PNG resolution (default: %(default)s)")
     stu.set_defaults(func=_cmd_study)
+
+    run = sub.add_parser(
+        "run",
+        help="run an experiment written as a TOML file (game, graph, law, run, sweep)",
+        description="Run the experiment described by a TOML file: [game] factory and args, "
+        "[graph], [law] name and gains, [run] t1, x0 and options, and an optional [sweep] "
+        "over dotted keys (see nashseek.experiments.config). The file is validated "
+        "completely first; a bad file gets one line naming the key. Writes config.toml "
+        "(every default filled in), summary.json, one CSV per run and distance.png/.pdf. "
+        "Exit status 1 if a run failed, 2 on a bad file.",
+    )
+    run.add_argument("experiment", metavar="EXPERIMENT.toml", help="the experiment file")
+    run.add_argument("--out", type=OUT_DIR, default=None,
+                     help="output directory (default: nashseek-run-STEM of the file)")  # fmt: skip
+    run.add_argument("--dpi", type=DPI, default=200, help="PNG resolution (default: %(default)s)")
+    run.set_defaults(func=_cmd_run)
     return parser
 
 

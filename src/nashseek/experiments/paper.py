@@ -38,7 +38,14 @@ from .._validation import check_int, check_real
 from ..errors import InputError
 from ..games import PAPER_X0, connectivity_game
 from ..laws import LAWS, SeekingLaw
-from ..plotting import plot_distance, plot_graph, plot_positions, plot_velocities
+from ..plotting import animate as write_animation
+from ..plotting import (
+    plot_distance,
+    plot_graph,
+    plot_plane,
+    plot_positions,
+    plot_velocities,
+)
 from ._files import output_directory
 
 __all__ = [
@@ -185,19 +192,31 @@ def run(
     return PaperExample(x_star=x_star, x0=x0, graph=graph, t1=float(t1), results=results)
 
 
-def save(example: PaperExample, out_dir: str | os.PathLike, *, dpi: int = 200) -> list[Path]:
+#: Most frames of an animation, and its resolution cap (a GIF at 200 dpi is large).
+ANIMATION_FRAMES = 120
+ANIMATION_DPI = 100
+
+
+def save(
+    example: PaperExample, out_dir: str | os.PathLike, *, dpi: int = 200, animate: bool = False
+) -> list[Path]:
     """Write figures (PNG and PDF), one CSV per law and ``summary.json``.
 
-    Returns the paths written.
+    Per law: ``<law>_positions``, ``<law>_velocities`` and ``<law>_plane``
+    (the sensors' paths in the plane) as PNG and PDF, and ``<law>.csv``.
+    ``animate=True`` also writes ``<law>.gif``, the sensors moving with their
+    links (up to 120 frames, at ``min(dpi, 100)`` dpi). Returns the paths written.
     """
     dpi = check_int("dpi", dpi, minimum=1)
+    if not isinstance(animate, bool | np.bool_):
+        raise InputError(f"animate must be True or False, got {animate!r}")
     written: list[Path] = []
     with output_directory(out_dir, written) as out:
-        _write(example, out, dpi, written)
+        _write(example, out, dpi, written, animate=bool(animate))
     return written
 
 
-def _write(example, out: Path, dpi: int, written: list[Path]) -> None:
+def _write(example, out: Path, dpi: int, written: list[Path], *, animate: bool = False) -> None:
 
     def savefig(fig, stem: str) -> None:
         for ext in ("png", "pdf"):
@@ -211,6 +230,17 @@ def _write(example, out: Path, dpi: int, written: list[Path]) -> None:
         savefig(fig, f"{name}_positions")
         fig, _ = plot_velocities(res, title=f"Velocities: {title}")
         savefig(fig, f"{name}_velocities")
+        # links only where the law uses the graph (the centralised laws do not)
+        uses_graph = LAWS[name].requires_graph
+        fig, _ = plot_plane(res, x_star=example.x_star, title=f"Sensors in the plane: {title}",
+                            links="final" if uses_graph else None)  # fmt: skip
+        savefig(fig, f"{name}_plane")
+        if animate:
+            path = out / f"{name}.gif"
+            write_animation(res, path, frames=min(len(res.t), ANIMATION_FRAMES),
+                            x_star=example.x_star, dpi=min(dpi, ANIMATION_DPI),
+                            links=uses_graph)  # fmt: skip
+            written.append(path)
         path = out / f"{name}.csv"
         res.to_csv(path)
         written.append(path)

@@ -194,7 +194,7 @@ def switching(*, quick: bool = False, progress: Progress = _quiet) -> StudyRepor
         if dwell in shown:
             style = "-" if law_name == "distributed_observer" else "--"
             ax_t.semilogy(ts, np.maximum(d, 1e-300), style, lw=1.3,
-                          label=f"{LAWS[law_name].title}, dwell {dwell:g}")  # fmt: skip
+                          label=f"{LAWS[law_name].title}, dwell {dwell:.2g}")  # fmt: skip
     ax_t.set_xlabel("time $t$")
     ax_t.set_ylabel(r"$\|x(t) - x^*\|$")
     ax_t.grid(True, which="both", alpha=0.3)
@@ -237,6 +237,7 @@ def saturation_study(*, quick: bool = False, progress: Progress = _quiet) -> Stu
     ts = np.linspace(0.0, t1, 4001)
     level = 1e-3
     reach = {k: np.full(bounds.size, np.inf) for k in FIVE_LAWS}
+    outcome: dict[str, list[str]] = {k: [] for k in FIVE_LAWS}
     free = {}
     for law_name in FIVE_LAWS:
         law = _law(law_name)
@@ -247,9 +248,12 @@ def saturation_study(*, quick: bool = False, progress: Progress = _quiet) -> Stu
             try:
                 res = simulate(game, law, x0, t1, graph=g, ts=ts, save="signals",
                                actuator=saturation(float(bound)))  # fmt: skip
-            except SimulationError:
+            except SimulationError as err:
+                outcome[law_name].append(f"diverged at t = {err.time:.3g}")
                 continue
             reach[law_name][k] = _first_below(ts, res.distance_to(x_star), level)
+            outcome[law_name].append("reached" if np.isfinite(reach[law_name][k]) else
+                                     f"not within {level:g} by t1")  # fmt: skip
         progress(f"{law_name}: {_fmt(reach[law_name][0])} s at ū={bounds[0]:g}, "
                  f"{_fmt(free[law_name])} s unbounded")  # fmt: skip
     fig, ax = plot_sweep(bounds, reach, xlabel=r"input bound $\bar u$ (clip)",
@@ -266,7 +270,8 @@ def saturation_study(*, quick: bool = False, progress: Progress = _quiet) -> Stu
         "t1": t1,
         "time_to_reach": {k: as_json(v) for k, v in reach.items()},
         "time_to_reach_unbounded": {k: free[k] for k in FIVE_LAWS},
-        "note": "null: not within 1e-3 by t1 (or diverged)",
+        "outcome": outcome,
+        "note": "null: not within 1e-3 by t1, or diverged (see outcome)",
     }
     return StudyReport("saturation", data, {"saturation": fig}, table)
 

@@ -1,0 +1,85 @@
+site_name: nashseek
+site_description: Nash equilibrium seeking for games of second-order players without velocity measurement
+repo_url: https://github.com/nashseek/nashseek
+docs_dir: docs
+strict: true
+
+theme:
+  name: material
+  features:
+    - navigation.sections
+    - navigation.top
+    - content.code.copy
+  palette:
+    - scheme: default
+      primary: indigo
+
+markdown_extensions:
+  - admonition
+  - tables
+  - toc:
+      permalink: true
+  - pymdownx.arithmatex:
+      generic: true
+  - pymdownx.highlight
+  - pymdownx.superfences
+  - pymdownx.snippets:
+      base_path: ["."]
+      check_paths: true
+
+extra_javascript:
+  - https://cdn.jsdelivr.net/npm/mathjax@3/es5/tex-mml-chtml.js
+
+plugins:
+  - search
+  - mkdocs-jupyter:
+      include: ["tutorials/*.py"]
+      execute: true
+      allow_errors: false
+      include_source: true
+  - mkdocstrings:
+      handlers:
+        python:
+          paths: [src]
+          options:
+            docstring_style: numpy
+            show_source: false
+            show_root_heading: true
+            show_root_full_path: false
+            members_order: source
+            heading_level: 2
+            merge_init_into_class: true
+            show_signature_annotations: true
+            separate_signature: true
+            filters: ["!^_"]
+
+not_in_nav: |
+  figures/
+
+nav:
+  - Home: index.md
+  - Tutorials:
+      - The paper's example: tutorials/01_paper_example.py
+      - Your own game: tutorials/02_your_own_game.py
+      - Distributed laws and graphs: tutorials/03_distributed.py
+      - Theorems against reality: tutorials/04_theorems.py
+      - Tuning gains: tutorials/05_tuning.py
+      - Noise, switching, saturation, sampling: tutorials/06_beyond.py
+      - Batches and large networks: tutorials/07_batches.py
+  - Guides:
+      - Architecture: architecture.md
+      - Analysis: analysis.md
+      - Robustness studies: studies.md
+      - Experiments from files: experiments.md
+      - Performance: performance.md
+  - Reference:
+      - Simulation: api/simulation.md
+      - Games and graphs: api/games.md
+      - Laws: api/laws.md
+      - Signal models: api/models.md
+      - Analysis: api/analysis.md
+      - Plotting: api/plotting.md
+      - Errors: api/errors.md
+      - The paper in code: paper.md
+      - How to cite: cite.md
+      - Changelog: changelog.md
