@@ -56,7 +56,9 @@ def test_exit_code_and_report(reproduced):
 
 
 @pytest.mark.parametrize(
-    "stem", [f"{law}_{what}" for law in LAWS for what in ("positions", "velocities")] + ["graph"]
+    "stem",
+    [f"{law}_{what}" for law in LAWS for what in ("positions", "velocities", "plane")]
+    + ["graph", "distance"],
 )
 def test_figures(reproduced, stem):
     _, out, _ = reproduced

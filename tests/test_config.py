@@ -73,8 +73,9 @@ def test_example_runs_and_writes_its_files(examples, path):
         assert isinstance(entry["converged"], bool)
         header, data = read_csv(out / f"run-{i:03d}.csv")
         n = len(x_star)
-        assert header == ["t"] + [f"x{c}" for c in range(1, n + 1)] + [f"v{c}" for c in
-                                                                         range(1, n + 1)]  # fmt: skip
+        assert header == ["t"] + [f"x{c}" for c in range(1, n + 1)] + [
+            f"v{c}" for c in range(1, n + 1)
+        ]
         assert data.shape == (experiment.run.samples, 1 + 2 * n)
         assert data[0, 0] == 0.0 and data[-1, 0] == experiment.run.t1
         np.testing.assert_array_equal(data[-1, 1 : n + 1], entry["final_x"])
@@ -117,19 +118,42 @@ def test_a_batched_sweep_equals_the_runs_one_by_one(examples):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["mode"] == "batch"
     game = ns.games.Cournot(**spec["game"]["args"])
-    (key, values), = spec["sweep"].items()  # fmt: skip
+    ((key, values),) = spec["sweep"].items()
     assert key.startswith("law.gains.")
     for i, value in enumerate(values):
         gains = {**spec["law"]["gains"], key.removeprefix("law.gains."): value}
         law = LAWS[spec["law"]["name"]].default(**gains)
-        one = ns.simulate(game, law, np.zeros(game.n), spec["run"]["t1"], graph=ns.Graph.ring(game.n),
-                          n_points=spec["run"]["samples"])  # fmt: skip
+        one = ns.simulate(
+            game,
+            law,
+            np.zeros(game.n),
+            spec["run"]["t1"],
+            graph=ns.Graph.ring(game.n),
+            n_points=spec["run"]["samples"],
+        )
         entry = summary["runs"][i]
         assert entry["params"] == {key: value}
         np.testing.assert_allclose(entry["final_x"], one.final_x, rtol=0, atol=1e-12)
         _, data = read_csv(out / f"run-{i:03d}.csv")
         np.testing.assert_allclose(data[:, 1 : 1 + game.n], one.x, rtol=0, atol=1e-12)
         np.testing.assert_allclose(data[:, 1 + game.n :], one.v, rtol=0, atol=1e-12)
+
+
+def test_a_failed_run_is_recorded_and_the_others_kept(tmp_path):
+    # the structure of examples/cournot-sweep.toml, so the compiled batch is reused
+    text = (ROOT / "examples" / "cournot-sweep.toml").read_text()
+    text = text.replace("t1 = 8.0", "t1 = 400.0").replace("[50.0,", "[0.01,")
+    (tmp_path / "unstable.toml").write_text(text)
+    out = tmp_path / "out"
+    rc, stdout, _ = run_cli(tmp_path / "unstable.toml", "--out", out)
+    assert rc == 1 and "1 of 3 runs failed: [0]" in stdout
+    summary = json.loads((out / "summary.json").read_text())
+    first, *rest = summary["runs"]
+    assert "diverged" in first["status"] and first["final_x"] is None
+    assert first["x_error"] is None and first["converged"] is False
+    assert not (out / "run-000.csv").exists()
+    assert all(r["status"] == "ok" and r["converged"] for r in rest)
+    assert (out / "run-001.csv").exists() and (out / "distance.png").exists()
 
 
 SEQUENTIAL = """
@@ -165,13 +189,20 @@ def test_a_sequential_sweep_runs_in_product_order(tmp_path, monkeypatch):
     for i, (x0, bound) in enumerate(expected):
         entry = summary["runs"][i]
         assert entry["params"] == {"run.x0": x0, "run.saturation.bound": bound}
-        one = ns.simulate(game, LAWS["observer"].default(), x0, 2.0, n_points=21,
-                          actuator=ns.saturation(bound, "tanh"))  # fmt: skip
+        one = ns.simulate(
+            game,
+            LAWS["observer"].default(),
+            x0,
+            2.0,
+            n_points=21,
+            actuator=ns.saturation(bound, "tanh"),
+        )
         np.testing.assert_allclose(entry["final_x"], one.final_x, rtol=0, atol=1e-12)
         header, data = read_csv(out / f"run-{i:03d}.csv")
         assert header == list(one.columns())
-        np.testing.assert_allclose(data, np.column_stack(list(one.columns().values())),
-                                   rtol=0, atol=1e-12)  # fmt: skip
+        np.testing.assert_allclose(
+            data, np.column_stack(list(one.columns().values())), rtol=0, atol=1e-12
+        )
     resolved = config.load(out / "config.toml")
     assert resolved == config.load(tmp_path / "seq.toml")
     assert resolved.run.x0 is None  # swept, so not in [run]
@@ -205,47 +236,74 @@ BAD = {
     "unknown table": (BASE + "\n[runs]\nt1 = 2\n", "runs: unknown key"),
     "wrong type": (edit("t1 = 1.0", 't1 = "ten"'), "run.t1: expected a number, got 'ten'"),
     "negative": (edit("t1 = 1.0", "t1 = -1.0"), "run.t1: expected a number > 0"),
-    "table expected": ('law = "observer"\n' + edit('[law]\nname = "distributed_filter"', ""),
-                       "law: expected a table, got 'observer'"),  # fmt: skip
+    "table expected": (
+        'law = "observer"\n' + edit('[law]\nname = "distributed_filter"', ""),
+        "law: expected a table, got 'observer'",
+    ),
     "missing t1": (edit("t1 = 1.0\n", ""), "run.t1: required key is missing"),
     "unknown law": (edit('name = "distributed_filter"', 'name = "gradient_play"'), "law.name"),
-    "unknown gain": (edit('name = "distributed_filter"', 'name = "distributed_filter"\n'
-                          "gains = { k9 = 1.0 }"), "law.gains.k9"),  # fmt: skip
-    "bad gain": (edit('name = "distributed_filter"', 'name = "distributed_filter"\n'
-                      "gains = { k1 = 0 }"), "law.gains.k1: expected a number > 0"),  # fmt: skip
+    "unknown gain": (
+        edit('name = "distributed_filter"', 'name = "distributed_filter"\ngains = { k9 = 1.0 }'),
+        "law.gains.k9",
+    ),
+    "bad gain": (
+        edit('name = "distributed_filter"', 'name = "distributed_filter"\ngains = { k1 = 0 }'),
+        "law.gains.k1: expected a number > 0",
+    ),
     "no graph": (edit('[graph]\nkind = "ring"\n', ""), "graph: the distributed_filter law"),
     "graph too small": (edit('kind = "ring"', "edges = [[0, 1], [1, 7]]"), "graph.edges"),
     "graph kind": (edit('kind = "ring"', 'kind = "hexagon"'), "graph.kind: expected one of"),
-    "graph not a pair": (edit('kind = "ring"', "edges = [[0, 1, 2]]"), "graph.edges[0]"),
-    "no regular graph": (edit('kind = "ring"', 'kind = "random_regular"\ndegree = 3'),
-                         "graph.degree"),  # fmt: skip
-    "disconnected": (edit('kind = "ring"', "edges = [[0, 1], [2, 3], [3, 4]]"),
-                     "graph: graph is disconnected"),  # fmt: skip
+    "graph not a pair": (
+        edit('kind = "ring"', "edges = [[0, 1], [0, 1, 2]]"),
+        "graph.edges[1]: expected a pair [i, j]",
+    ),
+    "no regular graph": (
+        edit('kind = "ring"', 'kind = "random_regular"\ndegree = 3'),
+        "graph.degree",
+    ),
+    "disconnected": (
+        edit('kind = "ring"', "edges = [[0, 1], [2, 3], [3, 4]]"),
+        "graph: graph is disconnected",
+    ),
     "x0 length": (edit('x0 = "zeros"', "x0 = [1.0, 2.0, 3.0]"), "run.x0: expected 5 numbers"),
     "x0 type": (edit('x0 = "zeros"', 'x0 = "ones"'), "run.x0: expected a list of numbers"),
     "solver": (edit("samples = 11", 'samples = 11\nsolver = "euler"'), "run.solver"),
-    "noise and solver": (edit("samples = 11", 'samples = 11\nsolver = "tsit5"\n'
-                              "noise = { sigma_x = 0.1 }"), "run.solver"),  # fmt: skip
-    "noise key": (edit("samples = 11", "samples = 11\nnoise = { sigma = 0.1 }"),
-                  "run.noise.sigma: unknown key"),  # fmt: skip
+    "noise and solver": (
+        edit("samples = 11", 'samples = 11\nsolver = "tsit5"\nnoise = { sigma_x = 0.1 }'),
+        "run.solver",
+    ),
+    "noise key": (
+        edit("samples = 11", "samples = 11\nnoise = { sigma = 0.1 }"),
+        "run.noise.sigma: unknown key",
+    ),
     "no module": (edit('"nashseek.games:Cournot"', '"nosuchmodule:f"'), "game.factory"),
     "bad factory": (edit('"nashseek.games:Cournot"', '"Cournot"'), "game.factory"),
-    "no attribute": (edit('"nashseek.games:Cournot"', '"nashseek.games:Bertrand"'),
-                     "game.factory"),  # fmt: skip
-    "not callable": (edit('"nashseek.games:Cournot"', '"nashseek.games:PAPER_X0"'),
-                     "game.factory: 'nashseek.games:PAPER_X0' is not callable"),  # fmt: skip
-    "not a game": (edit('"nashseek.games:Cournot"', '"builtins:dict"'),
-                   "game.factory: builtins:dict returned a dict, not a nashseek game"),  # fmt: skip
+    "no attribute": (
+        edit('"nashseek.games:Cournot"', '"nashseek.games:Bertrand"'),
+        "game.factory",
+    ),
+    "not callable": (
+        edit('"nashseek.games:Cournot"', '"nashseek.games:PAPER_X0"'),
+        "game.factory: 'nashseek.games:PAPER_X0' is not callable",
+    ),
+    "not a game": (
+        edit('"nashseek.games:Cournot"', '"builtins:dict"'),
+        "game.factory: builtins:dict returned a dict, not a nashseek game",
+    ),
     "bad args": (edit("a = 20.0,", "e = 1.0, a = 20.0,"), "game.args"),
     "syntax": (edit("t1 = 1.0", "t1 = = 1.0"), "invalid TOML"),
     "sweep key": (BASE + '\n[sweep]\n"law.gains.k9" = [1.0, 2.0]\n', 'sweep."law.gains.k9"'),
     "sweep table": (BASE + '\n[sweep]\n"run.speed" = [1.0, 2.0]\n', 'sweep."run.speed"'),
     "sweep empty": (BASE + '\n[sweep]\n"law.gains.k3" = []\n', 'sweep."law.gains.k3"'),
     "sweep not a list": (BASE + '\n[sweep]\n"law.gains.k3" = 5.0\n', 'sweep."law.gains.k3"'),
-    "sweep value": (BASE + '\n[sweep]\n"law.gains.k3" = [50.0, -1.0]\n',
-                    "law.gains.k3 (sweep run 1: law.gains.k3 = -1.0): expected a number > 0"),  # fmt: skip
-    "sweep shape": (BASE + '\n[sweep]\n"run.x0" = [[0, 0, 0, 0, 0], [1, 2]]\n',
-                    "run.x0 (sweep run 1"),  # fmt: skip
+    "sweep value": (
+        BASE + '\n[sweep]\n"law.gains.k3" = [50.0, -1.0]\n',
+        "law.gains.k3 (sweep run 1: law.gains.k3 = -1.0): expected a number > 0",
+    ),
+    "sweep shape": (
+        BASE + '\n[sweep]\n"run.x0" = [[0, 0, 0, 0, 0], [1, 2]]\n',
+        "run.x0 (sweep run 1",
+    ),
 }
 
 
@@ -281,8 +339,15 @@ def test_a_missing_file(tmp_path):
 def test_the_schema_rejects_unknown_keys_everywhere():
     for table in ("game", "law", "run", "graph"):
         assert config.Experiment.model_fields[table].annotation is not None
-    for model in (config.Experiment, config.GameConfig, config.GraphConfig, config.LawConfig,
-                  config.RunConfig, config.NoiseConfig, config.SaturationConfig):  # fmt: skip
+    for model in (
+        config.Experiment,
+        config.GameConfig,
+        config.GraphConfig,
+        config.LawConfig,
+        config.RunConfig,
+        config.NoiseConfig,
+        config.SaturationConfig,
+    ):
         assert model.model_config["extra"] == "forbid"
 
 
@@ -292,8 +357,10 @@ def test_the_defaults_fill_in_and_round_trip():
     assert exp.run.samples == 11 and exp.run.v0 == "zeros" and exp.run.solver == "tsit5"
     assert not exp.batched and exp.n_runs == 1
     assert config.loads(exp.to_toml()) == exp
-    swept = config.loads(BASE + '\n[sweep]\n"law.gains.k3" = [50.0, 100.0]\n"run.x0" = '
-                         "[[0, 0, 0, 0, 0], [1, 1, 1, 1, 1]]\n")  # fmt: skip
+    swept = config.loads(
+        BASE + '\n[sweep]\n"law.gains.k3" = [50.0, 100.0]\n"run.x0" = '
+        "[[0, 0, 0, 0, 0], [1, 1, 1, 1, 1]]\n"
+    )
     assert swept.batched and swept.n_runs == 4
     assert swept.law.gains["k3"] == 200.0  # the base value; the sweep overrides it
     assert config.loads(swept.to_toml()) == swept

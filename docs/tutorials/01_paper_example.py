@@ -60,6 +60,21 @@ fig, ax = ns.plotting.plot_distance(example.results, x_star, title="Distance to 
 fig
 
 # %% [markdown]
+# ## The sensors in their plane
+#
+# Each sensor's action is a point in the plane. `plot_plane` draws each path from a hollow circle
+# (start) to a filled one (end), the equilibrium as stars, and the communication links (here at
+# the start positions) of the distributed law:
+
+# %%
+res = example.results["distributed_filter"]
+fig, ax = ns.plotting.plot_plane(res, x_star=x_star, links="start")
+fig
+
+# %% [markdown]
+# `ns.plotting.animate(res, "sensors.gif", x_star=x_star)` writes the same as an animation
+# (`nashseek reproduce --animate` writes one per law).
+#
 # The distributed laws are a little slower: each player evaluates its gradient at its
 # *estimate* $z_i$ of everyone's positions, which its neighbours' estimates and the leader-following
 # consensus of (dd3) keep close to the truth. The communication graph:

@@ -10,10 +10,13 @@ study and ``run EXPERIMENT.toml`` runs an experiment file.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
+
+from tqdm import tqdm
 
 from . import __version__
 from ._graph import Graph
@@ -75,6 +78,19 @@ class _Parser(argparse.ArgumentParser):
         return super().parse_known_args(args, namespace)
 
 
+@contextlib.contextmanager
+def _progress(total: int | None, desc: str):
+    """A progress bar (on stderr) whose callback prints a line and advances the bar."""
+    with tqdm(total=total, desc=desc, unit="step", file=sys.stderr, leave=False) as bar:
+
+        def say(msg: str) -> None:
+            bar.write(f"  {msg}", file=sys.stdout)
+            sys.stdout.flush()
+            bar.update(1)
+
+        yield say
+
+
 def _graph(name: str):
     return getattr(Graph, name)(5)
 
@@ -84,14 +100,15 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     graph = paper.default_graph() if args.graph is None else _graph(args.graph)
     print(f"nashseek {__version__}: the paper's example (Section V), graph {graph.name}")
 
-    def report(name, res):
-        print(
-            f"  {name:<22} done in {res.stats['wall_time_s']:.1f} s "
-            f"({res.stats['num_steps']} {res.stats['solver']} steps)",
-            flush=True,
-        )
+    with _progress(len(paper.LAW_NAMES), "reproduce") as say:
 
-    example = paper.run(graph=graph, t1=args.t1, on_result=report)
+        def report(name, res):
+            say(
+                f"{name:<22} done in {res.stats['wall_time_s']:.1f} s "
+                f"({res.stats['num_steps']} {res.stats['solver']} steps)"
+            )
+
+        example = paper.run(graph=graph, t1=args.t1, on_result=report)
     if args.animate:
         print("  writing the animations (one GIF per law)", flush=True)
     written = paper.save(example, args.out, dpi=args.dpi, animate=args.animate)
@@ -114,13 +131,10 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     graph = None if args.graph is None else _graph(args.graph)
     print(f"nashseek {__version__}: analysis of the paper's example (Theorems 1-4)")
-    report = analyze.run(
-        graph=graph,
-        t1=args.t1,
-        map_points=args.map_points,
-        seed=args.seed,
-        on_progress=lambda msg: print(f"  {msg}", flush=True),
-    )
+    with _progress(4 * len(paper.LAW_NAMES), "analyze") as say:
+        report = analyze.run(
+            graph=graph, t1=args.t1, map_points=args.map_points, seed=args.seed, on_progress=say
+        )
     written = analyze.save(report, args.out, dpi=args.dpi)
     print()
     print(report.table())
@@ -133,7 +147,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     mode = "quick" if args.quick else "full"
     print(f"nashseek {__version__}: benchmarks against scipy solve_ivp ({mode})")
-    report = bench.run(quick=args.quick, on_progress=lambda msg: print(f"  {msg}", flush=True))
+    with _progress(None, "bench") as say:
+        report = bench.run(quick=args.quick, on_progress=say)
     written = bench.save(report, args.out)
     print()
     print(report.table())
@@ -148,9 +163,8 @@ def _cmd_study(args: argparse.Namespace) -> int:
     mode = " (quick)" if args.quick else ""
     print(f"nashseek {__version__}: study {study.name}, {study.title}, on the paper's example"
           f"{mode}")  # fmt: skip
-    report = studies.run(
-        args.name, quick=args.quick, progress=lambda msg: print(f"  {msg}", flush=True)
-    )
+    with _progress(len(study.laws), study.name) as say:
+        report = studies.run(args.name, quick=args.quick, progress=say)
     out = args.out if args.out is not None else check_output_dir("--out", f"nashseek-{args.name}")
     written = studies.save(report, out, dpi=args.dpi)
     print()
@@ -170,7 +184,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     how = "one batch" if experiment.batched else "one by one"
     print(f"nashseek {__version__}: {args.experiment}, the {experiment.law.name} law, "
           f"{runs} run{'s' if runs > 1 else ''} ({how})")  # fmt: skip
-    result = config.run(experiment, progress=lambda msg: print(f"  {msg}", flush=True))
+    with _progress(runs, "run") as say:
+        result = config.run(experiment, progress=say)
     written = config.save(result, out, dpi=args.dpi)
     print()
     print(result.table())
@@ -180,6 +195,25 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if failed:
         print(f"warning: {len(failed)} of {runs} runs failed: {failed}")
         return 1
+    return 0
+
+
+def _cmd_games(args: argparse.Namespace) -> int:
+    import inspect
+
+    from . import games
+
+    print('Built-in games (use them in a TOML experiment as factory = "nashseek.games:NAME"):')
+    print()
+    for name, factory in games.BUILTIN.items():
+        summary = (inspect.getdoc(factory) or "").split("\n\n")[0].replace("\n", " ")
+        sig = inspect.signature(factory)
+        plain = sig.replace(
+            parameters=[p.replace(annotation=p.empty) for p in sig.parameters.values()],
+            return_annotation=sig.empty,
+        )
+        print(f"  {name}{plain}")
+        print(f"      {summary.replace('``', '').replace(':func:', '')}")
     return 0
 
 
@@ -275,6 +309,13 @@ def build_parser() -> argparse.ArgumentParser:
                      help="fewer points, seeds and a shorter horizon")  # fmt: skip
     stu.add_argument("--dpi", type=DPI, default=200, help="PNG resolution (default: %(default)s)")
     stu.set_defaults(func=_cmd_study)
+
+    gam = sub.add_parser(
+        "games",
+        help="list the built-in games",
+        description="List the built-in games of nashseek.games with their arguments.",
+    )
+    gam.set_defaults(func=_cmd_games)
 
     run = sub.add_parser(
         "run",

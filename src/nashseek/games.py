@@ -28,6 +28,7 @@ __all__ = [
     "Cournot",
     "random_quadratic_game",
     "PAPER_X0",
+    "BUILTIN",
 ]
 
 #: The initial actions of the paper's example (Section V).
@@ -208,3 +209,11 @@ class Cournot(AbstractGame):
         w = 1.0 / (b + 2 * d)
         Q = np.sum((a - c) * w) / (1.0 + b * np.sum(w))
         return (a - c - b * Q) * w
+
+
+#: The built-in games by name (``nashseek games`` lists them; a TOML experiment names one as
+#: ``factory = "nashseek.games:NAME"``).
+BUILTIN = {
+    f.__name__: f
+    for f in (connectivity_game, connectivity_game_quadratic, Cournot, random_quadratic_game)
+}

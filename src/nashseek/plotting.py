@@ -297,7 +297,7 @@ def plot_sweep(
 
 # -- sensors in their plane ---------------------------------------------------
 _LINKS = ("start", "final")
-_LINK_STYLE = {"colors": "0.6", "linewidths": 0.8, "zorder": 1}
+_LINK_COLOR = "0.6"
 
 
 def _plane_data(result: Any, x_star: Any, graph: Any, what: str):
@@ -329,6 +329,13 @@ def _plane_data(result: Any, x_star: Any, graph: Any, what: str):
     return pos, star, edges
 
 
+def _link_lines(segments: np.ndarray, **kwargs: Any):
+    """Thin grey lines: the communication links."""
+    from matplotlib.collections import LineCollection
+
+    return LineCollection(segments, colors=_LINK_COLOR, linewidths=0.8, zorder=1, **kwargs)  # type: ignore[arg-type]
+
+
 def _segments(points: np.ndarray, edges) -> np.ndarray:
     """Line segments ``(|E|, 2, 2)`` between the players' ``points`` ``(N, 2)``."""
     if not edges:
@@ -352,7 +359,7 @@ def _plane_legend(ax, colors, *, star: bool, links: bool, end: str = "end") -> N
             Line2D([], [], marker="*", color=key, mec="k", ms=10, ls="none", label="$x^*$")
         )
     if links:
-        handles.append(Line2D([], [], color=_LINK_STYLE["colors"], lw=0.8, label="link"))
+        handles.append(Line2D([], [], color=_LINK_COLOR, lw=0.8, label="link"))
     ax.legend(handles=handles, title="player", fontsize="small", title_fontsize="small",
               loc="center left", bbox_to_anchor=(1.02, 0.5), frameon=False)  # fmt: skip
 
@@ -390,8 +397,6 @@ def plot_plane(
     pos, star, edges = _plane_data(result, x_star, graph, "plot_plane")
     if links is not None and links not in _LINKS:
         raise InputError(f"links must be 'start', 'final' or None, got {links!r}")
-    from matplotlib.collections import LineCollection
-
     fig, ax = new_axes(ax, figsize=(6.4, 4.8))
     colors = _player_colors(pos.shape[1])
     for i, c in enumerate(colors):
@@ -404,7 +409,7 @@ def plot_plane(
     drawn = links is not None and len(edges) > 0
     if drawn:
         at = pos[0] if links == "start" else pos[-1]
-        ax.add_collection(LineCollection(_segments(at, edges), gid="links", **_LINK_STYLE))
+        ax.add_collection(_link_lines(_segments(at, edges), gid="links"))
     _plane_axes(ax)
     if title is None:
         title = result.strategy.title
@@ -426,13 +431,15 @@ def _frame_indices(n_saved: int, frames: Any) -> np.ndarray:
     return np.round(np.linspace(0, n_saved - 1, frames)).astype(int)
 
 
-def _movie_writer(path: Any, fps: int):
+def _movie_writer(value: Any, fps: int):
+    """The target path and a movie writer for its suffix."""
     from matplotlib import animation
 
-    if not isinstance(path, str | os.PathLike) or not os.fspath(path):
-        raise InputError(f"path must be a file path ending in .gif or .mp4, got {path!r}")
-    path = Path(path)
+    if not isinstance(value, str | os.PathLike) or not os.fspath(value):
+        raise InputError(f"path must be a file path ending in .gif or .mp4, got {value!r}")
+    path = Path(value)
     suffix = path.suffix.lower()
+    writer: animation.AbstractMovieWriter
     if suffix == ".gif":
         writer = animation.PillowWriter(fps=fps)
     elif suffix == ".mp4":
@@ -488,12 +495,12 @@ def animate(
     if not links:
         edges = []
     idx = _frame_indices(len(result.t), frames)
-    path, writer = _movie_writer(path, fps)
+    target, writer = _movie_writer(path, fps)
 
     from matplotlib import animation
     from matplotlib.collections import LineCollection
     from matplotlib.colors import to_rgba
-    from tqdm.auto import tqdm
+    from tqdm import tqdm
 
     T, N, _ = pos.shape
     colors = _player_colors(N)
@@ -513,7 +520,7 @@ def animate(
     _plane_legend(ax, colors, star=star is not None, links=len(edges) > 0, end="now")
 
     # what moves: trails, links, players; x* is redrawn too, so that it stays on top
-    link_lines = LineCollection(_segments(pos[0], edges), **_LINK_STYLE)
+    link_lines = _link_lines(_segments(pos[0], edges))
     trails = LineCollection([], linewidths=1.8, zorder=2, capstyle="butt")
     moving = [ax.add_collection(link_lines), ax.add_collection(trails)]
     heads = [ax.plot(*pos[0, i], "o", color=c, mec="k", mew=0.6, ms=8, zorder=4)[0]
@@ -571,12 +578,12 @@ def animate(
     )
     # a temporary name beside the target (same suffix: the writers go by it); the
     # writer creates the file, so it gets the usual permissions
-    tmp = path.with_name(f".{path.stem}.partial-{uuid.uuid4().hex[:12]}{path.suffix}")
-    bar = tqdm(total=len(idx), unit="frame", desc=path.name, disable=not progress)
+    tmp = target.with_name(f".{target.stem}.partial-{uuid.uuid4().hex[:12]}{target.suffix}")
+    bar = tqdm(total=len(idx), unit="frame", desc=target.name, disable=not progress)
     try:
         anim.save(tmp, writer=writer, dpi=dpi, progress_callback=lambda i, n: bar.update(1))
-        os.replace(tmp, path)
+        os.replace(tmp, target)
     finally:
         bar.close()
         tmp.unlink(missing_ok=True)
-    return path
+    return target

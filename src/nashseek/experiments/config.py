@@ -98,8 +98,14 @@ from typing import Annotated, Any, Literal, get_args, get_origin
 import networkx as nx
 import numpy as np
 import tomli_w
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
-from pydantic import model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 from pydantic_core import PydanticCustomError
 
 from .._actuator import saturation
@@ -185,8 +191,10 @@ class GameConfig(_Table):
             raise PydanticCustomError(
                 "config",
                 "{message}",
-                {"message": f"expected 'module:callable', e.g. "
-                 f"'nashseek.games:connectivity_game', got {value!r}"},  # fmt: skip
+                {
+                    "message": f"expected 'module:callable', e.g. "
+                    f"'nashseek.games:connectivity_game', got {value!r}"
+                },
             )
         return value
 
@@ -195,9 +203,23 @@ class GraphConfig(_Table):
     """``[graph]``: a standard topology on the game's players, or an edge list."""
 
     kind: Literal["ring", "path", "star", "complete", "random_regular", "edges"]
-    edges: list[Annotated[list[int], Field(min_length=2, max_length=2)]] | None = None
+    edges: list[list[int]] | None = None
     degree: Annotated[int, Field(ge=0)] | None = None
     seed: Annotated[int, Field(ge=0)] | None = None
+
+    @field_validator("edges", mode="before")
+    @classmethod
+    def _pairs(cls, value: Any) -> Any:
+        for k, edge in enumerate(value if isinstance(value, list) else []):
+            if not (
+                isinstance(edge, list)
+                and len(edge) == 2
+                and all(isinstance(i, int) and not isinstance(i, bool) for i in edge)
+            ):
+                raise _bad_value(
+                    str(k), f"expected a pair [i, j] of 0-based player indices, got {_show(edge)}"
+                )
+        return value
 
     @model_validator(mode="before")
     @classmethod
@@ -207,8 +229,11 @@ class GraphConfig(_Table):
         data = dict(data)
         if "kind" not in data:
             if "edges" not in data:
-                raise _bad_value("kind", f"required key is missing; give kind = one of "
-                                 f"{_options(GRAPH_KINDS)}, or edges = [[i, j], ...]")  # fmt: skip
+                raise _bad_value(
+                    "kind",
+                    f"required key is missing; give kind = one of "
+                    f"{_options(GRAPH_KINDS)}, or edges = [[i, j], ...]",
+                )
             data["kind"] = "edges"
         if data["kind"] == "random_regular" and "seed" not in data:
             data["seed"] = 0
@@ -217,8 +242,11 @@ class GraphConfig(_Table):
     @model_validator(mode="after")
     def _consistent(self) -> GraphConfig:
         if self.kind == "edges" and self.edges is None:
-            raise _bad_value("edges", "required key is missing for kind = 'edges' (a list of "
-                             "[i, j] pairs of 0-based player indices)")  # fmt: skip
+            raise _bad_value(
+                "edges",
+                "required key is missing for kind = 'edges' (a list of "
+                "[i, j] pairs of 0-based player indices)",
+            )
         if self.kind != "edges" and self.edges is not None:
             raise _bad_value("edges", f"only with kind = 'edges', not kind = {self.kind!r}")
         if self.kind == "random_regular" and self.degree is None:
@@ -286,19 +314,26 @@ class RunConfig(_Table):
     def _known_solver(cls, value: str | None) -> str | None:
         if value is not None and value not in SOLVERS:
             raise PydanticCustomError(
-                "config", "{message}",
+                "config",
+                "{message}",
                 {"message": f"expected one of {_options(SOLVERS)}, got {value!r}"},
-            )  # fmt: skip
+            )
         return value
 
     @model_validator(mode="after")
     def _consistent(self) -> RunConfig:
         if self.noise is not None and self.solver is not None:
-            raise _bad_value("solver", "a noisy run uses diffrax's SDE solver ShARK and takes "
-                             "no solver; remove run.solver")  # fmt: skip
+            raise _bad_value(
+                "solver",
+                "a noisy run uses diffrax's SDE solver ShARK and takes "
+                "no solver; remove run.solver",
+            )
         if self.noise is not None and self.sample_period is not None:
-            raise _bad_value("sample_period", "cannot be combined with run.noise: white noise "
-                             "has no value at a sampling instant")  # fmt: skip
+            raise _bad_value(
+                "sample_period",
+                "cannot be combined with run.noise: white noise "
+                "has no value at a sampling instant",
+            )
         return self
 
 
@@ -412,17 +447,16 @@ def _plain(error: dict[str, Any]) -> tuple[str, str]:
     """``(dotted key, plain message)`` of one pydantic error."""
     loc = list(error["loc"])
     ctx = error.get("ctx") or {}
-    if "key" in ctx:
-        loc += ctx["key"].split(".")
+    if "key" in ctx:  # a custom error on a key below the table that raised it
+        loc += [int(p) if p.isdigit() else p for p in ctx["key"].split(".")]
     kind, value = error["type"], error.get("input")
     key = _join(loc)
     if kind == "config":
         return key, ctx["message"]
     if kind == "missing":
         model = _model_at(loc[:-1])
-        what = "table"
-        if model is None or _submodel(model.model_fields[loc[-1]].annotation) is None:
-            what = "key"
+        held = model.model_fields.get(str(loc[-1])) if model is not None else None
+        what = "table" if held is not None and _submodel(held.annotation) else "key"
         return key, f"required {what} is missing"
     if kind == "extra_forbidden":
         model = _model_at(loc[:-1])
@@ -434,12 +468,16 @@ def _plain(error: dict[str, Any]) -> tuple[str, str]:
         return key, f"expected {_EXPECTED[kind]}, got {_show(value)}"
     if kind == "literal_error":
         return key, f"expected one of {ctx['expected']}, got {_show(value)}"
-    bounds = {"greater_than": ">", "greater_than_equal": ">=", "less_than": "<",
-              "less_than_equal": "<="}  # fmt: skip
+    bounds = {
+        "greater_than": ">",
+        "greater_than_equal": ">=",
+        "less_than": "<",
+        "less_than_equal": "<=",
+    }
     if kind in bounds:
         limit = next(iter(ctx.values()))
-        noun = "an integer" if isinstance(value, int) else "a number"
-        return key, f"expected {noun} {bounds[kind]} {limit}, got {_show(value)}"
+        noun = "an integer" if isinstance(limit, int) else "a number"
+        return key, f"expected {noun} {bounds[kind]} {limit:g}, got {_show(value)}"
     if kind in ("too_short", "too_long"):
         lo, hi = ctx.get("min_length"), ctx.get("max_length")
         want = f"exactly {lo}" if lo == hi and lo is not None else None
@@ -481,7 +519,9 @@ def load(path: str | os.PathLike) -> Experiment:
     return loads(text, source=source, base_dir=file.resolve().parent)
 
 
-def loads(text: str, *, source: str = "<string>", base_dir: str | os.PathLike | None = None):
+def loads(
+    text: str, *, source: str = "<string>", base_dir: str | os.PathLike | None = None
+) -> Experiment:
     """:func:`load` of TOML text; ``base_dir`` stands for the file's directory (cwd)."""
     try:
         data = tomllib.loads(text)
@@ -567,8 +607,10 @@ def _check_sweep_key(key: str, values: list[Any], experiment: Experiment) -> Non
                     names |= set(LAWS[name].gain_names)
             if len(rest) > 1 or rest[0] not in names:
                 have = ", ".join(sorted(names)) or "none"
-                raise _Bad(where, f"the {experiment.law.name} law has no gain {rest[0]!r}; its "
-                           f"gains are {have}")  # fmt: skip
+                raise _Bad(
+                    where,
+                    f"the {experiment.law.name} law has no gain {rest[0]!r}; its gains are {have}",
+                )
             return
         if _is_mapping(annotation):
             return  # game.args: passed to the factory as they are
@@ -608,9 +650,11 @@ def _prepare(experiment: Experiment, source: str, base_dir: Path) -> _Plan:
             _set(data, key, value)
         context = _describe_point(params, index) if experiment.sweep else ""
 
-        def in_sweep(loc, context=context) -> str:
-            loc = [str(p) for p in loc]
-            return context if any(loc[: len(s)] == s for s in swept) else ""
+        def in_sweep(loc, context=context, index=index) -> str:
+            # name the run where the sweep is to blame: a swept key, or a later run
+            loc = [str(p) for p in loc if p != ""]
+            near = any(loc[: len(s)] == s or s[: len(loc)] == loc for s in swept)
+            return context if near or index > 0 else ""
 
         try:
             config = Experiment.model_validate(data)
@@ -636,8 +680,9 @@ def _prepare(experiment: Experiment, source: str, base_dir: Path) -> _Plan:
     resolved = Experiment.model_validate(resolved)
     notes = []
     if points[0].graph is not None and not LAWS[points[0].config.law.name].requires_graph:
-        notes.append(f"the {points[0].config.law.name} law is not distributed: the graph is "
-                     "not used")  # fmt: skip
+        notes.append(
+            f"the {points[0].config.law.name} law is not distributed: the graph is not used"
+        )
     return _Plan(resolved, points, _batchable(experiment), notes)
 
 
@@ -671,29 +716,44 @@ def _build_game(config: GameConfig, base_dir: Path) -> tuple[AbstractGame, str |
         try:
             obj: Any = importlib.import_module(module_name)
         except ModuleNotFoundError as err:
-            raise _Bad("game.factory", f"cannot import {config.factory!r}: {err} (searched "
-                       f"{os.fspath(directory)!r} and the installed packages)") from None  # fmt: skip
+            raise _Bad(
+                "game.factory",
+                f"cannot import {config.factory!r}: {err} (searched "
+                f"{os.fspath(directory)!r} and the installed packages)",
+            ) from None
         except Exception as err:
-            raise _Bad("game.factory", f"importing module {module_name!r} failed: "
-                       f"{type(err).__name__}: {err}") from None  # fmt: skip
+            raise _Bad(
+                "game.factory",
+                f"importing module {module_name!r} failed: {type(err).__name__}: {err}",
+            ) from None
         for part in attr.split("."):
             if not hasattr(obj, part):
-                raise _Bad("game.factory", f"{getattr(obj, '__name__', attr)!r} has no attribute "
-                           f"{part!r} (from {config.factory!r})")  # fmt: skip
+                raise _Bad(
+                    "game.factory",
+                    f"{getattr(obj, '__name__', attr)!r} has no attribute "
+                    f"{part!r} (from {config.factory!r})",
+                )
             obj = getattr(obj, part)
         if not callable(obj):
-            raise _Bad("game.factory", f"{config.factory!r} is not callable (it is a "
-                       f"{type(obj).__name__}); name a function or class that returns a game")  # fmt: skip
+            raise _Bad(
+                "game.factory",
+                f"{config.factory!r} is not callable (it is a "
+                f"{type(obj).__name__}); name a function or class that returns a game",
+            )
         try:
             game = obj(**config.args)
         except (TypeError, ValueError) as err:
             raise _Bad("game.args", f"{config.factory}(**args) failed: {err}") from None
         except Exception as err:
-            raise _Bad("game.factory", f"{config.factory}(**args) raised "
-                       f"{type(err).__name__}: {err}") from None  # fmt: skip
+            raise _Bad(
+                "game.factory", f"{config.factory}(**args) raised {type(err).__name__}: {err}"
+            ) from None
     if not isinstance(game, AbstractGame):
-        raise _Bad("game.factory", f"{config.factory} returned a {type(game).__name__}, not a "
-                   "nashseek game (an ns.AbstractGame such as ns.Game)")  # fmt: skip
+        raise _Bad(
+            "game.factory",
+            f"{config.factory} returned a {type(game).__name__}, not a "
+            "nashseek game (an ns.AbstractGame such as ns.Game)",
+        )
     used = os.fspath(directory.resolve()) if _found_in(module_name, directory) else None
     return game, used
 
@@ -710,8 +770,9 @@ def _build_graph(config: GraphConfig, n_players: int) -> Graph:
             try:
                 g = nx.random_regular_graph(d, n_players, seed=seed)
             except nx.NetworkXError as err:
-                raise _Bad("graph.degree", f"no {d}-regular graph on {n_players} players: "
-                           f"{err}") from None  # fmt: skip
+                raise _Bad(
+                    "graph.degree", f"no {d}-regular graph on {n_players} players: {err}"
+                ) from None
             return Graph.from_networkx(g).renamed(f"random_regular({n_players}, {d}, seed={seed})")
         return getattr(Graph, config.kind)(n_players)
     except GraphError as err:
@@ -724,8 +785,11 @@ def _vector(name: str, value: Any, game: AbstractGame) -> np.ndarray:
         return np.zeros(n)
     arr = np.asarray(value, dtype=float)
     if arr.shape != (n,):
-        raise _Bad(name, f"expected {n} numbers (sum(dims) = {n} for the game's dims "
-                   f"{list(game.dims)}), got {arr.size}")  # fmt: skip
+        raise _Bad(
+            name,
+            f"expected {n} numbers (sum(dims) = {n} for the game's dims "
+            f"{list(game.dims)}), got {arr.size}",
+        )
     return arr
 
 
@@ -746,8 +810,11 @@ def _build(config: Experiment, params: dict[str, Any], base_dir: Path, cache):
         raise _Bad("law.name", f"expected one of {_options(LAWS)}, got {config.law.name!r}")
     unknown = sorted(set(config.law.gains) - set(spec.gain_names))
     if unknown:
-        raise _Bad(f"law.gains.{unknown[0]}", f"the {spec.name} law has no gain {unknown[0]!r}; "
-                   f"its gains are {', '.join(spec.gain_names)}")  # fmt: skip
+        raise _Bad(
+            f"law.gains.{unknown[0]}",
+            f"the {spec.name} law has no gain {unknown[0]!r}; "
+            f"its gains are {', '.join(spec.gain_names)}",
+        )
     try:
         law = spec(**spec.gains(config.law.gains, name="law.gains"))
     except InputError as err:
@@ -761,8 +828,11 @@ def _build(config: Experiment, params: dict[str, Any], base_dir: Path, cache):
         )
     if spec.requires_graph:
         if graph is None:
-            raise _Bad("graph", f"the {spec.name} law is distributed and needs a communication "
-                       "graph: add a [graph] table, e.g. kind = \"ring\"")  # fmt: skip
+            raise _Bad(
+                "graph",
+                f"the {spec.name} law is distributed and needs a communication "
+                'graph: add a [graph] table, e.g. kind = "ring"',
+            )
         try:
             graph.check_for_distributed_law(game.n_players)
         except GraphError as err:
@@ -782,8 +852,14 @@ def _build(config: Experiment, params: dict[str, Any], base_dir: Path, cache):
     if run_cfg.saturation is not None:
         actuator = saturation(run_cfg.saturation.bound, run_cfg.saturation.kind)
     try:  # assemble the closed loop as simulate will, without solving anything
-        loop = closed_loop(game, law, graph, measurement=noise_measurement(noise, None),
-                           actuator=actuator, horizon=run_cfg.t1)  # fmt: skip
+        loop = closed_loop(
+            game,
+            law,
+            graph,
+            measurement=noise_measurement(noise, None),
+            actuator=actuator,
+            horizon=run_cfg.t1,
+        )
         s0 = loop.initial_state(x0, v0)
         if noise is not None:
             check_noise_options(loop, s0, run_cfg.noise.seed, None, 0.0, run_cfg.t1, _MAX_STEPS)
@@ -886,10 +962,11 @@ class ExperimentResult:
         for r in self.runs:
             err = "-" if r.x_error is None else f"{r.x_error:.2e}"
             vn = "-" if r.v_norm is None else f"{r.v_norm:.2e}"
-            vals = "  ".join(_short(r.params[k]) for k in keys)
+            vals = "  ".join(f"{_short(r.params[k]):<{len(k)}}" for k in keys)
             status = "" if r.ok else f"  [{r.status}]"
-            lines.append(f"{r.index:>4}  {err:>10}  {vn:>10}  {r.converged!s:<9}  {vals}"
-                         f"{status}".rstrip())  # fmt: skip
+            lines.append(
+                f"{r.index:>4}  {err:>10}  {vn:>10}  {r.converged!s:<9}  {vals}{status}".rstrip()
+            )
         if self.x_star is not None:
             lines += ["", "x* = " + np.array2string(self.x_star, precision=6)]
         lines += [f"note: {n}" for n in self.notes]
@@ -919,7 +996,9 @@ def run(experiment: Experiment, *, progress: Progress | None = None) -> Experime
     (:attr:`Experiment.batched`), else one :func:`~nashseek.simulate` per run.
     """
     if not isinstance(experiment, Experiment):
-        raise InputError(f"experiment must be a config.Experiment, got {type(experiment).__name__}")
+        raise InputError(
+            f"experiment must be a config.Experiment, got {type(experiment).__name__}"
+        )
     say = progress or (lambda msg: None)
     plan = _prepare(experiment, "experiment", Path.cwd())
     notes = list(plan.notes)
@@ -931,8 +1010,9 @@ def run(experiment: Experiment, *, progress: Progress | None = None) -> Experime
                 stars[id(point.game)] = nash_equilibrium(point.game)
             except NashseekError as err:
                 stars[id(point.game)] = None
-                notes.append(f"no Nash equilibrium: {err}; x_error is null and no run counts "
-                             "as converged")  # fmt: skip
+                notes.append(
+                    f"no Nash equilibrium: {err}; x_error is null and no run counts as converged"
+                )
     cfg = plan.experiment.run
     ts = np.linspace(0.0, cfg.t1, cfg.samples)
     if plan.batched:
@@ -972,8 +1052,9 @@ def _run_each(plan: _Plan, ts, stars, say: Progress) -> list[RunRecord]:
         try:
             res = simulate(point.game, point.law, point.x0, cfg.t1, **_simulate_options(point))
         except NumericalError as err:  # the solver failed: record it, run the rest
-            records.append(RunRecord(i, point.params, ts, None, None, str(err), x_star,
-                                     cfg.tolerance))  # fmt: skip
+            records.append(
+                RunRecord(i, point.params, ts, None, None, str(err), x_star, cfg.tolerance)
+            )
             say(f"run {i + 1}/{n} failed: {err}")
             continue
         record = RunRecord(i, point.params, res.t, res.x, res.v, "ok", x_star, cfg.tolerance, res)
@@ -996,22 +1077,46 @@ def _run_batch(plan: _Plan, ts, stars, say: Progress) -> list[RunRecord]:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", NashseekWarning)  # failures are recorded per run
         batch = simulate_batch(
-            first.game, first.law, x0s, cfg.t1, gains=gains, graph=first.graph, v0s=v0s,
-            n_points=cfg.samples, solver=cfg.solver, noise=first.noise, seeds=seeds,
+            first.game,
+            first.law,
+            x0s,
+            cfg.t1,
+            gains=gains,
+            graph=first.graph,
+            v0s=v0s,
+            n_points=cfg.samples,
+            solver=cfg.solver,
+            noise=first.noise,
+            seeds=seeds,
             progress=False,
-        )  # fmt: skip
+        )
     failures = batch.failures()
     x_star = stars[id(first.game)]
     records = []
     for i, point in enumerate(plan.points):
         if i in failures:
-            records.append(RunRecord(i, point.params, batch.t, None, None,
-                                     f"the solver failed: {failures[i]}", x_star, cfg.tolerance))  # fmt: skip
+            records.append(
+                RunRecord(
+                    i,
+                    point.params,
+                    batch.t,
+                    None,
+                    None,
+                    f"the solver failed: {failures[i]}",
+                    x_star,
+                    cfg.tolerance,
+                )
+            )
         else:
-            records.append(RunRecord(i, point.params, batch.t, batch.x[i], batch.v[i], "ok",
-                                     x_star, cfg.tolerance))  # fmt: skip
-    say(f"batch of {len(records)} runs ({len(failures)} failed) in "
-        f"{time.perf_counter() - tick:.1f} s")  # fmt: skip
+            records.append(
+                RunRecord(
+                    i, point.params, batch.t, batch.x[i], batch.v[i], "ok", x_star, cfg.tolerance
+                )
+            )
+    say(
+        f"batch of {len(records)} runs ({len(failures)} failed) in "
+        f"{time.perf_counter() - tick:.1f} s"
+    )
     return records
 
 
@@ -1070,8 +1175,9 @@ def _label(record: RunRecord, sweep: dict[str, list[Any]]) -> str:
     for key, value in record.params.items():
         short = key.rsplit(".", 1)[-1]
         if isinstance(value, int | float | str) and not isinstance(value, bool):
-            parts.append(f"{short} = {value:g}" if not isinstance(value, str) else
-                         f"{short} = {value}")  # fmt: skip
+            parts.append(
+                f"{short} = {value:g}" if not isinstance(value, str) else f"{short} = {value}"
+            )
         else:
             parts.append(f"{short} #{sweep[key].index(value)}")
     return ", ".join(parts)
@@ -1084,8 +1190,11 @@ def _distance_figure(result: ExperimentResult):
         return None
     fig, ax = new_axes()
     for record, dist in curves:
-        ax.semilogy(record.t, np.where(dist > 0, dist, np.nan),
-                    label=_label(record, result.experiment.sweep))  # fmt: skip
+        ax.semilogy(
+            record.t,
+            np.where(dist > 0, dist, np.nan),
+            label=_label(record, result.experiment.sweep),
+        )
     ax.set_xlabel("$t$")
     ax.set_ylabel(r"$\|x(t) - x^*\|$")
     law = result.experiment.law.name

@@ -230,10 +230,11 @@ def _write(example, out: Path, dpi: int, written: list[Path], *, animate: bool =
         savefig(fig, f"{name}_positions")
         fig, _ = plot_velocities(res, title=f"Velocities: {title}")
         savefig(fig, f"{name}_velocities")
-        # links only where the law uses the graph (the centralised laws do not)
+        # links only where the law uses the graph (the centralised laws do not), drawn at
+        # the start, where they can be told apart (the sensors end in a tight cluster)
         uses_graph = LAWS[name].requires_graph
         fig, _ = plot_plane(res, x_star=example.x_star, title=f"Sensors in the plane: {title}",
-                            links="final" if uses_graph else None)  # fmt: skip
+                            links="start" if uses_graph else None)  # fmt: skip
         savefig(fig, f"{name}_plane")
         if animate:
             path = out / f"{name}.gif"

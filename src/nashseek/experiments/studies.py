@@ -50,6 +50,13 @@ __all__ = ["STUDIES", "Study", "StudyReport", "run", "save", "FIVE_LAWS"]
 FIVE_LAWS = ("velocity_feedback", "observer", "filter", "distributed_observer",
              "distributed_filter")  # fmt: skip
 
+#: The laws of the velocity-noise study: the baseline that reads the velocity, and the two
+#: centralized laws that never do.
+VELOCITY_NOISE_LAWS = ("velocity_feedback", "observer", "filter")
+
+#: The distributed laws.
+DISTRIBUTED = ("distributed_observer", "distributed_filter")
+
 Progress = Callable[[str], None]
 
 
@@ -66,10 +73,12 @@ class StudyReport:
 
 @dataclass(frozen=True)
 class Study:
-    """One named study: a title and the function that runs it."""
+    """One named study: a title, the laws it runs (one progress step each) and the
+    function that runs it."""
 
     name: str
     title: str
+    laws: tuple[str, ...]
     compute: Callable[..., StudyReport]
 
 
@@ -147,8 +156,7 @@ def _noise_study(name, signal, laws, quick, progress) -> StudyReport:
 def velocity_noise(*, quick: bool = False, progress: Progress = _quiet) -> StudyReport:
     """RMS error against white noise on the measured velocity: the baseline reads it,
     the observer and filter laws never do."""
-    return _noise_study("velocity-noise", "sigma_v",
-                        ("velocity_feedback", "observer", "filter"), quick, progress)  # fmt: skip
+    return _noise_study("velocity-noise", "sigma_v", VELOCITY_NOISE_LAWS, quick, progress)
 
 
 def position_noise(*, quick: bool = False, progress: Progress = _quiet) -> StudyReport:
@@ -170,7 +178,7 @@ def switching(*, quick: bool = False, progress: Progress = _quiet) -> StudyRepor
     dwells = np.array([0.01, 1.0]) if quick else np.geomspace(0.01, 3.0, 6)
     t1 = 6.0 if quick else 30.0
     ts = np.linspace(0.0, t1, 601)
-    laws = ("distributed_observer", "distributed_filter")
+    laws = DISTRIBUTED
     final = {k: np.full(dwells.size, np.nan) for k in laws}
     outcome: dict[str, list[str]] = {k: [] for k in laws}
     traces = {}
@@ -317,11 +325,13 @@ def sampling(*, quick: bool = False, progress: Progress = _quiet) -> StudyReport
 STUDIES: dict[str, Study] = {
     s.name: s
     for s in (
-        Study("velocity-noise", "noise on the measured velocity", velocity_noise),
-        Study("position-noise", "noise on the measured positions", position_noise),
-        Study("switching", "switching graphs, none connected on its own", switching),
-        Study("saturation", "bounded inputs", saturation_study),
-        Study("sampling", "sampled-data control", sampling),
+        Study(
+            "velocity-noise", "noise on the measured velocity", VELOCITY_NOISE_LAWS, velocity_noise
+        ),
+        Study("position-noise", "noise on the measured positions", FIVE_LAWS, position_noise),
+        Study("switching", "switching graphs, none connected on its own", DISTRIBUTED, switching),
+        Study("saturation", "bounded inputs", FIVE_LAWS, saturation_study),
+        Study("sampling", "sampled-data control", FIVE_LAWS, sampling),
     )
 }
 

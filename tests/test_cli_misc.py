@@ -1,0 +1,26 @@
+"""Small commands: ``nashseek --version`` and ``nashseek games``."""
+
+from __future__ import annotations
+
+import pytest
+
+import nashseek as ns
+from nashseek import cli
+
+
+def test_version(capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["--version"])
+    assert exc.value.code == 0
+    assert capsys.readouterr().out.strip() == f"nashseek {ns.__version__}"
+
+
+def test_games_lists_every_builtin_game_with_its_arguments(capsys):
+    assert cli.main(["games"]) == 0
+    out = capsys.readouterr().out
+    for name in ns.games.BUILTIN:
+        assert f"  {name}(" in out
+    assert "Cournot(a, b, c, d)" in out
+    assert set(ns.games.BUILTIN) <= set(ns.games.__all__)
+    for factory in ns.games.BUILTIN.values():
+        assert callable(factory)
