@@ -67,3 +67,41 @@ def test_readme_solve_example_batches_and_matches_simulate():
     game, law, graph = namespace["game"], namespace["law"], namespace["graph"]
     one = ns.simulate(game, law, [0.0, 2.0, -1.0], 15.0, graph=graph, n_points=151)
     np.testing.assert_allclose(sols.x[1], one.x, atol=1e-8)
+
+
+def _nav_files(node) -> list[str]:
+    if isinstance(node, str):
+        return [node]
+    if isinstance(node, list):
+        return [f for item in node for f in _nav_files(item)]
+    if isinstance(node, dict):
+        return [f for value in node.values() for f in _nav_files(value)]
+    return []
+
+
+def test_every_page_of_the_site_exists_and_every_tutorial_is_in_the_nav():
+    import yaml
+
+    config = yaml.safe_load((ROOT / "mkdocs.yml").read_text())
+    pages = _nav_files(config["nav"])
+    for page in pages:
+        assert (ROOT / "docs" / page).is_file(), page
+    tutorials = {f"tutorials/{p.name}" for p in (ROOT / "docs" / "tutorials").glob("*.py")}
+    assert tutorials and tutorials <= set(pages)
+
+
+def test_relative_links_and_figures_in_the_docs_exist():
+    for path in [ROOT / "README.md", *(ROOT / "docs").glob("*.md")]:
+        for target in re.findall(r"\]\(([^)#\s]+)\)", path.read_text()):
+            if target.startswith(("http://", "https://", "mailto:")):
+                continue
+            assert (path.parent / target).exists(), f"{path.name} links to missing {target}"
+
+
+def test_changelog_and_citation_name_the_current_version():
+    import yaml
+
+    assert f"## [{ns.__version__}]" in (ROOT / "CHANGELOG.md").read_text()
+    cff = yaml.safe_load((ROOT / "CITATION.cff").read_text())
+    assert cff["version"] == ns.__version__
+    assert "2006.09830" in cff["preferred-citation"]["url"]
