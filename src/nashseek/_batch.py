@@ -6,6 +6,9 @@ that memory stays bounded and every chunk reuses one compiled program. A
 member that fails is reported by its index; it never comes back as numbers.
 """
 
+# jaxtyping's shapes in annotations (Float[Array, "T n"]) are strings, not expressions
+# ruff: noqa: F722
+
 from __future__ import annotations
 
 import time
@@ -17,12 +20,14 @@ from typing import Any
 import equinox as eqx
 import jax
 import numpy as np
+from jaxtyping import Float, Int
 from tqdm import tqdm
 
 from ._closed_loop import closed_loop
 from ._game import AbstractGame
 from ._graph import Graph
 from ._measurement import MeasurementNoise
+from ._schedule import GraphSchedule
 from ._simulate import check_noise_options, check_solver_options, noise_measurement, noise_stats
 from ._solve import Outcome, solve
 from ._validation import (
@@ -67,16 +72,16 @@ class BatchResult:
         Wall time, chunking, solver.
     """
 
-    t: np.ndarray
-    x: np.ndarray | None
-    v: np.ndarray | None
-    final_x: np.ndarray
-    final_v: np.ndarray
-    outcome: np.ndarray
-    t_final: np.ndarray
-    num_steps: np.ndarray
-    x0s: np.ndarray
-    gains: dict[str, np.ndarray]
+    t: Float[np.ndarray, " T"]
+    x: Float[np.ndarray, "B T n"] | None
+    v: Float[np.ndarray, "B T n"] | None
+    final_x: Float[np.ndarray, "B n"]
+    final_v: Float[np.ndarray, "B n"]
+    outcome: Int[np.ndarray, " B"]
+    t_final: Float[np.ndarray, " B"]
+    num_steps: Int[np.ndarray, " B"]
+    x0s: Float[np.ndarray, "B n"]
+    gains: dict[str, Float[np.ndarray, " B"]]
     strategy: SeekingLaw
     game: AbstractGame
     stats: dict[str, Any] = field(default_factory=dict)
@@ -101,14 +106,14 @@ class BatchResult:
             for b in self.failed
         }
 
-    def distance_to(self, x_star: Any) -> np.ndarray:
+    def distance_to(self, x_star: Any) -> Float[np.ndarray, "B T"]:
         """``‖x(t) - x*‖`` per member and time, shape ``(B, T)`` (needs trajectories)."""
         if self.x is None:
             raise InputError("distance_to needs trajectories: run with save='trajectories'")
         x_star = self.game.check_action("x_star", x_star)
         return np.linalg.norm(self.x - x_star, axis=-1)
 
-    def final_distance_to(self, x_star: Any) -> np.ndarray:
+    def final_distance_to(self, x_star: Any) -> Float[np.ndarray, " B"]:
         """``‖x(t1) - x*‖`` per member, shape ``(B,)``."""
         x_star = self.game.check_action("x_star", x_star)
         return np.linalg.norm(self.final_x - x_star, axis=-1)
@@ -183,7 +188,7 @@ def simulate_batch(
     t1: float,
     *,
     gains: Mapping[str, Any] | None = None,
-    graph: Graph | None = None,
+    graph: Graph | GraphSchedule | None = None,
     v0s: Any = None,
     ts: Any = None,
     t0: float = 0.0,

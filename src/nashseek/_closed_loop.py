@@ -318,7 +318,7 @@ def _check_schedule(schedule: GraphSchedule, n_players: int, horizon: Any) -> No
 def closed_loop(
     game: AbstractGame,
     strategy: SeekingLaw,
-    graph: Graph | None = None,
+    graph: Graph | GraphSchedule | None = None,
     *,
     measurement: AbstractMeasurement | None = None,
     actuator: AbstractActuator | None = None,
@@ -368,7 +368,7 @@ def closed_loop(
     actuator = _model("actuator", actuator, AbstractActuator, IdealActuator)
     if isinstance(measurement, MeasurementNoise) and measurement.kind != "coloured":
         measurement = _resolve_noise(measurement, game, strategy, actuator)
-    op = None
+    op: AbstractTopology | None = None
     if strategy.requires_graph:
         if graph is None:
             raise GraphError(
@@ -393,7 +393,11 @@ def closed_loop(
                 "players: with a single player a_11 = 0, so L ⊗ I + A_0 = 0 and the "
                 "estimate z never follows x; use self_estimate='measured'"
             )
-        op = graph.operator(horizon) if isinstance(graph, GraphSchedule) else graph.operator()
+        if isinstance(graph, GraphSchedule):
+            assert horizon is not None  # (_check_schedule refuses a schedule without one)
+            op = graph.operator(horizon)
+        else:
+            op = graph.operator()
     elif graph is not None and not isinstance(graph, Graph | GraphSchedule):
         raise GraphError(f"graph must be a nashseek Graph, got {type(graph).__name__}")
     return ClosedLoop(

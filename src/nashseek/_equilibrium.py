@@ -13,6 +13,9 @@ returns,
   positive definite (semidefinite passes with a warning).
 """
 
+# jaxtyping's shapes in annotations (Float[Array, "T n"]) are strings, not expressions
+# ruff: noqa: F722
+
 from __future__ import annotations
 
 import warnings
@@ -21,6 +24,7 @@ from typing import Any
 import equinox as eqx
 import numpy as np
 import scipy.optimize
+from jaxtyping import Float
 
 from ._game import AbstractGame, Game
 from ._validation import check_int, check_real
@@ -41,7 +45,7 @@ def nash_equilibrium(
     tol: float = 1e-10,
     max_iter: int = 200,
     xtol: float = 1e-8,
-) -> np.ndarray:
+) -> Float[np.ndarray, " n"]:
     """Solve ``P(x) = 0`` for the Nash equilibrium ``x*`` and certify it.
 
     A game that knows its equilibrium in closed form (a

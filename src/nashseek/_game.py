@@ -17,6 +17,9 @@ and games can be batched with ``vmap``; only the structure (``dims``, which
 functions) is static.
 """
 
+# jaxtyping's shapes in annotations (Float[Array, "T n"]) are strings, not expressions
+# ruff: noqa: F722
+
 from __future__ import annotations
 
 import abc
@@ -27,6 +30,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jaxtyping import Array, ArrayLike, Float, Int
 
 from ._validation import as_matrix, as_vector, is_traced
 from .errors import EquilibriumNotFoundError, InputError
@@ -76,7 +80,7 @@ class AbstractGame(eqx.Module):
     dims: eqx.AbstractVar[tuple[int, ...]]
 
     @abc.abstractmethod
-    def player_gradients(self, points: jax.Array) -> jax.Array:
+    def player_gradients(self, points: Float[Array, "N n"]) -> Float[Array, " n"]:
         """Each player's own partial gradient at a point of its own.
 
         Parameters
@@ -105,7 +109,7 @@ class AbstractGame(eqx.Module):
         return np.concatenate([[0], np.cumsum(self.dims)]).astype(int)
 
     @property
-    def owner(self) -> np.ndarray:
+    def owner(self) -> Int[np.ndarray, " n"]:
         """``owner[c]``: the player who controls coordinate ``c`` (read-only)."""
         owner = np.repeat(np.arange(self.n_players), self.dims)
         owner.flags.writeable = False
@@ -127,17 +131,17 @@ class AbstractGame(eqx.Module):
         """Labels ``x1..xn`` in the order of the flat action vector."""
         return [f"{symbol}{c + 1}" for c in range(self.n)]
 
-    def check_action(self, name: str, x: Any) -> np.ndarray:
+    def check_action(self, name: str, x: Any) -> Float[np.ndarray, " n"]:
         """Validate a flat action vector against this game's layout."""
         return as_vector(name, x, self.n, what=f" (sum(dims) = {self.n} for dims {self.dims})")
 
     # -- gradients ---------------------------------------------------------
-    def pseudo_gradient(self, x: jax.Array) -> jax.Array:
+    def pseudo_gradient(self, x: Float[ArrayLike, " n"]) -> Float[Array, " n"]:
         """``P(x) = [∂f_1/∂x_1(x), ..., ∂f_N/∂x_N(x)]``, shape ``(n,)``."""
         x = jnp.asarray(x)
         return self.player_gradients(jnp.broadcast_to(x, (self.n_players, self.n)))
 
-    def jacobian(self, x: jax.Array) -> jax.Array:
+    def jacobian(self, x: Float[ArrayLike, " n"]) -> Float[Array, "n n"]:
         """``H(x) = ∂P/∂x`` (shape ``(n, n)``), by forward-mode autodiff."""
         return jax.jacfwd(self.pseudo_gradient)(jnp.asarray(x, dtype=jnp.float64))
 
@@ -156,7 +160,7 @@ class AbstractGame(eqx.Module):
                 return False
         return True
 
-    def closed_form_equilibrium(self) -> np.ndarray | None:
+    def closed_form_equilibrium(self) -> Float[np.ndarray, " n"] | None:
         """The Nash equilibrium in closed form, if the game knows it (else None).
 
         :func:`nashseek.nash_equilibrium` uses it instead of a root finder (and
@@ -318,7 +322,7 @@ class Game(AbstractGame):
                     f"past the end of an array of length {self.n})"
                 )
 
-    def player_gradients(self, points: jax.Array) -> jax.Array:
+    def player_gradients(self, points: Float[Array, "N n"]) -> Float[Array, " n"]:
         points = jnp.asarray(points)
         if self.indexed_cost is not None:
             players = jnp.arange(self.n_players)
@@ -374,8 +378,8 @@ class QuadraticGame(AbstractGame):
         Action size of each player; ``None`` means ``n`` scalar players.
     """
 
-    A: jax.Array
-    c: jax.Array
+    A: Float[Array, "n n"]
+    c: Float[Array, " n"]
     dims: tuple[int, ...] = eqx.field(static=True)
 
     def __init__(self, A: Any, c: Any, dims: Sequence[int] | None = None):
@@ -423,25 +427,25 @@ class QuadraticGame(AbstractGame):
             out.append(f)
         return tuple(out)
 
-    def player_gradients(self, points: jax.Array) -> jax.Array:
+    def player_gradients(self, points: Float[Array, "N n"]) -> Float[Array, " n"]:
         points = jnp.asarray(points)
         own_points = points[jnp.asarray(self.owner)]  # (n, n): row c is owner(c)'s point
         return jnp.einsum("cj,cj->c", self.A, own_points) + self.c
 
-    def pseudo_gradient(self, x: jax.Array) -> jax.Array:
+    def pseudo_gradient(self, x: Float[ArrayLike, " n"]) -> Float[Array, " n"]:
         return self.A @ jnp.asarray(x) + self.c
 
-    def jacobian(self, x: jax.Array | None = None) -> jax.Array:
+    def jacobian(self, x: Float[ArrayLike, " n"] | None = None) -> Float[Array, "n n"]:
         """``H = A`` (constant)."""
         return self.A
 
     def is_affine(self, *, seed: int = 0, n_checks: int = 3) -> bool:
         return True
 
-    def closed_form_equilibrium(self) -> np.ndarray:
+    def closed_form_equilibrium(self) -> Float[np.ndarray, " n"]:
         return self.nash_equilibrium()
 
-    def nash_equilibrium(self) -> np.ndarray:
+    def nash_equilibrium(self) -> Float[np.ndarray, " n"]:
         """``x* = -A⁻¹ c`` by a direct linear solve."""
         A, c = np.asarray(self.A), np.asarray(self.c)
         cond = np.linalg.cond(A)

@@ -15,7 +15,7 @@ Drawing a graph is :func:`nashseek.plotting.plot_graph`.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 import jax.numpy as jnp
@@ -75,7 +75,7 @@ class Graph:
     # -- constructors ----------------------------------------------------
     @classmethod
     def from_edges(
-        cls, n_players: int, edges: Iterable[tuple[int, int]], *, name: str | None = None
+        cls, n_players: int, edges: Iterable[Sequence[int]], *, name: str | None = None
     ) -> Graph:
         """Graph with unit weights on the given undirected edges (0-based)."""
         n_players = _check_players(n_players)

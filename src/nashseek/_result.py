@@ -4,6 +4,9 @@ Figures of a result are drawn by :mod:`nashseek.plotting`
 (``plot_positions(result)``, ...): data classes do not import the view layer.
 """
 
+# jaxtyping's shapes in annotations (Float[Array, "T n"]) are strings, not expressions
+# ruff: noqa: F722
+
 from __future__ import annotations
 
 import csv
@@ -12,9 +15,11 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from jaxtyping import Float
 
 from ._game import AbstractGame
 from ._graph import Graph
+from ._schedule import GraphSchedule
 from .errors import InputError
 from .laws._base import SeekingLaw
 
@@ -47,16 +52,16 @@ class SimulationResult:
         Solver name, tolerances, step counts and wall time.
     """
 
-    t: np.ndarray
-    x: np.ndarray
-    v: np.ndarray
-    u: np.ndarray
-    u_applied: np.ndarray
-    w_hat: np.ndarray
-    estimates: dict[str, np.ndarray]
+    t: Float[np.ndarray, " T"]
+    x: Float[np.ndarray, "T n"]
+    v: Float[np.ndarray, "T n"]
+    u: Float[np.ndarray, "T n"]
+    u_applied: Float[np.ndarray, "T n"]
+    w_hat: Float[np.ndarray, "T n"]
+    estimates: dict[str, Float[np.ndarray, "T ..."]]
     strategy: SeekingLaw
     game: AbstractGame
-    graph: Graph | None = None
+    graph: Graph | GraphSchedule | None = None
     stats: dict[str, Any] = field(default_factory=dict)
 
     # -- estimator states ------------------------------------------------
@@ -76,50 +81,50 @@ class SimulationResult:
             ) from None
 
     @property
-    def xbar(self) -> np.ndarray:
+    def xbar(self) -> Float[np.ndarray, "T n"]:
         """Observer position estimate ``x̄`` (eq. d3), shape ``(T, n)``."""
         return self._estimate("xbar")
 
     @property
-    def vbar(self) -> np.ndarray:
+    def vbar(self) -> Float[np.ndarray, "T n"]:
         """Observer velocity estimate ``v̄`` (eq. d3), shape ``(T, n)``."""
         return self._estimate("vbar")
 
     @property
-    def xhat(self) -> np.ndarray:
+    def xhat(self) -> Float[np.ndarray, "T n"]:
         """Filter state ``x̂`` (eq. eq3), shape ``(T, n)``."""
         return self._estimate("xhat")
 
     @property
-    def y(self) -> np.ndarray:
+    def y(self) -> Float[np.ndarray, "T n"]:
         """Filter output ``y = -x̂ + k2 x`` (eq. eq2), shape ``(T, n)``."""
         return self._estimate("y")
 
     @property
-    def z(self) -> np.ndarray:
+    def z(self) -> Float[np.ndarray, "T N n"]:
         """Consensus estimates ``z`` (eq. dd3), shape ``(T, N, n)``: ``z[t, i]`` is
         player ``i``'s estimate of the whole action profile."""
         return self._estimate("z")
 
     # -- summaries -------------------------------------------------------
     @property
-    def final_x(self) -> np.ndarray:
+    def final_x(self) -> Float[np.ndarray, " n"]:
         return self.x[-1]
 
     @property
-    def final_v(self) -> np.ndarray:
+    def final_v(self) -> Float[np.ndarray, " n"]:
         return self.v[-1]
 
-    def distance_to(self, x_star: Any) -> np.ndarray:
+    def distance_to(self, x_star: Any) -> Float[np.ndarray, " T"]:
         """``‖x(t) - x*‖`` (Euclidean) at every recorded time, shape ``(T,)``."""
         x_star = self.game.check_action("x_star", x_star)
         return np.linalg.norm(self.x - x_star, axis=1)
 
-    def velocity_norm(self) -> np.ndarray:
+    def velocity_norm(self) -> Float[np.ndarray, " T"]:
         """``‖v(t)‖`` at every recorded time."""
         return np.linalg.norm(self.v, axis=1)
 
-    def consensus_error(self) -> np.ndarray:
+    def consensus_error(self) -> Float[np.ndarray, " T"]:
         """``‖z(t) - 1 ⊗ x(t)‖`` at every recorded time (distributed laws only).
 
         Needs the estimates (``save="all"``); ``estimates["consensus_error"]``
@@ -158,7 +163,7 @@ class SimulationResult:
         ``xarray.Dataset({k: (dims, a) for k, (dims, a) in d["data_vars"].items()},
         coords=d["coords"])`` rebuilds it.
         """
-        data = {
+        data: dict[str, tuple[tuple[str, ...], np.ndarray]] = {
             "x": (("t", "coordinate"), self.x),
             "v": (("t", "coordinate"), self.v),
             "u": (("t", "coordinate"), self.u),

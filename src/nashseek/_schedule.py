@@ -16,7 +16,7 @@ the edges), and the switching instants, which the solver steps on.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, cast
 
 import equinox as eqx
 import jax
@@ -184,7 +184,7 @@ class GraphSchedule:
     def operator(self, horizon: float) -> SwitchingOperator:
         """The JAX side up to ``horizon`` (see :class:`SwitchingOperator`)."""
         times, modes = self.switches(horizon)
-        union = sum(g.adjacency for g in self.graphs)
+        union = cast(np.ndarray, sum(g.adjacency for g in self.graphs))  # (graphs: not empty)
         recv, send = np.nonzero(union)
         weights = np.stack([g.adjacency[recv, send] for g in self.graphs])
         return SwitchingOperator(

@@ -5,14 +5,19 @@
 the arrays into a :class:`~nashseek.SimulationResult`.
 """
 
+# jaxtyping's shapes in annotations (Float[Array, "T n"]) are strings, not expressions
+# ruff: noqa: F722
+
 from __future__ import annotations
 
 import time
-from typing import Any
+from collections.abc import Sequence
+from typing import Any, cast
 
 import diffrax
 import jax
 import numpy as np
+from jaxtyping import ArrayLike, Float
 
 from ._actuator import AbstractActuator
 from ._closed_loop import ClosedLoop, closed_loop
@@ -21,6 +26,7 @@ from ._graph import Graph
 from ._measurement import AbstractMeasurement, MeasurementNoise
 from ._result import SimulationResult
 from ._sampled import solve_sampled
+from ._schedule import GraphSchedule
 from ._solve import Outcome, Solution, solve, stiffness
 from ._validation import check_choice, check_int, check_real, check_times
 from .errors import InputError, SimulationDivergedError, SimulationError
@@ -89,12 +95,12 @@ def check_solver_options(
 def simulate(
     game: AbstractGame,
     strategy: SeekingLaw,
-    x0: Any,
+    x0: Float[ArrayLike, " n"] | Sequence[float],
     t1: float,
     *,
-    graph: Graph | None = None,
-    v0: Any = None,
-    ts: Any = None,
+    graph: Graph | GraphSchedule | None = None,
+    v0: Float[ArrayLike, " n"] | Sequence[float] | None = None,
+    ts: Float[ArrayLike, " T"] | Sequence[float] | None = None,
     init: dict[str, Any] | None = None,
     t0: float = 0.0,
     n_points: int = 1001,
@@ -337,7 +343,7 @@ def noise_stats(loop: ClosedLoop, dt: float | None) -> dict[str, Any]:
     kind = loop.noise_kind
     if kind == "none":
         return {"noise": "none"}
-    m = loop.measurement
+    m = cast(MeasurementNoise, loop.measurement)  # the noisy measurement model
     out = {"noise": kind, "sigma_x": float(m.sigma_x), "sigma_v": float(m.sigma_v), "dt": dt}
     if kind == "coloured":
         out["tau"] = float(m.tau)
@@ -470,7 +476,9 @@ def raise_for_outcome(
         )
     raise SimulationError(
         f"the solver ({type(solver).__name__}) failed at t = {t_end:.6g}: "
-        f"{diffrax.RESULTS[sol.solver_result]}. {hint}",
+        # (an equinox Enumeration indexed by a result gives its message; its static
+        # declaration as an enum.Enum does not say so)
+        f"{diffrax.RESULTS[sol.solver_result]}. {hint}",  # type: ignore[misc]
         time=t_end,
     )
 
@@ -510,8 +518,8 @@ def _describe_nonfinite(loop: ClosedLoop, f: State) -> str:
             "finite, so their partial gradient ∂f_i/∂x_i is NaN or infinite there"
         )
     for part, states in (("gradient", f.gradient), ("velocity", f.velocity)):
-        for name, arr in states.items():
-            arr = np.asarray(arr)
+        for name, value in states.items():
+            arr = np.asarray(value)
             if not np.all(np.isfinite(arr)):
                 idx = np.argwhere(~np.isfinite(arr))[0].tolist()
                 return f"the derivative of the {part} state {name!r} is not finite at {idx}"

@@ -18,6 +18,9 @@ any of them::
     sols.x.shape                                         # (B, T, n)
 """
 
+# jaxtyping's shapes in annotations (Float[Array, "T n"]) are strings, not expressions
+# ruff: noqa: F722
+
 from __future__ import annotations
 
 import enum
@@ -29,6 +32,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.flatten_util import ravel_pytree
+from jaxtyping import Array, ArrayLike, Float, Int
 
 from ._closed_loop import ClosedLoop
 from ._validation import check_choice
@@ -78,19 +82,19 @@ class Solution(eqx.Module):
         diffrax's own result, for its message.
     """
 
-    ts: jax.Array
-    x: jax.Array
-    v: jax.Array
-    estimates: dict[str, jax.Array]
-    u: jax.Array
-    u_applied: jax.Array
-    w_hat: jax.Array
-    result: jax.Array
-    t_final: jax.Array
+    ts: Float[Array, " T"]
+    x: Float[Array, "T n"]
+    v: Float[Array, "T n"]
+    estimates: dict[str, Float[Array, "T ..."]]
+    u: Float[Array, "T n"]
+    u_applied: Float[Array, "T n"]
+    w_hat: Float[Array, "T n"]
+    result: Int[Array, ""]
+    t_final: Float[Array, ""]
     final_state: State
-    num_steps: jax.Array
-    num_accepted_steps: jax.Array
-    num_rejected_steps: jax.Array
+    num_steps: Int[Array, ""]
+    num_accepted_steps: Int[Array, ""]
+    num_rejected_steps: Int[Array, ""]
     solver_result: Any
 
 
@@ -131,7 +135,7 @@ def _f64(value: Any) -> Any:
 def solve(
     loop: ClosedLoop,
     state0: State,
-    ts: Any,
+    ts: Float[ArrayLike, " T"],
     *,
     t0: Any = 0.0,
     t1: Any = None,
@@ -198,10 +202,10 @@ def solve(
         :class:`diffrax.VirtualBrownianTree`, so the path is the same Brownian
         motion whatever the step.
     """
-    ts = _f64(ts)
+    ts_f64 = _f64(ts)
     times = {
         "t0": _f64(t0),
-        "t1": ts[-1] if t1 is None else _f64(t1),
+        "t1": ts_f64[-1] if t1 is None else _f64(t1),
         "dt0": None if dt0 is None else _f64(dt0),
         "bound": _f64(divergence_bound),
         "rtol": _f64(rtol),
@@ -220,7 +224,7 @@ def solve(
     meter = _NO_METER if progress_meter is None else progress_meter
     save = check_choice("save", save, ("all", "signals"))
     return _solve(
-        loop, state0, ts, times, solver, controller, meter, max_steps, coordinates, save, key
+        loop, state0, ts_f64, times, solver, controller, meter, max_steps, coordinates, save, key
     )
 
 

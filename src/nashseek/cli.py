@@ -15,6 +15,7 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import NoReturn
 
 from tqdm import tqdm
 
@@ -67,7 +68,7 @@ def OUT_DIR(text: str):  # noqa: N802  (an argparse type)
 class _Parser(argparse.ArgumentParser):
     """argparse, but a bad argument is one line naming the flag (exit status 2)."""
 
-    def error(self, message: str):  # type: ignore[override]
+    def error(self, message: str) -> NoReturn:
         self.exit(2, f"{self.prog}: error: {message}\n")
 
     def parse_known_args(self, args=None, namespace=None):
@@ -80,8 +81,10 @@ class _Parser(argparse.ArgumentParser):
 
 @contextlib.contextmanager
 def _progress(total: int | None, desc: str):
-    """A progress bar (on stderr) whose callback prints a line and advances the bar."""
-    with tqdm(total=total, desc=desc, unit="step", file=sys.stderr, leave=False) as bar:
+    """A progress bar (on stderr, when it is a terminal) whose callback prints a line on
+    stdout and advances the bar."""
+    bar_options = {"unit": "step", "file": sys.stderr, "leave": False, "disable": None}
+    with tqdm(total=total, desc=desc, **bar_options) as bar:
 
         def say(msg: str) -> None:
             bar.write(f"  {msg}", file=sys.stdout)
@@ -175,6 +178,12 @@ def _cmd_study(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    if args.runtime == "mpi":
+        if args.scheduler is not None:
+            raise InputError("--scheduler and --runtime mpi exclude each other: choose one")
+        from .experiments import mpi  # imports mpi4py: only for --runtime mpi
+
+        return mpi.main(args)
     start = time.perf_counter()
     experiment = config.load(args.experiment)  # every check, before anything runs or is written
     out = args.out
@@ -182,10 +191,19 @@ def _cmd_run(args: argparse.Namespace) -> int:
         out = check_output_dir("--out", f"nashseek-run-{Path(args.experiment).stem}")
     runs = experiment.n_runs
     how = "one batch" if experiment.batched else "one by one"
-    print(f"nashseek {__version__}: {args.experiment}, the {experiment.law.name} law, "
-          f"{runs} run{'s' if runs > 1 else ''} ({how})")  # fmt: skip
-    with _progress(runs, "run") as say:
-        result = config.run(experiment, progress=say)
+    with contextlib.ExitStack() as stack:
+        client = None
+        if args.scheduler is not None:  # connect first: a bad address is one line, exit 2
+            from .experiments import cluster  # imports dask.distributed
+
+            client = stack.enter_context(
+                cluster.connect(args.scheduler, timeout=args.scheduler_timeout)
+            )
+            how = f"{how}, in chunks on the Dask cluster at {client.scheduler.address}"
+        print(f"nashseek {__version__}: {args.experiment}, the {experiment.law.name} law, "
+              f"{runs} run{'s' if runs > 1 else ''} ({how})")  # fmt: skip
+        with _progress(None if client is not None else runs, "run") as say:
+            result = config.run(experiment, progress=say, scheduler=client)
     written = config.save(result, out, dpi=args.dpi)
     print()
     print(result.table())
@@ -331,6 +349,25 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--out", type=OUT_DIR, default=None,
                      help="output directory (default: nashseek-run-STEM of the file)")  # fmt: skip
     run.add_argument("--dpi", type=DPI, default=200, help="PNG resolution (default: %(default)s)")
+    run.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="local|ADDRESS",
+        help="run the sweep in chunks on a Dask cluster: 'local' starts one on this machine "
+        "(2 worker processes), an address such as tcp://host:8786 joins a running scheduler",
+    )
+    run.add_argument("--scheduler-timeout", type=POSITIVE, default=10.0, metavar="SECONDS",
+                     help="how long to try to reach the scheduler (default: %(default)s)")  # fmt: skip
+    run.add_argument(
+        "--runtime",
+        choices=("process", "mpi"),
+        default="process",
+        help="'mpi': run a sampled-data experiment with its players split over the MPI ranks "
+        "(mpiexec -n R nashseek run EXP.toml --runtime mpi; needs run.sample_period)",
+    )
+    run.add_argument("--mpi-timeout", type=POSITIVE, default=30.0, metavar="SECONDS",
+                     help="with --runtime mpi: abort when a rank stays silent this long "
+                     "(default: %(default)s)")  # fmt: skip
     run.set_defaults(func=_cmd_run)
     return parser
 

@@ -8,15 +8,18 @@
   large networks (the scale benchmark).
 """
 
+# jaxtyping's shapes in annotations (Float[Array, "T n"]) are strings, not expressions
+# ruff: noqa: F722
+
 from __future__ import annotations
 
 from collections.abc import Sequence
 from typing import Any
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 import numpy as np
+from jaxtyping import Array, ArrayLike, Float
 
 from ._game import AbstractGame, Game, QuadraticGame, check_dims
 from ._validation import as_real_array, as_vector, check_int, check_real
@@ -164,10 +167,10 @@ class Cournot(AbstractGame):
         Per-firm linear and quadratic cost coefficients, shape ``(N,)`` (``d > 0``).
     """
 
-    a: jax.Array
-    b: jax.Array
-    c: jax.Array
-    d: jax.Array
+    a: Float[Array, ""]
+    b: Float[Array, ""]
+    c: Float[Array, " N"]
+    d: Float[Array, " N"]
     dims: tuple[int, ...] = eqx.field(static=True)
 
     def __init__(self, a: Any, b: Any, c: Any, d: Any):
@@ -191,19 +194,19 @@ class Cournot(AbstractGame):
         d = rng.uniform(0.3, 0.6, n_players)
         return cls(a, 8.0 / n_players, c, d)
 
-    def player_gradients(self, points: jax.Array) -> jax.Array:
+    def player_gradients(self, points: Float[Array, "N n"]) -> Float[Array, " n"]:
         own = jnp.diagonal(points)  # z_ii: player i's point for its own quantity
         return self.c + 2 * self.d * own - self.a + self.b * jnp.sum(points, axis=1) + self.b * own
 
-    def pseudo_gradient(self, x: jax.Array) -> jax.Array:
+    def pseudo_gradient(self, x: Float[ArrayLike, " n"]) -> Float[Array, " n"]:
         x = jnp.asarray(x)
         return self.c + (2 * self.d + self.b) * x - self.a + self.b * jnp.sum(x)
 
-    def jacobian(self, x: jax.Array | None = None) -> jax.Array:
+    def jacobian(self, x: Float[ArrayLike, " n"] | None = None) -> Float[Array, "n n"]:
         """``H = b 1 1ᵀ + diag(b + 2 d)`` (constant)."""
         return self.b * jnp.ones((self.n, self.n)) + jnp.diag(self.b + 2 * self.d)
 
-    def closed_form_equilibrium(self) -> np.ndarray:
+    def closed_form_equilibrium(self) -> Float[np.ndarray, " n"]:
         a, b = float(self.a), float(self.b)
         c, d = np.asarray(self.c), np.asarray(self.d)
         w = 1.0 / (b + 2 * d)

@@ -17,13 +17,14 @@ from typing import Any
 
 import networkx as nx
 import numpy as np
+from matplotlib.artist import Artist
 from matplotlib.backend_bases import FigureCanvasBase
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import TwoSlopeNorm
-from matplotlib.ticker import NullFormatter
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
+from matplotlib.ticker import NullFormatter
 
 from ._graph import Graph
 from ._result import SimulationResult
@@ -205,7 +206,7 @@ def plot_stability_map(smap: StabilityMap, ax=None, *, title: str | None = None)
     mesh = ax.pcolormesh(X, Y, A, cmap="RdBu_r", norm=norm, shading="nearest")
     cbar = fig.colorbar(mesh, ax=ax)
     cbar.set_label(r"spectral abscissa $\alpha$ (negative: stable)")
-    handles = []
+    handles: list[Artist] = []
     if lo < 0 < hi:
         ax.contour(X, Y, A, levels=[0.0], colors="k", linewidths=1.5)
         handles.append(Line2D([], [], color="k", lw=1.5, label=r"$\alpha = 0$"))
@@ -566,8 +567,9 @@ def animate(
         age = (s - np.arange(first + 1, s + 1)) / trail_len  # 0 newest .. 1 oldest
         col = np.broadcast_to(rgba, (len(age), N, 4)).copy()
         col[..., 3] = np.clip(0.9 * (1.0 - age), 0.0, 1.0)[:, None]
-        trails.set_segments(seg.reshape(-1, 2, 2))
-        trails.set_color(col.reshape(-1, 4))
+        # (matplotlib's stubs want sequences; arrays are what it takes and documents)
+        trails.set_segments(seg.reshape(-1, 2, 2))  # type: ignore[arg-type]
+        trails.set_color(col.reshape(-1, 4))  # type: ignore[arg-type]
         link_lines.set_segments(_segments(pos[s], edges))
         for i, head in enumerate(heads):
             head.set_data([pos[s, i, 0]], [pos[s, i, 1]])

@@ -442,10 +442,10 @@ def abscissa_function(
     if _has_structure(law):
         mus = np.linalg.eigvals(np.asarray(game.jacobian(x_star)))
 
-        def alpha(g: dict[str, float]) -> float:
+        def alpha_structured(g: dict[str, float]) -> float:
             return float(np.max(structured_spectrum(law.with_gains(**g), mus).real))
 
-        return alpha
+        return alpha_structured
     loop0 = closed_loop(game, law, graph)
     x_star = jnp.asarray(x_star)
 

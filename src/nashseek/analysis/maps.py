@@ -157,6 +157,7 @@ def stability_map(
             g.update({name: factor * g[other] for name, (other, factor) in tied.items()})
             A[j, i] = alpha(g)
             if certified is not None:
+                assert theorem is not None  # (certified is only made with a theorem)
                 bounds, reasons = theorem.bounds(K, lam, g)
                 certified[j, i] = not reasons and all(g[k] > b for k, b in bounds.items())
     return StabilityMap(

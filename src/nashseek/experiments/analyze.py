@@ -167,7 +167,7 @@ def _law_dict(la: LawAnalysis, x_star: np.ndarray) -> dict[str, Any]:
     }
 
 
-def _simulate_gains(game, law, graph, x0, t1, ts):
+def _simulate_gains(game, law, graph, x0, t1, ts) -> tuple[SimulationResult, str]:
     st = stiffness(game, law, graph, t1=t1)
     options: dict[str, Any] = {"solver": st.solver}
     label = st.reason
@@ -237,6 +237,7 @@ def run(
             ("certified", cert_law),
         ):
             sims[label], solvers[label] = _simulate_gains(game, law, G, x0, t1, ts)
+        assert spec.theorem is not None  # (each of the paper's four laws has one)
         laws[kind] = LawAnalysis(
             kind=kind,
             theorem=spec.theorem.name,

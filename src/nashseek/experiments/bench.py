@@ -129,7 +129,8 @@ def _baseline_solve(kind, gains, game, graph, x0, t1, ts):
     )
 
 
-def _median_time(fn: Callable[[], Any], repeats: int) -> float:
+def _median_time(fn: Callable[..., Any], repeats: int) -> float:
+    """The median wall time of ``fn()`` over ``repeats`` calls."""
     times = []
     for _ in range(repeats):
         start = time.perf_counter()

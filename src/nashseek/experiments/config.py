@@ -90,7 +90,7 @@ import sys
 import time
 import tomllib
 import warnings
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Any, Literal, get_args, get_origin
@@ -443,7 +443,7 @@ _EXPECTED = {
 }
 
 
-def _plain(error: dict[str, Any]) -> tuple[str, str]:
+def _plain(error: Mapping[str, Any]) -> tuple[str, str]:
     """``(dotted key, plain message)`` of one pydantic error."""
     loc = list(error["loc"])
     ctx = error.get("ctx") or {}
@@ -601,12 +601,12 @@ def _check_sweep_key(key: str, values: list[Any], experiment: Experiment) -> Non
         if not rest:
             return
         if _is_mapping(annotation) and (model, part) == (LawConfig, "gains"):
-            names = set()
+            gain_names: set[str] = set()
             for name in experiment.sweep.get("law.name", [experiment.law.name]):
                 if isinstance(name, str) and name in LAWS:
-                    names |= set(LAWS[name].gain_names)
-            if len(rest) > 1 or rest[0] not in names:
-                have = ", ".join(sorted(names)) or "none"
+                    gain_names |= set(LAWS[name].gain_names)
+            if len(rest) > 1 or rest[0] not in gain_names:
+                have = ", ".join(sorted(gain_names)) or "none"
                 raise _Bad(
                     where,
                     f"the {experiment.law.name} law has no gain {rest[0]!r}; its gains are {have}",
@@ -677,13 +677,13 @@ def _prepare(experiment: Experiment, source: str, base_dir: Path) -> _Plan:
         resolved["law"]["gains"] = spec.gains(experiment.law.gains, name="law.gains")
     if len(found) == 1 and "game.path" not in experiment.sweep:
         resolved["game"]["path"] = found.pop()
-    resolved = Experiment.model_validate(resolved)
+    resolved_experiment = Experiment.model_validate(resolved)
     notes = []
     if points[0].graph is not None and not LAWS[points[0].config.law.name].requires_graph:
         notes.append(
             f"the {points[0].config.law.name} law is not distributed: the graph is not used"
         )
-    return _Plan(resolved, points, _batchable(experiment), notes)
+    return _Plan(resolved_experiment, points, _batchable(experiment), notes)
 
 
 @contextlib.contextmanager
@@ -761,6 +761,7 @@ def _build_game(config: GameConfig, base_dir: Path) -> tuple[AbstractGame, str |
 def _build_graph(config: GraphConfig, n_players: int) -> Graph:
     try:
         if config.kind == "edges":
+            assert config.edges is not None  # (GraphConfig requires them with kind "edges")
             try:
                 return Graph.from_edges(n_players, config.edges, name="edges")
             except GraphError as err:
@@ -821,10 +822,11 @@ def _build(config: Experiment, params: dict[str, Any], base_dir: Path, cache):
         raise _Bad("law.gains", str(err)) from None
     graph = None
     if config.graph is not None:
+        graph_config = config.graph
         graph = _cached(
             cache,
-            ["graph", config.graph.model_dump(), game.n_players],
-            lambda: _build_graph(config.graph, game.n_players),
+            ["graph", graph_config.model_dump(), game.n_players],
+            lambda: _build_graph(graph_config, game.n_players),
         )
     if spec.requires_graph:
         if graph is None:
@@ -861,7 +863,7 @@ def _build(config: Experiment, params: dict[str, Any], base_dir: Path, cache):
             horizon=run_cfg.t1,
         )
         s0 = loop.initial_state(x0, v0)
-        if noise is not None:
+        if run_cfg.noise is not None:  # (then noise is its model)
             check_noise_options(loop, s0, run_cfg.noise.seed, None, 0.0, run_cfg.t1, _MAX_STEPS)
     except GraphError as err:
         raise _Bad("graph", str(err)) from None
@@ -897,21 +899,26 @@ class RunRecord:
     def x_error(self) -> float | None:
         if not self.ok or self.x_star is None:
             return None
+        assert self.x is not None  # (a run that is ok has its trajectory)
         return float(np.linalg.norm(self.x[-1] - self.x_star))
 
     @property
     def v_norm(self) -> float | None:
-        return float(np.linalg.norm(self.v[-1])) if self.ok else None
+        if not self.ok:
+            return None
+        assert self.v is not None  # (a run that is ok has its trajectory)
+        return float(np.linalg.norm(self.v[-1]))
 
     @property
     def converged(self) -> bool:
         err, vn = self.x_error, self.v_norm
-        return err is not None and err < self.tolerance and vn < self.tolerance
+        return err is not None and vn is not None and err < self.tolerance and vn < self.tolerance
 
     def distance(self) -> np.ndarray | None:
         """``‖x(t) - x*‖`` at every saved time (None without ``x*`` or data)."""
         if not self.ok or self.x_star is None:
             return None
+        assert self.x is not None  # (a run that is ok has its trajectory)
         return np.linalg.norm(self.x - self.x_star, axis=1)
 
 
@@ -926,6 +933,8 @@ class ExperimentResult:
     mode: str
     notes: list[str] = field(default_factory=list)
     varies_game: bool = False
+    #: how it ran, where not in this process (a Dask cluster, MPI ranks): summary's "runtime"
+    runtime: dict[str, Any] | None = None
 
     def summary(self) -> dict[str, Any]:
         """The content of ``summary.json``."""
@@ -934,8 +943,8 @@ class ExperimentResult:
             entry = {
                 "index": r.index,
                 "params": _jsonable(r.params),
-                "final_x": r.x[-1].tolist() if r.ok else None,
-                "final_v": r.v[-1].tolist() if r.ok else None,
+                "final_x": r.x[-1].tolist() if r.ok and r.x is not None else None,
+                "final_v": r.v[-1].tolist() if r.ok and r.v is not None else None,
                 "x_error": r.x_error,
                 "v_norm": r.v_norm,
                 "converged": r.converged,
@@ -945,7 +954,7 @@ class ExperimentResult:
             if self.varies_game:
                 entry["nash_equilibrium"] = None if r.x_star is None else r.x_star.tolist()
             runs.append(entry)
-        return {
+        out = {
             "experiment": self.experiment.to_dict(mode="json"),
             "nash_equilibrium": None if self.x_star is None else self.x_star.tolist(),
             "runs": runs,
@@ -953,6 +962,9 @@ class ExperimentResult:
             "notes": list(self.notes),
             "wall_s": self.wall_s,
         }
+        if self.runtime is not None:
+            out["runtime"] = _jsonable(self.runtime)
+        return out
 
     def table(self) -> str:
         """A plain-text table of the runs."""
@@ -986,7 +998,13 @@ def _csv_name(index: int, n_runs: int) -> str:
     return f"run-{index:0{max(3, len(str(n_runs - 1)))}d}.csv"
 
 
-def run(experiment: Experiment, *, progress: Progress | None = None) -> ExperimentResult:
+def run(
+    experiment: Experiment,
+    *,
+    progress: Progress | None = None,
+    scheduler: Any = None,
+    scheduler_timeout: float = 10.0,
+) -> ExperimentResult:
     """Run every point of ``experiment`` (validated again first) and collect the results.
 
     ``progress`` is called with a line of text after each step. A run whose
@@ -994,6 +1012,14 @@ def run(experiment: Experiment, *, progress: Progress | None = None) -> Experime
     configuration raises :class:`~nashseek.errors.InputError` before anything
     runs. The sweep runs as one :func:`~nashseek.simulate_batch` where it can
     (:attr:`Experiment.batched`), else one :func:`~nashseek.simulate` per run.
+
+    ``scheduler`` sends the sweep to a Dask cluster in chunks (see
+    :mod:`nashseek.experiments.cluster`): ``"local"`` (a
+    :class:`distributed.LocalCluster` on this machine, shut down at the end), a
+    scheduler's address such as ``"tcp://host:8786"`` (connected within
+    ``scheduler_timeout`` seconds) or a :class:`distributed.Client`. The
+    results equal the in-process ones and come back in sweep order; a chunk
+    that fails twice is recorded as failed runs and the others are kept.
     """
     if not isinstance(experiment, Experiment):
         raise InputError(
@@ -1015,7 +1041,19 @@ def run(experiment: Experiment, *, progress: Progress | None = None) -> Experime
                 )
     cfg = plan.experiment.run
     ts = np.linspace(0.0, cfg.t1, cfg.samples)
-    if plan.batched:
+    runtime = None
+    if scheduler is not None:
+        from . import cluster  # imports dask.distributed: only when a scheduler is asked for
+
+        with cluster.connect(scheduler, timeout=scheduler_timeout) as client:
+            start = time.perf_counter()
+            records, runtime = cluster.run_chunks(plan, ts, stars, say, client)
+        chunks = len(runtime["chunks"])
+        notes.append(
+            f"ran on the Dask cluster at {runtime['scheduler']} in {chunks} "
+            f"chunk{'s' if chunks > 1 else ''} ({'batches' if plan.batched else 'one run each'})"
+        )
+    elif plan.batched:
         records = _run_batch(plan, ts, stars, say)
     else:
         records = _run_each(plan, ts, stars, say)
@@ -1025,7 +1063,9 @@ def run(experiment: Experiment, *, progress: Progress | None = None) -> Experime
     if varies_game:
         notes.append("the game varies with the sweep: see each run's nash_equilibrium")
     mode = "batch" if plan.batched else "sequential"
-    return ExperimentResult(plan.experiment, records, x_star, wall, mode, notes, varies_game)
+    return ExperimentResult(
+        plan.experiment, records, x_star, wall, mode, notes, varies_game, runtime
+    )
 
 
 def _simulate_options(point: _Point) -> dict[str, Any]:
@@ -1059,8 +1099,8 @@ def _run_each(plan: _Plan, ts, stars, say: Progress) -> list[RunRecord]:
             continue
         record = RunRecord(i, point.params, res.t, res.x, res.v, "ok", x_star, cfg.tolerance, res)
         records.append(record)
-        err = "-" if record.x_error is None else f"{record.x_error:.2e}"
-        say(f"run {i + 1}/{n}: |x(t1) - x*| = {err} in {time.perf_counter() - tick:.1f} s")
+        gap = "-" if record.x_error is None else f"{record.x_error:.2e}"
+        say(f"run {i + 1}/{n}: |x(t1) - x*| = {gap} in {time.perf_counter() - tick:.1f} s")
     return records
 
 
@@ -1090,6 +1130,7 @@ def _run_batch(plan: _Plan, ts, stars, say: Progress) -> list[RunRecord]:
             seeds=seeds,
             progress=False,
         )
+    assert batch.x is not None and batch.v is not None  # (save="trajectories", the default)
     failures = batch.failures()
     x_star = stars[id(first.game)]
     records = []
@@ -1159,6 +1200,7 @@ def _write_csv(record: RunRecord, path: Path) -> None:
     if record.result is not None:
         record.result.to_csv(path)
         return
+    assert record.x is not None and record.v is not None  # (only runs that are ok are written)
     n = record.x.shape[1]
     names = ["t"] + [f"x{c + 1}" for c in range(n)] + [f"v{c + 1}" for c in range(n)]
     table = np.column_stack([record.t, record.x, record.v])
@@ -1184,8 +1226,7 @@ def _label(record: RunRecord, sweep: dict[str, list[Any]]) -> str:
 
 
 def _distance_figure(result: ExperimentResult):
-    curves = [(r, r.distance()) for r in result.runs]
-    curves = [(r, d) for r, d in curves if d is not None]
+    curves = [(r, d) for r in result.runs if (d := r.distance()) is not None]
     if not curves:
         return None
     fig, ax = new_axes()

@@ -122,7 +122,8 @@ def _noise_study(name, signal, laws, quick, progress) -> StudyReport:
         law = _law(law_name)
         rms = np.empty((sigmas.size, seeds))
         for k, sigma in enumerate(sigmas):
-            noise = MeasurementNoise(**{signal: float(sigma)})
+            intensity: dict[str, Any] = {signal: float(sigma)}
+            noise = MeasurementNoise(**intensity)
             batch = simulate_batch(
                 game, law, x0, t1, ts=ts, noise=noise, seeds=np.arange(seeds),
                 graph=graph if law.requires_graph else None, progress=False,
@@ -290,9 +291,10 @@ def sampling(*, quick: bool = False, progress: Progress = _quiet) -> StudyReport
     game, x_star, x0, graph = _example()
     t1 = 8.0 if quick else 30.0
     ts = np.linspace(0.0, t1, 801 if quick else 1501)
-    periods, finals = {}, {}
+    periods: dict[str, float] = {}
+    finals: dict[str, dict[str, float]] = {}
     fig, axes = new_axes(figsize=(6.4, 4.4))
-    colors = {}
+    colors: dict[str, Any] = {}
     for law_name in FIVE_LAWS:
         law = _law(law_name)
         g = graph if law.requires_graph else None
