@@ -290,7 +290,7 @@ def test_failed_save_leaves_no_half_written_set(tmp_path, monkeypatch):
     example = ns.experiments.paper.run(t1=0.5)
     real_write = ns.experiments.paper._write
 
-    def write_then_fail(ex, out, dpi, written):
+    def write_then_fail(ex, out, dpi, written, **options):
         (out / "summary.json").write_text("{}")
         written.append(out / "summary.json")
         raise OSError("disk full")

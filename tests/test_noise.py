@@ -9,6 +9,7 @@ closed loop, written out by hand and solved as a Lyapunov equation
 from __future__ import annotations
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 import scipy.linalg
@@ -227,3 +228,40 @@ def test_noise_on_a_switching_schedule_steps_on_every_switch():
     steps = int(np.ceil(1.5 / noisy.stats["dt"]))
     assert noisy.stats["num_steps"] >= steps + 20  # every dt, plus extra steps at the switches
     np.testing.assert_allclose(noisy.x, quiet.x, atol=2e-3)
+
+
+def test_more_bad_noise_options_get_clear_errors():
+    law = ns.velocity_feedback(k1=3.0)
+    noise = ns.MeasurementNoise(sigma_v=0.1)
+    with pytest.raises(InputError, match="dt must be positive"):
+        ns.simulate(SCALAR, law, [1.0], 1.0, dt=-1.0)  # checked even without noise
+    with pytest.raises(InputError, match="must not exceed t1 - t0"):
+        ns.simulate(SCALAR, law, [1.0], 1.0, noise=noise, dt=2.0)
+    with pytest.raises(InputError, match="single key"):
+        ns.simulate(SCALAR, law, [1.0], 1.0, noise=noise, key=jax.random.split(jax.random.key(0)))
+    with pytest.raises(InputError, match="SDE solver instance"):
+        ns.simulate(SCALAR, law, [1.0], 1.0, noise=noise, solver="tsit5")
+    with pytest.raises(InputError, match="closed_loop resolves"):
+        noise.noise_kind  # noqa: B018  (an unresolved 'auto' has no kind yet)
+    with pytest.raises(InputError, match="another batched argument has 3"):
+        ns.simulate_batch(SCALAR, law, [[1.0], [2.0]], 1.0, noise=noise, seeds=[0, 1, 2])
+
+
+def test_a_noisy_run_that_diverges_says_the_step_may_be_too_long():
+    law = _cases.make_law("distributed_filter")
+    with pytest.raises(ns.errors.SimulationDivergedError, match="explicit SDE solver"):
+        ns.simulate(PAPER, law, ref.PAPER_X0, 2.0, graph=_cases.graph("ring", 5),
+                    noise=ns.MeasurementNoise(1e-3), key=0, dt=0.01)  # fmt: skip
+
+
+def test_the_base_measurement_model_is_deterministic():
+    exact = ns.ExactMeasurement()
+    assert exact.brownian_dim(3) == 0 and exact.offsets(jnp.ones(6)) is None
+    assert exact.state_diffusion({"a": jnp.ones(2)}, jnp.ones(6))["a"].tolist() == [0.0, 0.0]
+    assert exact.noise_kind == "none"
+
+
+def test_measurement_noise_is_a_leaf_under_jit():
+    # a traced intensity passes through (a batch over noise levels)
+    made = jax.jit(lambda s: ns.MeasurementNoise(sigma_x=s).sigma_x * 2)(0.25)
+    assert float(made) == 0.5

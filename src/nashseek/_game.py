@@ -141,6 +141,33 @@ class AbstractGame(eqx.Module):
         x = jnp.asarray(x)
         return self.player_gradients(jnp.broadcast_to(x, (self.n_players, self.n)))
 
+    def own_gradient(self, i: int, point: Float[ArrayLike, " n"]) -> Float[Array, " d"]:
+        """Player ``i``'s own partial gradient ``∂f_i/∂x_i`` at ``point``, shape ``(dims[i],)``.
+
+        What a runtime that holds only some of the players needs (the MPI
+        runtime of :mod:`nashseek.experiments.mpi`). The default is a generic
+        fallback: it evaluates :meth:`player_gradients` with every row equal to
+        ``point``, i.e. *every* player's gradient, and keeps block ``i``.
+        :class:`Game`, :class:`QuadraticGame` and :class:`~nashseek.games.Cournot`
+        override it to evaluate player ``i`` alone; a game of your own can too.
+        """
+        b = self.block(int(i))
+        point = jnp.asarray(point)
+        return self.player_gradients(jnp.broadcast_to(point, (self.n_players, self.n)))[b]
+
+    def own_gradients(
+        self, players: Sequence[int], points: Float[ArrayLike, "m n"]
+    ) -> Float[Array, " k"]:
+        """:meth:`own_gradient` of several players, player ``players[k]`` at ``points[k]``.
+
+        Returns the blocks one after the other (length ``sum(dims[i] for i in
+        players)``). By default one :meth:`own_gradient` per player; the built-in
+        games vectorise it.
+        """
+        points = jnp.asarray(points)
+        parts = [self.own_gradient(int(i), points[k]) for k, i in enumerate(players)]
+        return jnp.concatenate(parts) if parts else jnp.zeros(0, dtype=points.dtype)
+
     def jacobian(self, x: Float[ArrayLike, " n"]) -> Float[Array, "n n"]:
         """``H(x) = ∂P/∂x`` (shape ``(n, n)``), by forward-mode autodiff."""
         return jax.jacfwd(self.pseudo_gradient)(jnp.asarray(x, dtype=jnp.float64))
@@ -334,6 +361,32 @@ class Game(AbstractGame):
         ]
         return jnp.concatenate(parts)
 
+    def own_gradient(self, i: int, point: Float[ArrayLike, " n"]) -> Float[Array, " d"]:
+        """``∂f_i/∂x_i`` at ``point``: the gradient of cost ``i`` alone, with respect
+        to its own block (no other player's cost is evaluated)."""
+        i = int(i)
+        b = self.block(i)
+        point = jnp.asarray(point)
+        return jax.grad(lambda xi: self.cost(i, point.at[b].set(xi)))(point[b])
+
+    def own_gradients(
+        self, players: Sequence[int], points: Float[ArrayLike, "m n"]
+    ) -> Float[Array, " k"]:
+        points = jnp.asarray(points)
+        if self.indexed_cost is None or len(set(self.dims)) != 1 or len(players) == 0:
+            return super().own_gradients(players, points)
+        d = self.dims[0]  # one cost traced once, vmapped over the players
+
+        def one(i, point):
+            start = i * d
+            own = jax.lax.dynamic_slice(point, (start,), (d,))
+            return jax.grad(
+                lambda xi: self.cost(i, jax.lax.dynamic_update_slice(point, xi, (start,)))
+            )(own)
+
+        idx = jnp.asarray(np.asarray(players, dtype=np.int32))
+        return jax.vmap(one)(idx, points).reshape(-1)
+
 
 @eqx.filter_jit
 def _jacobian_derivative(game: AbstractGame, x: Any) -> jax.Array:
@@ -434,6 +487,20 @@ class QuadraticGame(AbstractGame):
 
     def pseudo_gradient(self, x: Float[ArrayLike, " n"]) -> Float[Array, " n"]:
         return self.A @ jnp.asarray(x) + self.c
+
+    def own_gradient(self, i: int, point: Float[ArrayLike, " n"]) -> Float[Array, " d"]:
+        """``A[block_i] @ point + c[block_i]``: player ``i``'s rows only."""
+        b = self.block(int(i))
+        return self.A[b] @ jnp.asarray(point) + self.c[b]
+
+    def own_gradients(
+        self, players: Sequence[int], points: Float[ArrayLike, "m n"]
+    ) -> Float[Array, " k"]:
+        points = jnp.asarray(points)
+        rows = np.concatenate([np.arange(self.n)[self.block(int(i))] for i in players] or [[]])
+        rows = rows.astype(int)
+        which = np.repeat(np.arange(len(players)), [self.dims[int(i)] for i in players])
+        return jnp.einsum("cj,cj->c", self.A[rows], points[which]) + self.c[rows]
 
     def jacobian(self, x: Float[ArrayLike, " n"] | None = None) -> Float[Array, "n n"]:
         """``H = A`` (constant)."""

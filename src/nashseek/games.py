@@ -202,6 +202,21 @@ class Cournot(AbstractGame):
         x = jnp.asarray(x)
         return self.c + (2 * self.d + self.b) * x - self.a + self.b * jnp.sum(x)
 
+    def own_gradient(self, i: int, point: Float[ArrayLike, " n"]) -> Float[Array, " 1"]:
+        """Firm ``i``'s ``∂f_i/∂q_i`` at ``point`` (its own cost only), shape ``(1,)``."""
+        return self.own_gradients([int(i)], jnp.asarray(point)[None, :])
+
+    def own_gradients(
+        self, players: Sequence[int], points: Float[ArrayLike, "m n"]
+    ) -> Float[Array, " m"]:
+        points = jnp.asarray(points)
+        idx = np.asarray(players, dtype=int)
+        for i in idx:
+            self.block(int(i))  # a clear error for a bad index
+        own = points[np.arange(idx.size), idx]  # firm players[k]'s own quantity in its point
+        c, d = self.c[idx], self.d[idx]
+        return c + 2 * d * own - self.a + self.b * jnp.sum(points, axis=1) + self.b * own
+
     def jacobian(self, x: Float[ArrayLike, " n"] | None = None) -> Float[Array, "n n"]:
         """``H = b 1 1ᵀ + diag(b + 2 d)`` (constant)."""
         return self.b * jnp.ones((self.n, self.n)) + jnp.diag(self.b + 2 * self.d)

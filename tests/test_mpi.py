@@ -1,0 +1,265 @@
+"""The MPI runtime (``mpiexec -n R nashseek run EXP.toml --runtime mpi``) and own gradients.
+
+The fast tests check :meth:`AbstractGame.own_gradient`, the partition and the
+checks made before any message; the slow ones launch ``mpiexec`` in a
+subprocess (each launch starts R Python processes that import JAX, a few
+seconds on two cores) and compare with the single-process run to 1e-12.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import nashseek as ns
+from nashseek.analysis import max_sample_period
+from nashseek.errors import InputError
+from nashseek.experiments import config, mpi
+from nashseek.laws import LAWS
+
+X0 = [-0.5, 0.5, -1.0, 0.0, 1.0, 0.0, 0.0, -1.0, -1.0, -1.5]
+TS = 0.005
+LAWS_TESTED = ("distributed_filter", "distributed_observer", "observer")
+
+
+def experiment_text(law: str, *, sample_period: float | None = TS, sweep: str = "") -> str:
+    period = "" if sample_period is None else f"sample_period = {sample_period}\n"
+    return (
+        '[game]\nfactory = "nashseek.games:connectivity_game"\n'
+        '[graph]\nkind = "ring"\n'
+        f'[law]\nname = "{law}"\n'
+        f"[run]\nt1 = 1.0\nx0 = {X0}\nsamples = 101\n{period}{sweep}"
+    )
+
+
+def mpiexec() -> str:
+    found = shutil.which("mpiexec") or Path(sys.executable).parent / "mpiexec"
+    if not Path(found).exists():
+        pytest.skip("no mpiexec")
+    return os.fspath(found)
+
+
+def launch(ranks: int, path: Path, *extra: str, env=None, timeout: float = 60.0):
+    cmd = [mpiexec(), "-n", str(ranks), sys.executable, "-m", "nashseek.cli", "run", str(path)]
+    return subprocess.run(
+        [*cmd, "--runtime", "mpi", "--dpi", "10", *extra],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env={**os.environ, **(env or {})},
+        cwd=path.parent,
+    )
+
+
+def read_csv(path: Path) -> tuple[list[str], np.ndarray]:
+    with open(path, newline="") as fh:
+        rows = list(csv.reader(fh))
+    return rows[0], np.array(rows[1:], dtype=float)
+
+
+# -- own gradients --------------------------------------------------------------------
+
+
+class Fallback(ns.AbstractGame):
+    """A game with only player_gradients: own_gradient is the generic fallback."""
+
+    inner: ns.AbstractGame
+    dims: tuple[int, ...] = eqx.field(static=True)
+
+    def __init__(self, inner):
+        self.inner = inner
+        self.dims = inner.dims
+
+    def player_gradients(self, points):
+        return self.inner.player_gradients(points)
+
+
+GAMES = {
+    "Game": lambda: ns.games.connectivity_game(),
+    "indexed Game": lambda: ns.Game.from_indexed_cost(
+        lambda i, x: (x[2 * i] - i) ** 2 + x[2 * i + 1] ** 2 + 0.3 * x[2 * i] * jnp.sum(x), [2] * 4
+    ),
+    "QuadraticGame": lambda: ns.games.random_quadratic_game([1, 2, 3], seed=2),
+    "Cournot": lambda: ns.games.Cournot.random(6, seed=1),
+    "fallback": lambda: Fallback(ns.games.connectivity_game_quadratic()),
+}
+
+
+@pytest.mark.parametrize("name", GAMES)
+def test_own_gradient_is_the_own_entries_of_player_gradients(name):
+    game = GAMES[name]()
+    points = np.random.default_rng(0).normal(size=(game.n_players, game.n))
+    reference = np.asarray(game.player_gradients(points))
+    for i in range(game.n_players):
+        own = np.asarray(game.own_gradient(i, points[i]))
+        assert own.shape == (game.dims[i],)
+        np.testing.assert_allclose(own, reference[game.block(i)], rtol=1e-13, atol=1e-13)
+    some = [game.n_players - 1, 0]
+    many = np.asarray(game.own_gradients(some, points[some]))
+    expected = np.concatenate([reference[game.block(i)] for i in some])
+    np.testing.assert_allclose(many, expected, rtol=1e-13, atol=1e-13)
+
+
+def test_own_gradient_of_a_game_evaluates_only_that_players_cost():
+    calls: list[int] = []
+
+    def cost(i):
+        def f(x):
+            calls.append(i)
+            return (x[i] - i) ** 2 + 0.5 * x[i] * jnp.sum(x)
+
+        return f
+
+    game = ns.Game([cost(i) for i in range(3)])
+    calls.clear()  # the constructor checks every cost
+    point = jnp.array([0.3, -1.0, 2.0])
+    g = game.own_gradient(1, point)
+    assert set(calls) == {1}
+    assert float(g[0]) == pytest.approx(2 * (-1.0 - 1) + 0.5 * (0.3 - 1.0 + 2.0) + 0.5 * -1.0)
+    calls.clear()
+    game.own_gradients([2, 0], jnp.stack([point, point]))
+    assert set(calls) == {0, 2}
+
+
+# -- the partition and the checks before any message ----------------------------------
+
+
+def test_partition_covers_every_player_once_and_keeps_neighbours_together():
+    ring = ns.Graph.ring(12)
+    for ranks in range(1, 13):
+        parts = mpi.partition(ring, 12, ranks)
+        assert sorted(i for p in parts for i in p) == list(range(12))
+        assert all(parts) and max(map(len, parts)) - min(map(len, parts)) <= 1
+        where = {i: q for q, p in enumerate(parts) for i in p}
+        cut = sum(where[i] != where[j] for i, j in ring.edges)
+        assert cut == (0 if ranks == 1 else ranks)  # contiguous arcs of the ring
+    assert mpi.partition(None, 5, 2) == [[0, 1, 2], [3, 4]]  # no graph: contiguous
+    with pytest.raises(InputError):
+        mpi.partition(ring, 12, 13)
+
+
+def args_for(path: Path, out: Path) -> argparse.Namespace:
+    return argparse.Namespace(experiment=str(path), out=out, mpi_timeout=30.0, dpi=10)
+
+
+def test_the_mpi_runtime_checks_its_input_before_any_message(tmp_path):
+    path = tmp_path / "exp.toml"
+    path.write_text(experiment_text("distributed_filter", sample_period=None))
+    with pytest.raises(InputError, match=r"exp.toml: run.sample_period: required"):
+        mpi._load(args_for(path, tmp_path / "o"), 2)
+    path.write_text(experiment_text("distributed_filter"))
+    with pytest.raises(InputError, match="at most one rank per player"):
+        mpi._load(args_for(path, tmp_path / "o"), 6)
+    job = mpi._load(args_for(path, tmp_path / "o"), 5)
+    assert job.n_periods == 200 and job.consensus
+    path.write_text(experiment_text("observer", sweep='[sweep]\n"law.gains.k1" = [2.0, 4.0]\n'))
+    with pytest.raises(InputError, match="not a sweep"):
+        mpi._load(args_for(path, tmp_path / "o"), 2)
+
+
+def test_mpi4py_and_dask_are_imported_only_when_asked_for():
+    code = (
+        "import sys, nashseek.cli\n"
+        "from nashseek.experiments import mpi, cluster\n"
+        "assert 'mpi4py' not in sys.modules and 'distributed' not in sys.modules\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=60)
+
+
+@pytest.mark.parametrize("law", LAWS_TESTED)
+def test_the_default_gains_are_stable_at_the_tested_sample_period(law):
+    spec = LAWS[law]
+    graph = ns.Graph.ring(5) if spec.requires_graph else None
+    bound = max_sample_period(ns.games.connectivity_game(), spec(**spec.default_gains), graph)
+    assert TS < 0.8 * bound.period
+
+
+# -- mpiexec ----------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def single(tmp_path_factory) -> dict[str, tuple[Path, Path]]:
+    """Each law's experiment file and its single-process ``nashseek run`` output."""
+    root = tmp_path_factory.mktemp("mpi")
+    done = {}
+    for law in LAWS_TESTED:
+        path = root / f"{law}.toml"
+        path.write_text(experiment_text(law))
+        result = config.run(config.load(path))
+        assert result.runs[0].ok
+        out = root / f"single-{law}"
+        config.save(result, out, dpi=10)
+        done[law] = (path, out)
+    return done
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("ranks", [1, 2, 3])
+@pytest.mark.parametrize("law", LAWS_TESTED)
+def test_mpi_equals_the_single_process_run(single, law, ranks, tmp_path):
+    path, reference = single[law]
+    out = tmp_path / "out"
+    proc = launch(ranks, path, "--out", str(out))
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    head, want = read_csv(reference / "run-000.csv")
+    head2, got = read_csv(out / "run-000.csv")
+    assert head == head2
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+    summary = json.loads((out / "summary.json").read_text())
+    ref = json.loads((reference / "summary.json").read_text())
+    np.testing.assert_allclose(summary["runs"][0]["final_x"], ref["runs"][0]["final_x"],
+                               rtol=0, atol=1e-12)  # fmt: skip
+    assert summary["experiment"] == ref["experiment"]
+    runtime = summary["runtime"]
+    assert runtime["kind"] == "mpi" and runtime["ranks"] == ranks
+    assert sorted(i for p in runtime["partition"] for i in p) == list(range(5))
+    assert len(runtime["partition"]) == ranks
+    assert (runtime["messages"] > 0 and runtime["bytes"] > 0) == (ranks > 1)
+    assert runtime["wall_s"] > 0
+    if law == "observer":  # centralized: an allgather of x, every rank to every other
+        assert runtime["exchange"] == "allgather"
+        assert runtime["messages"] == 201 * ranks * (ranks - 1)
+        assert "allgather" in " ".join(summary["notes"])
+    else:  # one message per neighbouring rank and period
+        assert runtime["exchange"] == "neighbourhood"
+        assert runtime["messages"] == 200 * {1: 0, 2: 2, 3: 6}[ranks]
+    assert (out / "config.toml").exists()
+
+
+@pytest.mark.slow
+def test_a_missing_sample_period_is_one_line_and_exit_2_on_every_rank(tmp_path):
+    path = tmp_path / "exp.toml"
+    path.write_text(experiment_text("distributed_filter", sample_period=None))
+    proc = launch(2, path, "--out", str(tmp_path / "never"))
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert proc.stdout == ""
+    (line,) = proc.stderr.splitlines()
+    assert line.startswith("nashseek: error: exp.toml: run.sample_period: required")
+    assert not (tmp_path / "never").exists()
+
+
+@pytest.mark.slow
+def test_a_silent_rank_is_named_and_the_job_ends_within_the_timeout(single, tmp_path):
+    path, _ = single["distributed_filter"]
+    tick = time.perf_counter()
+    proc = launch(2, path, "--out", str(tmp_path / "never"), "--mpi-timeout", "5",
+                  env={mpi.FAULT_ENV: "1:50"}, timeout=90)  # fmt: skip
+    elapsed = time.perf_counter() - tick
+    assert proc.returncode != 0
+    assert elapsed < 60
+    assert "rank 0: no data from rank 1 for period 50 (t = 0.25) within --mpi-timeout 5 s" in (
+        proc.stderr
+    )
+    assert not (tmp_path / "never").exists()
