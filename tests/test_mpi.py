@@ -51,14 +51,19 @@ def mpiexec() -> str:
     return os.fspath(found)
 
 
+#: JAX's persistent compilation cache, shared by the launches (saves ~2 s each)
+CACHE = {"JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0"}
+
+
 def launch(ranks: int, path: Path, *extra: str, env=None, timeout: float = 60.0):
-    cmd = [mpiexec(), "-n", str(ranks), sys.executable, "-m", "nashseek.cli", "run", str(path)]
+    """``mpiexec -n RANKS python -m nashseek.cli run NAME --runtime mpi ...`` in its directory."""
+    cmd = [mpiexec(), "-n", str(ranks), sys.executable, "-m", "nashseek.cli", "run", path.name]
     return subprocess.run(
         [*cmd, "--runtime", "mpi", "--dpi", "10", *extra],
         capture_output=True,
         text=True,
         timeout=timeout,
-        env={**os.environ, **(env or {})},
+        env={**os.environ, **CACHE, **(env or {})},
         cwd=path.parent,
     )
 
@@ -178,12 +183,13 @@ def test_mpi4py_and_dask_are_imported_only_when_asked_for():
     subprocess.run([sys.executable, "-c", code], check=True, timeout=60)
 
 
-@pytest.mark.parametrize("law", LAWS_TESTED)
-def test_the_default_gains_are_stable_at_the_tested_sample_period(law):
-    spec = LAWS[law]
-    graph = ns.Graph.ring(5) if spec.requires_graph else None
-    bound = max_sample_period(ns.games.connectivity_game(), spec(**spec.default_gains), graph)
-    assert TS < 0.8 * bound.period
+def test_the_default_gains_are_stable_at_the_tested_sample_period():
+    game = ns.games.connectivity_game()
+    for law in LAWS_TESTED:  # bounds 0.012, 0.0086 and 0.11
+        spec = LAWS[law]
+        graph = ns.Graph.ring(5) if spec.requires_graph else None
+        bound = max_sample_period(game, spec(**spec.default_gains), graph)
+        assert TS < 0.6 * bound.period, law
 
 
 # -- mpiexec ----------------------------------------------------------------------------
@@ -193,6 +199,7 @@ def test_the_default_gains_are_stable_at_the_tested_sample_period(law):
 def single(tmp_path_factory) -> dict[str, tuple[Path, Path]]:
     """Each law's experiment file and its single-process ``nashseek run`` output."""
     root = tmp_path_factory.mktemp("mpi")
+    CACHE["JAX_COMPILATION_CACHE_DIR"] = os.fspath(root / "jax-cache")
     done = {}
     for law in LAWS_TESTED:
         path = root / f"{law}.toml"
@@ -239,7 +246,7 @@ def test_mpi_equals_the_single_process_run(single, law, ranks, tmp_path):
 
 
 @pytest.mark.slow
-def test_a_missing_sample_period_is_one_line_and_exit_2_on_every_rank(tmp_path):
+def test_a_missing_sample_period_is_one_line_and_exit_2_on_every_rank(single, tmp_path):
     path = tmp_path / "exp.toml"
     path.write_text(experiment_text("distributed_filter", sample_period=None))
     proc = launch(2, path, "--out", str(tmp_path / "never"))
@@ -254,12 +261,12 @@ def test_a_missing_sample_period_is_one_line_and_exit_2_on_every_rank(tmp_path):
 def test_a_silent_rank_is_named_and_the_job_ends_within_the_timeout(single, tmp_path):
     path, _ = single["distributed_filter"]
     tick = time.perf_counter()
-    proc = launch(2, path, "--out", str(tmp_path / "never"), "--mpi-timeout", "5",
+    proc = launch(2, path, "--out", str(tmp_path / "never"), "--mpi-timeout", "2",
                   env={mpi.FAULT_ENV: "1:50"}, timeout=90)  # fmt: skip
     elapsed = time.perf_counter() - tick
     assert proc.returncode != 0
     assert elapsed < 60
-    assert "rank 0: no data from rank 1 for period 50 (t = 0.25) within --mpi-timeout 5 s" in (
+    assert "rank 0: no data from rank 1 for period 50 (t = 0.25) within --mpi-timeout 2 s" in (
         proc.stderr
     )
     assert not (tmp_path / "never").exists()

@@ -71,7 +71,7 @@ def _stationary(A, G):
     return scipy.linalg.solve_continuous_lyapunov(np.asarray(A), -np.outer(G, G))
 
 
-def _late_samples(law, noise, t1=14.0, seeds=256):
+def _late_samples(law, noise, t1=10.0, seeds=256):
     batch = ns.simulate_batch(
         SCALAR, law, [0.3], t1, noise=noise, seeds=np.arange(seeds), ts=[0.0, t1 - 2.0, t1]
     )

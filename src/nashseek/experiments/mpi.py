@@ -38,10 +38,12 @@ centralized laws (observer, filter, velocity feedback) evaluate
 of ``x`` (every rank sends its players' actions to every other rank).
 
 **Faults.** Every exchange is non-blocking (``Isend``/``Irecv``) and polled
-until a deadline (``--mpi-timeout``, 30 s by default): a rank that fails or
-stops answering makes the ranks waiting on it print one line naming it and
-the period, and abort the job (``MPI_Abort``); the job never hangs. A Python
-error on a rank is reported likewise, with the rank and the period.
+until a deadline (``--mpi-timeout``, 30 s by default; the first period also
+allows :data:`STARTUP_S` for the ranks to start): a rank that fails or stops
+answering makes the ranks waiting on it print one line naming it and the
+period, and abort the job (``MPI_Abort``); the job never hangs. A Python
+error on a rank is reported likewise, with the rank and the period. (A rank
+whose process dies is noticed by ``mpiexec`` itself, which ends the job.)
 
 **Output.** Rank 0 collects the trajectories (once, at the end) and writes
 what ``nashseek run`` writes (:func:`~nashseek.experiments.config.save`),
@@ -88,6 +90,11 @@ FAULT_ENV = "NASHSEEK_MPI_FAULT"
 _BOUND = 1e8
 
 _TAG_PERIOD, _TAG_RESULT = 17, 18
+
+#: The first exchange also waits for every rank to have started (imported JAX,
+#: loaded the file, compiled its period map), which takes seconds and differs
+#: between ranks: it is allowed this much on top of ``--mpi-timeout``.
+STARTUP_S = 60.0
 
 
 # -- the partition -------------------------------------------------------------
@@ -524,7 +531,8 @@ def _run(job: _Job, MPI, world, rank: int, size: int, start: float, period_k: li
                 pending.append((req, q, "send"))
                 messages += 1
                 sent += out.nbytes
-            _wait(pending, time.monotonic() + timeout, f"period {k} (t = {t:.6g})")
+            allowed = timeout + (STARTUP_S if k == 0 else 0.0)  # period 0: every rank starts
+            _wait(pending, time.monotonic() + allowed, f"period {k} (t = {t:.6g})")
         x1, v1, g1, ve1, ua, ok, payload1 = me.step(t, x, v, gstate, vstate, halo)
         if j < ts.size and kj[j] == k:
             xk, vk, uk = np.asarray(x), np.asarray(v), np.asarray(ua)

@@ -113,7 +113,7 @@ def _fmt(value: float) -> str:
 # -- noise ---------------------------------------------------------------------
 def _noise_study(name, signal, laws, quick, progress) -> StudyReport:
     game, x_star, x0, graph = _example()
-    sigmas = np.geomspace(1e-3, 1.0, 3 if quick else 7)
+    sigmas = np.geomspace(1e-3, 1.0, 2 if quick else 7)
     seeds = 2 if quick else 8
     t1, window = (6.0, 2.0) if quick else (20.0, 10.0)
     ts = np.linspace(t1 - window, t1, 201)
@@ -177,7 +177,7 @@ def switching(*, quick: bool = False, progress: Progress = _quiet) -> StudyRepor
     of the ring, against the dwell time on each."""
     game, x_star, x0, _ = _example()
     dwells = np.array([0.01, 1.0]) if quick else np.geomspace(0.01, 3.0, 6)
-    t1 = 6.0 if quick else 30.0
+    t1 = 4.0 if quick else 30.0
     ts = np.linspace(0.0, t1, 601)
     laws = DISTRIBUTED
     final = {k: np.full(dwells.size, np.nan) for k in laws}
@@ -241,7 +241,7 @@ def _first_below(t: np.ndarray, d: np.ndarray, level: float) -> float:
 def saturation_study(*, quick: bool = False, progress: Progress = _quiet) -> StudyReport:
     """Time to reach ``‖x - x*‖ < 1e-3`` against the input bound ``ū`` (clip)."""
     game, x_star, x0, graph = _example()
-    bounds = np.geomspace(0.05, 5.0, 3 if quick else 9)
+    bounds = np.array([2.0, 5.0]) if quick else np.geomspace(0.05, 5.0, 9)
     t1 = 20.0 if quick else 200.0
     ts = np.linspace(0.0, t1, 4001)
     level = 1e-3
