@@ -122,7 +122,9 @@ def test_a_failed_chunk_is_retried_reported_and_the_rest_kept(tmp_path, address,
     assert "run 1: law.gains.k1 = 4.0" in failed  # named by its parameters
     runtime = there.summary()["runtime"]
     assert runtime["chunks"] == [[0], [1], [2]]
-    assert runtime["failed_chunks"] == [{"chunk": 1, "runs": [1], "params": [{"law.gains.k1": 4.0}]}]
+    assert runtime["failed_chunks"] == [
+        {"chunk": 1, "runs": [1], "params": [{"law.gains.k1": 4.0}]}
+    ]
     monkeypatch.delenv(cluster.FAULT_ENV)
     assert_same(config.run(exp), there, skip={1})  # the others equal in-process, in order
 

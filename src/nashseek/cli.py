@@ -356,8 +356,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="run the sweep in chunks on a Dask cluster: 'local' starts one on this machine "
         "(2 worker processes), an address such as tcp://host:8786 joins a running scheduler",
     )
-    run.add_argument("--scheduler-timeout", type=POSITIVE, default=10.0, metavar="SECONDS",
-                     help="how long to try to reach the scheduler (default: %(default)s)")  # fmt: skip
+    run.add_argument(
+        "--scheduler-timeout",
+        type=POSITIVE,
+        default=10.0,
+        metavar="SECONDS",
+        help="how long to try to reach the scheduler (default: %(default)s)",
+    )
     run.add_argument(
         "--runtime",
         choices=("process", "mpi"),
@@ -365,9 +370,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="'mpi': run a sampled-data experiment with its players split over the MPI ranks "
         "(mpiexec -n R nashseek run EXP.toml --runtime mpi; needs run.sample_period)",
     )
-    run.add_argument("--mpi-timeout", type=POSITIVE, default=30.0, metavar="SECONDS",
-                     help="with --runtime mpi: abort when a rank stays silent this long "
-                     "(default: %(default)s)")  # fmt: skip
+    run.add_argument(
+        "--mpi-timeout",
+        type=POSITIVE,
+        default=30.0,
+        metavar="SECONDS",
+        help="with --runtime mpi: abort the job when a rank stays silent this long "
+        "(default: %(default)s)",
+    )
     run.set_defaults(func=_cmd_run)
     return parser
 

@@ -207,6 +207,5 @@ def _run_chunk(resolved, items, base_dir, batched, fault):
         else:
             records = _config._run_each(plan, ts, stars, lambda msg: None)
     return [
-        (index, r.t, r.x, r.v, r.status)
-        for (index, _, _), r in zip(items, records, strict=True)
+        (index, r.t, r.x, r.v, r.status) for (index, _, _), r in zip(items, records, strict=True)
     ]

@@ -59,6 +59,7 @@ for every ``R``.
 from __future__ import annotations
 
 import argparse
+import functools
 import os
 import sys
 import time
@@ -66,6 +67,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import networkx as nx
@@ -83,7 +85,8 @@ from . import config
 __all__ = ["main", "partition", "FAULT_ENV"]
 
 #: Test hook: ``NASHSEEK_MPI_FAULT="RANK:PERIOD"`` makes rank RANK stop answering
-#: (sleep) at the start of period PERIOD. Read only by :func:`_fault`.
+#: (sleep) at the start of period PERIOD; ``"RANK:PERIOD:exit"`` makes its
+#: process die there instead. Read only by :func:`_fault`.
 FAULT_ENV = "NASHSEEK_MPI_FAULT"
 
 #: The divergence bound of :func:`nashseek.simulate` (its default).
@@ -227,12 +230,12 @@ def _load(args: argparse.Namespace, size: int) -> _Job:
     )
 
 
-def _fault(rank: int) -> int | None:
-    """The period at which this rank is to stop answering (test hook), or None."""
-    spec = os.environ.get(FAULT_ENV, "")
-    who, _, when = spec.partition(":")
+def _fault(rank: int) -> tuple[int, str] | None:
+    """The period at which this rank is to fail, and how (test hook), or None."""
+    who, _, rest = os.environ.get(FAULT_ENV, "").partition(":")
+    when, _, how = rest.partition(":")
     if who.strip().isdigit() and when.strip().isdigit() and int(who) == rank:
-        return int(when)
+        return int(when), how.strip() or "hang"
     return None
 
 
@@ -269,9 +272,7 @@ class _Rank:
             self.peers = sorted(send)
             self.send_players = {q: sorted(set(send[q])) for q in self.peers}
             self.recv_players = {q: sorted(set(recv[q])) for q in self.peers}
-            self.weights = [
-                int(sum(A[i, j] > 0 for i in own for j in parts[q])) for q in self.peers
-            ]
+            self.weights = [int(np.count_nonzero(A[np.ix_(own, parts[q])])) for q in self.peers]
             self.cross_edges = sum(self.weights)
             halo = [j for q in self.peers for j in self.recv_players[q]]
         else:
@@ -294,15 +295,12 @@ class _Rank:
             sum(zsize + game.dims[j] for j in self.recv_players[q]) for q in self.peers
         ]
         m = len(own)
-        send_idx = []  # into concat(z.ravel(), x) of this rank
-        for q in self.peers:
-            ps = self.send_players[q]
-            for i in ps:
-                if job.consensus:
-                    send_idx.append(row[i] * n + np.arange(n))
-            for i in ps:
-                send_idx.append(m * zsize + np.array([local[int(c)] for c in blocks[i]]))
-        send_index = np.concatenate(send_idx).astype(int) if send_idx else np.zeros(0, int)
+        # to each peer: the rows of z of the players it listens to, then their actions
+        send_rows = [np.array([row[i] for i in self.send_players[q]]) for q in self.peers]
+        send_x = [
+            np.array([local[int(c)] for i in self.send_players[q] for c in blocks[i]])
+            for q in self.peers
+        ]
         z_take, x_take, x_coords = [], [], []  # into the flat received buffer
         offset = 0
         for q in self.peers:
@@ -321,74 +319,114 @@ class _Rank:
         self.recv_total = offset
         h = len(halo)
 
-        k1 = law.k1
-        actuator = IdealActuator() if point.actuator is None else point.actuator
-        plant_step = _plant_step
-        own_arr, coords = np.asarray(own), self.coords
-        dt = job.period
+        # the numbers of the period map: arguments of the compiled function, not constants
+        parts_of_law = {
+            "game": game,
+            "velocity": ve,
+            "actuator": IdealActuator() if point.actuator is None else point.actuator,
+            "k1": law.k1,
+        }
+        idx = {
+            "coords": self.coords,
+            "x_coords": x_coords_a,
+            "x_take": x_take_a,
+            "z_take": z_take_a,
+            "send_rows": tuple(send_rows),
+            "send_x": tuple(send_x),
+        }
         if job.consensus:
             A = point.graph.adjacency
-            recv_e, send_e = np.nonzero(A[own])  # row-major: as Graph.operator orders them
-            senders = np.array([row[int(j)] for j in send_e], dtype=np.int32)
-            receivers = recv_e.astype(np.int32)
-            weights = jnp.asarray(A[own_arr[recv_e], send_e])
-            degree = jax.ops.segment_sum(weights, receivers, num_segments=m)
-            anchor = jnp.asarray(A[own_arr][:, np.asarray(game.owner)])  # a_{i, owner(c)}
-            own_mask = np.asarray(game.owner)[None, :] == own_arr[:, None]
-            gain = gi.gain
-            measured_self = gi.self_estimate == "measured"
-
-        def step(t, x, v, gstate, vstate, halo_flat):
-            if job.consensus:
-                z = gstate["z"]
-                x_known = jnp.zeros(n, dtype=x.dtype).at[coords].set(x)
-                x_known = x_known.at[x_coords_a].set(halo_flat[x_take_a])
-                points = jnp.where(own_mask, x_known[None, :], z) if measured_self else z
-            else:
-                x_full = jnp.zeros(n, dtype=x.dtype).at[coords].set(x)
-                x_full = x_full.at[x_coords_a].set(halo_flat[x_take_a])
-                points = jnp.broadcast_to(x_full, (m, n))
-            grad = game.own_gradients(own, points)
-            w_hat = ve.output(t, vstate, x, v)
-            u = -k1 * (grad + w_hat)
-            ua = actuator(t, u)
-            x1, v1 = plant_step(x, v, ua, dt)
-            vstate1 = ve.sampled_step(vstate, x, v, ua, dt)
-            gstate1 = {}
-            if job.consensus:
-                # ConsensusEstimate.sampled_step, row by row for this rank's players
-                z_all = jnp.concatenate([z, halo_flat[z_take_a].reshape(h, n)])
-                incoming = jax.ops.segment_sum(
-                    weights[:, None] * z_all[senders], receivers, num_segments=m
-                )
-                lap = degree[:, None] * z - incoming
-                neighbours = degree[:, None] * z - lap  # Σ_j a_ij z_j
-                rate = gain * (degree[:, None] + anchor)
-                drive = gain * (neighbours + anchor * x_known[None, :])
-                decay = jnp.exp(-rate * dt)
-                safe = jnp.where(rate > 0, rate, 1.0)
-                z1 = jnp.where(rate > 0, decay * z + (1.0 - decay) * drive / safe, z)
-                gstate1 = {"z": z1}
-            leaves = jax.tree_util.tree_leaves((x1, v1, gstate1, vstate1))
-            ok = jnp.all(
-                jnp.stack([jnp.all(jnp.isfinite(a) & (jnp.abs(a) <= _BOUND)) for a in leaves])
+            own_arr = np.asarray(own)
+            recv_e, send_e = np.nonzero(A[own_arr])  # row-major, as Graph.operator orders them
+            weights = A[own_arr[recv_e], send_e]
+            idx |= {
+                "senders": np.array([row[int(j)] for j in send_e], dtype=int),
+                "receivers": recv_e,
+            }
+            parts_of_law |= {
+                "gain": gi.gain,
+                "weights": jnp.asarray(weights),
+                "anchor": jnp.asarray(A[own_arr][:, np.asarray(game.owner)]),  # a_{i,owner(c)}
+                "own_mask": jnp.asarray(np.asarray(game.owner)[None, :] == own_arr[:, None]),
+            }
+        self.args = (
+            parts_of_law,
+            jax.tree_util.tree_map(lambda a: jnp.asarray(a, jnp.int32), idx),
+        )
+        self.step = eqx.filter_jit(
+            functools.partial(
+                _period,
+                own=tuple(int(i) for i in own),
+                n=n,
+                h=h,
+                dt=job.period,
+                consensus=job.consensus,
+                measured_self=job.consensus and gi.self_estimate == "measured",
             )
-            return x1, v1, gstate1, vstate1, ua, ok, pack(x1, gstate1)
-
-        def pack(x, gstate):
-            flat = jnp.concatenate([gstate["z"].ravel(), x]) if job.consensus else x
-            return flat[send_index] if job.consensus else flat
-
-        self.step = jax.jit(step)
-        self.pack = jax.jit(pack)
-        x0 = jnp.asarray(point.x0[coords])
-        v0 = jnp.asarray(point.v0[coords])
+        )
+        self.pack = eqx.filter_jit(functools.partial(_pack, consensus=job.consensus))
+        x0 = jnp.asarray(point.x0[self.coords])
+        v0 = jnp.asarray(point.v0[self.coords])
         self.state = (
             x0,
             v0,
             {"z": jnp.zeros((m, n))} if job.consensus else {},
             ve.init(x0, v0),
         )
+
+
+def _period(p, idx, t, x, v, gstate, vstate, halo, *, own, n, h, dt, consensus, measured_self):
+    """One period of this rank's players: :meth:`~nashseek.ClosedLoop.sampled_step`, per player.
+
+    ``halo`` holds what the neighbouring ranks sent: their boundary players'
+    estimate rows and actions (distributed laws) or all their actions
+    (centralized laws). Returns the next state, the held input, whether the
+    next state is within the divergence bound, and what to send next.
+    """
+    m = len(own)
+    ve = p["velocity"]
+    known = jnp.zeros(n, dtype=x.dtype).at[idx["coords"]].set(x)
+    known = known.at[idx["x_coords"]].set(halo[idx["x_take"]])  # the actions heard of
+    if consensus:
+        z = gstate["z"]
+        points = jnp.where(p["own_mask"], known[None, :], z) if measured_self else z
+    else:
+        points = jnp.broadcast_to(known, (m, n))  # centralized: every action
+    grad = p["game"].own_gradients(own, points)  # ∂f_i/∂x_i(ξ_i), this rank's players only
+    u = -p["k1"] * (grad + ve.output(t, vstate, x, v))
+    ua = p["actuator"](t, u)
+    x1, v1 = _plant_step(x, v, ua, dt)
+    vstate1 = ve.sampled_step(vstate, x, v, ua, dt)
+    gstate1 = {}
+    if consensus:
+        # ConsensusEstimate.sampled_step, for this rank's rows of z: the neighbours'
+        # last broadcast rows z_j and actions x_j held over the period
+        weights, anchor, gain = p["weights"], p["anchor"], p["gain"]
+        z_all = jnp.concatenate([z, halo[idx["z_take"]].reshape(h, n)])
+        incoming = jax.ops.segment_sum(
+            weights[:, None] * z_all[idx["senders"]], idx["receivers"], num_segments=m
+        )
+        degree = jax.ops.segment_sum(weights, idx["receivers"], num_segments=m)[:, None]
+        neighbours = degree * z - (degree * z - incoming)  # Σ_j a_ij z_j, as L is applied
+        rate = gain * (degree + anchor)
+        drive = gain * (neighbours + anchor * known[None, :])
+        decay = jnp.exp(-rate * dt)
+        safe = jnp.where(rate > 0, rate, 1.0)
+        gstate1 = {"z": jnp.where(rate > 0, decay * z + (1.0 - decay) * drive / safe, z)}
+    leaves = jax.tree_util.tree_leaves((x1, v1, gstate1, vstate1))
+    ok = jnp.all(jnp.stack([jnp.all(jnp.isfinite(a) & (jnp.abs(a) <= _BOUND)) for a in leaves]))
+    return x1, v1, gstate1, vstate1, ua, ok, _pack(idx, x1, gstate1, consensus=consensus)
+
+
+def _pack(idx, x, gstate, *, consensus):
+    """What this rank sends: its boundary rows of ``z`` and actions, peer after peer."""
+    if not consensus:
+        return x  # centralized: all of this rank's actions, to every other rank
+    z = gstate["z"]
+    pieces = []
+    for rows, xs in zip(idx["send_rows"], idx["send_x"], strict=True):
+        pieces += [z[rows].ravel(), x[xs]]
+    return jnp.concatenate(pieces) if pieces else jnp.zeros(0, dtype=x.dtype)
 
 
 def _plant_step(x, v, u, dt):
@@ -446,11 +484,11 @@ def main(args: argparse.Namespace) -> int:
         if rank == 0:
             print(f"nashseek: error: {err}", file=sys.stderr, flush=True)
         return 2
-    period_k = [0]
+    period_k = [-1]  # the period this rank is in (-1: starting)
 
     def fail(message: str) -> None:
-        print(f"nashseek: error: rank {rank}: {message}; aborting the job", file=sys.stderr,
-              flush=True)  # fmt: skip
+        text = f"nashseek: error: rank {rank}: {message}; aborting the job"
+        print(text, file=sys.stderr, flush=True)
         world.Abort(1)
 
     try:
@@ -459,7 +497,8 @@ def main(args: argparse.Namespace) -> int:
         fail(f"{err} within --mpi-timeout {job.timeout:g} s (a rank failed or stopped answering)")
     except Exception as err:  # a failure on this rank: name it, and stop every rank
         k = period_k[0]
-        fail(f"failed at period {k} (t = {k * job.period:.6g}): {type(err).__name__}: {err}")
+        when = "while starting" if k < 0 else f"at period {k} (t = {k * job.period:.6g})"
+        fail(f"failed {when}: {type(err).__name__}: {err}")
     return 1  # pragma: no cover - Abort does not return
 
 
@@ -490,9 +529,10 @@ def _run(job: _Job, MPI, world, rank: int, size: int, start: float, period_k: li
     sources, destinations, _ = topo.Get_dist_neighbors()
     assert list(sources) == me.peers == list(destinations) and topo.Get_rank() == rank
     x, v, gstate, vstate = me.state
-    payload = np.asarray(me.pack(x, gstate))
+    payload = np.asarray(me.pack(me.args[1], x, gstate))
     halo = np.zeros(me.recv_total)
-    me.step(0.0, x, v, gstate, vstate, halo)[-1].block_until_ready()  # compile before t = 0
+    t0 = np.asarray(0.0)
+    me.step(*me.args, t0, x, v, gstate, vstate, halo)[-1].block_until_ready()  # compile
     setup_s = time.perf_counter() - start
 
     ts = job.ts
@@ -507,6 +547,7 @@ def _run(job: _Job, MPI, world, rank: int, size: int, start: float, period_k: li
         first_bad = 0
     fault = _fault(rank)
     messages = sent = 0
+    in_exchange = in_compute = 0.0  # seconds this rank spent on each
     send_off = np.concatenate([[0], np.cumsum(me.send_sizes)]).astype(int)
     recv_off = np.concatenate([[0], np.cumsum(me.recv_sizes)]).astype(int)
     timeout = job.timeout
@@ -516,8 +557,11 @@ def _run(job: _Job, MPI, world, rank: int, size: int, start: float, period_k: li
         period_k[0] = k
         t = k * period
         last = k == n_periods
-        if fault is not None and k == fault:
-            time.sleep(10 * timeout + 3600)  # the test hook: this rank stops answering
+        if fault is not None and k == fault[0]:  # the test hook
+            if fault[1] == "exit":
+                os._exit(3)  # the process dies
+            time.sleep(10 * timeout + 3600)  # this rank stops answering
+        clock = time.perf_counter()
         if me.peers and not (last and job.consensus):  # the last sample: only u is needed
             halo = np.empty(me.recv_total)
             pending = []
@@ -533,15 +577,20 @@ def _run(job: _Job, MPI, world, rank: int, size: int, start: float, period_k: li
                 sent += out.nbytes
             allowed = timeout + (STARTUP_S if k == 0 else 0.0)  # period 0: every rank starts
             _wait(pending, time.monotonic() + allowed, f"period {k} (t = {t:.6g})")
-        x1, v1, g1, ve1, ua, ok, payload1 = me.step(t, x, v, gstate, vstate, halo)
+        in_exchange += time.perf_counter() - clock
+        clock = time.perf_counter()
+        now = np.asarray(t, dtype=np.float64)  # an array: one compiled program for every t
+        x1, v1, g1, ve1, ua, ok, payload1 = me.step(*me.args, now, x, v, gstate, vstate, halo)
         if j < ts.size and kj[j] == k:
             xk, vk, uk = np.asarray(x), np.asarray(v), np.asarray(ua)
-            while j < ts.size and kj[j] == k:
-                X[j], V[j] = _plant_step(xk, vk, uk, tau[j])
-                j += 1
+            with np.errstate(all="ignore"):  # a diverged state is reported, not warned about
+                while j < ts.size and kj[j] == k:
+                    X[j], V[j] = _plant_step(xk, vk, uk, tau[j])
+                    j += 1
         if last:
             break
         payload = np.asarray(payload1)
+        in_compute += time.perf_counter() - clock
         if first_bad > n_periods and not bool(ok):
             first_bad = k + 1
         x, v, gstate, vstate = x1, v1, g1, ve1
@@ -553,16 +602,22 @@ def _run(job: _Job, MPI, world, rank: int, size: int, start: float, period_k: li
     sizes = [2 * ts.size * _coords(job, q).size + 1 for q in range(size)]
     if rank == 0:
         bufs = {q: np.empty(sizes[q]) for q in range(1, size)}
-        pending = [(world.Irecv([bufs[q], MPI.DOUBLE], source=q, tag=_TAG_RESULT), q, "recv")
-                   for q in bufs]  # fmt: skip
+        pending = [
+            (world.Irecv([bufs[q], MPI.DOUBLE], source=q, tag=_TAG_RESULT), q, "recv")
+            for q in bufs
+        ]
         _wait(pending, deadline, "the results")
     else:
         req = world.Isend([mine, MPI.DOUBLE], dest=0, tag=_TAG_RESULT)
         _wait([(req, 0, "send")], deadline, "the results")
-    counts = np.array([messages, sent], dtype=np.int64)
-    total = np.zeros(2, dtype=np.int64)
+    micro = [round(1e6 * in_exchange), round(1e6 * in_compute)]
+    counts = np.array([messages, sent, *micro], dtype=np.int64)
+    total = np.zeros(4, dtype=np.int64)
     req = world.Ireduce([counts, MPI.INT64_T], [total, MPI.INT64_T], op=MPI.SUM, root=0)
-    _wait([(req, 0, "recv")], deadline, "the final count of messages")
+    try:
+        _wait([(req, 0, "recv")], deadline, "the count of messages")
+    except _Timeout:
+        raise _Timeout("the final reduce of the message counts did not complete") from None
     wall = time.perf_counter() - tick
     topo.Free()
     if rank != 0:
@@ -623,6 +678,10 @@ def _run(job: _Job, MPI, world, rank: int, size: int, start: float, period_k: li
         "exchanges": periods_run if size > 1 else 0,
         "cross_edges": _cross_edges(job),
         "timeout_s": job.timeout,
+        # mean over the ranks of the time spent exchanging (posting and waiting) and
+        # computing (the compiled period map and its result)
+        "exchange_s_per_rank": float(total[2]) / 1e6 / size,
+        "compute_s_per_rank": float(total[3]) / 1e6 / size,
     }
     result = config.ExperimentResult(
         experiment, [record], x_star, wall, "mpi", notes, False, runtime
@@ -631,8 +690,9 @@ def _run(job: _Job, MPI, world, rank: int, size: int, start: float, period_k: li
     print()
     print(result.table())
     print()
-    print(f"{int(total[0])} messages ({int(total[1])} bytes) between {size} ranks in "
-          f"{wall:.2f} s")  # fmt: skip
+    traffic = f"{int(total[0])} messages ({int(total[1])} bytes)"
+    ranks = f"{size} rank{'s' if size > 1 else ''}"
+    print(f"{traffic} between {ranks} in {wall:.2f} s ({job.n_periods} periods)")
     print(f"wrote {len(written)} files to {job.out} in {time.perf_counter() - start:.1f} s")
     if not record.ok:
         print("warning: 1 of 1 runs failed: [0]")
@@ -651,4 +711,3 @@ def _cross_edges(job: _Job) -> int:
         return 0
     where = {i: q for q, p in enumerate(job.parts) for i in p}
     return sum(1 for i, j in graph.edges if where[i] != where[j])
-
