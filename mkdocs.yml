@@ -72,6 +72,7 @@ nav:
       - Robustness studies: studies.md
       - Experiments from files: experiments.md
       - Performance: performance.md
+      - Beyond one machine: distributed.md
   - Reference:
       - Simulation: api/simulation.md
       - Games and graphs: api/games.md

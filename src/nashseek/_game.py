@@ -497,8 +497,8 @@ class QuadraticGame(AbstractGame):
         self, players: Sequence[int], points: Float[ArrayLike, "m n"]
     ) -> Float[Array, " k"]:
         points = jnp.asarray(points)
-        rows = np.concatenate([np.arange(self.n)[self.block(int(i))] for i in players] or [[]])
-        rows = rows.astype(int)
+        blocks = [np.arange(self.n)[self.block(int(i))] for i in players]
+        rows = np.concatenate(blocks) if blocks else np.zeros(0, dtype=int)
         which = np.repeat(np.arange(len(players)), [self.dims[int(i)] for i in players])
         return jnp.einsum("cj,cj->c", self.A[rows], points[which]) + self.c[rows]
 

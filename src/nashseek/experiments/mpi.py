@@ -6,8 +6,9 @@
 
 The experiment must be sampled-data (``[run] sample_period = Ts``) and a
 single run (no ``[sweep]``). Every rank loads and validates the whole file
-before any message is sent, so bad input is one line (printed by rank 0) and
-exit status 2 on every rank.
+before any message is sent; then one reduce makes every rank go on, or every
+rank stop with exit status 2 and one line (from the lowest rank that found
+the problem: rank 0 when all read the same file).
 
 **Partition.** The players are split over the ``R`` ranks (``1 <= R <= N``)
 by :func:`partition`: for a distributed law, recursive bisection of the
@@ -264,7 +265,7 @@ class _Rank:
             send: dict[int, list[int]] = {}
             recv: dict[int, list[int]] = {}
             for i in own:
-                for j in np.flatnonzero(A[i]):
+                for j in map(int, np.flatnonzero(A[i])):
                     q = int(owner_rank[j])
                     if q != rank:
                         send.setdefault(q, []).append(i)
@@ -478,11 +479,25 @@ def main(args: argparse.Namespace) -> int:
     world = MPI.COMM_WORLD
     rank, size = world.Get_rank(), world.Get_size()
     start = time.perf_counter()
+    job: _Job | None = None
     try:
         job = _load(args, size)  # on every rank, before any message
     except NashseekError as err:
-        if rank == 0:
-            print(f"nashseek: error: {err}", file=sys.stderr, flush=True)
+        problem = f"nashseek: error: {err}"
+    # then the ranks agree: every one goes on, or every one stops with status 2 (the lowest
+    # rank that found a problem reports it: one line when every rank read the same file)
+    first = np.array([size if job is not None else rank], dtype=np.int32)
+    lowest = np.zeros(1, dtype=np.int32)
+    req = world.Iallreduce([first, MPI.INT32_T], [lowest, MPI.INT32_T], op=MPI.MIN)
+    try:
+        _wait([(req, 0, "recv")], time.monotonic() + args.mpi_timeout + STARTUP_S, "loading")
+    except _Timeout:
+        print(f"nashseek: error: rank {rank}: not every rank finished loading the experiment "
+              "file; aborting the job", file=sys.stderr, flush=True)  # fmt: skip
+        world.Abort(1)
+    if job is None or int(lowest[0]) < size:
+        if job is None and int(lowest[0]) == rank:
+            print(problem, file=sys.stderr, flush=True)
         return 2
     period_k = [-1]  # the period this rank is in (-1: starting)
 
