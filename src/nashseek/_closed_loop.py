@@ -28,15 +28,16 @@ import numpy as np
 from ._actuator import AbstractActuator, IdealActuator
 from ._game import AbstractGame
 from ._graph import Graph
+from ._imex import AbstractLinearSplit
 from ._measurement import AbstractMeasurement, ExactMeasurement, MeasurementNoise
-from ._operator import AbstractTopology
+from ._operator import AbstractTopology, GraphOperator
 from ._plant import DoubleIntegrator
 from ._schedule import GraphSchedule
 from ._validation import is_traced
 from .errors import GraphError, InputError
 from .laws._base import SeekingLaw, State, zeros_like_dict
 
-__all__ = ["ClosedLoop", "closed_loop"]
+__all__ = ["ClosedLoop", "LinearSplit", "closed_loop"]
 
 
 class ClosedLoop(eqx.Module):
@@ -65,8 +66,15 @@ class ClosedLoop(eqx.Module):
     def __call__(self, t: Any, s: State, args: Any = None) -> State:
         return self._field(t, s, None)
 
-    def _field(self, t: Any, s: State, offset: tuple[jax.Array, jax.Array] | None) -> State:
-        """The vector field with ``offset = (δx, δv)`` added to the measurement."""
+    def _field(
+        self,
+        t: Any,
+        s: State,
+        offset: tuple[jax.Array, jax.Array] | None,
+        factors: Any = None,
+    ) -> State:
+        """The vector field with ``offset = (δx, δv)`` added to the measurement;
+        with ``factors``, less the stiff linear part (see :class:`LinearSplit`)."""
         graph = None if self.graph is None else self.graph.at(t)
         xm, vm = self.measure(t, s)
         if offset is not None:
@@ -74,10 +82,15 @@ class ClosedLoop(eqx.Module):
         u = self.law.command(t, s.gradient, s.velocity, xm, vm, self.game)
         u_applied = self.actuator(t, u)
         dx, dv = self.plant(t, s.x, s.v, u_applied)
+        part = self.law.gradient_info
+        if factors is None:
+            gradient = part.rhs(t, s.gradient, xm, self.game, graph)
+        else:
+            gradient = part.explicit_rhs(factors, t, s.gradient, xm, s.x, self.game, graph)
         return State(
             x=dx,
             v=dv,
-            gradient=self.law.gradient_info.rhs(t, s.gradient, xm, self.game, graph),
+            gradient=gradient,
             velocity=self.law.velocity_estimate.rhs(t, s.velocity, xm, vm, u_applied),
             measurement=self.measurement.rhs(t, s.measurement, s.x, s.v),
             hold=zeros_like_dict(s.hold),
@@ -169,6 +182,21 @@ class ClosedLoop(eqx.Module):
         """Times at which the right-hand side jumps (the solver steps on them)."""
         return None if self.graph is None else self.graph.jump_times()
 
+    # -- the stiff linear part (for the structured IMEX solver) -------------
+    def linear_split(self) -> LinearSplit | None:
+        """The law's stiff linear part with its factored solve, or None.
+
+        Available where the gradient part offers one
+        (:meth:`~nashseek.laws.AbstractGradientInformation.linear_factors`) on a
+        fixed graph: the consensus of the distributed laws. Computed with NumPy
+        (call it outside ``jit``).
+        """
+        graph = self.graph if isinstance(self.graph, GraphOperator) else None
+        if graph is None:
+            return None
+        factors = self.law.gradient_info.linear_factors(self.game, graph)
+        return None if factors is None else LinearSplit(self, factors)
+
     # -- error coordinates (for analysis) ----------------------------------
     def to_errors(self, s: State) -> State:
         """``(x, v, estimator errors)``: the linear change of coordinates used in
@@ -244,6 +272,43 @@ class ClosedLoop(eqx.Module):
             velocity=self.law.velocity_estimate.equilibrium(x_star),
             measurement=self.measurement.init(x_star, v),
             hold={},
+        )
+
+
+class LinearSplit(AbstractLinearSplit):
+    """The stiff linear part ``J`` of a loop's field, on named states.
+
+    ``J`` acts on the gradient part's state (and reads ``x``); every other
+    component of ``J s`` is zero, so ``(I - σ J) w = r`` leaves every other
+    component of ``r`` as it is. The split ``f = (f - J s) + J s`` is exact
+    whatever the factors: they decide only how stiff the explicit rest is.
+    """
+
+    loop: ClosedLoop
+    factors: Any
+
+    def explicit(self, terms: Any, t: Any, s: State, args: Any = None) -> State:
+        """``f(t, s) - J s``, the part an IMEX method treats explicitly."""
+        return self.loop._field(t, s, None, self.factors)
+
+    def mv(self, s: State) -> State:
+        """``J s``."""
+        zero = jax.tree_util.tree_map(jnp.zeros_like, s)
+        part = self.loop.law.gradient_info
+        gradient = part.linear_rhs(self.factors, s.gradient, s.x, self.loop.game)
+        return zero._replace(gradient=gradient)
+
+    def factor(self, sigma: Any) -> Any:
+        """What every solve with the same ``σ`` shares."""
+        return self.loop.law.gradient_info.linear_factor(self.factors, sigma)
+
+    def solve(self, sigma: Any, r: State, factored: Any = None) -> State:
+        """``w`` with ``(I - σ J) w = r``; ``factored`` is :meth:`factor` of ``σ``, or None."""
+        part = self.loop.law.gradient_info
+        return r._replace(
+            gradient=part.linear_solve(
+                self.factors, sigma, r.gradient, r.x, self.loop.game, factored
+            )
         )
 
 

@@ -23,7 +23,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["AbstractTopology", "GraphOperator"]
+__all__ = ["AbstractTopology", "GraphOperator", "ConsensusFactors"]
 
 
 class AbstractTopology(eqx.Module):
@@ -87,3 +87,91 @@ class GraphOperator(AbstractTopology):
         Shape ``(N, n)``; ``owner[c]`` is the player who controls coordinate ``c``.
         """
         return self.adjacency[:, jnp.asarray(owner)]
+
+
+class ConsensusFactors(eqx.Module):
+    """The shifted consensus solve of a fixed graph, factored once.
+
+    Coordinate ``c`` of the leader-following consensus (eq. dd3) evolves with
+    the matrix ``L + D_c``, where ``D_c = diag(a_{i, owner(c)})`` anchors the
+    neighbours of the coordinate's owner. :meth:`solve` solves
+    ``(I + σ (L + D_c)) w_c = r_c`` for every coordinate at once, for any
+    ``σ >= 0``, without forming any of these matrices:
+
+    - ``I + σ L = Q diag(1 + σ λ) Qᵀ`` from the eigendecomposition of ``L``,
+      computed once;
+    - ``D_c`` has rank ``deg(owner(c))``, so the Woodbury identity corrects
+      the shared solve with one small ``K × K`` system per coordinate.
+
+    A solve costs two dense ``N × N`` by ``N × n`` products and ``O(K² N n)``
+    more. Build it with :meth:`build` (NumPy, at the edge of the library).
+
+    Attributes
+    ----------
+    graph
+        The graph the factors belong to (its Laplacian and anchor weights).
+    eigvals, eigvecs
+        ``L = Q diag(λ) Qᵀ``.
+    anchor
+        ``a_{i, owner(c)}``, shape ``(N, n)``.
+    support, support_weights
+        For coordinate ``c``, the players anchored to it and their weights,
+        padded to the largest degree ``K`` with weight zero: shape ``(n, K)``.
+    """
+
+    graph: GraphOperator
+    eigvals: jax.Array
+    eigvecs: jax.Array
+    anchor: jax.Array
+    support: jax.Array
+    support_weights: jax.Array
+
+    @classmethod
+    def build(cls, graph: GraphOperator, owner: np.ndarray) -> ConsensusFactors:
+        """Factor ``graph`` (concrete, not traced) for coordinates owned by ``owner``."""
+        A = np.asarray(graph.adjacency, dtype=np.float64)
+        lam, Q = np.linalg.eigh(np.diag(A.sum(axis=1)) - A)
+        columns = A[:, np.asarray(owner)]  # (N, n): column c anchors D_c
+        K = max(1, int((columns != 0).sum(axis=0).max()))
+        support = np.zeros((columns.shape[1], K), dtype=np.int32)
+        weights = np.zeros((columns.shape[1], K))
+        for c in range(columns.shape[1]):
+            (rows,) = np.nonzero(columns[:, c])
+            support[c, : rows.size] = rows
+            weights[c, : rows.size] = columns[rows, c]
+        return cls(
+            graph=graph,
+            eigvals=jnp.asarray(lam),
+            eigvecs=jnp.asarray(Q),
+            anchor=jnp.asarray(columns),
+            support=jnp.asarray(support),
+            support_weights=jnp.asarray(weights),
+        )
+
+    def factor(self, sigma: Any) -> tuple[jax.Array, jax.Array, jax.Array]:
+        """What every solve with the same ``σ`` shares: ``(I + σL)⁻¹`` (dense), its
+        rows at each coordinate's support, and the small Woodbury systems, inverted."""
+        d = 1.0 / (1.0 + sigma * self.eigvals)
+        inverse = (self.eigvecs * d) @ self.eigvecs.T  # (I + σL)⁻¹ = Q diag(d) Qᵀ
+        rows = inverse[self.support]  # (n, K, N)
+        # with E_c the support's unit vectors and B = diag(√(σ a)):
+        # G = Eᵀ (I + σL)⁻¹ E, the capacitance I + B G B, and B (I + B G B)⁻¹ B
+        at = jnp.broadcast_to(self.support[:, None, :], rows.shape[:2] + self.support.shape[1:])
+        G = jnp.take_along_axis(rows, at, axis=2)
+        b = jnp.sqrt(sigma * self.support_weights)
+        K = self.support.shape[1]
+        C = jnp.eye(K) + b[:, :, None] * G * b[:, None, :]
+        return inverse, rows, b[:, :, None] * jnp.linalg.inv(C) * b[:, None, :]
+
+    def solve(self, sigma: Any, R: jax.Array, factored: Any = None) -> jax.Array:
+        """``w_c = (I + σ (L + D_c))⁻¹ r_c`` for each column ``c`` of ``R`` (shape ``(N, n)``).
+
+        ``factored`` is :meth:`factor` of the same ``σ``, to share between solves.
+        """
+        inverse, rows, capacitance = self.factor(sigma) if factored is None else factored
+        # t = Eᵀ (I + σL)⁻¹ r (a contraction with the stored rows, not a product),
+        # then w = (I + σL)⁻¹ (r - E B (I + B G B)⁻¹ B t): one dense product
+        t = (rows * R.T[:, None, :]).sum(axis=-1)
+        y = jnp.einsum("cpq,cq->cp", capacitance, t)
+        columns = jnp.broadcast_to(jnp.arange(R.shape[1])[:, None], self.support.shape)
+        return inverse @ (R - jnp.zeros_like(R).at[self.support, columns].add(y))

@@ -23,14 +23,16 @@ from ._actuator import AbstractActuator
 from ._closed_loop import ClosedLoop, closed_loop
 from ._game import AbstractGame
 from ._graph import Graph
+from ._imex import IMEX
 from ._measurement import AbstractMeasurement, MeasurementNoise
+from ._operator import GraphOperator
 from ._result import SimulationResult
 from ._sampled import solve_sampled
 from ._schedule import GraphSchedule
 from ._solve import Outcome, Solution, solve, stiffness
 from ._validation import check_choice, check_int, check_real, check_times
 from .errors import InputError, SimulationDivergedError, SimulationError
-from .laws._base import SeekingLaw, State
+from .laws._base import AbstractGradientInformation, SeekingLaw, State
 
 __all__ = ["simulate", "resolve_solver"]
 
@@ -44,7 +46,14 @@ SOLVERS = {
     "kvaerno3": diffrax.Kvaerno3,
     "kvaerno4": diffrax.Kvaerno4,
     "kvaerno5": diffrax.Kvaerno5,
+    "imex": IMEX,
 }
+
+#: ``solver=None`` picks the structured IMEX solver when an explicit one would need
+#: more steps than this (the consensus term's stiffness over the horizon) ...
+AUTO_IMEX_STEPS = 20_000
+#: ... on a network of at least this many players (below it explicit steps are cheap)
+AUTO_IMEX_PLAYERS = 20
 
 
 #: Estimator-state numbers (times × states) above which ``save="auto"`` keeps only signals.
@@ -53,14 +62,14 @@ AUTO_SAVE_LIMIT = 2 * 10**7
 
 def resolve_solver(solver: Any) -> diffrax.AbstractSolver:
     """A diffrax solver from an instance, ``None`` (Tsit5) or a name in :data:`SOLVERS`."""
-    if solver is None:
+    if solver is None or (isinstance(solver, str) and solver.lower() == "auto"):
         return diffrax.Tsit5()
     if isinstance(solver, str):
         try:
             return SOLVERS[solver.lower()]()
         except KeyError:
             raise InputError(
-                f"solver {solver!r} is not known; use one of {sorted(SOLVERS)} "
+                f"solver {solver!r} is not known; use 'auto' or one of {sorted(SOLVERS)}, "
                 "or pass a diffrax solver instance"
             ) from None
     if isinstance(solver, diffrax.AbstractSolver):
@@ -68,6 +77,69 @@ def resolve_solver(solver: Any) -> diffrax.AbstractSolver:
     raise InputError(
         f"solver must be a diffrax solver, a solver name or None, got {type(solver).__name__}"
     )
+
+
+def choose_solver(loop: ClosedLoop, t0: float, t1: float, coordinates: str) -> tuple[Any, str]:
+    """The solver ``solver=None`` (``"auto"``) runs, and why.
+
+    The structured :class:`~nashseek.IMEX` solver where the law has a stiff
+    linear part on a fixed graph (the consensus of the distributed laws), the
+    loop is a deterministic ODE in state coordinates, the network has at least
+    :data:`AUTO_IMEX_PLAYERS` players, and an explicit solver would need more
+    than :data:`AUTO_IMEX_STEPS` steps: about ``ρ (t1 - t0) / 3.5`` with
+    ``ρ = k λ_max(L ⊗ I + A_0) <= k (2 d_max + a_max)`` the fastest consensus
+    mode. Tsit5 otherwise.
+    """
+    part = loop.law.gradient_info
+    gain = getattr(part, "gain", None)
+    if (
+        gain is None
+        or coordinates != "state"
+        or loop.brownian_dim() > 0
+        or not isinstance(loop.graph, GraphOperator)
+        or not _has_split(loop)
+    ):
+        return diffrax.Tsit5(), "explicit (Tsit5): no stiff linear part to treat implicitly"
+    weights = np.asarray(loop.graph.weights)
+    degree = np.asarray(loop.graph.degree)
+    rho = float(gain) * (2.0 * float(degree.max()) + float(weights.max(initial=0.0)))
+    steps = rho * (t1 - t0) / 3.5
+    players = loop.game.n_players
+    if steps > AUTO_IMEX_STEPS and players >= AUTO_IMEX_PLAYERS:
+        return IMEX(), (
+            f"IMEX: the consensus term is stiff (fastest mode <= {rho:.3g}, about "
+            f"{steps:.2g} explicit steps) on {players} players"
+        )
+    return diffrax.Tsit5(), (
+        f"explicit (Tsit5): about {steps:.2g} explicit steps on {players} players "
+        f"(IMEX from {AUTO_IMEX_STEPS} steps on {AUTO_IMEX_PLAYERS} players)"
+    )
+
+
+def check_imex(loop: ClosedLoop, solver: Any, coordinates: str) -> None:
+    """Raise :class:`InputError` unless the IMEX solver can run this loop."""
+    if not isinstance(solver, IMEX):
+        return
+    if coordinates != "state":
+        raise InputError("solver='imex' integrates in state coordinates: use coordinates='state'")
+    if loop.brownian_dim() > 0:
+        raise InputError(
+            "solver='imex' is for deterministic runs; a noisy run needs an SDE solver "
+            "(default ShARK)"
+        )
+    if not isinstance(loop.graph, GraphOperator) or not _has_split(loop):
+        raise InputError(
+            f"solver='imex' needs a law with a stiff linear part on a fixed graph (the "
+            f"consensus of the distributed laws); the {loop.law.kind} law "
+            + ("on a switching schedule " if loop.graph is not None else "")
+            + "has none: use solver='tsit5' or an implicit solver such as 'kvaerno5'"
+        )
+
+
+def _has_split(loop: ClosedLoop) -> bool:
+    """Whether the gradient part overrides ``linear_factors`` (has a stiff linear part)."""
+    part = type(loop.law.gradient_info)
+    return part.linear_factors is not AbstractGradientInformation.linear_factors
 
 
 def check_solver_options(
@@ -148,8 +220,15 @@ def simulate(
     n_points
         Number of recorded times when ``ts`` is not given.
     solver
-        A diffrax solver or its name (``"tsit5"``, the default, or an implicit
-        one such as ``"kvaerno5"`` for stiff, theorem-sized gains).
+        ``None`` or ``"auto"`` (the default), a diffrax solver, or its name:
+        ``"tsit5"``, an implicit one such as ``"kvaerno5"`` for stiff,
+        theorem-sized gains, or ``"imex"`` for the structured
+        :class:`~nashseek.IMEX` solver of the distributed laws, which treats the
+        consensus term implicitly with a factored solve (large networks). The
+        default picks IMEX where an explicit solver would need many steps on a
+        network of at least 20 players, and Tsit5 otherwise (see
+        :func:`choose_solver`); ``result.stats["solver"]`` and
+        ``["solver_choice"]`` say which ran and why.
     rtol, atol
         Tolerances of the adaptive step-size controller. The defaults agree
         with an independent high-accuracy integration to about ``1e-8`` in ``x``
@@ -228,6 +307,10 @@ def simulate(
     solver_obj, rtol, atol, max_steps, divergence_bound, coordinates = check_solver_options(
         solver, rtol, atol, max_steps, divergence_bound, coordinates, stochastic=_noisy(loop)
     )
+    reason = "as given"
+    if (solver is None or solver == "auto") and not _noisy(loop) and sample_period is None:
+        solver_obj, reason = choose_solver(loop, t0, t1, coordinates)
+    check_imex(loop, solver_obj, coordinates)
     key_arr, dt = check_noise_options(loop, s0, key, dt, t0, t1, max_steps, sample_period)
     if not isinstance(progress, bool | np.bool_):
         raise InputError(f"progress must be True or False, got {progress!r}")
@@ -273,6 +356,7 @@ def simulate(
         graph,
         {
             "solver": type(solver_obj).__name__,
+            "solver_choice": reason,
             "coordinates": coordinates,
             "save": save,
             **({} if _noisy(loop) else {"rtol": rtol, "atol": atol}),

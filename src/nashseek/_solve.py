@@ -34,7 +34,9 @@ import numpy as np
 from jax.flatten_util import ravel_pytree
 from jaxtyping import Array, ArrayLike, Float, Int
 
-from ._closed_loop import ClosedLoop
+from ._closed_loop import ClosedLoop, LinearSplit
+from ._imex import IMEX
+from ._operator import GraphOperator
 from ._validation import check_choice
 from .laws._base import State
 
@@ -221,6 +223,17 @@ def solve(
     else:
         key = None
         solver = _TSIT5 if solver is None else solver
+    if isinstance(solver, IMEX):
+        if stochastic or coordinates != "state":
+            raise ValueError("the IMEX solver runs deterministic loops in state coordinates")
+        if solver.split is None:
+            split = loop.linear_split()
+            if split is None:
+                raise ValueError(
+                    "the IMEX solver needs a law with a stiff linear part on a fixed graph "
+                    "(the distributed laws)"
+                )
+            solver = eqx.tree_at(lambda sv: sv.split, solver, split, is_leaf=lambda v: v is None)
     meter = _NO_METER if progress_meter is None else progress_meter
     save = check_choice("save", save, ("all", "signals"))
     return _solve(
@@ -293,15 +306,28 @@ def _solve(loop, state0, ts, times, solver, controller, meter, max_steps, coordi
         field, start = loop.error_field, loop.to_errors(state0)
     else:
         field, start = loop, state0
-    # integrate one flat vector: the solver's per-leaf work then runs once, not
-    # once per named state (about twice as fast; the error norm is the same)
-    y0, unravel = ravel_pytree(start)
     back = loop.from_errors if errors else (lambda state: state)
+    if isinstance(solver, IMEX):
+        # the IMEX solver works on the named states, where its split acts; it is for
+        # large states, on which per-leaf work is negligible
+        y0, unravel = start, (lambda state: state)
+        terms = diffrax.ODETerm(field)
+        if isinstance(solver.split, LinearSplit):
+            # act with this loop's gains and graph (the split's own loop may be an
+            # unbatched copy); the factors keep the eigenvectors they were built with
+            split = eqx.tree_at(lambda sp: sp.loop, solver.split, loop)
+            if isinstance(loop.graph, GraphOperator) and hasattr(split.factors, "graph"):
+                split = eqx.tree_at(lambda sp: sp.factors.graph, split, loop.graph)
+            solver = eqx.tree_at(lambda sv: sv.split, solver, split)
+    else:
+        # integrate one flat vector: the solver's per-leaf work then runs once, not
+        # once per named state (about twice as fast; the error norm is the same)
+        y0, unravel = ravel_pytree(start)
 
-    def flat_field(t, y, args):
-        return ravel_pytree(field(t, unravel(y), args))[0]
+        def flat_field(t, y, args):
+            return ravel_pytree(field(t, unravel(y), args))[0]
 
-    terms = diffrax.ODETerm(flat_field)
+        terms = diffrax.ODETerm(flat_field)
     if key is not None:
         terms = diffrax.MultiTerm(terms, _noise_term(loop, start, times, key, solver, errors))
 
@@ -333,7 +359,7 @@ def _solve(loop, state0, ts, times, solver, controller, meter, max_steps, coordi
         progress_meter=meter,
     )
     saved, y_final = sol.ys
-    final_state = back(unravel(y_final[0]))
+    final_state = back(unravel(jax.tree_util.tree_map(lambda leaf: leaf[0], y_final)))
     signals = saved["signals"]
     estimates = dict(saved.get("states", {}))
     estimates.update({k: v for k, v in signals.items() if k not in ("u", "u_applied", "w_hat")})

@@ -142,6 +142,60 @@ class AbstractGradientInformation(AbstractPart):
             )
         return {}
 
+    # -- a stiff linear part, for the structured IMEX solver ----------------
+    def linear_factors(self, game: Any, graph: Any) -> Any:
+        """Factors of the part's stiff linear dynamics on a fixed ``graph``, or None.
+
+        Parts whose state follows linear, possibly stiff dynamics (the consensus
+        of eq. dd3) return what :meth:`linear_solve` needs, computed once with
+        NumPy; :class:`~nashseek.IMEX` then treats that part implicitly.
+        """
+        return None
+
+    def linear_rhs(
+        self, factors: Any, state: dict[str, jax.Array], x: jax.Array, game: Any
+    ) -> dict[str, jax.Array]:
+        """The stiff linear part ``J`` of :meth:`rhs` applied to ``(state, x)``."""
+        raise NotImplementedError(f"{type(self).__name__} has no stiff linear part")
+
+    def explicit_rhs(
+        self,
+        factors: Any,
+        t: Any,
+        state: dict[str, jax.Array],
+        x_measured: jax.Array,
+        x: jax.Array,
+        game: Any,
+        graph: Any,
+    ) -> dict[str, jax.Array]:
+        """:meth:`rhs` less its stiff linear part: ``rhs(x_measured) - J(state, x)``.
+
+        ``graph`` is the graph the factors were built from (the IMEX solver runs
+        only on it). Override where the difference is cheaper to compute directly.
+        """
+        full = self.rhs(t, state, x_measured, game, graph)
+        linear = self.linear_rhs(factors, state, x, game)
+        return jax.tree_util.tree_map(jnp.subtract, full, linear)
+
+    def linear_factor(self, factors: Any, sigma: Any) -> Any:
+        """What solves with the same ``σ`` share (see :meth:`linear_solve`); None by default."""
+        return None
+
+    def linear_solve(
+        self,
+        factors: Any,
+        sigma: Any,
+        state: dict[str, jax.Array],
+        x: jax.Array,
+        game: Any,
+        factored: Any = None,
+    ) -> dict[str, jax.Array]:
+        """The part's state ``w`` with ``w - σ J(w, x) = state``, for the given ``x``.
+
+        ``factored`` is :meth:`linear_factor` of the same ``σ``, or None.
+        """
+        raise NotImplementedError(f"{type(self).__name__} has no stiff linear part")
+
     def to_errors(self, state: dict[str, jax.Array], x: jax.Array) -> dict[str, jax.Array]:
         """Linear map to estimation-error coordinates (zero at rest), e.g. ``z - 1 ⊗ x``.
 

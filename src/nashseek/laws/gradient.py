@@ -12,7 +12,9 @@ from typing import Any, ClassVar, Literal
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
+from .._operator import ConsensusFactors, GraphOperator
 from .._validation import check_gain
 from ..errors import InputError
 from ._base import AbstractGradientInformation, replace_gain
@@ -129,6 +131,32 @@ class ConsensusEstimate(AbstractGradientInformation):
         decay = jnp.exp(-rate * dt)
         safe = jnp.where(rate > 0, rate, 1.0)
         return {"z": jnp.where(rate > 0, decay * z + (1.0 - decay) * drive / safe, z)}
+
+    def linear_factors(self, game, graph):
+        # the whole consensus (dd3) is linear in (z, x): factor it once per fixed graph
+        if not isinstance(graph, GraphOperator):
+            return None
+        return ConsensusFactors.build(graph, np.asarray(game.owner))
+
+    def linear_rhs(self, factors, state, x, game):
+        z = state["z"]
+        return {
+            "z": -self.gain
+            * (factors.graph.laplacian_apply(z) + factors.anchor * (z - x[None, :]))
+        }
+
+    def explicit_rhs(self, factors, t, state, x_measured, x, game, graph):
+        # the loop runs on the factored graph, so the Laplacian terms cancel: what is
+        # left is the anchor's reading of the measured rather than the true actions
+        return {"z": self.gain * factors.anchor * (x_measured - x)[None, :]}
+
+    def linear_factor(self, factors, sigma):
+        return factors.factor(sigma * self.gain)
+
+    def linear_solve(self, factors, sigma, state, x, game, factored=None):
+        # w - σ J(w, x) = r reads (I + σk (L + D_c)) w_c = r_c + σk a_{:, owner(c)} x_c
+        k = sigma * self.gain
+        return {"z": factors.solve(k, state["z"] + k * factors.anchor * x[None, :], factored)}
 
     def to_errors(self, state, x):
         return {"z": state["z"] - x[None, :]}  # z - 1 ⊗ x
