@@ -28,6 +28,7 @@ from ._game import AbstractGame
 from ._graph import Graph
 from ._measurement import MeasurementNoise
 from ._schedule import GraphSchedule
+from ._imex import IMEX
 from ._simulate import check_noise_options, check_solver_options, noise_measurement, noise_stats
 from ._solve import Outcome, solve
 from ._validation import (
@@ -289,6 +290,11 @@ def simulate_batch(
     solver_obj, rtol, atol, max_steps, divergence_bound, coordinates = check_solver_options(
         solver, rtol, atol, max_steps, divergence_bound, coordinates, stochastic=noisy
     )
+    if isinstance(solver_obj, IMEX):
+        raise InputError(
+            "solver='imex' runs single simulations (ns.simulate) of large networks; "
+            "simulate_batch does not run it: use an explicit or implicit diffrax solver"
+        )
     _, dt = check_noise_options(
         base, base.initial_state(np.broadcast_to(x0s, (size, n))[0]), 0, dt, t0, t1, max_steps
     )
