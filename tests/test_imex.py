@@ -2,6 +2,7 @@
 with the plain path on the distributed laws."""
 
 import diffrax
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import networkx as nx
@@ -230,3 +231,26 @@ def test_imex_refuses_what_it_cannot_run():
         ns.IMEX(method_order=2)
     with pytest.raises(InputError, match="'auto'"):
         ns.simulate(game, law, np.zeros(8), 1.0, graph=graph, solver="imx")
+
+
+def test_solve_with_a_prebuilt_split_jits_and_vmaps_over_gains():
+    game = ns.games.Cournot.random(8, seed=0)
+    graph = ns.Graph.ring(8)
+    loop = ns.closed_loop(game, ns.distributed_filter_based(k1=1.0, k2=6.0, k3=40.0), graph)
+    s0 = loop.initial_state(np.zeros(8))
+    ts = np.linspace(0.0, 2.0, 3)
+    with pytest.raises(ValueError, match="build its split first"):
+        jax.jit(lambda lp, s: ns.solve(lp, s, ts, solver=ns.IMEX()).x)(loop, s0)
+    solver = ns.IMEX(split=loop.linear_split())
+
+    def final(k3):
+        member = eqx.tree_at(lambda lp: lp.law.gradient_info.gain, loop, k3)
+        return ns.solve(member, s0, ts, solver=solver, rtol=1e-10, atol=1e-12).x[-1]
+
+    k3s = jnp.array([20.0, 40.0, 80.0])
+    batched = jax.vmap(final)(k3s)
+    for k3, row in zip(k3s, batched, strict=True):
+        law = ns.distributed_filter_based(k1=1.0, k2=6.0, k3=float(k3))
+        one = ns.simulate(game, law, np.zeros(8), 2.0, graph=graph, ts=ts, solver="tsit5",
+                          rtol=1e-10, atol=1e-12)  # fmt: skip
+        np.testing.assert_allclose(np.asarray(row), one.x[-1], rtol=0, atol=1e-8)

@@ -51,3 +51,30 @@ print(f"N = {N}: relative error {res.distance_to(q_star)[-1] / np.linalg.norm(q_
       f"{res.stats['num_steps']} steps in {res.stats['wall_time_s']:.1f} s")
 fig, ax = ns.plotting.plot_distance(res, q_star, label=f"Cournot, N = {N}, ring")
 fig
+
+# %% [markdown]
+# ## A stiff network: the structured IMEX solver
+#
+# On a random 6-regular graph the consensus gain must grow like $N$ for the estimates to keep up
+# (their slowest mode decays like $k_3 \cdot 6 / N$), and the fastest consensus mode is then
+# about $k_3 (2 \cdot 6 + 1)$: an explicit solver needs a number of steps that grows like $N$,
+# each touching all $N^2$ estimates. The default `solver=None` sees this and runs
+# [`ns.IMEX`](../api/simulation.md#large-networks-the-structured-imex-solver) instead: the
+# consensus term implicitly, with one factorisation of the graph, and the game explicitly.
+# `res.stats` says which solver ran and why.
+
+# %%
+import networkx as nx  # noqa: E402
+
+N = 100
+market = ns.games.Cournot.random(N, seed=0)
+graph = ns.Graph.from_networkx(nx.random_regular_graph(6, N, seed=0))
+law = ns.distributed_filter_based(k1=1.0, k2=6.0, k3=4.0 * N)
+res = ns.simulate(market, law, np.zeros(N), 100.0, graph=graph, rtol=1e-6, atol=1e-8,
+                  save="signals", n_points=201)
+q_star = market.closed_form_equilibrium()
+print(res.stats["solver_choice"])
+print(f"{res.stats['num_steps']} steps in {res.stats['wall_time_s']:.1f} s, relative error "
+      f"{np.linalg.norm(res.final_x - q_star) / np.linalg.norm(q_star):.1e}")
+fig, ax = ns.plotting.plot_distance(res, q_star, label=f"Cournot, N = {N}, 6-regular, IMEX")
+fig

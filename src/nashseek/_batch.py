@@ -26,9 +26,9 @@ from tqdm import tqdm
 from ._closed_loop import closed_loop
 from ._game import AbstractGame
 from ._graph import Graph
+from ._imex import IMEX
 from ._measurement import MeasurementNoise
 from ._schedule import GraphSchedule
-from ._imex import IMEX
 from ._simulate import check_noise_options, check_solver_options, noise_measurement, noise_stats
 from ._solve import Outcome, solve
 from ._validation import (

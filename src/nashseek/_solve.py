@@ -227,7 +227,16 @@ def solve(
         if stochastic or coordinates != "state":
             raise ValueError("the IMEX solver runs deterministic loops in state coordinates")
         if solver.split is None:
-            split = loop.linear_split()
+            try:
+                split = loop.linear_split()
+            except (
+                jax.errors.ConcretizationTypeError,
+                jax.errors.TracerArrayConversionError,
+            ) as err:
+                raise ValueError(
+                    "the IMEX solver factors the graph with NumPy: inside jit or vmap, build "
+                    "its split first, solver=ns.IMEX(split=loop.linear_split())"
+                ) from err
             if split is None:
                 raise ValueError(
                     "the IMEX solver needs a law with a stiff linear part on a fixed graph "
@@ -291,7 +300,10 @@ def _noise_term(loop, start, times, key, solver, errors):
 @eqx.filter_jit
 def _solve(loop, state0, ts, times, solver, controller, meter, max_steps, coordinates, save, key):
     if controller is None:
-        controller = diffrax.PIDController(rtol=times["rtol"], atol=times["atol"])
+        # the IMEX steps are long and few: a PI controller rejects fewer of them
+        # (measured on the Cournot networks of docs/performance.md)
+        gains = {"pcoeff": 0.3, "icoeff": 0.4} if isinstance(solver, IMEX) else {}
+        controller = diffrax.PIDController(rtol=times["rtol"], atol=times["atol"], **gains)
     jumps = loop.jump_times()
     if jumps is not None:
         if isinstance(controller, diffrax.ConstantStepSize):

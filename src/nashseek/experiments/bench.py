@@ -41,7 +41,7 @@ import scipy.sparse
 
 from .._batch import simulate_batch
 from .._graph import Graph
-from .._simulate import simulate
+from .._simulate import AUTO_IMEX_PLAYERS, AUTO_IMEX_STEPS, simulate
 from ..games import PAPER_X0, Cournot, connectivity_game_quadratic
 from ..laws import LAWS
 from . import paper
@@ -50,6 +50,9 @@ from ._files import output_directory
 __all__ = ["BenchReport", "run", "save", "baseline_field", "SCALE_SIZES", "QUICK_SIZES"]
 
 RTOL, ATOL = 1e-8, 1e-10
+#: tolerances of the scale runs (theirs and the baseline's): the target is a relative
+#: error below 1e-6 at t1, which these reach (6e-7 at N = 1000; 1e-5 gives 6e-8 in 1.6x the time)
+SCALE_RTOL, SCALE_ATOL = 1e-4, 1e-6
 SCALE_SIZES = (10, 30, 100, 300, 1000)
 QUICK_SIZES = (10, 30)
 #: explicit solver steps allowed in a scale run
@@ -237,8 +240,9 @@ def _scale_child(N: int, t1: float, queue) -> None:
         game, graph, law = _scale_problem(N)
         x_star = game.closed_form_equilibrium()
         res = simulate(
-            game, law, np.zeros(N), t1, graph=graph, n_points=11, max_steps=int(MAX_SCALE_STEPS)
-        )
+            game, law, np.zeros(N), t1, graph=graph, n_points=11, max_steps=int(MAX_SCALE_STEPS),
+            rtol=SCALE_RTOL, atol=SCALE_ATOL,
+        )  # fmt: skip
         wall = time.perf_counter() - start
         err = float(np.linalg.norm(res.final_x - x_star) / np.linalg.norm(x_star))
         queue.put(
@@ -246,6 +250,7 @@ def _scale_child(N: int, t1: float, queue) -> None:
                 "wall_s": wall,
                 "steps": res.stats["num_steps"],
                 "solver": res.stats["solver"],
+                "solver_choice": res.stats["solver_choice"],
                 "relative_error": err,
                 "peak_memory_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
             }
@@ -260,7 +265,9 @@ def _baseline_child(N: int, t1: float, queue) -> None:
     c = np.asarray(game.c) - float(game.a)
     rhs, initial = baseline_field("distributed_filter", law.gains(), A, c, graph.adjacency)
     start = time.perf_counter()
-    sol = scipy.integrate.solve_ivp(rhs, (0.0, t1), initial(np.zeros(N)), rtol=RTOL, atol=ATOL)
+    sol = scipy.integrate.solve_ivp(
+        rhs, (0.0, t1), initial(np.zeros(N)), rtol=SCALE_RTOL, atol=SCALE_ATOL
+    )
     queue.put({"wall_s": time.perf_counter() - start, "nfev": int(sol.nfev)})
 
 
@@ -286,12 +293,21 @@ def _memory_bandwidth() -> float:
     return 2 * a.nbytes / best
 
 
+def _matmul_rate() -> float:
+    """Measured dense float64 matrix-product rate of this machine, flop/s."""
+    a = np.random.default_rng(0).normal(size=(1000, 1000))
+    a @ a
+    best = min(_median_time(lambda: a @ a, 1) for _ in range(3))
+    return 2 * a.shape[0] ** 3 / best
+
+
 def bench_scale(*, quick: bool, say: Callable[[str], None], sizes=None) -> dict[str, Any]:
     sizes = tuple(QUICK_SIZES if quick else SCALE_SIZES) if sizes is None else tuple(sizes)
     t1 = 100.0
     cap = 60.0 if quick else 600.0
     base_cap = 20.0 if quick else 300.0
     bandwidth = _memory_bandwidth()
+    flops = _matmul_rate()
     rows = {}
     for N in sizes:
         game, graph, law = _scale_problem(N)
@@ -301,16 +317,23 @@ def bench_scale(*, quick: bool, say: Callable[[str], None], sizes=None) -> dict[
         est_steps = rho * t1 / 3.5
         row: dict[str, Any] = {"consensus_gain": 4.0 * N, "stiffness_rho": rho,
                                "explicit_steps_estimate": est_steps}  # fmt: skip
-        if est_steps > MAX_SCALE_STEPS or est_steps * (N * N + 3 * N) > MAX_SCALE_WORK:
+        implicit = N >= AUTO_IMEX_PLAYERS and est_steps > AUTO_IMEX_STEPS  # what auto runs
+        if not implicit and (
+            est_steps > MAX_SCALE_STEPS or est_steps * (N * N + 3 * N) > MAX_SCALE_WORK
+        ):
             row["nashseek"] = {
                 "skipped": f"an explicit solver needs about {est_steps:.2g} steps of "
                 f"{N * N + 3 * N} states; not attempted"
             }
         else:
             row["nashseek"] = _in_child(_scale_child, N, t1, cap)
-            if "steps" in row["nashseek"]:
+            steps = row["nashseek"].get("steps")
+            if steps is not None and implicit:
+                # per step 7 solves, each one dense N x N by N x N product
+                row["nashseek"]["flop_bound_s"] = steps * 7 * 2.0 * N**3 / flops
+            elif steps is not None:
                 state_bytes = (N * N + 3 * N) * 8
-                bytes_moved = state_bytes * 7 * row["nashseek"]["steps"]  # ~7 reads per step
+                bytes_moved = state_bytes * 7 * steps  # ~7 reads per step
                 row["nashseek"]["bandwidth_bound_s"] = bytes_moved / bandwidth
         row["baseline"] = (
             _in_child(_baseline_child, N, t1, base_cap) if N <= (30 if quick else 100) else
@@ -325,8 +348,9 @@ def bench_scale(*, quick: bool, say: Callable[[str], None], sizes=None) -> dict[
     if len(done) >= 2:
         ns_, ts_ = np.log([d[0] for d in done]), np.log([d[1] for d in done])
         exponent = float(np.polyfit(ns_, ts_, 1)[0])
-    return {"t1": t1, "sizes": rows, "time_exponent": exponent,
-            "memory_bandwidth_gb_s": bandwidth / 1e9}  # fmt: skip
+    return {"t1": t1, "rtol": SCALE_RTOL, "atol": SCALE_ATOL, "sizes": rows,
+            "time_exponent": exponent, "memory_bandwidth_gb_s": bandwidth / 1e9,
+            "matmul_gflop_s": flops / 1e9}  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -357,7 +381,7 @@ class BenchReport:
         )
         for N, row in self.scale["sizes"].items():
             ours = row["nashseek"]
-            text = (f"{ours['wall_s']:.1f} s, {ours['steps']} steps, rel. error "
+            text = (f"{ours['wall_s']:.1f} s ({ours['solver']}), {ours['steps']} steps, error "
                     f"{ours['relative_error']:.1e}, {ours['peak_memory_mb']:.0f} MB") if (
                 "wall_s" in ours) else ours.get("skipped", ours.get("error"))  # fmt: skip
             base = row["baseline"]
