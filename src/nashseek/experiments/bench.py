@@ -42,6 +42,7 @@ import scipy.sparse
 from .._batch import simulate_batch
 from .._graph import Graph
 from .._simulate import AUTO_IMEX_PLAYERS, AUTO_IMEX_STEPS, simulate
+from ..analysis import spectral_abscissa
 from ..games import PAPER_X0, Cournot, connectivity_game_quadratic
 from ..laws import LAWS
 from . import paper
@@ -55,6 +56,8 @@ RTOL, ATOL = 1e-8, 1e-10
 SCALE_RTOL, SCALE_ATOL = 1e-4, 1e-6
 SCALE_SIZES = (10, 30, 100, 300, 1000)
 QUICK_SIZES = (10, 30)
+#: the largest scale size whose stability the analysis checks (dense eigenvalues)
+MAX_ANALYSIS_SIZE = 30
 #: explicit solver steps allowed in a scale run
 MAX_SCALE_STEPS = 2e6
 #: estimated steps × states above which a scale run is not attempted (hours here)
@@ -252,11 +255,25 @@ def _scale_child(N: int, t1: float, queue) -> None:
                 "solver": res.stats["solver"],
                 "solver_choice": res.stats["solver_choice"],
                 "relative_error": err,
-                "peak_memory_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+                "peak_memory_mb": _peak_memory_mb(),
             }
         )
     except Exception as err:  # reported, not raised: the other sizes still run
         queue.put({"error": f"{type(err).__name__}: {err}"})
+
+
+def _peak_memory_mb() -> float:
+    """This process's peak resident memory, MB. Linux keeps ``ru_maxrss`` across
+    ``exec``, so a spawned child would report its parent's peak: read the
+    high-water mark of this process image (``VmHWM``) where there is one."""
+    try:
+        with open("/proc/self/status") as status:
+            for line in status:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024
+    except OSError:  # pragma: no cover - not Linux
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # pragma: no cover
 
 
 def _baseline_child(N: int, t1: float, queue) -> None:
@@ -317,6 +334,8 @@ def bench_scale(*, quick: bool, say: Callable[[str], None], sizes=None) -> dict[
         est_steps = rho * t1 / 3.5
         row: dict[str, Any] = {"consensus_gain": 4.0 * N, "stiffness_rho": rho,
                                "explicit_steps_estimate": est_steps}  # fmt: skip
+        if N <= MAX_ANALYSIS_SIZE:  # a dense Jacobian of N² + 3N states
+            row["spectral_abscissa"] = float(spectral_abscissa(game, law, graph))
         implicit = N >= AUTO_IMEX_PLAYERS and est_steps > AUTO_IMEX_STEPS  # what auto runs
         if not implicit and (
             est_steps > MAX_SCALE_STEPS or est_steps * (N * N + 3 * N) > MAX_SCALE_WORK
