@@ -65,6 +65,39 @@ def test_failed_member_is_reported_by_index():
     assert np.all(batch.final_distance_to(x_star)[[0, 2]] < 1e-6)
 
 
+@pytest.mark.parametrize("kind", ["observer", "distributed_filter"])
+def test_shared_steps_match_single_runs(kind):
+    law = _cases.make_law(kind)
+    graph = RING if law.requires_graph else None
+    kw = dict(graph=graph, n_points=11, rtol=1e-11, atol=1e-13)
+    k1s = np.linspace(2.0, 5.0, 7)
+    shared = ns.simulate_batch(PAPER, law, X0S, 4.0, gains={"k1": k1s}, stepping="shared", **kw)
+    assert shared.ok.all() and shared.stats["stepping"] == "shared"
+    assert len(set(shared.num_steps)) == 1  # one step sequence for the whole chunk
+    for b in range(7):
+        one = ns.simulate(PAPER, law.with_gains(k1=k1s[b]), X0S[b], 4.0, **kw)
+        np.testing.assert_allclose(shared.x[b], one.x, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(shared.final_v[b], one.final_v, rtol=0, atol=1e-9)
+        assert shared.num_steps[b] >= one.stats["num_steps"]  # the hardest member sets them
+
+
+def test_shared_steps_freeze_a_diverging_member_and_go_on():
+    law = _cases.make_law("distributed_observer")
+    k4s = np.array([200.0, 5.0, 200.0])  # k4 = 5 is unstable on the ring
+    kw = dict(gains={"k4": k4s}, graph=RING, n_points=5, divergence_bound=1e3)
+    with pytest.warns(NashseekWarning, match="1 of 3 batch members"):
+        shared = ns.simulate_batch(PAPER, law, X0S[0], 40.0, stepping="shared", **kw)
+    assert list(shared.failed) == [1] and shared.outcome[1] == ns.Outcome.DIVERGED
+    assert 0 < shared.t_final[1] <= 40.0
+    x_star = _cases.x_star("paper")
+    assert np.all(shared.final_distance_to(x_star)[[0, 2]] < 1e-6)
+    with pytest.raises(InputError, match="stepping='shared' runs deterministic"):
+        ns.simulate_batch(PAPER, law, X0S[:2], 1.0, graph=RING, stepping="shared",
+                          noise=ns.MeasurementNoise(sigma_x=0.01))  # fmt: skip
+    with pytest.raises(InputError, match="stepping"):
+        ns.simulate_batch(PAPER, law, X0S[:2], 1.0, graph=RING, stepping="together")
+
+
 @pytest.mark.parametrize(
     "kwargs, match",
     [
@@ -119,3 +152,12 @@ def test_cournot_benchmark_market_and_validation():
         ns.games.Cournot(20.0, 1.0, [1.0, 2.0], [0.5, 0.0])
     with pytest.raises(InputError, match="b"):
         ns.games.Cournot(20.0, -1.0, [1.0], [0.5])
+
+
+def test_shared_steps_in_error_coordinates_integrate_the_same_dynamics():
+    law = _cases.make_law("filter")
+    kw = dict(n_points=5, rtol=1e-11, atol=1e-13, stepping="shared", save="final")
+    state = ns.simulate_batch(PAPER, law, X0S[:3], 2.0, **kw)
+    errors = ns.simulate_batch(PAPER, law, X0S[:3], 2.0, coordinates="errors", **kw)
+    np.testing.assert_allclose(errors.final_x, state.final_x, rtol=0, atol=1e-9)
+    assert state.x is None

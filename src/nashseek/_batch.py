@@ -17,9 +17,12 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+import diffrax
 import equinox as eqx
 import jax
+import jax.numpy as jnp
 import numpy as np
+from jax.flatten_util import ravel_pytree
 from jaxtyping import Float, Int
 from tqdm import tqdm
 
@@ -182,6 +185,89 @@ def _run_chunk(base, gains, X0, V0, seeds, ts, numbers, solver, max_steps, coord
     return jax.vmap(one)(gains, X0, V0, seeds)
 
 
+@eqx.filter_jit
+def _run_chunk_shared(base, gains, X0, V0, ts, numbers, solver, max_steps, coordinates, save):
+    """One chunk as one ODE of all its members, with steps they share
+    (``stepping="shared"``): the outputs of :func:`_run_chunk`.
+
+    The step size is controlled by the worst member (the error norm is the
+    largest of the members' RMS norms, so every member meets the tolerances).
+    A member whose state leaves the divergence bound or stops being finite is
+    frozen (its derivative set to zero and its error left out of the norm), so
+    that it cannot stall the others, and is reported as diverged.
+    """
+    errors = coordinates == "errors"
+
+    def member(gain_values):
+        return eqx.tree_at(lambda lp: lp.law, base, base.law.with_gains(**gain_values))
+
+    def start(g, x0, v0):
+        loop = member(g)
+        s0 = loop.initial_state(x0, v0)
+        return ravel_pytree(loop.to_errors(s0) if errors else s0)[0]
+
+    Y0 = jax.vmap(start)(gains, X0, V0)
+    unravel = ravel_pytree(base.initial_state(X0[0], V0[0]))[1]
+    bound = numbers["bound"]
+
+    def field(t, Y, args):
+        def one(g, y):
+            loop = member(g)
+            f = loop.error_field if errors else loop
+            dy = ravel_pytree(f(t, unravel(y), None))[0]
+            alive = jnp.all(jnp.isfinite(y)) & (jnp.max(jnp.abs(y)) <= bound)
+            return jnp.where(alive, dy, 0.0)
+
+        return jax.vmap(one)(gains, Y)
+
+    def norm(scaled):
+        finite = jnp.where(jnp.isfinite(scaled), scaled, 0.0)
+        return jnp.max(jnp.sqrt(jnp.mean(finite**2, axis=-1)))
+
+    def plant(t, Y, args):
+        states = jax.vmap(unravel)(Y)  # x and v are the same in error coordinates
+        return states.x, states.v
+
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(field),
+        solver,
+        numbers["t0"],
+        numbers["t1"],
+        None,
+        Y0,
+        saveat=diffrax.SaveAt(
+            subs=[diffrax.SubSaveAt(ts=ts, fn=plant), diffrax.SubSaveAt(t1=True, fn=plant)]
+        ),
+        stepsize_controller=diffrax.PIDController(
+            rtol=numbers["rtol"], atol=numbers["atol"], norm=norm
+        ),
+        max_steps=max_steps,
+        throw=False,
+    )
+    (xs, vs), (fx, fv) = sol.ys
+    xs, vs = jnp.swapaxes(xs, 0, 1), jnp.swapaxes(vs, 0, 1)  # (B, T, n)
+    fx, fv = fx[0], fv[0]
+    reached = sol.result == diffrax.RESULTS.successful
+    bad_t = ~(jnp.isfinite(xs) & (jnp.abs(xs) <= bound)).all(axis=-1) | ~(
+        jnp.isfinite(vs) & (jnp.abs(vs) <= bound)
+    ).all(axis=-1)  # (B, T): saved times at which a member had left the bound
+    bad_end = ~(jnp.isfinite(fx).all(-1) & jnp.isfinite(fv).all(-1))
+    bad_end |= (jnp.abs(fx) > bound).any(-1) | (jnp.abs(fv) > bound).any(-1)
+    diverged = bad_t.any(axis=1) | bad_end
+    first = jnp.argmax(bad_t, axis=1)
+    t_bad = jnp.where(bad_t.any(axis=1), ts[first], numbers["t1"])
+    failed_code = jnp.where(
+        sol.result == diffrax.RESULTS.max_steps_reached, Outcome.MAX_STEPS, Outcome.FAILED
+    )
+    code = jnp.where(
+        diverged, Outcome.DIVERGED, jnp.where(reached, Outcome.SUCCESS, failed_code)
+    ).astype(jnp.int32)
+    t_final = jnp.where(diverged, t_bad, jnp.where(reached, numbers["t1"], sol.ts[1][0]))
+    steps = jnp.broadcast_to(sol.stats["num_steps"], code.shape)
+    keep = (xs, vs) if save == "trajectories" else (None, None)
+    return keep, fx, fv, code, t_final, steps
+
+
 def simulate_batch(
     game: AbstractGame,
     strategy: SeekingLaw,
@@ -206,6 +292,7 @@ def simulate_batch(
     noise: MeasurementNoise | None = None,
     seeds: Any = None,
     dt: float | None = None,
+    stepping: str = "independent",
 ) -> BatchResult:
     """Simulate many initial conditions and gain sets in one compiled call.
 
@@ -237,6 +324,15 @@ def simulate_batch(
     noise, dt
         Measurement noise and the constant step of the noisy runs, as for
         :func:`nashseek.simulate`.
+    stepping
+        ``"independent"`` (default): every member is its own vmapped
+        :func:`~nashseek.solve`, with its own steps. ``"shared"``: each chunk
+        is one ODE of all its members with the same steps, chosen so that the
+        worst member meets ``rtol`` and ``atol``; fewer, wider operations per
+        step, so faster where members need similar steps (about 1.8× on the
+        paper's example, see ``docs/performance.md``), and every member takes
+        as many steps as the hardest one. A member that diverges is frozen and
+        reported; the others go on. Not for noisy runs.
     seeds
         Seeds of the members' Brownian paths, non-negative integers of shape
         ``(B,)`` (or one, shared); by default ``0, 1, ..., B-1``, so that every
@@ -299,6 +395,12 @@ def simulate_batch(
         base, base.initial_state(np.broadcast_to(x0s, (size, n))[0]), 0, dt, t0, t1, max_steps
     )
     save = check_choice("save", save, ("trajectories", "final"))
+    stepping = check_choice("stepping", stepping, ("independent", "shared"))
+    if stepping == "shared" and noisy:
+        raise InputError(
+            "stepping='shared' runs deterministic batches; a noisy batch steps each member "
+            "on its own Brownian path: use stepping='independent'"
+        )
     per_member = ts_np.size * n * 8 * 6  # x, v, u, u_applied, w_hat and one estimate
     if chunk_size is None:
         chunk_size = int(max(1, min(size, CHUNK_BYTES // max(per_member, 1))))
@@ -331,16 +433,14 @@ def simulate_batch(
     start = time.perf_counter()
     for lo in tqdm(chunks, disable=not show, desc="batch", unit="chunk"):
         idx = np.minimum(np.arange(lo, lo + chunk_size), size - 1)  # pad the last chunk
-        out = _run_chunk(
-            base,
-            {k: v[idx] for k, v in all_gains.items()},
-            X0[idx],
-            V0[idx],
-            None if seeds_all is None else seeds_all[idx],
-            ts_np,
-            numbers,
-            *static,
-        )
+        chunk_gains = {k: v[idx] for k, v in all_gains.items()}
+        if stepping == "shared":
+            out = _run_chunk_shared(base, chunk_gains, X0[idx], V0[idx], ts_np, numbers, *static)
+        else:
+            seeds_chunk = None if seeds_all is None else seeds_all[idx]
+            out = _run_chunk(
+                base, chunk_gains, X0[idx], V0[idx], seeds_chunk, ts_np, numbers, *static
+            )
         out = jax.tree_util.tree_map(np.asarray, out)
         take = slice(0, min(chunk_size, size - lo))
         parts.append(jax.tree_util.tree_map(lambda a, take=take: a[take], out))
@@ -369,6 +469,7 @@ def simulate_batch(
         game=game,
         stats={
             "solver": type(solver_obj).__name__,
+            "stepping": stepping,
             "chunk_size": chunk_size,
             "chunks": len(chunks),
             "wall_time_s": wall,

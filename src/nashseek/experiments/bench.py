@@ -198,28 +198,34 @@ def bench_batch(*, quick: bool, say: Callable[[str], None]) -> dict[str, Any]:
     subset = 5 if quick else 20
     x0s = np.random.default_rng(0).uniform(-2.0, 2.0, (size, game.n))
     t1, ts = 30.0, np.linspace(0.0, 30.0, 301)
-    simulate_batch(game, law, x0s[:2], t1, ts=ts, chunk_size=min(size, 1000))  # warm other shapes
+    chunk = min(size, 1000)
+
+    def run(stepping: str):
+        return simulate_batch(
+            game, law, x0s, t1, ts=ts, chunk_size=chunk, progress=False, stepping=stepping
+        )
+
     start = time.perf_counter()
-    batch = simulate_batch(game, law, x0s, t1, ts=ts, chunk_size=min(size, 1000), progress=False)
+    batch = run("shared")
     first = time.perf_counter() - start
-    ours = _median_time(
-        lambda: simulate_batch(
-            game, law, x0s, t1, ts=ts, chunk_size=min(size, 1000), progress=False
-        ),  # fmt: skip
-        3,
-    )
+    run("independent")  # compile it too
+    ours = _median_time(lambda: run("shared"), 3)
+    independent = _median_time(lambda: run("independent"), 3)
     start = time.perf_counter()
     for b in range(subset):
         _baseline_solve("observer", law.gains(), game, None, x0s[b], t1, ts)
     base_each = (time.perf_counter() - start) / subset
     base = base_each * size
     say(
-        f"batch of {size}: {ours:.2f} s vs scipy loop {base:.1f} s "
-        f"(timed on {subset} runs, scaled) = {base / ours:.0f}x"
+        f"batch of {size}: {ours:.2f} s (shared steps; {independent:.2f} s independent) vs scipy "
+        f"loop {base:.1f} s (timed on {subset} runs, scaled) = {base / ours:.0f}x"
     )
     return {
         "runs": size,
+        "stepping": "shared",
         "nashseek_s": ours,
+        "independent_s": independent,
+        "independent_ratio": base / independent,
         "first_call_s": first,
         "baseline_s": base,
         "baseline_timed_runs": subset,
