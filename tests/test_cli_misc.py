@@ -24,3 +24,13 @@ def test_games_lists_every_builtin_game_with_its_arguments(capsys):
     assert set(ns.games.BUILTIN) <= set(ns.games.__all__)
     for factory in ns.games.BUILTIN.values():
         assert callable(factory)
+
+
+def test_python_dash_m_runs_the_command_line():
+    import subprocess
+    import sys
+
+    out = subprocess.run(
+        [sys.executable, "-m", "nashseek", "--version"], capture_output=True, text=True, check=True
+    )
+    assert out.stdout.strip() == f"nashseek {ns.__version__}"
