@@ -81,7 +81,7 @@ def _combine(base: Any, coefficients: list[float], trees: list[Any], scale: Any 
     return jax.tree_util.tree_map(leaf, *([base] if base is not None else []), *rest)
 
 
-def _tableau(method: type[diffrax.AbstractSolver]):
+def _tableau(method: Any):
     explicit, implicit = method.tableau.tableaus
     stages = len(implicit.a_diagonal)
     a_e = np.zeros((stages, stages))
