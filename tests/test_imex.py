@@ -242,6 +242,9 @@ def test_solve_with_a_prebuilt_split_jits_and_vmaps_over_gains():
     with pytest.raises(ValueError, match="build its split first"):
         jax.jit(lambda lp, s: ns.solve(lp, s, ts, solver=ns.IMEX()).x)(loop, s0)
     solver = ns.IMEX(split=loop.linear_split())
+    other = ns.closed_loop(game, loop.law, ns.Graph.path(8))
+    with pytest.raises(ValueError, match="factored for another graph"):
+        ns.solve(other, s0, ts, solver=solver)
 
     def final(k3):
         member = eqx.tree_at(lambda lp: lp.law.gradient_info.gain, loop, k3)

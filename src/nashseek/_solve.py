@@ -37,7 +37,7 @@ from jaxtyping import Array, ArrayLike, Float, Int
 from ._closed_loop import ClosedLoop, LinearSplit
 from ._imex import IMEX
 from ._operator import GraphOperator
-from ._validation import check_choice
+from ._validation import check_choice, is_traced
 from .laws._base import State
 
 __all__ = ["Solution", "Outcome", "solve", "default_controller", "stiffness"]
@@ -243,11 +243,36 @@ def solve(
                     "(the distributed laws)"
                 )
             solver = eqx.tree_at(lambda sv: sv.split, solver, split, is_leaf=lambda v: v is None)
+        elif isinstance(solver.split, LinearSplit):
+            _check_factored_graph(solver.split, loop)
     meter = _NO_METER if progress_meter is None else progress_meter
     save = check_choice("save", save, ("all", "signals"))
     return _solve(
         loop, state0, ts_f64, times, solver, controller, meter, max_steps, coordinates, save, key
     )
+
+
+def _check_factored_graph(split: LinearSplit, loop: ClosedLoop) -> None:
+    """Refuse a split factored for another graph than the loop's (where both are concrete):
+    the solve would then not invert the loop's own consensus term."""
+    mine = getattr(split.factors, "graph", None)
+    theirs = loop.graph
+    if mine is None or theirs is None:
+        return
+    leaves = jax.tree_util.tree_leaves((mine, theirs))
+    if any(is_traced(leaf) for leaf in leaves):
+        return  # inside jit or vmap: the caller built the split for this graph
+    same = jax.tree_util.tree_structure(mine) == jax.tree_util.tree_structure(theirs) and all(
+        np.shape(a) == np.shape(b) and np.array_equal(np.asarray(a), np.asarray(b))
+        for a, b in zip(
+            jax.tree_util.tree_leaves(mine), jax.tree_util.tree_leaves(theirs), strict=True
+        )
+    )
+    if not same:
+        raise ValueError(
+            "the IMEX split was factored for another graph than this loop's: build it from "
+            "this loop, solver=ns.IMEX(split=loop.linear_split())"
+        )
 
 
 def _diverging(t, y, args, **kwargs):
