@@ -36,7 +36,9 @@ per neighbouring rank; the rank-level neighbourhood is an MPI distributed
 graph topology, :meth:`mpi4py.MPI.Comm.Create_dist_graph_adjacent`). The
 centralized laws (observer, filter, velocity feedback) evaluate
 ``∂f_i/∂x_i(x)`` at the whole action profile, so each period is an allgather
-of ``x`` (every rank sends its players' actions to every other rank).
+of ``x`` (every rank sends its players' actions to every other rank), made of
+point-to-point messages rather than ``MPI_Allgather``: a collective that never
+completes cannot say which rank stopped answering, and these messages can.
 
 **Faults.** Every exchange is non-blocking (``Isend``/``Irecv``) and polled
 until a deadline (``--mpi-timeout``, 30 s by default; the first period also
