@@ -128,11 +128,13 @@ class IMEX(diffrax.AbstractAdaptiveSolver):
     term_structure: ClassVar = diffrax.AbstractTerm
     interpolation_cls: ClassVar = diffrax.ThirdOrderHermitePolynomialInterpolation.from_k
 
-    def __check_init__(self):
-        if self.method_order not in _TABLEAUS:
+    def __init__(self, split: AbstractLinearSplit | None = None, method_order: int = 5):
+        if method_order not in _TABLEAUS:
             raise ValueError(
-                f"method_order must be one of {sorted(_TABLEAUS)}, got {self.method_order!r}"
+                f"method_order must be one of {sorted(_TABLEAUS)}, got {method_order!r}"
             )
+        self.split = split
+        self.method_order = method_order
 
     def order(self, terms):
         return self.method_order
