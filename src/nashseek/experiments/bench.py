@@ -209,8 +209,9 @@ def bench_batch(*, quick: bool, say: Callable[[str], None]) -> dict[str, Any]:
     batch = run("shared")
     first = time.perf_counter() - start
     run("independent")  # compile it too
-    ours = _median_time(lambda: run("shared"), 3)
-    independent = _median_time(lambda: run("independent"), 3)
+    repeats = 1 if quick else 3
+    ours = _median_time(lambda: run("shared"), repeats)
+    independent = _median_time(lambda: run("independent"), repeats)
     start = time.perf_counter()
     for b in range(subset):
         _baseline_solve("observer", law.gains(), game, None, x0s[b], t1, ts)
@@ -361,7 +362,7 @@ def bench_scale(*, quick: bool, say: Callable[[str], None], sizes=None) -> dict[
                 bytes_moved = state_bytes * 7 * steps  # ~7 reads per step
                 row["nashseek"]["bandwidth_bound_s"] = bytes_moved / bandwidth
         row["baseline"] = (
-            _in_child(_baseline_child, N, t1, base_cap) if N <= (30 if quick else 100) else
+            _in_child(_baseline_child, N, t1, base_cap) if N <= (10 if quick else 100) else
             {"skipped": "not attempted at this size"}
         )  # fmt: skip
         rows[str(N)] = row
