@@ -270,3 +270,21 @@ def test_a_silent_rank_is_named_and_the_job_ends_within_the_timeout(single, tmp_
         proc.stderr
     )
     assert not (tmp_path / "never").exists()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("cleanup", [True, False], ids=["default", "disable-auto-cleanup"])
+def test_a_killed_rank_ends_the_job_within_the_timeout(single, tmp_path, cleanup):
+    path, _ = single["distributed_filter"]
+    flags = [] if cleanup else ["-disable-auto-cleanup"]
+    cmd = [mpiexec(), *flags, "-n", "2", sys.executable, "-m", "nashseek.cli", "run", path.name,
+           "--runtime", "mpi", "--mpi-timeout", "2", "--out", str(tmp_path / "never")]  # fmt: skip
+    tick = time.perf_counter()
+    proc = subprocess.run(
+        cmd, capture_output=True, text=True, timeout=90, cwd=path.parent,
+        env={**os.environ, **CACHE, mpi.FAULT_ENV: "1:50:exit"},
+    )  # fmt: skip
+    assert proc.returncode != 0 and time.perf_counter() - tick < 60
+    assert not (tmp_path / "never").exists()
+    if not cleanup:  # the survivor names the dead rank and the period
+        assert "rank 0: no data from rank 1 for period 50 (t = 0.25)" in proc.stderr

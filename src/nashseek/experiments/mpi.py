@@ -45,8 +45,10 @@ until a deadline (``--mpi-timeout``, 30 s by default; the first period also
 allows :data:`STARTUP_S` for the ranks to start): a rank that fails or stops
 answering makes the ranks waiting on it print one line naming it and the
 period, and abort the job (``MPI_Abort``); the job never hangs. A Python
-error on a rank is reported likewise, with the rank and the period. (A rank
-whose process dies is noticed by ``mpiexec`` itself, which ends the job.)
+error on a rank is reported likewise, with the rank and the period. A rank
+whose process dies is noticed by ``mpiexec`` itself, which by default kills
+the others at once; launched as ``mpiexec -disable-auto-cleanup`` (MPICH),
+the survivors name the dead rank and its period within the timeout.
 
 **Output.** Rank 0 collects the trajectories (once, at the end) and writes
 what ``nashseek run`` writes (:func:`~nashseek.experiments.config.save`),
