@@ -42,13 +42,17 @@ def _dense_column_matrices(graph, owner, sigma):
         (ns.Graph.star(6), np.arange(6)),
     ],
 )
-@pytest.mark.parametrize("sigma", [1e-3, 0.7, 250.0])
+@pytest.mark.parametrize("sigma", [1e-3, 0.7, 250.0, 1e6, 1e10])
 def test_consensus_factors_solve_each_column_exactly(graph, owner, sigma):
+    # large σ (long steps, theorem-sized gains) too: the solution is then of size 1/σ, and a
+    # solve that cancelled O(1) terms would lose log10 σ digits
     factors = ns.ConsensusFactors.build(graph.operator(), owner)
     R = np.random.default_rng(3).normal(size=(graph.n_players, owner.size))
     W = np.asarray(factors.solve(sigma, jnp.asarray(R)))
     for c, M in enumerate(_dense_column_matrices(graph, owner, sigma)):
-        np.testing.assert_allclose(W[:, c], np.linalg.solve(M, R[:, c]), rtol=1e-10, atol=1e-12)
+        exact = np.linalg.solve(M, R[:, c])
+        assert np.linalg.norm(W[:, c] - exact) <= 1e-12 * np.linalg.norm(exact)
+        assert np.linalg.norm(M @ W[:, c] - R[:, c]) <= 1e-12 * np.linalg.norm(R[:, c])
 
 
 class _Linear(ns.AbstractLinearSplit):

@@ -98,20 +98,28 @@ class ConsensusFactors(eqx.Module):
     ``(I + σ (L + D_c)) w_c = r_c`` for every coordinate at once, for any
     ``σ >= 0``, without forming any of these matrices:
 
-    - ``I + σ L = Q diag(1 + σ λ) Qᵀ`` from the eigendecomposition of ``L``,
-      computed once;
-    - ``D_c`` has rank ``deg(owner(c))``, so the Woodbury identity corrects
-      the shared solve with one small ``K × K`` system per coordinate.
+    - the shared part is ``M = I + σ (L + δ P)``, with ``P = 1 1ᵀ / N`` the
+      projection on the consensus direction and ``δ`` the mean anchoring
+      weight per player: ``M = Q diag(1 + σ μ) Qᵀ`` from one eigendecomposition
+      of ``L + δ P``, computed once. (``L`` alone would do in exact
+      arithmetic, but its zero eigenvalue makes ``(I + σL)⁻¹`` of size one
+      along ``1`` while the solution is of size ``1/σ``: the correction below
+      would then cancel ``O(1)`` terms, losing ``log10 σ`` digits.)
+    - ``σ (D_c - δ P)`` has rank ``deg(owner(c)) + 1``, so the Woodbury
+      identity corrects the shared solve with one small system per coordinate.
 
-    A solve costs two dense ``N × N`` by ``N × n`` products and ``O(K² N n)``
-    more. Build it with :meth:`build` (NumPy, at the edge of the library).
+    A solve costs one dense ``N × N`` by ``N × n`` product and ``O(K N n)``
+    more, given :meth:`factor` of its ``σ`` (one more dense product). Build
+    it with :meth:`build` (NumPy, at the edge of the library).
 
     Attributes
     ----------
     graph
         The graph the factors belong to (its Laplacian and anchor weights).
     eigvals, eigvecs
-        ``L = Q diag(λ) Qᵀ``.
+        ``L + δ P = Q diag(μ) Qᵀ``.
+    shift
+        ``δ``.
     anchor
         ``a_{i, owner(c)}``, shape ``(N, n)``.
     support, support_weights
@@ -122,6 +130,7 @@ class ConsensusFactors(eqx.Module):
     graph: GraphOperator
     eigvals: jax.Array
     eigvecs: jax.Array
+    shift: jax.Array
     anchor: jax.Array
     support: jax.Array
     support_weights: jax.Array
@@ -130,8 +139,10 @@ class ConsensusFactors(eqx.Module):
     def build(cls, graph: GraphOperator, owner: np.ndarray) -> ConsensusFactors:
         """Factor ``graph`` (concrete, not traced) for coordinates owned by ``owner``."""
         A = np.asarray(graph.adjacency, dtype=np.float64)
-        lam, Q = np.linalg.eigh(np.diag(A.sum(axis=1)) - A)
+        N = A.shape[0]
         columns = A[:, np.asarray(owner)]  # (N, n): column c anchors D_c
+        shift = float(columns.sum(axis=0).mean()) / N
+        lam, Q = np.linalg.eigh(np.diag(A.sum(axis=1)) - A + shift / N)  # L + δ 1 1ᵀ / N
         K = max(1, int((columns != 0).sum(axis=0).max()))
         support = np.zeros((columns.shape[1], K), dtype=np.int32)
         weights = np.zeros((columns.shape[1], K))
@@ -143,35 +154,56 @@ class ConsensusFactors(eqx.Module):
             graph=graph,
             eigvals=jnp.asarray(lam),
             eigvecs=jnp.asarray(Q),
+            shift=jnp.asarray(shift),
             anchor=jnp.asarray(columns),
             support=jnp.asarray(support),
             support_weights=jnp.asarray(weights),
         )
 
-    def factor(self, sigma: Any) -> tuple[jax.Array, jax.Array, jax.Array]:
-        """What every solve with the same ``σ`` shares: ``(I + σL)⁻¹`` (dense), its
-        rows at each coordinate's support, and the small Woodbury systems, inverted."""
+    def factor(self, sigma: Any) -> tuple[jax.Array, ...]:
+        """What every solve with the same ``σ`` shares: ``M⁻¹`` (dense), its rows at
+        each coordinate's support, ``M⁻¹ u`` with ``u = 1/√N``, and the small
+        Woodbury systems, inverted."""
+        N = self.eigvals.shape[0]
         d = 1.0 / (1.0 + sigma * self.eigvals)
-        inverse = (self.eigvecs * d) @ self.eigvecs.T  # (I + σL)⁻¹ = Q diag(d) Qᵀ
+        inverse = (self.eigvecs * d) @ self.eigvecs.T  # M⁻¹ = Q diag(d) Qᵀ
         rows = inverse[self.support]  # (n, K, N)
-        # with E_c the support's unit vectors and B = diag(√(σ a)):
-        # G = Eᵀ (I + σL)⁻¹ E, the capacitance I + B G B, and B (I + B G B)⁻¹ B
+        along = inverse.sum(axis=1) / jnp.sqrt(N)  # M⁻¹ u
+        # U_c = [E_c, u] (E_c: the support's unit vectors), and σ (D_c - δ P) =
+        # U_c B J B U_cᵀ with B = diag(√(σ a), √(σ δ)), J = diag(1, ..., 1, -1); then
+        # (M + U B J B Uᵀ)⁻¹ = M⁻¹ - M⁻¹ U B (J + B Uᵀ M⁻¹ U B)⁻¹ B Uᵀ M⁻¹
         at = jnp.broadcast_to(self.support[:, None, :], rows.shape[:2] + self.support.shape[1:])
-        G = jnp.take_along_axis(rows, at, axis=2)
-        b = jnp.sqrt(sigma * self.support_weights)
+        G_ee = jnp.take_along_axis(rows, at, axis=2)  # Eᵀ M⁻¹ E
+        G_eu = along[self.support]  # Eᵀ M⁻¹ u
+        G_uu = jnp.broadcast_to(along.sum() / jnp.sqrt(N), G_eu.shape[:1])  # uᵀ M⁻¹ u
+        G = jnp.concatenate(
+            [
+                jnp.concatenate([G_ee, G_eu[:, :, None]], axis=2),
+                jnp.concatenate([G_eu, G_uu[:, None]], axis=1)[:, None, :],
+            ],
+            axis=1,
+        )
         K = self.support.shape[1]
-        C = jnp.eye(K) + b[:, :, None] * G * b[:, None, :]
-        return inverse, rows, b[:, :, None] * jnp.linalg.inv(C) * b[:, None, :]
+        b = jnp.sqrt(sigma * jnp.concatenate(
+            [self.support_weights, jnp.broadcast_to(self.shift, G_uu.shape)[:, None]], axis=1
+        ))  # fmt: skip
+        J = jnp.concatenate([jnp.ones(K), -jnp.ones(1)])
+        C = jnp.diag(J) + b[:, :, None] * G * b[:, None, :]
+        return inverse, rows, along, b[:, :, None] * jnp.linalg.inv(C) * b[:, None, :]
 
     def solve(self, sigma: Any, R: jax.Array, factored: Any = None) -> jax.Array:
         """``w_c = (I + σ (L + D_c))⁻¹ r_c`` for each column ``c`` of ``R`` (shape ``(N, n)``).
 
         ``factored`` is :meth:`factor` of the same ``σ``, to share between solves.
         """
-        inverse, rows, capacitance = self.factor(sigma) if factored is None else factored
-        # t = Eᵀ (I + σL)⁻¹ r (a contraction with the stored rows, not a product),
-        # then w = (I + σL)⁻¹ (r - E B (I + B G B)⁻¹ B t): one dense product
-        t = (rows * R.T[:, None, :]).sum(axis=-1)
+        inverse, rows, along, capacitance = self.factor(sigma) if factored is None else factored
+        N = R.shape[0]
+        # t = Uᵀ M⁻¹ r (for E a contraction with the stored rows, not a product), then
+        # w = M⁻¹ (r - U y) with y = B (J + B G B)⁻¹ B t: one dense product
+        t = jnp.concatenate([(rows * R.T[:, None, :]).sum(axis=-1), (along @ R)[:, None]], axis=1)
         y = jnp.einsum("cpq,cq->cp", capacitance, t)
+        K = self.support.shape[1]
         columns = jnp.broadcast_to(jnp.arange(R.shape[1])[:, None], self.support.shape)
-        return inverse @ (R - jnp.zeros_like(R).at[self.support, columns].add(y))
+        correction = jnp.zeros_like(R).at[self.support, columns].add(y[:, :K])
+        correction = correction + y[None, :, K] / jnp.sqrt(N)
+        return inverse @ (R - correction)
