@@ -21,7 +21,7 @@ like any other, so step-size control, saving, events and progress meters are
 diffrax's own. Output between steps is the cubic Hermite interpolant.
 
 The distributed laws provide the structure: their consensus term is linear
-with a shifted solve that costs two dense ``N × N`` products per stage (see
+with a shifted solve that costs one dense ``N × N`` product per stage (see
 :class:`~nashseek.ConsensusFactors`).
 """
 
