@@ -255,18 +255,15 @@ def solve(
 def _check_factored_graph(split: LinearSplit, loop: ClosedLoop) -> None:
     """Refuse a split factored for another graph than the loop's (where both are concrete):
     the solve would then not invert the loop's own consensus term."""
-    mine = getattr(split.factors, "graph", None)
-    theirs = loop.graph
-    if mine is None or theirs is None:
+    mine, theirs = getattr(split.factors, "graph", None), loop.graph
+    if not (isinstance(mine, GraphOperator) and isinstance(theirs, GraphOperator)):
         return
-    leaves = jax.tree_util.tree_leaves((mine, theirs))
-    if any(is_traced(leaf) for leaf in leaves):
+    pairs = [(getattr(mine, f), getattr(theirs, f)) for f in ("senders", "receivers", "weights")]
+    if any(is_traced(a) or is_traced(b) for a, b in pairs):
         return  # inside jit or vmap: the caller built the split for this graph
-    same = jax.tree_util.tree_structure(mine) == jax.tree_util.tree_structure(theirs) and all(
+    same = mine.n_players == theirs.n_players and all(
         np.shape(a) == np.shape(b) and np.array_equal(np.asarray(a), np.asarray(b))
-        for a, b in zip(
-            jax.tree_util.tree_leaves(mine), jax.tree_util.tree_leaves(theirs), strict=True
-        )
+        for a, b in pairs
     )
     if not same:
         raise ValueError(
