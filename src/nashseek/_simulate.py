@@ -90,16 +90,10 @@ def choose_solver(loop: ClosedLoop, t0: float, t1: float, coordinates: str) -> t
     ``ρ = k λ_max(L ⊗ I + A_0) <= k (2 d_max + a_max)`` the fastest consensus
     mode. Tsit5 otherwise.
     """
-    part = loop.law.gradient_info
-    gain = getattr(part, "gain", None)
-    if (
-        gain is None
-        or coordinates != "state"
-        or loop.brownian_dim() > 0
-        or not isinstance(loop.graph, GraphOperator)
-        or not _has_split(loop)
-    ):
+    gain = getattr(loop.law.gradient_info, "gain", None)
+    if gain is None or _imex_obstacle(loop, coordinates) is not None:
         return diffrax.Tsit5(), "explicit (Tsit5): no stiff linear part to treat implicitly"
+    assert isinstance(loop.graph, GraphOperator)  # (no obstacle: a fixed graph)
     weights = np.asarray(loop.graph.weights)
     degree = np.asarray(loop.graph.degree)
     rho = float(gain) * (2.0 * float(degree.max()) + float(weights.max(initial=0.0)))
@@ -118,22 +112,29 @@ def choose_solver(loop: ClosedLoop, t0: float, t1: float, coordinates: str) -> t
 
 def check_imex(loop: ClosedLoop, solver: Any, coordinates: str) -> None:
     """Raise :class:`InputError` unless the IMEX solver can run this loop."""
-    if not isinstance(solver, IMEX):
-        return
+    if isinstance(solver, IMEX):
+        obstacle = _imex_obstacle(loop, coordinates)
+        if obstacle is not None:
+            raise InputError(obstacle)
+
+
+def _imex_obstacle(loop: ClosedLoop, coordinates: str) -> str | None:
+    """Why the IMEX solver cannot run this loop, or None."""
     if coordinates != "state":
-        raise InputError("solver='imex' integrates in state coordinates: use coordinates='state'")
+        return "solver='imex' integrates in state coordinates: use coordinates='state'"
     if loop.brownian_dim() > 0:
-        raise InputError(
+        return (
             "solver='imex' is for deterministic runs; a noisy run needs an SDE solver "
             "(default ShARK)"
         )
     if not isinstance(loop.graph, GraphOperator) or not _has_split(loop):
-        raise InputError(
+        return (
             f"solver='imex' needs a law with a stiff linear part on a fixed graph (the "
             f"consensus of the distributed laws); the {loop.law.kind} law "
             + ("on a switching schedule " if loop.graph is not None else "")
             + "has none: use solver='tsit5' or an implicit solver such as 'kvaerno5'"
         )
+    return None
 
 
 def _has_split(loop: ClosedLoop) -> bool:

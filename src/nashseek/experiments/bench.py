@@ -40,8 +40,10 @@ import scipy.integrate
 import scipy.sparse
 
 from .._batch import simulate_batch
+from .._closed_loop import closed_loop
 from .._graph import Graph
-from .._simulate import AUTO_IMEX_PLAYERS, AUTO_IMEX_STEPS, simulate
+from .._imex import IMEX
+from .._simulate import choose_solver, simulate
 from ..analysis import spectral_abscissa
 from ..games import PAPER_X0, Cournot, connectivity_game_quadratic
 from ..laws import LAWS
@@ -343,7 +345,8 @@ def bench_scale(*, quick: bool, say: Callable[[str], None], sizes=None) -> dict[
                                "explicit_steps_estimate": est_steps}  # fmt: skip
         if N <= MAX_ANALYSIS_SIZE:  # a dense Jacobian of N² + 3N states
             row["spectral_abscissa"] = float(spectral_abscissa(game, law, graph))
-        implicit = N >= AUTO_IMEX_PLAYERS and est_steps > AUTO_IMEX_STEPS  # what auto runs
+        chosen, _ = choose_solver(closed_loop(game, law, graph), 0.0, t1, "state")
+        implicit = isinstance(chosen, IMEX)  # what solver=None runs
         if not implicit and (
             est_steps > MAX_SCALE_STEPS or est_steps * (N * N + 3 * N) > MAX_SCALE_WORK
         ):
