@@ -157,6 +157,28 @@ def test_kind_is_white_where_the_loop_reads_the_measurement_affinely():
     assert kind(PAPER, _cases.make_law("observer"), actuator=ns.saturation(1.0)) == "coloured"
 
 
+def test_velocity_noise_alone_is_white_on_any_game():
+    # the velocity is only read affinely (by the baseline), so its noise is white even
+    # where the game's gradient is not affine; position noise there is coloured
+    quartic = ns.Game([lambda x: x[0] ** 4 / 4 + x[0] ** 2 / 2], dims=[1])
+    baseline = ns.velocity_feedback(k1=2.0)
+    velocity_only = ns.MeasurementNoise(sigma_v=0.05)
+    loop = ns.closed_loop(quartic, baseline, None, measurement=velocity_only)
+    assert loop.noise_kind == "white"
+    both = ns.MeasurementNoise(sigma_x=0.01, sigma_v=0.05)
+    assert ns.closed_loop(quartic, baseline, None, measurement=both).noise_kind == "coloured"
+    res = ns.simulate(quartic, baseline, [1.0], 20.0, noise=velocity_only, key=3)
+    assert res.stats["noise"] == "white"
+    late = res.x[res.t > 10.0, 0]
+    assert 1e-4 < np.sqrt(np.mean(late**2)) < 0.5  # the noise moves it about x* = 0
+    observer = ns.observer_based(k1=2, k2=3, k3=4)
+    weak = ns.simulate(quartic, observer, [1.0], 6.0, noise=velocity_only, key=3)
+    strong = ns.simulate(quartic, observer, [1.0], 6.0, noise=ns.MeasurementNoise(sigma_v=5.0),
+                         key=4)  # fmt: skip
+    assert weak.stats["noise"] == strong.stats["noise"] == "white"
+    np.testing.assert_array_equal(weak.x, strong.x)  # the observer never reads the velocity
+
+
 def test_coloured_noise_runs_on_a_nonlinear_game_and_says_so():
     quartic = ns.Game([lambda x: x[0] ** 4 / 4 + x[0] ** 2 / 2], dims=[1])
     res = ns.simulate(quartic, ns.observer_based(k1=2, k2=3, k3=4), [1.0], 6.0,

@@ -177,6 +177,7 @@ def _run_chunk(base, gains, X0, V0, seeds, ts, numbers, solver, max_steps, coord
             coordinates=coordinates,
             key=None if seed is None else jax.random.key(seed),
             dt0=numbers.get("dt"),
+            save="signals",  # a batch keeps x and v at most, never the estimate matrices
         )
         keep = (sol.x, sol.v) if save == "trajectories" else (None, None)
         final = sol.final_state
@@ -401,7 +402,11 @@ def simulate_batch(
             "stepping='shared' runs deterministic batches; a noisy batch steps each member "
             "on its own Brownian path: use stepping='independent'"
         )
-    per_member = ts_np.size * n * 8 * 6  # x, v, u, u_applied, w_hat and one estimate
+    # bytes per member inside a compiled chunk: the saved signals (x, v, u, u_applied,
+    # w_hat and the consensus error) at every saved time, plus the solver's working copies
+    # of the whole state (estimate matrices included: about a dozen stages and buffers)
+    state_size = int(ravel_pytree(base.initial_state(np.zeros(n)))[0].size)
+    per_member = 8 * (ts_np.size * (5 * n + 1) + 12 * state_size)
     if chunk_size is None:
         chunk_size = int(max(1, min(size, CHUNK_BYTES // max(per_member, 1))))
     chunk_size = min(check_int("chunk_size", chunk_size, minimum=1), size)

@@ -343,10 +343,16 @@ def _model(name: str, value: Any, base: type, default: type) -> Any:
 
 
 def _resolve_noise(noise, game, strategy, actuator) -> MeasurementNoise:
-    """White noise where the loop reads the measurement affinely, else coloured."""
+    """White noise where the loop reads the noisy signals affinely, else coloured.
+
+    The velocity is only ever read affinely (by the full-state baseline), so noise on
+    the velocity alone is white whatever the game; noise on the positions is white
+    only where the law's gradient information reads them affinely."""
     if not actuator.is_linear:
         why = f"the actuator ({type(actuator).__name__}) is nonlinear"
-    elif not strategy.gradient_info.reads_measurement_affinely(game):
+    elif not _is_zero(noise.sigma_x) and not strategy.gradient_info.reads_measurement_affinely(
+        game
+    ):
         why = (
             f"the {strategy.kind} law evaluates the game's gradient, which is not affine, "
             "at the measured positions"
@@ -360,6 +366,14 @@ def _resolve_noise(noise, game, strategy, actuator) -> MeasurementNoise:
             "with correlation time tau) or kind='auto'"
         )
     return noise.with_kind("coloured")
+
+
+def _is_zero(value: Any) -> bool:
+    """Whether ``value`` is known, outside any trace, to be zero everywhere."""
+    try:
+        return bool(np.all(np.asarray(value) == 0))
+    except (jax.errors.ConcretizationTypeError, jax.errors.TracerArrayConversionError):
+        return False
 
 
 def _check_schedule(schedule: GraphSchedule, n_players: int, horizon: Any) -> None:

@@ -139,12 +139,17 @@ def _baseline_solve(kind, gains, game, graph, x0, t1, ts):
 
 def _median_time(fn: Callable[..., Any], repeats: int) -> float:
     """The median wall time of ``fn()`` over ``repeats`` calls."""
-    times = []
+    return _timed(fn, repeats)[0]
+
+
+def _timed(fn: Callable[..., Any], repeats: int) -> tuple[float, Any]:
+    """The median wall time of ``fn()`` over ``repeats`` calls, and the last call's value."""
+    times, value = [], None
     for _ in range(repeats):
         start = time.perf_counter()
-        fn()
+        value = fn()
         times.append(time.perf_counter() - start)
-    return float(np.median(times))
+    return float(np.median(times)), value
 
 
 # ---------------------------------------------------------------------------
@@ -162,13 +167,12 @@ def bench_paper(*, quick: bool, say: Callable[[str], None]) -> dict[str, Any]:
         res = simulate(game, law, x0, t1, graph=g, ts=ts)
         first = time.perf_counter() - compile_start
         ours = _median_time(lambda law=law, g=g: simulate(game, law, x0, t1, graph=g, ts=ts), 5)
-        base = _median_time(
+        base, check = _timed(
             lambda name=name, law=law, g=g: _baseline_solve(
                 name, law.gains(), game, g, x0, t1, ts
             ),
             1 if quick else 3,
         )
-        check = _baseline_solve(name, law.gains(), game, g, x0, t1, ts)
         rows[name] = {
             "nashseek_s": ours,
             "first_call_s": first,
