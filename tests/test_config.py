@@ -4,11 +4,15 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import datetime
+import hashlib
 import io
 import json
+import platform
 import tomllib
 from pathlib import Path
 
+import jax
 import numpy as np
 import pytest
 
@@ -19,7 +23,7 @@ from nashseek.laws import LAWS
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = sorted((ROOT / "examples").glob("*.toml"))
-RUN_KEYS = {"index", "params", "final_x", "final_v", "x_error", "converged", "status"}
+RUN_KEYS = {"index", "params", "final_x", "final_v", "x_error", "v_norm", "converged", "status"}
 
 
 def run_cli(*argv: str) -> tuple[int, str, str]:
@@ -60,6 +64,14 @@ def test_example_runs_and_writes_its_files(examples, path):
     experiment = config.load(path)
     assert summary["experiment"] == experiment.to_dict(mode="json")
     assert isinstance(summary["wall_s"], float) and summary["wall_s"] > 0
+    provenance = summary["provenance"]
+    assert provenance["nashseek"] == ns.__version__ and provenance["jax"] == jax.__version__
+    assert provenance["python"] == platform.python_version()
+    created = datetime.datetime.fromisoformat(provenance["created"])
+    assert created.tzinfo is not None
+    assert abs((datetime.datetime.now(datetime.UTC) - created).total_seconds()) < 3600
+    written = (out / "config.toml").read_bytes()
+    assert provenance["config_sha256"] == hashlib.sha256(written).hexdigest()
     x_star = summary["nash_equilibrium"]
     assert isinstance(x_star, list) and all(isinstance(v, float) for v in x_star)
     assert len(summary["runs"]) == experiment.n_runs
@@ -70,6 +82,7 @@ def test_example_runs_and_writes_its_files(examples, path):
         assert len(entry["final_x"]) == len(entry["final_v"]) == len(x_star)
         err = np.linalg.norm(np.subtract(entry["final_x"], x_star))
         assert entry["x_error"] == pytest.approx(err, rel=1e-12)
+        assert entry["v_norm"] == pytest.approx(np.linalg.norm(entry["final_v"]), rel=1e-12)
         assert isinstance(entry["converged"], bool)
         header, data = read_csv(out / f"run-{i:03d}.csv")
         n = len(x_star)
@@ -82,6 +95,17 @@ def test_example_runs_and_writes_its_files(examples, path):
     for ext in ("png", "pdf"):
         assert (out / f"distance.{ext}").stat().st_size > 1000
     assert not list(out.parent.glob(".*partial*"))
+
+
+@pytest.mark.parametrize(
+    "path", sorted((ROOT / "examples").rglob("*.toml")), ids=lambda p: p.stem
+)
+def test_every_example_file_is_valid(path):
+    # the examples too large to run here (examples/mpi) are at least checked
+    experiment = config.load(path)
+    assert experiment.run.t1 > 0
+    if "mpi" in path.parts:
+        assert experiment.run.sample_period is not None  # --runtime mpi needs it
 
 
 @pytest.mark.parametrize("path", EXAMPLES, ids=lambda p: p.stem)

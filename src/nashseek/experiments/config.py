@@ -81,11 +81,14 @@ from __future__ import annotations
 import contextlib
 import copy
 import csv
+import datetime
+import hashlib
 import importlib
 import itertools
 import json
 import math
 import os
+import platform
 import sys
 import time
 import tomllib
@@ -95,6 +98,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Any, Literal, get_args, get_origin
 
+import jax
 import networkx as nx
 import numpy as np
 import tomli_w
@@ -108,6 +112,7 @@ from pydantic import (
 )
 from pydantic_core import PydanticCustomError
 
+from .. import __version__
 from .._actuator import saturation
 from .._batch import simulate_batch
 from .._closed_loop import closed_loop
@@ -935,6 +940,21 @@ class ExperimentResult:
     varies_game: bool = False
     #: how it ran, where not in this process (a Dask cluster, MPI ranks): summary's "runtime"
     runtime: dict[str, Any] | None = None
+    #: when the result was made (UTC, ISO 8601)
+    created: str = field(
+        default_factory=lambda: datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
+    )
+
+    def provenance(self) -> dict[str, str]:
+        """What made this result: the versions, the time and the hash of ``config.toml``
+        (the resolved experiment, so the same experiment hashes the same)."""
+        return {
+            "nashseek": __version__,
+            "jax": jax.__version__,
+            "python": platform.python_version(),
+            "created": self.created,
+            "config_sha256": hashlib.sha256(self.experiment.to_toml().encode()).hexdigest(),
+        }
 
     def summary(self) -> dict[str, Any]:
         """The content of ``summary.json``."""
@@ -964,6 +984,7 @@ class ExperimentResult:
         }
         if self.runtime is not None:
             out["runtime"] = _jsonable(self.runtime)
+        out["provenance"] = self.provenance()
         return out
 
     def table(self) -> str:
