@@ -9,6 +9,7 @@ seconds on two cores) and compare with the single-process run to 1e-12.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import json
 import os
@@ -19,6 +20,7 @@ import time
 from pathlib import Path
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -212,8 +214,23 @@ def single(tmp_path_factory) -> dict[str, tuple[Path, Path]]:
     return done
 
 
+def traffic_per_period(partition, edges, dims, consensus: bool) -> tuple[int, int]:
+    """Messages and bytes per period by docs/distributed.md's formulas."""
+    rank = {i: r for r, part in enumerate(partition) for i in part}
+    n, ranks = sum(dims), len(partition)
+    if not consensus:  # the allgather of x: every rank's coordinates to every other rank
+        return ranks * (ranks - 1), 8 * (ranks - 1) * n
+    senders: dict[tuple[int, int], set[int]] = {}  # (r, q) -> S_rq
+    for i, j in edges:
+        if rank[i] != rank[j]:
+            senders.setdefault((rank[i], rank[j]), set()).add(i)
+            senders.setdefault((rank[j], rank[i]), set()).add(j)
+    size = sum(8 * (n + dims[i]) for players in senders.values() for i in players)
+    return len(senders), size
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("ranks", [1, 2, 3])
+@pytest.mark.parametrize("ranks", [1, 2, 5])
 @pytest.mark.parametrize("law", LAWS_TESTED)
 def test_mpi_equals_the_single_process_run(single, law, ranks, tmp_path):
     path, reference = single[law]
@@ -235,14 +252,106 @@ def test_mpi_equals_the_single_process_run(single, law, ranks, tmp_path):
     assert len(runtime["partition"]) == ranks
     assert (runtime["messages"] > 0 and runtime["bytes"] > 0) == (ranks > 1)
     assert runtime["wall_s"] > 0
-    if law == "observer":  # centralized: an allgather of x, every rank to every other
-        assert runtime["exchange"] == "allgather"
-        assert runtime["messages"] == 201 * ranks * (ranks - 1)
-        assert "allgather" in " ".join(summary["notes"])
-    else:  # one message per neighbouring rank and period
+    consensus = law != "observer"
+    per_period, size = traffic_per_period(
+        runtime["partition"], ns.Graph.ring(5).edges, [2] * 5, consensus
+    )
+    periods = 200 if consensus else 201  # the centralized laws exchange at the last sample too
+    assert (runtime["messages"], runtime["bytes"]) == (periods * per_period, periods * size)
+    if consensus:  # one message per neighbouring rank and period
         assert runtime["exchange"] == "neighbourhood"
-        assert runtime["messages"] == 200 * {1: 0, 2: 2, 3: 6}[ranks]
+    else:  # centralized: an allgather of x, every rank to every other
+        assert runtime["exchange"] == "allgather"
+        assert "allgather" in " ".join(summary["notes"])
     assert (out / "config.toml").exists()
+
+
+def test_the_traffic_formula_gives_the_documented_example():
+    # docs/distributed.md: the paper's ring on 3 ranks sends 6 messages, 576 bytes a period
+    edges = ns.Graph.ring(5).edges
+    assert traffic_per_period([[0, 1], [2, 3], [4]], edges, [2] * 5, True) == (6, 576)
+    assert traffic_per_period([[0, 1], [2, 3], [4]], edges, [2] * 5, False) == (6, 160)
+    assert traffic_per_period([list(range(5))], edges, [2] * 5, True) == (0, 0)
+
+
+RECORDING_GAME = """
+import os
+
+import jax
+
+import nashseek as ns
+
+
+def _record(i):
+    def write():
+        path = os.path.join(os.environ["NASHSEEK_TEST_RECORD"], f"{os.getpid()}.txt")
+        with open(path, "a") as fh:
+            fh.write(f"{os.environ.get('PMI_RANK', '-')} {i}\\n")
+
+    return write
+
+
+def make():
+    base = ns.games.connectivity_game()
+
+    def cost(i):
+        def f(x):
+            jax.debug.callback(_record(i))  # each evaluation, on the process that makes it
+            return base.cost(i, x)
+
+        return f
+
+    return ns.Game([cost(i) for i in range(base.n_players)], dims=base.dims)
+"""
+
+
+def evaluations(directory: Path) -> dict[tuple[str, int], int]:
+    """(rank, player) -> how many times that process evaluated that player's cost."""
+    counts: dict[tuple[str, int], int] = {}
+    for path in directory.glob("*.txt"):
+        for line in path.read_text().splitlines():
+            rank, player = line.split()
+            counts[rank, int(player)] = counts.get((rank, int(player)), 0) + 1
+    return counts
+
+
+@pytest.mark.slow
+def test_each_rank_evaluates_only_its_own_players_costs_in_the_periods(single, tmp_path):
+    (tmp_path / "recording_game.py").write_text(RECORDING_GAME)
+    path = tmp_path / "exp.toml"
+    path.write_text(
+        experiment_text("distributed_filter").replace(
+            "nashseek.games:connectivity_game", "recording_game:make"
+        )
+    )
+    # what the checks before the first period and the equilibrium of the summary cost,
+    # measured in this process: every player's cost a few times
+    setup_dir = tmp_path / "setup"
+    setup_dir.mkdir()
+    os.environ["NASHSEEK_TEST_RECORD"] = os.fspath(setup_dir)
+    try:
+        with contextlib.chdir(tmp_path):
+            plan = config._prepare(config.load(path), path.name, tmp_path)
+            ns.nash_equilibrium(plan.points[0].game)
+        jax.effects_barrier()
+    finally:
+        del os.environ["NASHSEEK_TEST_RECORD"]
+    setup = evaluations(setup_dir)
+    assert all(setup.get(("-", i), 0) < 100 for i in range(5))
+    record = tmp_path / "record"
+    record.mkdir()
+    proc = launch(2, path, "--out", str(tmp_path / "out"),
+                  env={"NASHSEEK_TEST_RECORD": os.fspath(record)})  # fmt: skip
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    parts = json.loads((tmp_path / "out" / "summary.json").read_text())["runtime"]["partition"]
+    counts = evaluations(record)
+    for rank, own in enumerate(parts):
+        for i in range(5):
+            seen = counts.get((str(rank), i), 0)
+            if i in own:  # at every one of the 200 periods
+                assert seen >= 200, (rank, i, seen)
+            else:  # never in a period: at most what the checks and the equilibrium cost
+                assert seen <= setup.get(("-", i), 0), (rank, i, seen)
 
 
 @pytest.mark.slow
