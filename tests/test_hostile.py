@@ -223,6 +223,41 @@ def test_huge_gains_centralized_are_computed_right():
     assert alpha == pytest.approx(-mu_min, rel=1e-9)
 
 
+@pytest.mark.parametrize("k2", [1e8, 1e50, 1e100, 1e300])
+def test_huge_filter_gain_gives_the_right_abscissa(k2):
+    # s³ + k2 s² + k1 (k2 + μ) s + k1 k2 μ per eigenvalue μ of H: one root near -k2 and
+    # two near the roots of s² + k1 s + k1 μ; companion eigenvalues alone lose the small
+    # ones (0.0 was reported at k2 = 1e100). The truth: eigenvalues of the same cubic's
+    # companion matrix in mpmath, with enough digits to resolve the small roots beside k2.
+    import mpmath
+
+    k1 = 1.0
+    mus = np.linalg.eigvals(np.asarray(PAPER.jacobian(np.zeros(10))))
+    truth = -np.inf
+    with mpmath.workdps(int(2 * np.log10(k2)) + 40):
+        for mu in mus:
+            a = [mpmath.mpf(k2), k1 * (k2 + mpmath.mpc(mu)), k1 * k2 * mpmath.mpc(mu)]
+            companion = mpmath.matrix([[-a[0], -a[1], -a[2]], [1, 0, 0], [0, 1, 0]])
+            truth = max(truth, max(float(mpmath.re(r)) for r in mpmath.eig(companion)[0]))
+    alpha = ns.analysis.spectral_abscissa(PAPER, ns.filter_based(k1=k1, k2=k2))
+    assert alpha == pytest.approx(truth, rel=1e-9)
+    assert ns.analysis.is_stable(PAPER, ns.filter_based(k1=k1, k2=k2))
+
+
+def test_root_backward_errors_tell_a_root_from_a_wrong_one():
+    from nashseek.laws._base import backward_errors, polynomial_roots
+
+    row = np.array([1.0, 6.0, 11.0, 6.0])  # (s + 1)(s + 2)(s + 3)
+    assert np.max(backward_errors(row, polynomial_roots(row))) < 1e-14
+    assert backward_errors(row, np.array([0.0]))[0] == pytest.approx(1.0)  # p(0) = 6: all residual
+    huge = np.array([1.0, 1e200, 1e200, 1e200])  # a huge root and two of s² + s + 1
+    roots = polynomial_roots(huge)
+    assert np.max(backward_errors(huge, roots)) < 1e-12
+    small = roots[np.abs(roots) < 10]
+    np.testing.assert_allclose(sorted(small, key=np.imag), sorted(np.roots([1, 1, 1]), key=np.imag),
+                               rtol=1e-12)  # fmt: skip
+
+
 @pytest.mark.parametrize(
     "law",
     [

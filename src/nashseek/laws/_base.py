@@ -485,10 +485,81 @@ def polynomial_roots(coeffs: np.ndarray) -> np.ndarray:
         safe = np.where(q == 0, 1.0, q)
         small = np.where(q == 0, 0.0, c / safe)
         return np.concatenate([q, small])
-    comp = np.zeros((len(coeffs), degree, degree), dtype=complex)
-    comp[:, 0, :] = -coeffs[:, 1:]
-    comp[:, np.arange(1, degree), np.arange(degree - 1)] = 1.0
-    return np.linalg.eigvals(comp).reshape(-1)
+    return np.concatenate([_roots_resolved(row) for row in coeffs])
+
+
+#: Largest coefficient-wise backward error accepted for a computed root.
+ROOT_BACKWARD_ERROR = 1e-8
+
+
+def _companion_roots(row: np.ndarray) -> np.ndarray:
+    """Roots of one monic row (highest degree first) as companion eigenvalues."""
+    degree = row.size - 1
+    comp = np.zeros((degree, degree), dtype=complex)
+    comp[0, :] = -row[1:]
+    comp[np.arange(1, degree), np.arange(degree - 1)] = 1.0
+    return np.linalg.eigvals(comp)
+
+
+def backward_errors(row: np.ndarray, roots: np.ndarray) -> np.ndarray:
+    """Coefficient-wise backward error ``|p(r)| / Σ_k |a_k| |r|^k`` of each root.
+
+    Evaluated with the terms scaled by the largest one (in logarithms), so that
+    neither huge roots nor huge coefficients overflow. A root with a small
+    backward error is an exact root of ``p`` with every coefficient changed by
+    at most that relative amount.
+    """
+    row = np.asarray(row, dtype=complex)
+    degree = row.size - 1
+    powers = np.arange(degree, -1, -1)  # of the coefficients, highest first
+    roots = np.asarray(roots, dtype=complex)[:, None]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        log_r = np.where(powers == 0, 0.0, powers * np.log(np.abs(roots)))
+        log_terms = np.log(np.abs(row)) + log_r
+        phase = np.angle(row) + powers * np.angle(roots)
+    log_terms = np.where(np.isnan(log_terms), -np.inf, log_terms)
+    top = np.max(log_terms, axis=1, keepdims=True)
+    scaled = np.exp(log_terms - top) * np.exp(1j * phase)
+    return np.abs(scaled.sum(axis=1)) / np.abs(scaled).sum(axis=1)
+
+
+def _roots_resolved(row: np.ndarray) -> np.ndarray:
+    """The roots of one monic row, each resolved to a small backward error.
+
+    Companion eigenvalues are accurate relative to the largest root only: with
+    widely spread gains (a filter gain of 1e50 beside a game curvature of 1) the
+    small roots are lost. The small roots of ``p`` are the large roots of the
+    reversed polynomial, so both are solved and, for the split into the ``k``
+    largest roots of ``p`` and the ``degree - k`` smallest of the reversed one
+    (inverted), the split with the smallest worst backward error is kept. A
+    root still not resolved raises :class:`~nashseek.errors.PrecisionError`.
+    """
+    degree = row.size - 1
+    forward = _companion_roots(row)
+    if row[-1] == 0:  # a root at zero: the reversed polynomial has lower degree
+        candidates = [forward]
+    else:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            reversed_roots = 1.0 / _companion_roots(row[::-1] / row[-1])
+        big = forward[np.argsort(-np.abs(forward))]
+        small = reversed_roots[np.argsort(np.abs(reversed_roots))]
+        candidates = [np.concatenate([big[:k], small[: degree - k]]) for k in range(degree + 1)]
+    worst = [float(np.nan_to_num(np.max(backward_errors(row, c)), nan=np.inf))
+             for c in candidates]  # fmt: skip
+    best = int(np.argmin(worst))
+    if not worst[best] <= ROOT_BACKWARD_ERROR:
+        raise PrecisionError(
+            "the closed loop's characteristic polynomial cannot be solved in double precision "
+            f"(its best computed roots leave a relative residual of {worst[best]:.1e}, more "
+            f"than {ROOT_BACKWARD_ERROR:g}): its coefficients span about "
+            f"{_decades(row)} orders of magnitude; reduce the largest gains"
+        )
+    return candidates[best]
+
+
+def _decades(row: np.ndarray) -> int:
+    mags = np.abs(row[row != 0])
+    return int(round(np.log10(mags.max() / mags.min())))
 
 
 def _check_disjoint(gradient_info: AbstractPart, velocity_estimate: AbstractPart) -> None:
