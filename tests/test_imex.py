@@ -231,7 +231,7 @@ def test_imex_refuses_what_it_cannot_run():
                     noise=ns.MeasurementNoise(sigma_x=0.01))  # fmt: skip
     with pytest.raises(InputError, match="simulate_batch does not run it"):
         ns.simulate_batch(game, law, np.zeros((2, 8)), 1.0, graph=graph, solver="imex")
-    with pytest.raises(ValueError, match="method_order"):
+    with pytest.raises(InputError, match="method_order"):
         ns.IMEX(method_order=2)
     with pytest.raises(InputError, match="'auto'"):
         ns.simulate(game, law, np.zeros(8), 1.0, graph=graph, solver="imx")
@@ -243,11 +243,11 @@ def test_solve_with_a_prebuilt_split_jits_and_vmaps_over_gains():
     loop = ns.closed_loop(game, ns.distributed_filter_based(k1=1.0, k2=6.0, k3=40.0), graph)
     s0 = loop.initial_state(np.zeros(8))
     ts = np.linspace(0.0, 2.0, 3)
-    with pytest.raises(ValueError, match="build its split first"):
+    with pytest.raises(InputError, match="build its split first"):
         jax.jit(lambda lp, s: ns.solve(lp, s, ts, solver=ns.IMEX()).x)(loop, s0)
     solver = ns.IMEX(split=loop.linear_split())
     other = ns.closed_loop(game, loop.law, ns.Graph.path(8))
-    with pytest.raises(ValueError, match="factored for another graph"):
+    with pytest.raises(InputError, match="factored for another graph"):
         ns.solve(other, s0, ts, solver=solver)
 
     def final(k3):

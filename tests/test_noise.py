@@ -53,6 +53,16 @@ def test_same_key_same_path_and_different_keys_differ():
     np.testing.assert_array_equal(key.x, a.x)
 
 
+def test_a_seed_a_typed_key_and_a_legacy_key_give_the_same_path():
+    noise = ns.MeasurementNoise(sigma_x=0.01)
+    runs = [_run("observer", noise=noise, key=k)
+            for k in (7, jax.random.key(7), jax.random.PRNGKey(7))]  # fmt: skip
+    for other in runs[1:]:
+        np.testing.assert_array_equal(other.x, runs[0].x)
+    with pytest.raises(InputError, match="key must be an integer seed >= 0 or a jax.random key"):
+        _run("observer", noise=noise, key=1.5)
+
+
 @pytest.mark.parametrize("law", LAWS[1:])
 def test_velocity_noise_never_reaches_a_velocity_free_law(law):
     small = _run(law, noise=ns.MeasurementNoise(sigma_v=1e-3), key=1)

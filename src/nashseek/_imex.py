@@ -36,6 +36,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .errors import InputError
+
 __all__ = ["AbstractLinearSplit", "IMEX"]
 
 
@@ -130,7 +132,7 @@ class IMEX(diffrax.AbstractAdaptiveSolver):
 
     def __init__(self, split: AbstractLinearSplit | None = None, method_order: int = 5):
         if method_order not in _TABLEAUS:
-            raise ValueError(
+            raise InputError(
                 f"method_order must be one of {sorted(_TABLEAUS)}, got {method_order!r}"
             )
         self.split = split
@@ -151,7 +153,7 @@ class IMEX(diffrax.AbstractAdaptiveSolver):
 
     def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
         if self.split is None:
-            raise ValueError("IMEX needs its linear split: run it through nashseek.solve")
+            raise InputError("IMEX needs its linear split: run it through nashseek.solve")
         split = self.split
         h = t1 - t0
         # after a jump of the field the stored parts of f(y0) are stale

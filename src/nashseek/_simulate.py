@@ -275,8 +275,9 @@ def simulate(
         elsewhere; ``result.stats["noise"]`` says which ran. Zero intensities
         run the noiseless simulation.
     key
-        The seed (an integer) or ``jax.random`` key of the Brownian path; the
-        same key gives the same path.
+        The seed (an integer) or ``jax.random`` key (``jax.random.key(seed)``,
+        or a legacy ``jax.random.PRNGKey(seed)``) of the Brownian path; the
+        same key gives the same path, and a seed the path of its key.
     dt
         The constant step of a noisy run (default: ``min(0.005, 1/ρ)`` with
         ``ρ`` an estimate of the spectral radius of the field's Jacobian at
@@ -420,7 +421,14 @@ def as_key(name: str, key: Any) -> jax.Array:
         if key.shape != ():
             raise InputError(f"{name} must be a single key, got keys of shape {key.shape}")
         return key
-    return jax.random.key(check_int(name, key, minimum=0))
+    if isinstance(key, jax.Array | np.ndarray) and key.dtype == np.uint32 and key.shape == (2,):
+        return jax.random.wrap_key_data(jax.numpy.asarray(key))  # a legacy jax.random.PRNGKey
+    if isinstance(key, int | np.integer) and not isinstance(key, bool):
+        return jax.random.key(check_int(name, key, minimum=0))
+    raise InputError(
+        f"{name} must be an integer seed >= 0 or a jax.random key (jax.random.key(seed), or "
+        f"the legacy jax.random.PRNGKey(seed)), got {key!r}"
+    )
 
 
 def noise_stats(loop: ClosedLoop, dt: float | None) -> dict[str, Any]:

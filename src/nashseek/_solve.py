@@ -38,6 +38,7 @@ from ._closed_loop import ClosedLoop, LinearSplit
 from ._imex import IMEX
 from ._operator import GraphOperator
 from ._validation import check_choice, is_traced
+from .errors import InputError
 from .laws._base import State
 
 __all__ = ["Solution", "Outcome", "solve", "default_controller", "stiffness"]
@@ -102,7 +103,7 @@ class Solution(eqx.Module):
 
 def default_controller(rtol: Any = 1e-8, atol: Any = 1e-10) -> diffrax.PIDController:
     """The default adaptive step-size controller, with tolerances as array leaves."""
-    return diffrax.PIDController(rtol=_f64(rtol), atol=_f64(atol))
+    return diffrax.PIDController(rtol=_f64("rtol", rtol), atol=_f64("atol", atol))
 
 
 @eqx.filter_jit
@@ -126,12 +127,16 @@ def stiffness(loop: ClosedLoop, state: State, t: Any = 0.0, iterations: int = 40
     return jnp.linalg.norm(jax.jvp(flat, (y0,), (q,))[1])
 
 
-def _f64(value: Any) -> Any:
+def _f64(name: str, value: Any) -> Any:
     """A float64 array leaf; traced values pass through. NumPy scalars are the
-    cheapest leaves to hand to a compiled call."""
+    cheapest leaves to hand to a compiled call. (No other check: ``solve`` is
+    the core, and ``simulate`` validates its arguments.)"""
     if isinstance(value, jax.Array):
         return value if value.dtype == jnp.float64 else value.astype(jnp.float64)
-    return np.asarray(value, dtype=np.float64)
+    try:
+        return np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be real numbers, got {value!r}") from None
 
 
 def solve(
@@ -204,19 +209,21 @@ def solve(
         :class:`diffrax.VirtualBrownianTree`, so the path is the same Brownian
         motion whatever the step.
     """
-    ts_f64 = _f64(ts)
+    ts_f64 = _f64("ts", ts)
+    if ts_f64.ndim != 1 or ts_f64.shape[0] < 1:
+        raise InputError(f"ts must be a non-empty 1-D array of times, got shape {ts_f64.shape}")
     times = {
-        "t0": _f64(t0),
-        "t1": ts_f64[-1] if t1 is None else _f64(t1),
-        "dt0": None if dt0 is None else _f64(dt0),
-        "bound": _f64(divergence_bound),
-        "rtol": _f64(rtol),
-        "atol": _f64(atol),
+        "t0": _f64("t0", t0),
+        "t1": ts_f64[-1] if t1 is None else _f64("t1", t1),
+        "dt0": None if dt0 is None else _f64("dt0", dt0),
+        "bound": _f64("divergence_bound", divergence_bound),
+        "rtol": _f64("rtol", rtol),
+        "atol": _f64("atol", atol),
     }
     stochastic = loop.brownian_dim() > 0
     if stochastic:
         if key is None or dt0 is None:
-            raise ValueError("a noisy loop needs key= and dt0= (its constant step)")
+            raise InputError("a noisy loop needs key= and dt0= (its constant step)")
         solver = _SHARK if solver is None else solver
         if controller is None:
             controller = _CONSTANT
@@ -225,7 +232,7 @@ def solve(
         solver = _TSIT5 if solver is None else solver
     if isinstance(solver, IMEX):
         if stochastic or coordinates != "state":
-            raise ValueError("the IMEX solver runs deterministic loops in state coordinates")
+            raise InputError("the IMEX solver runs deterministic loops in state coordinates")
         if solver.split is None:
             try:
                 split = loop.linear_split()
@@ -233,12 +240,12 @@ def solve(
                 jax.errors.ConcretizationTypeError,
                 jax.errors.TracerArrayConversionError,
             ) as err:
-                raise ValueError(
+                raise InputError(
                     "the IMEX solver factors the graph with NumPy: inside jit or vmap, build "
                     "its split first, solver=ns.IMEX(split=loop.linear_split())"
                 ) from err
             if split is None:
-                raise ValueError(
+                raise InputError(
                     "the IMEX solver needs a law with a stiff linear part on a fixed graph "
                     "(the distributed laws)"
                 )
@@ -266,7 +273,7 @@ def _check_factored_graph(split: LinearSplit, loop: ClosedLoop) -> None:
         for a, b in pairs
     )
     if not same:
-        raise ValueError(
+        raise InputError(
             "the IMEX split was factored for another graph than this loop's: build it from "
             "this loop, solver=ns.IMEX(split=loop.linear_split())"
         )

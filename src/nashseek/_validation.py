@@ -55,14 +55,23 @@ def _is_bool(value: Any) -> bool:
     )
 
 
-def check_int(name: str, value: Any, *, minimum: int | None = None) -> int:
-    """An integer (Python or NumPy, not bool) ``>= minimum``, as a Python int."""
+def check_int(
+    name: str, value: Any, *, minimum: int | None = None, maximum: int | None = None
+) -> int:
+    """An integer (Python or NumPy, not bool) in ``[minimum, maximum]``, as a Python int."""
+    if minimum is not None and maximum is not None:
+        expected = f"an integer from {minimum} to {maximum}"
+    elif minimum is not None:
+        expected = f"an integer >= {minimum}"
+    elif maximum is not None:
+        expected = f"an integer <= {maximum}"
+    else:
+        expected = "an integer"
     if _is_bool(value) or not isinstance(value, int | np.integer):
-        expected = "an integer" if minimum is None else f"an integer >= {minimum}"
         raise InputError(f"{name} must be {expected}, got {_show(value)}")
     out = int(value)
-    if minimum is not None and out < minimum:
-        raise InputError(f"{name} must be an integer >= {minimum}, got {out}")
+    if (minimum is not None and out < minimum) or (maximum is not None and out > maximum):
+        raise InputError(f"{name} must be {expected}, got {out}")
     return out
 
 

@@ -48,14 +48,19 @@ def _positive(text: str) -> float:
     return value
 
 
-def _at_least(minimum: int):
-    return lambda text: check_int("value", int(text), minimum=minimum)
+def _at_least(minimum: int, maximum: int | None = None):
+    return lambda text: check_int("value", int(text), minimum=minimum, maximum=maximum)
 
+
+#: Largest --dpi: a figure of the default size is then about 8000 x 6000 pixels.
+MAX_DPI = 1200
+#: Largest --map-points: 200 x 200 gain pairs per map, 64 times the default 25 x 25.
+MAX_MAP_POINTS = 200
 
 POSITIVE = _flag(_positive, "a positive number")
-DPI = _flag(_at_least(1), "an integer >= 1")
+DPI = _flag(_at_least(1, MAX_DPI), f"an integer from 1 to {MAX_DPI}")
 SEED = _flag(_at_least(0), "an integer >= 0")
-MAP_POINTS = _flag(_at_least(2), "an integer >= 2")
+MAP_POINTS = _flag(_at_least(2, MAX_MAP_POINTS), f"an integer from 2 to {MAX_MAP_POINTS}")
 
 
 def OUT_DIR(text: str):  # noqa: N802  (an argparse type)
