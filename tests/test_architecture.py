@@ -6,6 +6,7 @@ import pkgutil
 import tomllib
 from pathlib import Path
 
+import networkx as nx
 import pytest
 
 import nashseek
@@ -37,3 +38,19 @@ def test_import_contract_holds():
     cli = pytest.importorskip("importlinter.cli")
     code = cli.lint_imports(config_filename=str(ROOT / "pyproject.toml"), no_cache=True)
     assert code == 0, "run `lint-imports` to see which import goes upwards"
+
+
+def test_no_module_imports_form_a_cycle():
+    # the layers contract orders the top-level modules; this also covers the modules
+    # inside a subpackage (experiments, analysis, laws), imports in functions included
+    grimp = pytest.importorskip("grimp")
+    graph = grimp.build_graph("nashseek")
+    imports = nx.DiGraph()
+    for module in graph.modules:
+        for imported in graph.find_modules_directly_imported_by(module):
+            if imported.startswith("nashseek") and imported != module:
+                # a package importing its own submodules (its __init__) is not a cycle
+                if not imported.startswith(module + "."):
+                    imports.add_edge(module, imported)
+    cycles = [c for c in nx.simple_cycles(imports) if len(c) > 1]
+    assert cycles == [], f"import cycles: {cycles[:3]}"

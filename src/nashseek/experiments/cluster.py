@@ -30,17 +30,14 @@ from __future__ import annotations
 import contextlib
 import os
 import time
-import warnings
-from collections.abc import Iterator
-from pathlib import Path
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import numpy as np
 
-from ..errors import InputError, NashseekWarning
-from . import config as _config
+from ..errors import InputError
 
-__all__ = ["connect", "run_chunks", "FAULT_ENV"]
+__all__ = ["connect", "chunks", "run_chunks", "threads", "FAULT_ENV"]
 
 #: Test hook: ``NASHSEEK_DASK_FAULT="INDEX"`` (or ``"INDEX:LOGFILE"``) makes the
 #: chunk that holds sweep run INDEX raise on the worker, at every attempt
@@ -94,7 +91,14 @@ def connect(scheduler: Any, *, timeout: float = 10.0) -> Iterator[Any]:
         yield client
 
 
-def _chunks(n_runs: int, batched: bool, n_threads: int) -> list[list[int]]:
+def threads(client: Any) -> int:
+    """The worker threads of ``client``'s cluster (at least 1)."""
+    return sum(client.nthreads().values()) or 1
+
+
+def chunks(n_runs: int, batched: bool, n_threads: int) -> list[list[int]]:
+    """The runs of a sweep cut into chunks: one per run, or (``batched``: each chunk
+    one compiled batch) contiguous chunks, one per worker thread."""
     if not batched:
         return [[i] for i in range(n_runs)]
     n = max(1, min(n_runs, n_threads))
@@ -109,103 +113,53 @@ def _fault() -> tuple[int, str | None] | None:
     return int(index), (log or None)
 
 
-def run_chunks(plan, ts: np.ndarray, stars: dict, say, client) -> tuple[list, dict[str, Any]]:
-    """Run ``plan`` on ``client``'s cluster: the records in sweep order and a runtime block."""
+def run_chunks(
+    client: Any,
+    worker: Callable[..., Any],
+    members: list[list[int]],
+    args_of: Callable[[list[int]], tuple[Any, ...]],
+    on_done: Callable[[int, int, Any, str | None], None],
+) -> dict[str, Any]:
+    """``worker(*args_of(members[k]))`` for every chunk ``k``, one task each, retried once.
+
+    ``worker`` must be importable on the workers (a module-level function).
+    As each chunk finishes, ``on_done(k, done, value, error)`` is called on the
+    client with its value, or with ``None`` and the error's message if it failed
+    twice; the other chunks go on. Returns the cluster's part of the runtime block.
+    """
     import distributed
 
-    points = plan.points
-    n_threads = sum(client.nthreads().values()) or 1
-    chunks = _chunks(len(points), plan.batched, n_threads)
-    resolved = plan.experiment.to_dict()
-    base_dir = os.fspath(Path.cwd())
     fault = _fault()
     futures, where = [], {}
-    for k, members in enumerate(chunks):
-        items = [(i, points[i].params, points[i].config.to_dict()) for i in members]
-        inject = (fault[1] or True) if fault is not None and fault[0] in members else None
+    for k, runs in enumerate(members):
+        inject = (fault[1] or True) if fault is not None and fault[0] in runs else None
         fut = client.submit(
-            _run_chunk, resolved, items, base_dir, plan.batched, inject, retries=1, pure=False
-        )
+            _guarded, worker, args_of(runs), runs, inject, retries=1, pure=False
+        )  # fmt: skip
         futures.append(fut)
         where[fut.key] = k
-    cfg = plan.experiment.run
-    records: list[Any] = [None] * len(points)
-    failed_chunks = []
     for done, fut in enumerate(distributed.as_completed(futures), start=1):
         k = where[fut.key]
-        members = chunks[k]
         try:
-            rows = fut.result()
+            value = fut.result()
         except Exception as err:
-            message = f"{type(err).__name__}: {err}".strip()
-            failed_chunks.append(
-                {"chunk": k, "runs": members, "params": [points[i].params for i in members]}
-            )
-            for i in members:
-                p = points[i]
-                records[i] = _config.RunRecord(
-                    i,
-                    p.params,
-                    ts,
-                    None,
-                    None,
-                    f"chunk {k} failed on the cluster after a retry: {message}",
-                    stars[id(p.game)],
-                    cfg.tolerance,
-                )
-            shown = "; ".join(_params(points[i].params, i) for i in members)
-            say(f"chunk {done}/{len(chunks)} failed after a retry ({shown}): {message}")
-            continue
-        for i, t, x, v, status in rows:
-            p = points[i]
-            records[i] = _config.RunRecord(
-                i, p.params, t, x, v, status, stars[id(p.game)], cfg.tolerance
-            )
-        bad = sum(1 for i in members if not records[i].ok)
-        runs = f"run {members[0]}" if len(members) == 1 else f"runs {members[0]}-{members[-1]}"
-        say(
-            f"chunk {done}/{len(chunks)} ({runs}{f', {bad} failed' if bad else ''}) done "
-            f"on the cluster"
-        )
-    runtime = {
+            on_done(k, done, None, f"{type(err).__name__}: {err}".strip())
+        else:
+            on_done(k, done, value, None)
+    return {
         "kind": "dask",
         "scheduler": client.scheduler.address,
         "workers": len(client.nthreads()),
-        "threads": n_threads,
-        "chunks": [list(c) for c in chunks],
-        "failed_chunks": failed_chunks,
+        "threads": threads(client),
+        "chunks": [list(c) for c in members],
     }
-    return records, runtime
 
 
-def _params(params: dict[str, Any], index: int) -> str:
-    shown = ", ".join(f"{k} = {_config._show(v)}" for k, v in params.items())
-    return f"run {index}: {shown}" if shown else f"run {index}"
-
-
-def _run_chunk(resolved, items, base_dir, batched, fault):
-    """On a worker: build the chunk's runs and simulate them (one batch, or one by one)."""
+def _guarded(worker, args, runs, fault):
+    """On a worker: ``worker(*args)``, or the injected fault of :data:`FAULT_ENV`."""
     if fault is not None:
         if isinstance(fault, str):
             with open(fault, "a") as fh:
                 fh.write(f"attempt at {time.time()}\n")
-        raise RuntimeError(f"fault injected by {FAULT_ENV} into runs {[i for i, _, _ in items]}")
-    experiment = _config.Experiment.model_validate(resolved)
-    base = Path(base_dir)
-    cache: dict[str, Any] = {}
-    points = []
-    for _, params, cfg in items:
-        point, _ = _config._build(_config.Experiment.model_validate(cfg), params, base, cache)
-        points.append(point)
-    plan = _config._Plan(experiment, points, batched, [])
-    stars = {id(p.game): None for p in points}
-    ts = np.linspace(0.0, experiment.run.t1, experiment.run.samples)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", NashseekWarning)
-        if batched:
-            records = _config._run_batch(plan, ts, stars, lambda msg: None)
-        else:
-            records = _config._run_each(plan, ts, stars, lambda msg: None)
-    return [
-        (index, r.t, r.x, r.v, r.status) for (index, _, _), r in zip(items, records, strict=True)
-    ]
+        raise RuntimeError(f"fault injected by {FAULT_ENV} into runs {list(runs)}")
+    return worker(*args)

@@ -632,9 +632,13 @@ def _set(data: dict[str, Any], key: str, value: Any) -> None:
     data[last] = copy.deepcopy(value)
 
 
-def _describe_point(params: dict[str, Any], index: int) -> str:
+def _describe_run(params: dict[str, Any], index: int) -> str:
     shown = ", ".join(f"{k} = {_show(v)}" for k, v in params.items())
-    return f" (sweep run {index}: {shown})"
+    return f"run {index}: {shown}" if shown else f"run {index}"
+
+
+def _describe_point(params: dict[str, Any], index: int) -> str:
+    return f" (sweep {_describe_run(params, index)})"
 
 
 def _prepare(experiment: Experiment, source: str, base_dir: Path) -> _Plan:
@@ -1068,7 +1072,7 @@ def run(
 
         with cluster.connect(scheduler, timeout=scheduler_timeout) as client:
             start = time.perf_counter()
-            records, runtime = cluster.run_chunks(plan, ts, stars, say, client)
+            records, runtime = _run_on_cluster(plan, ts, stars, say, client, cluster)
         chunks = len(runtime["chunks"])
         notes.append(
             f"ran on the Dask cluster at {runtime['scheduler']} in {chunks} "
@@ -1087,6 +1091,75 @@ def run(
     return ExperimentResult(
         plan.experiment, records, x_star, wall, mode, notes, varies_game, runtime
     )
+
+
+def _run_on_cluster(plan: _Plan, ts, stars, say: Progress, client, cluster) -> tuple[list, dict]:
+    """The sweep's chunks on ``client``'s Dask cluster: the records in sweep order and
+    the runtime block (see :mod:`nashseek.experiments.cluster`)."""
+    points = plan.points
+    members = cluster.chunks(len(points), plan.batched, cluster.threads(client))
+    resolved = plan.experiment.to_dict()
+    base_dir = os.fspath(Path.cwd())
+    cfg = plan.experiment.run
+    records: list[Any] = [None] * len(points)
+    failed_chunks: list[dict[str, Any]] = []
+
+    def args_of(runs: list[int]) -> tuple[Any, ...]:
+        items = [(i, points[i].params, points[i].config.to_dict()) for i in runs]
+        return resolved, items, base_dir, plan.batched
+
+    def on_done(k: int, done: int, rows: Any, error: str | None) -> None:
+        runs = members[k]
+        if error is not None:
+            failed_chunks.append(
+                {"chunk": k, "runs": runs, "params": [points[i].params for i in runs]}
+            )
+            for i in runs:
+                p = points[i]
+                status = f"chunk {k} failed on the cluster after a retry: {error}"
+                records[i] = RunRecord(
+                    i, p.params, ts, None, None, status, stars[id(p.game)], cfg.tolerance
+                )
+            shown = "; ".join(_describe_run(points[i].params, i) for i in runs)
+            say(f"chunk {done}/{len(members)} failed after a retry ({shown}): {error}")
+            return
+        for i, t, x, v, status in rows:
+            p = points[i]
+            records[i] = RunRecord(i, p.params, t, x, v, status, stars[id(p.game)], cfg.tolerance)
+        bad = sum(1 for i in runs if not records[i].ok)
+        which = f"run {runs[0]}" if len(runs) == 1 else f"runs {runs[0]}-{runs[-1]}"
+        say(
+            f"chunk {done}/{len(members)} ({which}{f', {bad} failed' if bad else ''}) done "
+            "on the cluster"
+        )
+
+    runtime = cluster.run_chunks(client, _run_on_worker, members, args_of, on_done)
+    runtime["failed_chunks"] = failed_chunks
+    return records, runtime
+
+
+def _run_on_worker(resolved, items, base_dir, batched):
+    """On a Dask worker: rebuild a chunk's runs from their resolved configuration and
+    simulate them (one batch, or one by one); their trajectories, for the client."""
+    experiment = Experiment.model_validate(resolved)
+    base = Path(base_dir)
+    cache: dict[str, Any] = {}
+    points = []
+    for _, params, cfg in items:
+        point, _ = _build(Experiment.model_validate(cfg), params, base, cache)
+        points.append(point)
+    plan = _Plan(experiment, points, batched, [])
+    stars = {id(p.game): None for p in points}
+    ts = np.linspace(0.0, experiment.run.t1, experiment.run.samples)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", NashseekWarning)
+        if batched:
+            records = _run_batch(plan, ts, stars, lambda msg: None)
+        else:
+            records = _run_each(plan, ts, stars, lambda msg: None)
+    return [
+        (index, r.t, r.x, r.v, r.status) for (index, _, _), r in zip(items, records, strict=True)
+    ]
 
 
 def _simulate_options(point: _Point) -> dict[str, Any]:
