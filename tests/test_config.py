@@ -97,9 +97,7 @@ def test_example_runs_and_writes_its_files(examples, path):
     assert not list(out.parent.glob(".*partial*"))
 
 
-@pytest.mark.parametrize(
-    "path", sorted((ROOT / "examples").rglob("*.toml")), ids=lambda p: p.stem
-)
+@pytest.mark.parametrize("path", sorted((ROOT / "examples").rglob("*.toml")), ids=lambda p: p.stem)
 def test_every_example_file_is_valid(path):
     # the examples too large to run here (examples/mpi) are at least checked
     experiment = config.load(path)

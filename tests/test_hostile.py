@@ -254,8 +254,8 @@ def test_root_backward_errors_tell_a_root_from_a_wrong_one():
     roots = polynomial_roots(huge)
     assert np.max(backward_errors(huge, roots)) < 1e-12
     small = roots[np.abs(roots) < 10]
-    np.testing.assert_allclose(sorted(small, key=np.imag), sorted(np.roots([1, 1, 1]), key=np.imag),
-                               rtol=1e-12)  # fmt: skip
+    expected = sorted(np.roots([1, 1, 1]), key=np.imag)
+    np.testing.assert_allclose(sorted(small, key=np.imag), expected, rtol=1e-12)
 
 
 @pytest.mark.parametrize(
