@@ -17,6 +17,7 @@ from __future__ import annotations
 import contextlib
 import io
 import math
+from pathlib import Path
 
 import networkx as nx
 import numpy as np
@@ -51,6 +52,11 @@ junk_not_none = junk.filter(lambda v: v is not None)
 def bad_positive():
     return st.one_of(junk, non_finite, st.floats(max_value=0.0, allow_nan=False), st.lists(
         st.floats(0.1, 1.0), min_size=2, max_size=3))  # fmt: skip
+
+
+def bad_gain():
+    """Bad gains for a law's constructor (arrays of gains are valid there: a batch)."""
+    return st.one_of(junk, non_finite, st.floats(max_value=0.0, allow_nan=False))
 
 
 def bad_real():
@@ -241,6 +247,112 @@ TARGETS = {
             "coupling": st.one_of(bad_real(), st.floats(max_value=-0.1)),
         },
     ),
+    "simulate_batch": (
+        lambda **kw: ns.simulate_batch(
+            **{"game": PAPER, "strategy": LAW, "x0s": np.zeros((2, 10)), "t1": 0.5,
+               "n_points": 3, "progress": False, **kw}
+        ),  # fmt: skip
+        {
+            "x0s": st.one_of(
+                junk, st.just(np.zeros((2, 9))), st.just(np.zeros((2, 3, 10))),
+                st.just(np.full((2, 10), np.nan)), st.just(np.zeros((0, 10))),
+            ),  # fmt: skip
+            "t1": bad_real(),
+            "gains": st.one_of(
+                bad_mapping(), st.just({"k9": [1.0, 2.0]}), st.just({"k1": [1.0, -2.0]}),
+                st.just({"k1": [1.0, 2.0, 3.0]}), st.just({"k1": [[1.0]]}),
+            ),  # fmt: skip
+            "chunk_size": bad_int(1).filter(lambda v: v is not None),
+            "save": bad_choice(("trajectories", "final")),
+            "stepping": bad_choice(("independent", "shared")),
+            "rtol": bad_positive(),
+            "seeds": st.one_of(st.text(min_size=1, max_size=2), st.just([-1, 2])),
+        },
+    ),
+    "closed_loop": (
+        lambda **kw: ns.closed_loop(**{"game": PAPER, "strategy": LAW, **kw}),
+        {
+            "game": junk,
+            "strategy": junk,
+            "measurement": junk_not_none,
+            "graph": st.one_of(st.text(max_size=2), st.integers(), st.just(nx.path_graph(5))),
+            "actuator": st.one_of(junk_not_none, st.just(ns.saturation(np.ones(10)))),
+        },
+    ),
+    "observer_based": (
+        lambda **kw: ns.observer_based(**{"k1": 4.0, "k2": 10.0, "k3": 20.0, **kw}),
+        {"k1": bad_gain(), "k2": bad_gain(), "k3": bad_gain()},
+    ),
+    "distributed_filter_based": (
+        lambda **kw: ns.distributed_filter_based(**{"k1": 4.0, "k2": 40.0, "k3": 200.0, **kw}),
+        {"k1": bad_gain(), "k2": bad_gain(), "k3": bad_gain()},
+    ),
+    "with_gains": (
+        lambda **kw: LAW.with_gains(**kw),
+        {"k1": bad_gain(), "k9": st.floats(0.1, 2.0)},
+    ),
+    "Graph.from_networkx": (
+        lambda **kw: ns.Graph.from_networkx(**{"graph": nx.cycle_graph(4), **kw}),
+        {
+            "graph": st.one_of(junk, st.just(nx.DiGraph([(0, 1)])), st.just(nx.Graph())),
+            "weight": st.one_of(st.integers(), st.just("cost"), st.just([1])),
+        },
+    ),
+    "Graph.path": (lambda **kw: ns.Graph.path(**kw), {"n_players": bad_int(2)}),
+    "Graph.star": (lambda **kw: ns.Graph.star(**kw), {"n_players": bad_int(2)}),
+    "Graph.complete": (lambda **kw: ns.Graph.complete(**kw), {"n_players": bad_int(2)}),
+    "saturation": (
+        lambda **kw: ns.saturation(**{"bound": 1.0, **kw}),
+        {"bound": bad_gain(), "kind": bad_choice(("clip", "tanh"))},
+    ),
+    "MeasurementNoise": (
+        lambda **kw: ns.MeasurementNoise(**{"sigma_x": 0.1, **kw}),
+        {
+            "sigma_x": st.one_of(junk, non_finite, st.floats(max_value=-1e-3)),
+            "sigma_v": st.one_of(junk, non_finite, st.floats(max_value=-1e-3)),
+            "tau": bad_positive(),
+            "kind": bad_choice(("auto", "white", "coloured")),
+        },
+    ),
+    "GraphSchedule.periodic": (
+        lambda **kw: ns.GraphSchedule.periodic(**{"graphs": [RING, RING], "dwell": 0.1, **kw}),
+        {
+            "graphs": st.one_of(junk, st.just([]), st.just([RING, ns.Graph.ring(4)]),
+                                st.just([RING, "ring"])),  # fmt: skip
+            "dwell": bad_positive(),
+        },
+    ),
+    "GraphSchedule.random": (
+        lambda **kw: ns.GraphSchedule.random(
+            **{"graphs": [RING, RING], "min_dwell": 0.1, "max_dwell": 0.2, "seed": 0, **kw}
+        ),  # fmt: skip
+        {
+            "min_dwell": bad_positive(),
+            "max_dwell": st.one_of(bad_positive(), st.floats(0.001, 0.09)),  # below min_dwell
+            "seed": bad_int(0),
+        },
+    ),
+    "Cournot.random": (
+        lambda **kw: ns.games.Cournot.random(**{"n_players": 4, "seed": 0, **kw}),
+        {"n_players": bad_int(1), "seed": bad_int(0), "a": bad_real()},
+    ),
+    "max_sample_period": (
+        lambda **kw: ns.analysis.max_sample_period(**{"game": PAPER, "strategy": LAW, **kw}),
+        {
+            "shortest": bad_positive(),
+            "longest": st.one_of(bad_positive(), st.floats(1e-6, 1e-5)),  # below shortest
+            "rtol": bad_positive(),
+            "at": bad_vector(10).filter(lambda v: v is not None),
+        },
+    ),
+    "is_stable": (
+        lambda **kw: ns.analysis.is_stable(**{"game": PAPER, "strategy": LAW, **kw}),
+        {"tol": st.one_of(bad_real(), st.floats(max_value=-1e-3)), "graph": junk_not_none},
+    ),
+    "linearize": (
+        lambda **kw: ns.analysis.linearize(**{"game": PAPER, "strategy": LAW, **kw}),
+        {"at": bad_vector(10).filter(lambda v: v is not None), "strategy": junk},
+    ),
 }
 
 CASES = [(name, arg) for name, (_, args) in TARGETS.items() for arg in args]
@@ -267,31 +379,50 @@ FLAGS = {
         st.sampled_from(["-1", "0", "nan", "inf", "x", "1e999"]),
         st.text(alphabet="abc-", min_size=1, max_size=3).filter(lambda s: s != "--"),
     ),  # fmt: skip
-    "--dpi": st.one_of(st.integers(max_value=0).map(str), st.sampled_from(["1.5", "x", ""])),
+    "--dpi": st.one_of(
+        st.integers(max_value=0).map(str),
+        st.integers(min_value=cli.MAX_DPI + 1).map(str),
+        st.sampled_from(["1.5", "x", ""]),
+    ),
     "--graph": st.text(max_size=5).filter(lambda s: s not in cli.GRAPHS),
     "--out": st.sampled_from([__file__, "/proc/nashseek-test/x", ""]),
-}
-ANALYZE_FLAGS = {
     "--seed": st.one_of(st.integers(max_value=-1).map(str), st.sampled_from(["x", "1.5"])),
-    "--map-points": st.one_of(st.integers(max_value=1).map(str), st.sampled_from(["x", "2.5"])),
+    "--map-points": st.one_of(
+        st.integers(max_value=1).map(str),
+        st.integers(min_value=cli.MAX_MAP_POINTS + 1).map(str),
+        st.sampled_from(["x", "2.5"]),
+    ),
+    "--scheduler-timeout": st.sampled_from(["0", "-1", "nan", "x"]),
+    "--mpi-timeout": st.sampled_from(["0", "-1", "inf", "x"]),
+    "--runtime": st.text(max_size=5).filter(lambda s: s not in ("process", "mpi")),
 }
-CLI_CASES = [("reproduce", f) for f in FLAGS] + [("analyze", f) for f in (*FLAGS, *ANALYZE_FLAGS)]
+EXAMPLE = str(Path(__file__).resolve().parents[1] / "examples" / "paper.toml")
+#: each command, the arguments it needs, and the flags fuzzed on it
+COMMANDS = {
+    "reproduce": ([], ["--t1", "--dpi", "--graph", "--out"]),
+    "analyze": ([], ["--t1", "--dpi", "--graph", "--out", "--seed", "--map-points"]),
+    "bench": ([], ["--out"]),
+    "study": (["sampling"], ["--out", "--dpi"]),
+    "run": ([EXAMPLE], ["--out", "--dpi", "--scheduler-timeout", "--mpi-timeout", "--runtime"]),
+}
+CLI_CASES = [(command, flag) for command, (_, flags) in COMMANDS.items() for flag in flags]
 
 
 @pytest.mark.parametrize("command, flag", CLI_CASES, ids=[f"{c}{f}" for c, f in CLI_CASES])
 @given(data=st.data())
 def test_bad_flag_is_one_line_and_exit_2(command, flag, data):
-    value = data.draw({**FLAGS, **ANALYZE_FLAGS}[flag], label=flag)
+    value = data.draw(FLAGS[flag], label=flag)
 
     def fail(*args, **kwargs):
         raise AssertionError("computation started before the arguments were checked")
 
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(ns.experiments.paper, "run", fail)
-        mp.setattr(ns.experiments.analyze, "run", fail)
+        for module in (ns.experiments.paper, ns.experiments.analyze, ns.experiments.bench,
+                       ns.experiments.studies, ns.experiments.config):  # fmt: skip
+            mp.setattr(module, "run", fail)
         stderr = io.StringIO()
         with pytest.raises(SystemExit) as info, contextlib.redirect_stderr(stderr):
-            cli.main([command, f"{flag}={value}"])
+            cli.main([command, *COMMANDS[command][0], f"{flag}={value}"])
     assert info.value.code == 2
     err = stderr.getvalue().strip()
     assert len(err.splitlines()) == 1, err

@@ -129,7 +129,26 @@ class BatchResult:
         )
 
 
-def _batched_gains(law: SeekingLaw, gains: Any) -> tuple[dict[str, np.ndarray], int | None]:
+class _BatchLength:
+    """The batch size ``B``, and which argument set it (named in a mismatch)."""
+
+    def __init__(self) -> None:
+        self.size: int | None = None
+        self.source = ""
+
+    def add(self, name: str, length: int, what: str) -> None:
+        if length == 0:
+            raise InputError(f"{name} has no {what}: the batch is empty (B = 0)")
+        if self.size is not None and length != self.size:
+            raise InputError(
+                f"{name} has {length} {what} but {self.source}: every batched argument needs "
+                "the same length B"
+            )
+        if self.size is None:
+            self.size, self.source = length, f"{name} has {length}"
+
+
+def _batched_gains(law: SeekingLaw, gains: Any, length: _BatchLength) -> dict[str, np.ndarray]:
     gains = check_mapping("gains", gains, what="gain arrays")
     known = law.gains()
     unknown = set(gains) - set(known)
@@ -138,7 +157,7 @@ def _batched_gains(law: SeekingLaw, gains: Any) -> tuple[dict[str, np.ndarray], 
             f"gains names unknown gain(s) {sorted(unknown)} for the {law.kind} law; its gains "
             f"are {sorted(known)}"
         )
-    out, size = {}, None
+    out = {}
     for name, value in gains.items():
         arr = as_real_array(f"gains[{name!r}]", value, what="an array of positive gains")
         if arr.ndim > 1:
@@ -146,14 +165,9 @@ def _batched_gains(law: SeekingLaw, gains: Any) -> tuple[dict[str, np.ndarray], 
         if not np.all(arr > 0):
             raise InputError(f"gains[{name!r}] must be positive")
         if arr.ndim == 1:
-            if size is not None and arr.size != size:
-                raise InputError(
-                    f"gains[{name!r}] has {arr.size} entries but another batched argument has "
-                    f"{size}: every batched argument needs the same length B"
-                )
-            size = arr.size
+            length.add(f"gains[{name!r}]", arr.size, "entries")
         out[name] = arr
-    return out, size
+    return out
 
 
 @eqx.filter_jit
@@ -351,7 +365,8 @@ def simulate_batch(
         game, strategy, graph, measurement=noise_measurement(noise, None), horizon=t1
     )
     n = game.n
-    batched, size = _batched_gains(strategy, gains)
+    length = _BatchLength()
+    batched = _batched_gains(strategy, gains, length)
     noisy = base.brownian_dim() > 0
     if seeds is not None:
         seeds = as_real_array("seeds", seeds, what="non-negative integer seeds of shape (B,)")
@@ -360,30 +375,19 @@ def simulate_batch(
                 f"seeds must be non-negative integers of shape (B,) or one integer, got {seeds!r}"
             )
         if seeds.ndim == 1:
-            if size is not None and seeds.size != size:
-                raise InputError(
-                    f"seeds has {seeds.size} entries but another batched argument has {size}: "
-                    "every batched argument needs the same length B"
-                )
-            size = seeds.size
+            length.add("seeds", seeds.size, "entries")
     x0s = as_real_array("x0s", x0s, what=f"initial actions of shape (B, {n}) or ({n},)")
     v0s = np.zeros(n) if v0s is None else as_real_array("v0s", v0s, what="initial velocities")
     for name, arr in (("x0s", x0s), ("v0s", v0s)):
         if arr.shape[-1:] != (n,) or arr.ndim not in (1, 2):
             raise InputError(f"{name} must have shape (B, {n}) or ({n},), got {arr.shape}")
         if arr.ndim == 2:
-            if size is not None and arr.shape[0] != size:
-                raise InputError(
-                    f"{name} has {arr.shape[0]} rows but another batched argument has {size}: "
-                    "every batched argument needs the same length B"
-                )
-            size = arr.shape[0]
-    if size is None:
+            length.add(name, arr.shape[0], "rows")
+    if length.size is None:
         raise InputError(
             "nothing to batch: give x0s of shape (B, n) or gains as arrays of shape (B,)"
         )
-    if size < 1:
-        raise InputError("the batch is empty (B = 0)")
+    size = length.size
     solver_obj, rtol, atol, max_steps, divergence_bound, coordinates = check_solver_options(
         solver, rtol, atol, max_steps, divergence_bound, coordinates, stochastic=noisy
     )

@@ -25,7 +25,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._actuator import AbstractActuator, IdealActuator
+from ._actuator import AbstractActuator, IdealActuator, Saturation
 from ._game import AbstractGame
 from ._graph import Graph
 from ._imex import AbstractLinearSplit
@@ -445,6 +445,12 @@ def closed_loop(
             )
     measurement = _model("measurement", measurement, AbstractMeasurement, ExactMeasurement)
     actuator = _model("actuator", actuator, AbstractActuator, IdealActuator)
+    if isinstance(actuator, Saturation) and np.shape(actuator.bound) != ():
+        raise InputError(
+            "actuator: the bound of ns.saturation must be a single number for a simulation "
+            f"or an analysis, got an array of shape {np.shape(actuator.bound)}; it is never "
+            "applied per coordinate. To run several bounds, vmap over ns.solve"
+        )
     if isinstance(measurement, MeasurementNoise) and measurement.kind != "coloured":
         measurement = _resolve_noise(measurement, game, strategy, actuator)
     op: AbstractTopology | None = None
