@@ -249,18 +249,31 @@ TARGETS = {
     ),
     "simulate_batch": (
         lambda **kw: ns.simulate_batch(
-            **{"game": PAPER, "strategy": LAW, "x0s": np.zeros((2, 10)), "t1": 0.5,
-               "n_points": 3, "progress": False, **kw}
+            **{
+                "game": PAPER,
+                "strategy": LAW,
+                "x0s": np.zeros((2, 10)),
+                "t1": 0.5,
+                "n_points": 3,
+                "progress": False,
+                **kw,
+            }
         ),  # fmt: skip
         {
             "x0s": st.one_of(
-                junk, st.just(np.zeros((2, 9))), st.just(np.zeros((2, 3, 10))),
-                st.just(np.full((2, 10), np.nan)), st.just(np.zeros((0, 10))),
+                junk,
+                st.just(np.zeros((2, 9))),
+                st.just(np.zeros((2, 3, 10))),
+                st.just(np.full((2, 10), np.nan)),
+                st.just(np.zeros((0, 10))),
             ),  # fmt: skip
             "t1": bad_real(),
             "gains": st.one_of(
-                bad_mapping(), st.just({"k9": [1.0, 2.0]}), st.just({"k1": [1.0, -2.0]}),
-                st.just({"k1": [1.0, 2.0, 3.0]}), st.just({"k1": [[1.0]]}),
+                bad_mapping(),
+                st.just({"k9": [1.0, 2.0]}),
+                st.just({"k1": [1.0, -2.0]}),
+                st.just({"k1": [1.0, 2.0, 3.0]}),
+                st.just({"k1": [[1.0]]}),
             ),  # fmt: skip
             "chunk_size": bad_int(1).filter(lambda v: v is not None),
             "save": bad_choice(("trajectories", "final")),
@@ -317,8 +330,9 @@ TARGETS = {
     "GraphSchedule.periodic": (
         lambda **kw: ns.GraphSchedule.periodic(**{"graphs": [RING, RING], "dwell": 0.1, **kw}),
         {
-            "graphs": st.one_of(junk, st.just([]), st.just([RING, ns.Graph.ring(4)]),
-                                st.just([RING, "ring"])),  # fmt: skip
+            "graphs": st.one_of(
+                junk, st.just([]), st.just([RING, ns.Graph.ring(4)]), st.just([RING, "ring"])
+            ),  # fmt: skip
             "dwell": bad_positive(),
         },
     ),
