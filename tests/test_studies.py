@@ -37,6 +37,13 @@ def _run(name, tmp_path, capsys):
 
 
 @pytest.mark.slow
+def test_the_studies_cover_every_law_of_the_registry():
+    from nashseek.laws import LAWS
+
+    assert sorted(studies.FIVE_LAWS) == sorted(LAWS)
+    assert set(studies.DISTRIBUTED) == {k for k, spec in LAWS.items() if spec.requires_graph}
+
+
 def test_velocity_noise_study(tmp_path, capsys):
     data, printed = _run("velocity-noise", tmp_path, capsys)
     assert set(data["rms_error"]) == {"velocity_feedback", "observer", "filter"}
@@ -46,6 +53,7 @@ def test_velocity_noise_study(tmp_path, capsys):
     for law in ("observer", "filter"):  # the velocity-free laws never do
         assert len(set(data["rms_error"][law])) == 1
     assert "velocity_feedback" in printed
+    assert data["noise"] == "white"  # what ran: the paper's game is quadratic
 
 
 @pytest.mark.slow
@@ -79,6 +87,7 @@ def test_sampling_study(tmp_path, capsys):
     data, _ = _run("sampling", tmp_path, capsys)
     periods = data["max_sample_period"]
     assert set(periods) == set(studies.FIVE_LAWS)
+    assert data["exact"] is True  # the paper's pseudo-gradient is affine
     # measured: the distributed laws need periods about ten times shorter
     assert periods["distributed_observer"] < periods["observer"] / 5
     for law in studies.FIVE_LAWS:

@@ -56,8 +56,9 @@ AUTO_IMEX_STEPS = 20_000
 AUTO_IMEX_PLAYERS = 20
 
 
-#: Estimator-state numbers (times × states) above which ``save="auto"`` keeps only signals.
-AUTO_SAVE_LIMIT = 2 * 10**7
+#: Estimator-state numbers (times × states) above which ``save="auto"`` keeps only signals:
+#: 10⁶ numbers, 8 MB (the paper's example saves 5·10⁴; 100 scalar players at 101 times, 10⁶).
+AUTO_SAVE_LIMIT = 10**6
 
 
 def resolve_solver(solver: Any) -> diffrax.AbstractSolver:
@@ -259,8 +260,10 @@ def simulate(
         ``"all"`` records every estimator state at the saved times;
         ``"signals"`` only ``x``, ``v`` and the signals (``u``, the filter
         output ``y``, the consensus error ``max_i ‖z_i - x‖``), for large
-        networks whose estimate matrices would not fit; ``"auto"`` (default)
-        records everything unless that exceeds 2·10⁷ numbers.
+        networks; ``"auto"`` (default) records the estimator states only where
+        they take at most 10⁶ numbers (8 MB) over the saved times, so a large
+        network keeps its estimate matrices only when asked (``save="all"``).
+        ``result.stats["save"]`` says which ran.
     sample_period
         Run every controller in discrete time with this period (sampled-data
         control, exact zero-order hold; see :func:`nashseek._sampled.solve_sampled`):

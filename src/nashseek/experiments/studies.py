@@ -46,7 +46,8 @@ from ._files import output_directory
 
 __all__ = ["STUDIES", "Study", "StudyReport", "run", "save", "FIVE_LAWS"]
 
-#: The five laws, the full-state baseline first.
+#: The five laws in the paper's order, the full-state baseline first (every law of the
+#: registry: tests/test_studies.py checks it).
 FIVE_LAWS = ("velocity_feedback", "observer", "filter", "distributed_observer",
              "distributed_filter")  # fmt: skip
 
@@ -55,7 +56,7 @@ FIVE_LAWS = ("velocity_feedback", "observer", "filter", "distributed_observer",
 VELOCITY_NOISE_LAWS = ("velocity_feedback", "observer", "filter")
 
 #: The distributed laws.
-DISTRIBUTED = ("distributed_observer", "distributed_filter")
+DISTRIBUTED = tuple(name for name in FIVE_LAWS if LAWS[name].requires_graph)
 
 Progress = Callable[[str], None]
 
@@ -118,6 +119,7 @@ def _noise_study(name, signal, laws, quick, progress) -> StudyReport:
     t1, window = (6.0, 2.0) if quick else (20.0, 10.0)
     ts = np.linspace(t1 - window, t1, 201)
     mean, low, high = {}, {}, {}
+    kinds = set()
     for law_name in laws:
         law = _law(law_name)
         rms = np.empty((sigmas.size, seeds))
@@ -128,6 +130,7 @@ def _noise_study(name, signal, laws, quick, progress) -> StudyReport:
                 game, law, x0, t1, ts=ts, noise=noise, seeds=np.arange(seeds),
                 graph=graph if law.requires_graph else None, progress=False,
             )  # fmt: skip
+            kinds.add(batch.stats["noise"])
             dist = np.linalg.norm(batch.x - x_star, axis=2)  # (seeds, T); NaN if failed
             rms[k] = np.sqrt(np.mean(dist**2, axis=1))
         mean[law_name] = rms.mean(axis=1)
@@ -149,7 +152,7 @@ def _noise_study(name, signal, laws, quick, progress) -> StudyReport:
         "rms_error_max": {k: v.tolist() for k, v in high.items()},
         "seeds": seeds,
         "window": [t1 - window, t1],
-        "noise": "white",
+        "noise": kinds.pop() if len(kinds) == 1 else sorted(kinds),  # what ran
     }
     return StudyReport(name, data, {name.replace("-", "_"): fig}, table)
 
@@ -293,6 +296,7 @@ def sampling(*, quick: bool = False, progress: Progress = _quiet) -> StudyReport
     ts = np.linspace(0.0, t1, 801 if quick else 1501)
     periods: dict[str, float] = {}
     finals: dict[str, dict[str, float]] = {}
+    exact = True
     fig, axes = new_axes(figsize=(6.4, 4.4))
     colors: dict[str, Any] = {}
     for law_name in FIVE_LAWS:
@@ -300,6 +304,7 @@ def sampling(*, quick: bool = False, progress: Progress = _quiet) -> StudyReport
         g = graph if law.requires_graph else None
         bound = max_sample_period(game, law, g, rtol=1e-4 if quick else 1e-6)
         periods[law_name] = bound.period
+        exact = exact and bool(bound.exact)
         finals[law_name] = {}
         for frac, style in ((0.5, "-"), (0.95, "--")):
             res = simulate(game, law, x0, t1, graph=g, ts=ts, sample_period=frac * bound.period)
@@ -319,7 +324,7 @@ def sampling(*, quick: bool = False, progress: Progress = _quiet) -> StudyReport
             for k in FIVE_LAWS]  # fmt: skip
     table = _table(["law", "Ts*", f"|x-x*| at t={t1:g}, 50%", "95%"], rows)
     data = {"max_sample_period": periods, "t1": t1, "final_error": finals,
-            "exact": True}  # fmt: skip
+            "exact": exact}  # fmt: skip
     return StudyReport("sampling", data, {"sampling": fig}, table)
 
 
