@@ -33,35 +33,44 @@ def period_map(loop: ClosedLoop, t: Any, s: State, dt: Any) -> State:
 
 @eqx.filter_jit
 def _run(loop, state0, ts, t0, t1, period, n_periods, bound):
-    def body(s, k):
-        t = t0 + k * period
-        return period_map(loop, t, s, period), s
-
-    last, samples = jax.lax.scan(body, state0, jnp.arange(n_periods))
-    samples = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b[None]]), samples, last)
-    # the state at each saved time: from its last sample, over part of a period
+    # each saved time's last sample k_j; the state is advanced period by period and kept
+    # only at those samples (memory: the saved times, never every period)
     k = jnp.clip(jnp.floor((ts - t0) / period + 1e-9).astype(jnp.int32), 0, n_periods)
     tau = ts - (t0 + k * period)
+    never = jnp.int32(n_periods + 1)
 
-    def at(kj, tj):
-        s = jax.tree_util.tree_map(lambda a: a[kj], samples)
+    def fine(s):
+        leaves = jax.tree_util.tree_leaves(s)
+        return jnp.all(jnp.stack([jnp.all(jnp.isfinite(a) & (jnp.abs(a) <= bound))
+                                  for a in leaves]))  # fmt: skip
+
+    def advance(carry, target):
+        def period_step(c):
+            k_now, s, first_bad = c
+            first_bad = jnp.where((first_bad == never) & ~fine(s), k_now, first_bad)
+            return k_now + 1, period_map(loop, t0 + k_now * period, s, period), first_bad
+
+        carry = jax.lax.while_loop(lambda c: c[0] < target, period_step, carry)
+        return carry, carry[1]  # the sample at `target`
+
+    carry = (jnp.int32(0), state0, never)
+    carry, samples = jax.lax.scan(advance, carry, k)
+    (_, last, first_bad), _ = advance(carry, jnp.int32(n_periods))
+    first_bad = jnp.where((first_bad == never) & ~fine(last), n_periods, first_bad)
+
+    def at(s, kj, tj):
         t_k = t0 + kj * period
         moved = loop.sampled_step(t_k, s, tj)
         held = loop.signals(t_k, s)  # u, u_applied, w_hat: what the period holds
         now = loop.signals(t_k + tj, moved._replace(hold={}))  # y, consensus error at t
         return moved, {**now, **{key: held[key] for key in ("u", "u_applied", "w_hat")}}
 
-    states, held = jax.vmap(at)(k, tau)
-    leaves = jax.tree_util.tree_leaves(samples)
-    ok = jnp.stack([jnp.all(jnp.isfinite(a) & (jnp.abs(a) <= bound), axis=tuple(range(1, a.ndim)))
-                    for a in leaves]).all(axis=0)  # fmt: skip
-    first_bad = jnp.argmin(ok)  # 0 if all ok (guarded below)
-    diverged = ~jnp.all(ok)
+    states, held = jax.vmap(at)(samples, k, tau)
+    diverged = first_bad != never
     t_final = jnp.where(diverged, t0 + first_bad * period, t1)
     estimates = {**states.gradient, **states.velocity}
     estimates.update({k_: v for k_, v in held.items() if k_ not in ("u", "u_applied", "w_hat")})
-    final = jax.tree_util.tree_map(lambda a: a[-1], samples)
-    final = loop.sampled_step(t0 + n_periods * period, final, t1 - (t0 + n_periods * period))
+    final = loop.sampled_step(t0 + n_periods * period, last, t1 - (t0 + n_periods * period))
     return Solution(
         ts=ts,
         x=states.x,
