@@ -20,10 +20,13 @@ def test_games_lists_every_builtin_game_with_its_arguments(capsys):
     out = capsys.readouterr().out
     for name in ns.games.BUILTIN:
         assert f"  {name}(" in out
-    assert "Cournot(a, b, c, d)" in out
-    assert set(ns.games.BUILTIN) <= set(ns.games.__all__)
-    for factory in ns.games.BUILTIN.values():
-        assert callable(factory)
+    assert "Cournot(a, b, c, d)" in out and "Cournot.random(n_players, *, seed" in out
+    for name, factory in ns.games.BUILTIN.items():
+        assert name.split(".")[0] in ns.games.__all__
+        found = ns.games
+        for part in name.split("."):  # what factory = "nashseek.games:NAME" resolves to
+            found = getattr(found, part)
+        assert found == factory and callable(factory)
 
 
 def test_python_dash_m_runs_the_command_line():

@@ -105,3 +105,12 @@ def test_changelog_and_citation_name_the_current_version():
     cff = yaml.safe_load((ROOT / "CITATION.cff").read_text())
     assert cff["version"] == ns.__version__
     assert "2006.09830" in cff["preferred-citation"]["url"]
+
+
+def test_the_readme_toml_example_is_the_file_it_names():
+    import tomllib
+
+    text = (ROOT / "README.md").read_text()
+    (block,) = re.findall(r"```toml\n(.*?)```", text, flags=re.S)
+    named = re.search(r"# nashseek run (\S+)", block).group(1)
+    assert tomllib.loads(block) == tomllib.loads((ROOT / named).read_text())

@@ -344,7 +344,7 @@ def simulate_batch(
         :func:`~nashseek.solve`, with its own steps. ``"shared"``: each chunk
         is one ODE of all its members with the same steps, chosen so that the
         worst member meets ``rtol`` and ``atol``; fewer, wider operations per
-        step, so faster where members need similar steps (about 1.8× on the
+        step, so faster where members need similar steps (about 1.9× on the
         paper's example, see ``docs/performance.md``), and every member takes
         as many steps as the hardest one. A member that diverges is frozen and
         reported; the others go on. Not for noisy runs.

@@ -232,6 +232,12 @@ class Cournot(AbstractGame):
 #: The built-in games by name (``nashseek games`` lists them; a TOML experiment names one as
 #: ``factory = "nashseek.games:NAME"``).
 BUILTIN = {
-    f.__name__: f
-    for f in (connectivity_game, connectivity_game_quadratic, Cournot, random_quadratic_game)
+    f.__qualname__: f
+    for f in (
+        connectivity_game,
+        connectivity_game_quadratic,
+        Cournot,
+        Cournot.random,
+        random_quadratic_game,
+    )
 }
