@@ -462,3 +462,46 @@ def test_extreme_gains_give_a_finite_abscissa_or_an_error(kind, data):
     if spec.theorem is not None:
         check = ns.analysis.theorem_conditions(PAPER, law, graph)
         assert all(not math.isnan(b) for b in check.bounds.values())
+
+
+def _char_polys(kind, gains, mu):
+    """The centralized laws' characteristic polynomials per eigenvalue mu of H, written
+    from the paper's equations: the plant with its velocity estimate, and the estimate's
+    own error (which decouples)."""
+    k1 = gains["k1"]
+    plant = [1, k1, k1 * mu]  # x'' = -k1 (mu x + v)
+    if kind == "velocity_feedback":
+        return [plant]
+    if kind == "observer":  # (d3): the error obeys e'' + k2 e' + k3 e = 0
+        return [plant, [1, gains["k2"], gains["k3"]]]
+    k2 = gains["k2"]  # (eq1)-(eq3): y = k2 (x - x_hat), x_hat' = k2 (x - x_hat)
+    return [[1, k2, k1 * (k2 + mu), k1 * k2 * mu]]
+
+
+@pytest.mark.parametrize("kind", ["velocity_feedback", "observer", "filter"])
+@given(data=st.data())
+def test_extreme_gains_of_a_centralized_law_give_the_true_abscissa_or_an_error(kind, data):
+    import mpmath
+
+    spec = ns.laws.LAWS[kind]
+    gains = {name: data.draw(log_gain, label=name) for name in spec.gain_names}
+    try:
+        alpha = ns.analysis.spectral_abscissa(PAPER, spec(**gains))
+    except NashseekError:
+        return
+    mus = np.linalg.eigvals(np.asarray(PAPER.jacobian(np.zeros(PAPER.n))))
+    spread = max(abs(math.log10(g)) for g in gains.values())
+    truth = -math.inf
+    with mpmath.workdps(int(4 * spread) + 40):  # enough digits for the smallest roots
+        for mu in mus:
+            for poly in _char_polys(kind, gains, mpmath.mpc(mu)):
+                a = [mpmath.mpmathify(c) for c in poly[1:]]
+                m = len(a)
+                companion = mpmath.matrix(m, m)
+                for j in range(m):
+                    companion[0, j] = -a[j]
+                for j in range(1, m):
+                    companion[j, j - 1] = 1
+                roots = mpmath.eig(companion, left=False, right=False)
+                truth = max(truth, max(float(mpmath.re(r)) for r in roots))
+    assert alpha == pytest.approx(truth, rel=1e-6, abs=1e-9 * max(1.0, abs(truth)))

@@ -380,8 +380,10 @@ def build_parser() -> argparse.ArgumentParser:
         type=POSITIVE,
         default=30.0,
         metavar="SECONDS",
-        help="with --runtime mpi: abort the job when a rank stays silent this long "
-        "(default: %(default)s)",
+        help="with --runtime mpi: abort the job when a rank stays silent this long, naming "
+        "it and the period (default: %(default)s). A rank whose process dies is noticed by "
+        "mpiexec first, which by default ends the others at once and silently; launch with "
+        "mpiexec -disable-auto-cleanup for the survivors to name it",
     )
     run.set_defaults(func=_cmd_run)
     return parser

@@ -554,7 +554,50 @@ def _roots_resolved(row: np.ndarray) -> np.ndarray:
             f"than {ROOT_BACKWARD_ERROR:g}): its coefficients span about "
             f"{_decades(row)} orders of magnitude; reduce the largest gains"
         )
-    return candidates[best]
+    return _resolve_real_parts(row, candidates[best])
+
+
+#: A root's real part is resolved when it exceeds this many roundings of the root's size.
+_REAL_PART_ROUNDINGS = 64
+
+
+def _resolve_real_parts(row: np.ndarray, roots: np.ndarray) -> np.ndarray:
+    """The roots with every real part resolved, or :class:`PrecisionError`.
+
+    A small backward error gives each root to about ``eps |r|``: for a fast
+    lightly damped pair (``|r| = 1e90`` with a real part of order 1) the real
+    part, the only thing stability depends on, is then lost. One unresolved
+    root, or one unresolved conjugate pair of a real polynomial, is recovered
+    from the sum of the roots (``Σ r = -a_1``); any other unresolved root means
+    double precision cannot say whether the loop is stable.
+    """
+    eps = np.finfo(float).eps
+    roots = roots.copy()
+    lost = np.abs(roots.real) <= _REAL_PART_ROUNDINGS * eps * np.abs(roots)
+    if not lost.any():
+        return roots
+    idx = np.flatnonzero(lost)
+    real_row = bool(np.all(np.abs(row.imag) <= eps * np.abs(row)))
+    pair = (
+        idx.size == 2
+        and real_row
+        and abs(roots[idx[0]] - np.conj(roots[idx[1]])) <= 1e-8 * abs(roots[idx[0]])
+    )
+    if idx.size == 1 or pair:
+        others = roots[~lost]
+        total = -row[1] - others.sum()  # the lost roots' sum
+        uncertainty = _REAL_PART_ROUNDINGS * eps * (abs(row[1]) + np.abs(others).sum())
+        real_part = total.real / idx.size
+        if abs(real_part) > uncertainty:
+            roots[idx] = real_part + 1j * roots[idx].imag
+            return roots
+    worst = idx[np.argmax(np.abs(roots[idx]))]
+    raise PrecisionError(
+        "the closed loop's characteristic polynomial has a root of size "
+        f"{abs(roots[worst]):.3g} whose real part, on which stability depends, is below what "
+        "double precision resolves at that size: whether the loop is stable cannot be "
+        "decided for these gains; reduce the largest gains"
+    )
 
 
 def _decades(row: np.ndarray) -> int:
