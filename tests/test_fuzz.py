@@ -221,7 +221,12 @@ TARGETS = {
     ),
     "game_constants": (
         lambda **kw: ns.analysis.game_constants(**{"game": PAPER, **kw}),
-        {"n_samples": bad_int(1), "n_refine": bad_int(0), "seed": bad_int(0)},
+        {
+            "n_samples": bad_int(1),
+            "n_refine": bad_int(0),
+            "seed": bad_int(0),
+            "box": st.one_of(junk_not_none, st.just((1.0, -1.0)), st.just((0.0, math.nan))),
+        },
     ),
     "theorem_gains": (
         lambda **kw: ns.analysis.theorem_gains(**{"game": PAPER, "kind": "observer", **kw}),

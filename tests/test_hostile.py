@@ -73,6 +73,9 @@ def test_semidefinite_second_order_condition_warns():
     with pytest.warns(NashseekWarning, match="only weakly"):
         x = ns.nash_equilibrium(game, x0=[1.0])
     assert abs(x[0]) < 1e-7  # a degenerate root: the Newton step, not P, limits it
+    # started at the root itself, where P = 0 exactly and H = 0: still a root, not "flat"
+    with pytest.warns(NashseekWarning, match="only weakly"):
+        assert ns.nash_equilibrium(game)[0] == 0.0
 
 
 def test_strongly_monotone_games_pass_silently():

@@ -105,6 +105,8 @@ def _is_root(game, x, r, tol, xtol) -> tuple[bool, float]:
     """``‖P‖∞ <= tol`` and a small Newton step; also returns the step's size."""
     if not (np.all(np.isfinite(r)) and np.max(np.abs(r)) <= tol):
         return False, np.inf
+    if not np.any(r):  # an exact root, even where H is singular (P = x³ at 0)
+        return True, 0.0
     step = _newton_step(game, x, r)
     size = np.inf if step is None else float(np.max(np.abs(step)))
     return size <= xtol * (1.0 + float(np.max(np.abs(x)))), size

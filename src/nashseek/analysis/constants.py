@@ -170,6 +170,7 @@ def game_constants(
     n_samples = check_int("n_samples", n_samples, minimum=1)
     n_refine = check_int("n_refine", n_refine, minimum=0)
     seed = check_int("seed", seed, minimum=0)
+    checked_box = None if box is None else _check_box(box, game.n)  # checked even where unused
     quad = as_quadratic(game, seed=seed)
     if quad is not None:
         m, h, l = _from_matrix(np.asarray(quad.A), game)
@@ -179,12 +180,12 @@ def game_constants(
             else "exact: H(x) is constant (its derivative vanishes at random points)"
         )
         return GameConstants(m=m, h=h, l=l, n_players=game.n_players, exact=True, method=method)
-    if box is None:
+    if checked_box is None:
         raise InputError(
             "box is required: this game's pseudo-gradient is not affine, so m, h and l_i "
             "are estimated over a box, e.g. box=(-1.0, 1.0)"
         )
-    lo, hi = _check_box(box, game.n)
+    lo, hi = checked_box
     rng = np.random.default_rng(seed)
     samples = lo + (hi - lo) * rng.random((n_samples, game.n))
     samples = np.vstack([samples, (lo + hi) / 2])
