@@ -46,10 +46,21 @@ from ._files import output_directory
 
 __all__ = ["STUDIES", "Study", "StudyReport", "run", "save", "FIVE_LAWS"]
 
-#: The five laws in the paper's order, the full-state baseline first (every law of the
-#: registry: tests/test_studies.py checks it).
-FIVE_LAWS = ("velocity_feedback", "observer", "filter", "distributed_observer",
-             "distributed_filter")  # fmt: skip
+#: The order of the paper's laws, the full-state baseline first.
+_PAPER_ORDER = ("velocity_feedback", "observer", "filter", "distributed_observer",
+                "distributed_filter")  # fmt: skip
+
+#: Every registered law (the five of the paper, and any law added in its own file):
+#: centralized before distributed, each group in the paper's order, new laws last.
+FIVE_LAWS = tuple(
+    sorted(
+        LAWS,
+        key=lambda name: (
+            LAWS[name].requires_graph,
+            _PAPER_ORDER.index(name) if name in _PAPER_ORDER else len(_PAPER_ORDER),
+        ),
+    )
+)
 
 #: The laws of the velocity-noise study: the baseline that reads the velocity, and the two
 #: centralized laws that never do.

@@ -5,9 +5,9 @@ Each named law is described once by a :class:`LawSpec` in its own file;
 k2=10, k3=20)`` builds the law.
 """
 
-from . import filter as _filter  # noqa: F401  (registers the filter laws)
-from . import measured as _measured  # noqa: F401  (registers velocity feedback)
-from . import observer as _observer  # noqa: F401  (registers the observer laws)
+import importlib as _importlib
+import pkgutil as _pkgutil
+
 from ._base import AbstractGradientInformation as AbstractGradientInformation
 from ._base import AbstractPart as AbstractPart
 from ._base import AbstractVelocityEstimate as AbstractVelocityEstimate
@@ -33,6 +33,11 @@ from .observer import OBSERVER as OBSERVER
 from .observer import Observer as Observer
 from .observer import distributed_observer_based as distributed_observer_based
 from .observer import observer_based as observer_based
+
+# every module of this package is imported, so that a law written in a new file registers
+# itself (its LawSpec) without any edit here
+for _module in _pkgutil.iter_modules(__path__):
+    _importlib.import_module(f"{__name__}.{_module.name}")
 
 #: The default gains of every named law (a view of each :class:`LawSpec`).
 DEFAULT_GAINS = {name: dict(spec.default_gains) for name, spec in LAWS.items()}
