@@ -129,3 +129,20 @@ def test_bad_sample_period():
     with pytest.raises(InputError, match="sample_period"):
         ns.simulate(_cases.game("paper"), _cases.make_law("observer"), ref.PAPER_X0, 1.0,
                     sample_period=-0.1)  # fmt: skip
+
+
+def test_save_signals_keeps_the_trajectory_and_drops_the_estimates():
+    law = ns.distributed_filter_based(k1=2.0, k2=6.0, k3=30.0)
+    ring = ns.Graph.ring(4)
+    kw = dict(graph=ring, sample_period=0.01, n_points=31)
+    full = ns.simulate(QUAD, law, [1.0, -1.0, 0.5, 0.0], 3.0, save="all", **kw)
+    lean = ns.simulate(QUAD, law, [1.0, -1.0, 0.5, 0.0], 3.0, save="signals", **kw)
+    assert full.stats["save"] == "all" and lean.stats["save"] == "signals"
+    np.testing.assert_array_equal(lean.x, full.x)
+    np.testing.assert_array_equal(lean.v, full.v)
+    assert full.z.shape == (31, 4, 4)
+    with pytest.raises(AttributeError, match="was not saved"):
+        lean.z
+    np.testing.assert_allclose(  # the same numbers, compiled in another program
+        lean.estimates["consensus_error"], full.estimates["consensus_error"], rtol=1e-14
+    )

@@ -21,6 +21,7 @@ import numpy as np
 
 from ._closed_loop import ClosedLoop
 from ._solve import Outcome, Solution
+from ._validation import check_choice
 from .laws._base import State
 
 __all__ = ["solve_sampled", "period_map"]
@@ -32,9 +33,9 @@ def period_map(loop: ClosedLoop, t: Any, s: State, dt: Any) -> State:
 
 
 @eqx.filter_jit
-def _run(loop, state0, ts, t0, t1, period, n_periods, bound):
-    # each saved time's last sample k_j; the state is advanced period by period and kept
-    # only at those samples (memory: the saved times, never every period)
+def _run(loop, state0, ts, t0, t1, period, n_periods, bound, save):
+    # each saved time's last sample k_j; the state is advanced period by period and only
+    # what is saved at t_j is kept (memory: the saved outputs, never every period)
     k = jnp.clip(jnp.floor((ts - t0) / period + 1e-9).astype(jnp.int32), 0, n_periods)
     tau = ts - (t0 + k * period)
     never = jnp.int32(n_periods + 1)
@@ -50,31 +51,34 @@ def _run(loop, state0, ts, t0, t1, period, n_periods, bound):
             first_bad = jnp.where((first_bad == never) & ~fine(s), k_now, first_bad)
             return k_now + 1, period_map(loop, t0 + k_now * period, s, period), first_bad
 
-        carry = jax.lax.while_loop(lambda c: c[0] < target, period_step, carry)
-        return carry, carry[1]  # the sample at `target`
+        return jax.lax.while_loop(lambda c: c[0] < target, period_step, carry)
 
-    carry = (jnp.int32(0), state0, never)
-    carry, samples = jax.lax.scan(advance, carry, k)
-    (_, last, first_bad), _ = advance(carry, jnp.int32(n_periods))
-    first_bad = jnp.where((first_bad == never) & ~fine(last), n_periods, first_bad)
-
-    def at(s, kj, tj):
-        t_k = t0 + kj * period
+    def saved(carry, inputs):
+        kj, tj = inputs
+        carry = advance(carry, kj)
+        s, t_k = carry[1], t0 + kj * period
         moved = loop.sampled_step(t_k, s, tj)
         held = loop.signals(t_k, s)  # u, u_applied, w_hat: what the period holds
         now = loop.signals(t_k + tj, moved._replace(hold={}))  # y, consensus error at t
-        return moved, {**now, **{key: held[key] for key in ("u", "u_applied", "w_hat")}}
+        out = {"x": moved.x, "v": moved.v,
+               "signals": {**now, **{key: held[key] for key in ("u", "u_applied", "w_hat")}}}
+        if save == "all":
+            out["states"] = {**moved.gradient, **moved.velocity}
+        return carry, out
 
-    states, held = jax.vmap(at)(samples, k, tau)
+    carry, outs = jax.lax.scan(saved, (jnp.int32(0), state0, never), (k, tau))
+    _, last, first_bad = advance(carry, jnp.int32(n_periods))
+    first_bad = jnp.where((first_bad == never) & ~fine(last), n_periods, first_bad)
     diverged = first_bad != never
     t_final = jnp.where(diverged, t0 + first_bad * period, t1)
-    estimates = {**states.gradient, **states.velocity}
+    held = outs["signals"]
+    estimates = dict(outs.get("states", {}))
     estimates.update({k_: v for k_, v in held.items() if k_ not in ("u", "u_applied", "w_hat")})
     final = loop.sampled_step(t0 + n_periods * period, last, t1 - (t0 + n_periods * period))
     return Solution(
         ts=ts,
-        x=states.x,
-        v=states.v,
+        x=outs["x"],
+        v=outs["v"],
         estimates=estimates,
         u=held["u"],
         u_applied=held["u_applied"],
@@ -98,12 +102,15 @@ def solve_sampled(
     t0: float = 0.0,
     t1: float | None = None,
     divergence_bound: float = 1e8,
+    save: str = "all",
 ) -> Solution:
     """Sampled-data control from ``state0`` (see the module docstring).
 
     ``num_steps`` of the :class:`~nashseek.Solution` counts the periods. A
     state that leaves ``divergence_bound`` or becomes non-finite at a sample
     gives :attr:`~nashseek.Outcome.DIVERGED` with that sample's time.
+    ``save="signals"`` keeps ``x``, ``v`` and the signals only, as in
+    :func:`~nashseek.solve`.
     """
     ts = np.asarray(ts, dtype=np.float64)
     t1 = float(ts[-1]) if t1 is None else float(t1)
@@ -118,4 +125,5 @@ def solve_sampled(
         np.float64(sample_period),
         n_periods,
         np.float64(divergence_bound),
+        check_choice("save", save, ("all", "signals")),
     )

@@ -327,7 +327,7 @@ def simulate(
 
     if sample_period is not None:
         return _simulate_sampled(
-            loop, s0, game, strategy, graph, t0, t1, ts_np, sample_period, divergence_bound
+            loop, s0, game, strategy, graph, t0, t1, ts_np, sample_period, divergence_bound, save
         )
     start = time.perf_counter()
     sol: Solution = jax.block_until_ready(
@@ -464,7 +464,9 @@ def _pack(sol, ts_np, strategy, game, graph, stats) -> SimulationResult:
     )
 
 
-def _simulate_sampled(loop, s0, game, strategy, graph, t0, t1, ts_np, sample_period, bound):
+def _simulate_sampled(
+    loop, s0, game, strategy, graph, t0, t1, ts_np, sample_period, bound, save
+):
     sample_period = check_real("sample_period", sample_period, positive=True)
     if jax.tree_util.tree_leaves(s0.measurement):
         raise InputError(
@@ -475,7 +477,8 @@ def _simulate_sampled(loop, s0, game, strategy, graph, t0, t1, ts_np, sample_per
         start = time.perf_counter()
         sol = jax.block_until_ready(
             solve_sampled(
-                loop, s0, ts_np, sample_period=sample_period, t0=t0, t1=t1, divergence_bound=bound
+                loop, s0, ts_np, sample_period=sample_period, t0=t0, t1=t1,
+                divergence_bound=bound, save=save,
             )  # fmt: skip
         )
         wall = time.perf_counter() - start
@@ -502,7 +505,7 @@ def _simulate_sampled(loop, s0, game, strategy, graph, t0, t1, ts_np, sample_per
             "num_steps": int(sol.num_steps),
             "num_accepted_steps": int(sol.num_steps),
             "num_rejected_steps": 0,
-            "save": "all",
+            "save": save,
             "wall_time_s": wall,
         },
     )
