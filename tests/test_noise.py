@@ -275,7 +275,7 @@ def test_more_bad_noise_options_get_clear_errors():
         ns.simulate(SCALAR, law, [1.0], 1.0, noise=noise, solver="tsit5")
     with pytest.raises(InputError, match="closed_loop resolves"):
         noise.noise_kind  # noqa: B018  (an unresolved 'auto' has no kind yet)
-    with pytest.raises(InputError, match="another batched argument has 3"):
+    with pytest.raises(InputError, match="x0s has 2 rows but seeds has 3"):
         ns.simulate_batch(SCALAR, law, [[1.0], [2.0]], 1.0, noise=noise, seeds=[0, 1, 2])
 
 
