@@ -142,7 +142,7 @@ def test_save_signals_keeps_the_trajectory_and_drops_the_estimates():
     np.testing.assert_array_equal(lean.v, full.v)
     assert full.z.shape == (31, 4, 4)
     with pytest.raises(AttributeError, match="was not saved"):
-        lean.z
+        lean.z  # noqa: B018  (the property raises)
     np.testing.assert_allclose(  # the same numbers, compiled in another program
         lean.estimates["consensus_error"], full.estimates["consensus_error"], rtol=1e-14
     )

@@ -60,8 +60,11 @@ def _run(loop, state0, ts, t0, t1, period, n_periods, bound, save):
         moved = loop.sampled_step(t_k, s, tj)
         held = loop.signals(t_k, s)  # u, u_applied, w_hat: what the period holds
         now = loop.signals(t_k + tj, moved._replace(hold={}))  # y, consensus error at t
-        out = {"x": moved.x, "v": moved.v,
-               "signals": {**now, **{key: held[key] for key in ("u", "u_applied", "w_hat")}}}
+        out = {
+            "x": moved.x,
+            "v": moved.v,
+            "signals": {**now, **{key: held[key] for key in ("u", "u_applied", "w_hat")}},
+        }
         if save == "all":
             out["states"] = {**moved.gradient, **moved.velocity}
         return carry, out

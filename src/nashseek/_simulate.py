@@ -464,9 +464,7 @@ def _pack(sol, ts_np, strategy, game, graph, stats) -> SimulationResult:
     )
 
 
-def _simulate_sampled(
-    loop, s0, game, strategy, graph, t0, t1, ts_np, sample_period, bound, save
-):
+def _simulate_sampled(loop, s0, game, strategy, graph, t0, t1, ts_np, sample_period, bound, save):
     sample_period = check_real("sample_period", sample_period, positive=True)
     if jax.tree_util.tree_leaves(s0.measurement):
         raise InputError(
@@ -477,8 +475,14 @@ def _simulate_sampled(
         start = time.perf_counter()
         sol = jax.block_until_ready(
             solve_sampled(
-                loop, s0, ts_np, sample_period=sample_period, t0=t0, t1=t1,
-                divergence_bound=bound, save=save,
+                loop,
+                s0,
+                ts_np,
+                sample_period=sample_period,
+                t0=t0,
+                t1=t1,
+                divergence_bound=bound,
+                save=save,
             )  # fmt: skip
         )
         wall = time.perf_counter() - start

@@ -314,7 +314,7 @@ def build_parser() -> argparse.ArgumentParser:
         default="nashseek-bench",
         help="output directory (default: %(default)s)",
     )
-    ben.add_argument("--quick", action="store_true", help="small sizes (about a minute)")
+    ben.add_argument("--quick", action="store_true", help="small sizes (well under a minute)")
     ben.set_defaults(func=_cmd_bench)
 
     stu = sub.add_parser(

@@ -24,6 +24,7 @@ import json
 import multiprocessing
 import os
 import platform
+import queue
 import resource
 import subprocess
 import sys
@@ -314,6 +315,12 @@ def _in_child(target, N: int, t1: float, cap: float) -> dict[str, Any]:
     return queue.get() if not queue.empty() else {"error": f"exit code {proc.exitcode}"}
 
 
+def _in_process(target, N: int, t1: float) -> dict[str, Any]:
+    out: queue.SimpleQueue = queue.SimpleQueue()
+    target(N, t1, out)
+    return out.get()
+
+
 def _memory_bandwidth() -> float:
     """Measured copy bandwidth of this machine, bytes/s (read + write)."""
     a = np.ones(2**25)  # 256 MB
@@ -335,7 +342,7 @@ def bench_scale(*, quick: bool, say: Callable[[str], None], sizes=None) -> dict[
     sizes = tuple(QUICK_SIZES if quick else SCALE_SIZES) if sizes is None else tuple(sizes)
     t1 = 100.0
     cap = 60.0 if quick else 600.0
-    base_cap = 20.0 if quick else 300.0
+    base_cap = 300.0
     bandwidth = _memory_bandwidth()
     flops = _matmul_rate()
     rows = {}
@@ -368,10 +375,12 @@ def bench_scale(*, quick: bool, say: Callable[[str], None], sizes=None) -> dict[
                 state_bytes = (N * N + 3 * N) * 8
                 bytes_moved = state_bytes * 7 * steps  # ~7 reads per step
                 row["nashseek"]["bandwidth_bound_s"] = bytes_moved / bandwidth
-        row["baseline"] = (
-            _in_child(_baseline_child, N, t1, base_cap) if N <= (10 if quick else 100) else
-            {"skipped": "not attempted at this size"}
-        )  # fmt: skip
+        if quick and N <= 10:  # in this process: it times only solve_ivp, not the imports
+            row["baseline"] = _in_process(_baseline_child, N, t1)
+        elif not quick and N <= 100:
+            row["baseline"] = _in_child(_baseline_child, N, t1, base_cap)
+        else:
+            row["baseline"] = {"skipped": "not attempted at this size"}
         rows[str(N)] = row
         say(f"scale N = {N}: nashseek {row['nashseek']}, baseline {row['baseline']}")
     done = [
