@@ -497,7 +497,7 @@ def test_extreme_gains_of_a_centralized_law_give_the_true_abscissa_or_an_error(k
     mus = np.linalg.eigvals(np.asarray(PAPER.jacobian(np.zeros(PAPER.n))))
     spread = max(abs(math.log10(g)) for g in gains.values())
     truth = -math.inf
-    with mpmath.workdps(int(4 * spread) + 40):  # enough digits for the smallest roots
+    with mpmath.workdps(int(2.5 * spread) + 40):  # enough digits for the smallest roots
         for mu in mus:
             for poly in _char_polys(kind, gains, mpmath.mpc(mu)):
                 a = [mpmath.mpmathify(c) for c in poly[1:]]
