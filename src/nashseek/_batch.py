@@ -7,7 +7,6 @@ member that fails is reported by its index; it never comes back as numbers.
 """
 
 # jaxtyping's shapes in annotations (Float[Array, "T n"]) are strings, not expressions
-# ruff: noqa: F722
 
 from __future__ import annotations
 

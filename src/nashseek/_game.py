@@ -18,7 +18,6 @@ functions) is static.
 """
 
 # jaxtyping's shapes in annotations (Float[Array, "T n"]) are strings, not expressions
-# ruff: noqa: F722
 
 from __future__ import annotations
 

@@ -22,6 +22,7 @@ import jax.numpy as jnp
 import networkx as nx
 import numpy as np
 import scipy.sparse
+from jaxtyping import Float
 
 from ._operator import GraphOperator
 from ._validation import as_matrix, check_int, check_real
@@ -194,7 +195,7 @@ class Graph:
 
     # -- properties ------------------------------------------------------
     @property
-    def adjacency(self) -> np.ndarray:
+    def adjacency(self) -> Float[np.ndarray, "N N"]:
         """The (read-only) adjacency matrix ``A``."""
         return self._A
 
@@ -209,11 +210,11 @@ class Graph:
         return [(int(a), int(b)) for a, b in zip(i, j, strict=True)]
 
     @property
-    def degrees(self) -> np.ndarray:
+    def degrees(self) -> Float[np.ndarray, " N"]:
         return self._A.sum(axis=1)
 
     @property
-    def laplacian(self) -> np.ndarray:
+    def laplacian(self) -> Float[np.ndarray, "N N"]:
         """``L = D - A``."""
         return np.diag(self.degrees) - self._A
 

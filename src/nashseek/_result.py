@@ -5,7 +5,6 @@ Figures of a result are drawn by :mod:`nashseek.plotting`
 """
 
 # jaxtyping's shapes in annotations (Float[Array, "T n"]) are strings, not expressions
-# ruff: noqa: F722
 
 from __future__ import annotations
 

@@ -6,7 +6,6 @@ the arrays into a :class:`~nashseek.SimulationResult`.
 """
 
 # jaxtyping's shapes in annotations (Float[Array, "T n"]) are strings, not expressions
-# ruff: noqa: F722
 
 from __future__ import annotations
 

@@ -19,7 +19,6 @@ any of them::
 """
 
 # jaxtyping's shapes in annotations (Float[Array, "T n"]) are strings, not expressions
-# ruff: noqa: F722
 
 from __future__ import annotations
 

@@ -17,7 +17,9 @@ from typing import Any
 
 import networkx as nx
 import numpy as np
+from jaxtyping import ArrayLike, Float
 from matplotlib.artist import Artist
+from matplotlib.axes import Axes
 from matplotlib.backend_bases import FigureCanvasBase
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import TwoSlopeNorm
@@ -79,12 +81,12 @@ def _label(symbol: str, player: int, coord: int, dim: int) -> str:
 def plot_trajectories(
     result: SimulationResult,
     which: str = "x",
-    ax=None,
+    ax: Axes | None = None,
     *,
     reference: Any = None,
     title: str | None = None,
     legend: bool | None = None,
-):
+) -> tuple[Figure, Axes]:
     """Plot every coordinate of ``x`` (actions) or ``v`` (velocities) over time.
 
     Colours identify players; line styles identify a player's coordinates
@@ -129,12 +131,20 @@ def plot_trajectories(
     return fig, ax
 
 
-def plot_positions(result: SimulationResult, ax=None, *, x_star=None, title=None):
+def plot_positions(
+    result: SimulationResult,
+    ax: Axes | None = None,
+    *,
+    x_star: Float[ArrayLike, " n"] | None = None,
+    title: str | None = None,
+) -> tuple[Figure, Axes]:
     """Plot the actions over time, with ``x_star`` as reference lines; ``(fig, ax)``."""
     return plot_trajectories(result, "x", ax=ax, reference=x_star, title=title)
 
 
-def plot_velocities(result: SimulationResult, ax=None, *, title=None):
+def plot_velocities(
+    result: SimulationResult, ax: Axes | None = None, *, title: str | None = None
+) -> tuple[Figure, Axes]:
     """Plot the velocities over time; ``(fig, ax)``."""
     return plot_trajectories(result, "v", ax=ax, reference=None, title=title)
 
@@ -142,11 +152,11 @@ def plot_velocities(result: SimulationResult, ax=None, *, title=None):
 def plot_distance(
     results: Mapping[str, SimulationResult] | SimulationResult,
     x_star: Any,
-    ax=None,
+    ax: Axes | None = None,
     *,
     title: str | None = None,
     label: str | None = None,
-):
+) -> tuple[Figure, Axes]:
     """Semi-log plot of ``‖x(t) - x*‖`` for one run, or several keyed by label."""
     if isinstance(results, SimulationResult):
         results = {label or results.strategy.kind: results}
@@ -163,7 +173,9 @@ def plot_distance(
     return fig, ax
 
 
-def plot_graph(graph: Graph, ax=None, *, layout: str = "circular", title: str | None = None):
+def plot_graph(
+    graph: Graph, ax: Axes | None = None, *, layout: str = "circular", title: str | None = None
+) -> tuple[Figure, Axes]:
     """Draw a communication graph with players numbered from 1 (as in the paper)."""
     fig, ax = new_axes(ax, figsize=(3.6, 3.6))
     g = graph.to_networkx()
@@ -190,7 +202,9 @@ def _gain_label(name: str) -> str:
     return f"${name[0]}_{{{name[1:]}}}$"
 
 
-def plot_stability_map(smap: StabilityMap, ax=None, *, title: str | None = None):
+def plot_stability_map(
+    smap: StabilityMap, ax: Axes | None = None, *, title: str | None = None
+) -> tuple[Figure, Axes]:
     """Heat map of a :class:`~nashseek.analysis.StabilityMap`.
 
     The spectral abscissa ``α`` (blue stable, red unstable), the boundary
@@ -257,7 +271,7 @@ def plot_stability_map(smap: StabilityMap, ax=None, *, title: str | None = None)
 def plot_sweep(
     x: Any,
     curves: Mapping[str, Any],
-    ax=None,
+    ax: Axes | None = None,
     *,
     spread: Mapping[str, tuple[Any, Any]] | None = None,
     xlabel: str = "",
@@ -266,7 +280,7 @@ def plot_sweep(
     logx: bool = True,
     logy: bool = True,
     marker: str = "o",
-):
+) -> tuple[Figure, Axes]:
     """One curve per label over a swept parameter, with an optional shaded spread.
 
     ``curves`` maps a label (a law's name is shown as its title) to values at
@@ -375,13 +389,13 @@ def _plane_axes(ax, adjustable: str = "datalim") -> None:
 
 def plot_plane(
     result: SimulationResult,
-    ax=None,
+    ax: Axes | None = None,
     *,
-    x_star: Any = None,
+    x_star: Float[ArrayLike, " n"] | None = None,
     graph: Graph | None = None,
     title: str | None = None,
     links: str | None = "final",
-):
+) -> tuple[Figure, Axes]:
     """The players' actions as points in the plane: the mobile sensors of the paper.
 
     Every player must have a 2-D action. Each player's path is drawn in its

@@ -44,6 +44,7 @@ import jax.numpy as jnp
 import numpy as np
 import scipy.sparse.linalg as spla
 from jax.flatten_util import ravel_pytree
+from jaxtyping import Complex, Float
 
 from .._closed_loop import ClosedLoop, closed_loop
 from .._equilibrium import nash_equilibrium
@@ -110,12 +111,12 @@ class Linearization:
         """
         return state_labels(self.at)
 
-    def matvec(self, dv: Any, *, coordinates: str = "errors") -> np.ndarray:
+    def matvec(self, dv: Any, *, coordinates: str = "errors") -> Float[np.ndarray, " d"]:
         """``J @ dv`` by a Jacobian-vector product (no matrix is formed)."""
         _check_coordinates(coordinates)
         return np.asarray(_jvp_impl(self.loop, self.at, jnp.asarray(dv), coordinates == "errors"))
 
-    def matrix(self, *, coordinates: str = "state") -> np.ndarray:
+    def matrix(self, *, coordinates: str = "state") -> Float[np.ndarray, "d d"]:
         """The dense Jacobian ``J`` (``D × D``), by forward-mode autodiff."""
         _check_coordinates(coordinates)
         return np.asarray(_jac_impl(self.loop, self.at, coordinates == "errors"))
@@ -164,7 +165,7 @@ def _jvp_impl(loop, at, dv, errors):
     return jax.jvp(f, (flat,), (dv,))[1]
 
 
-def block_eigenvalues(J: np.ndarray) -> np.ndarray:
+def block_eigenvalues(J: Float[np.ndarray, "d d"]) -> Complex[np.ndarray, " d"]:
     """Eigenvalues of ``J`` via its block-triangular structure.
 
     The strongly connected components of the sparsity graph of ``J`` are the
@@ -212,7 +213,9 @@ def linearize(
     return Linearization(loop=loop, at=rest, size=int(ravel_pytree(rest)[0].size))
 
 
-def structured_spectrum(law: SeekingLaw, mus: np.ndarray, n: int | None = None) -> np.ndarray:
+def structured_spectrum(
+    law: SeekingLaw, mus: Complex[np.ndarray, " m"], n: int | None = None
+) -> Complex[np.ndarray, " k"]:
     """Closed-loop eigenvalues of a centralized law from the eigenvalues ``mus`` of H.
 
     Asks the law (:meth:`~nashseek.laws.SeekingLaw.structured_spectrum`), which
@@ -240,7 +243,7 @@ def eigenvalues(
     method: str = "auto",
     dense_limit: int = DENSE_LIMIT,
     k: int = 6,
-) -> np.ndarray:
+) -> Complex[np.ndarray, " k"]:
     """Eigenvalues of the closed-loop Jacobian at the rest point.
 
     All ``D`` eigenvalues for ``"structured"`` and ``"dense"``; the ``k``
