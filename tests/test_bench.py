@@ -66,3 +66,13 @@ def test_bench_quick_writes_its_report(tmp_path, capsys):
         assert row["spectral_abscissa"] < 0
     assert (tmp_path / "b" / "scaling.png").stat().st_size > 0
     assert "speedup" in capsys.readouterr().out
+
+
+def test_a_full_size_runs_in_its_own_process():
+    # the full bench runs each scale size in a fresh process (wall time with compilation,
+    # peak memory of that run alone); --quick runs them here
+    from nashseek.experiments import bench
+
+    out = bench._in_child(bench._scale_child, 10, 1.0, 120.0)
+    assert out["solver"] == "Tsit5" and out["wall_s"] > 0
+    assert out["peak_memory_mb"] > 50  # a process that imported JAX

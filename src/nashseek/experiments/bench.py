@@ -366,7 +366,11 @@ def bench_scale(*, quick: bool, say: Callable[[str], None], sizes=None) -> dict[
                 f"{N * N + 3 * N} states; not attempted"
             }
         else:
-            row["nashseek"] = _in_child(_scale_child, N, t1, cap)
+            if quick:  # a smoke run: in this process (compilation included, memory not)
+                row["nashseek"] = _in_process(_scale_child, N, t1)
+                row["nashseek"]["peak_memory_mb"] = None  # this process's, not the run's
+            else:
+                row["nashseek"] = _in_child(_scale_child, N, t1, cap)
             steps = row["nashseek"].get("steps")
             if steps is not None and implicit:
                 # per step 7 solves, each one dense N x N by N x N product
@@ -423,8 +427,10 @@ class BenchReport:
         )
         for N, row in self.scale["sizes"].items():
             ours = row["nashseek"]
+            memory = ours.get("peak_memory_mb")
+            shown = "memory not measured (--quick)" if memory is None else f"{memory:.0f} MB"
             text = (f"{ours['wall_s']:.1f} s ({ours['solver']}), {ours['steps']} steps, error "
-                    f"{ours['relative_error']:.1e}, {ours['peak_memory_mb']:.0f} MB") if (
+                    f"{ours['relative_error']:.1e}, {shown}") if (
                 "wall_s" in ours) else ours.get("skipped", ours.get("error"))  # fmt: skip
             base = row["baseline"]
             btext = f"{base['wall_s']:.1f} s" if "wall_s" in base else base.get("skipped", "-")
