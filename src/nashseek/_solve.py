@@ -172,7 +172,11 @@ def solve(
     state0
         Initial state (:meth:`~nashseek.ClosedLoop.initial_state`).
     ts
-        Times to save at, non-decreasing, within ``[t0, t1]``.
+        Times to save at, non-decreasing, within ``[t0, t1]``. This is not
+        checked here (it cannot be, for traced times): times outside it make
+        diffrax raise an ``EquinoxRuntimeError`` when the compiled call runs,
+        for a whole vmapped batch at once. :func:`~nashseek.simulate` and
+        :func:`~nashseek.simulate_batch` check them first.
     t0, t1
         Start and end of the integration; ``t1`` defaults to ``ts[-1]``.
     solver
