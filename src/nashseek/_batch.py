@@ -6,8 +6,6 @@ that memory stays bounded and every chunk reuses one compiled program. A
 member that fails is reported by its index; it never comes back as numbers.
 """
 
-# jaxtyping's shapes in annotations (Float[Array, "T n"]) are strings, not expressions
-
 from __future__ import annotations
 
 import time
@@ -169,13 +167,18 @@ def _batched_gains(law: SeekingLaw, gains: Any, length: _BatchLength) -> dict[st
     return out
 
 
+def _member(base, gain_values):
+    """The chunk's loop with one member's gains."""
+    return eqx.tree_at(lambda lp: lp.law, base, base.law.with_gains(**gain_values))
+
+
 @eqx.filter_jit
 def _run_chunk(base, gains, X0, V0, seeds, ts, numbers, solver, max_steps, coordinates, save):
     """One chunk: ``solve`` vmapped over gain sets, initial states and seeds
     (compiled once per law structure, chunk size and number of saved times)."""
 
     def one(gain_values, x0, v0, seed):
-        loop = eqx.tree_at(lambda lp: lp.law, base, base.law.with_gains(**gain_values))
+        loop = _member(base, gain_values)
         sol = solve(
             loop,
             loop.initial_state(x0, v0),
@@ -212,11 +215,8 @@ def _run_chunk_shared(base, gains, X0, V0, ts, numbers, solver, max_steps, coord
     """
     errors = coordinates == "errors"
 
-    def member(gain_values):
-        return eqx.tree_at(lambda lp: lp.law, base, base.law.with_gains(**gain_values))
-
     def start(g, x0, v0):
-        loop = member(g)
+        loop = _member(base, g)
         s0 = loop.initial_state(x0, v0)
         return ravel_pytree(loop.to_errors(s0) if errors else s0)[0]
 
@@ -226,7 +226,7 @@ def _run_chunk_shared(base, gains, X0, V0, ts, numbers, solver, max_steps, coord
 
     def field(t, Y, args):
         def one(g, y):
-            loop = member(g)
+            loop = _member(base, g)
             f = loop.error_field if errors else loop
             dy = ravel_pytree(f(t, unravel(y), None))[0]
             alive = jnp.all(jnp.isfinite(y)) & (jnp.max(jnp.abs(y)) <= bound)
@@ -395,9 +395,8 @@ def simulate_batch(
             "solver='imex' runs single simulations (ns.simulate) of large networks; "
             "simulate_batch does not run it: use an explicit or implicit diffrax solver"
         )
-    _, dt = check_noise_options(
-        base, base.initial_state(np.broadcast_to(x0s, (size, n))[0]), 0, dt, t0, t1, max_steps
-    )
+    s0 = base.initial_state(np.broadcast_to(x0s, (size, n))[0])
+    _, dt = check_noise_options(base, s0, 0, dt, t0, t1, max_steps)
     save = check_choice("save", save, ("trajectories", "final"))
     stepping = check_choice("stepping", stepping, ("independent", "shared"))
     if stepping == "shared" and noisy:
@@ -408,7 +407,7 @@ def simulate_batch(
     # bytes per member inside a compiled chunk: the saved signals (x, v, u, u_applied,
     # w_hat and the consensus error) at every saved time, plus the solver's working copies
     # of the whole state (estimate matrices included: about a dozen stages and buffers)
-    state_size = int(ravel_pytree(base.initial_state(np.zeros(n)))[0].size)
+    state_size = int(ravel_pytree(s0)[0].size)
     per_member = 8 * (ts_np.size * (5 * n + 1) + 12 * state_size)
     if chunk_size is None:
         chunk_size = int(max(1, min(size, CHUNK_BYTES // max(per_member, 1))))

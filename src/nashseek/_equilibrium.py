@@ -13,8 +13,6 @@ returns,
   positive definite (semidefinite passes with a warning).
 """
 
-# jaxtyping's shapes in annotations (Float[Array, "T n"]) are strings, not expressions
-
 from __future__ import annotations
 
 import warnings

@@ -17,8 +17,6 @@ and games can be batched with ``vmap``; only the structure (``dims``, which
 functions) is static.
 """
 
-# jaxtyping's shapes in annotations (Float[Array, "T n"]) are strings, not expressions
-
 from __future__ import annotations
 
 import abc

@@ -4,8 +4,6 @@ Figures of a result are drawn by :mod:`nashseek.plotting`
 (``plot_positions(result)``, ...): data classes do not import the view layer.
 """
 
-# jaxtyping's shapes in annotations (Float[Array, "T n"]) are strings, not expressions
-
 from __future__ import annotations
 
 import csv

@@ -5,8 +5,6 @@
 the arrays into a :class:`~nashseek.SimulationResult`.
 """
 
-# jaxtyping's shapes in annotations (Float[Array, "T n"]) are strings, not expressions
-
 from __future__ import annotations
 
 import time
@@ -28,10 +26,10 @@ from ._operator import GraphOperator
 from ._result import SimulationResult
 from ._sampled import solve_sampled
 from ._schedule import GraphSchedule
-from ._solve import Outcome, Solution, solve, stiffness
+from ._solve import Outcome, Solution, imex_obstacle, solve, stiffness
 from ._validation import check_choice, check_int, check_real, check_times
 from .errors import InputError, SimulationDivergedError, SimulationError
-from .laws._base import AbstractGradientInformation, SeekingLaw, State
+from .laws._base import SeekingLaw, State
 
 __all__ = ["simulate", "resolve_solver"]
 
@@ -91,7 +89,7 @@ def choose_solver(loop: ClosedLoop, t0: float, t1: float, coordinates: str) -> t
     mode. Tsit5 otherwise.
     """
     gain = getattr(loop.law.gradient_info, "gain", None)
-    if gain is None or _imex_obstacle(loop, coordinates) is not None:
+    if gain is None or imex_obstacle(loop, coordinates) is not None:
         return diffrax.Tsit5(), "explicit (Tsit5): no stiff linear part to treat implicitly"
     assert isinstance(loop.graph, GraphOperator)  # (no obstacle: a fixed graph)
     weights = np.asarray(loop.graph.weights)
@@ -113,34 +111,9 @@ def choose_solver(loop: ClosedLoop, t0: float, t1: float, coordinates: str) -> t
 def check_imex(loop: ClosedLoop, solver: Any, coordinates: str) -> None:
     """Raise :class:`InputError` unless the IMEX solver can run this loop."""
     if isinstance(solver, IMEX):
-        obstacle = _imex_obstacle(loop, coordinates)
+        obstacle = imex_obstacle(loop, coordinates)
         if obstacle is not None:
             raise InputError(obstacle)
-
-
-def _imex_obstacle(loop: ClosedLoop, coordinates: str) -> str | None:
-    """Why the IMEX solver cannot run this loop, or None."""
-    if coordinates != "state":
-        return "solver='imex' integrates in state coordinates: use coordinates='state'"
-    if loop.brownian_dim() > 0:
-        return (
-            "solver='imex' is for deterministic runs; a noisy run needs an SDE solver "
-            "(default ShARK)"
-        )
-    if not isinstance(loop.graph, GraphOperator) or not _has_split(loop):
-        return (
-            f"solver='imex' needs a law with a stiff linear part on a fixed graph (the "
-            f"consensus of the distributed laws); the {loop.law.kind} law "
-            + ("on a switching schedule " if loop.graph is not None else "")
-            + "has none: use solver='tsit5' or an implicit solver such as 'kvaerno5'"
-        )
-    return None
-
-
-def _has_split(loop: ClosedLoop) -> bool:
-    """Whether the gradient part overrides ``linear_factors`` (has a stiff linear part)."""
-    part = type(loop.law.gradient_info)
-    return part.linear_factors is not AbstractGradientInformation.linear_factors
 
 
 def check_solver_options(

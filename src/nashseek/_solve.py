@@ -18,8 +18,6 @@ any of them::
     sols.x.shape                                         # (B, T, n)
 """
 
-# jaxtyping's shapes in annotations (Float[Array, "T n"]) are strings, not expressions
-
 from __future__ import annotations
 
 import enum
@@ -38,9 +36,9 @@ from ._imex import IMEX
 from ._operator import GraphOperator
 from ._validation import check_choice, is_traced
 from .errors import InputError
-from .laws._base import State
+from .laws._base import AbstractGradientInformation, State
 
-__all__ = ["Solution", "Outcome", "solve", "default_controller", "stiffness"]
+__all__ = ["Solution", "Outcome", "solve", "default_controller", "stiffness", "imex_obstacle"]
 
 
 class Outcome(enum.IntEnum):
@@ -234,8 +232,9 @@ def solve(
         key = None
         solver = _TSIT5 if solver is None else solver
     if isinstance(solver, IMEX):
-        if stochastic or coordinates != "state":
-            raise InputError("the IMEX solver runs deterministic loops in state coordinates")
+        obstacle = imex_obstacle(loop, coordinates)
+        if obstacle is not None:
+            raise InputError(obstacle)
         if solver.split is None:
             try:
                 split = loop.linear_split()
@@ -247,10 +246,9 @@ def solve(
                     "the IMEX solver factors the graph with NumPy: inside jit or vmap, build "
                     "its split first, solver=ns.IMEX(split=loop.linear_split())"
                 ) from err
-            if split is None:
+            if split is None:  # the part has a linear_factors that declined this game
                 raise InputError(
-                    "the IMEX solver needs a law with a stiff linear part on a fixed graph "
-                    "(the distributed laws)"
+                    f"solver='imex': the {loop.law.kind} law has no stiff linear part here"
                 )
             solver = eqx.tree_at(lambda sv: sv.split, solver, split, is_leaf=lambda v: v is None)
         elif isinstance(solver.split, LinearSplit):
@@ -260,6 +258,32 @@ def solve(
     return _solve(
         loop, state0, ts_f64, times, solver, controller, meter, max_steps, coordinates, save, key
     )
+
+
+def imex_obstacle(loop: ClosedLoop, coordinates: str) -> str | None:
+    """Why the :class:`~nashseek.IMEX` solver cannot run this loop, or None (shared by
+    :func:`solve` and the automatic choice of :func:`~nashseek.simulate`)."""
+    if coordinates != "state":
+        return "solver='imex' integrates in state coordinates: use coordinates='state'"
+    if loop.brownian_dim() > 0:
+        return (
+            "solver='imex' is for deterministic runs; a noisy run needs an SDE solver "
+            "(default ShARK)"
+        )
+    if not isinstance(loop.graph, GraphOperator) or not _has_split(loop):
+        return (
+            f"solver='imex' needs a law with a stiff linear part on a fixed graph (the "
+            f"consensus of the distributed laws); the {loop.law.kind} law "
+            + ("on a switching schedule " if loop.graph is not None else "")
+            + "has none: use solver='tsit5' or an implicit solver such as 'kvaerno5'"
+        )
+    return None
+
+
+def _has_split(loop: ClosedLoop) -> bool:
+    """Whether the gradient part overrides ``linear_factors`` (has a stiff linear part)."""
+    part = type(loop.law.gradient_info)
+    return part.linear_factors is not AbstractGradientInformation.linear_factors
 
 
 def _check_factored_graph(split: LinearSplit, loop: ClosedLoop) -> None:

@@ -8,8 +8,6 @@
   large networks (the scale benchmark).
 """
 
-# jaxtyping's shapes in annotations (Float[Array, "T n"]) are strings, not expressions
-
 from __future__ import annotations
 
 from collections.abc import Sequence

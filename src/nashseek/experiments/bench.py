@@ -341,8 +341,7 @@ def _matmul_rate() -> float:
 def bench_scale(*, quick: bool, say: Callable[[str], None], sizes=None) -> dict[str, Any]:
     sizes = tuple(QUICK_SIZES if quick else SCALE_SIZES) if sizes is None else tuple(sizes)
     t1 = 100.0
-    cap = 60.0 if quick else 600.0
-    base_cap = 300.0
+    cap, base_cap = 600.0, 300.0  # a full-size run and its baseline, each in its own process
     bandwidth = _memory_bandwidth()
     flops = _matmul_rate()
     rows = {}

@@ -1078,10 +1078,8 @@ def run(
             f"ran on the Dask cluster at {runtime['scheduler']} in {chunks} "
             f"chunk{'s' if chunks > 1 else ''} ({'batches' if plan.batched else 'one run each'})"
         )
-    elif plan.batched:
-        records = _run_batch(plan, ts, stars, say)
     else:
-        records = _run_each(plan, ts, stars, say)
+        records = _run_here(plan, ts, stars, say)
     wall = time.perf_counter() - start
     varies_game = len(stars) > 1
     x_star = None if varies_game else next(iter(stars.values()))
@@ -1091,6 +1089,11 @@ def run(
     return ExperimentResult(
         plan.experiment, records, x_star, wall, mode, notes, varies_game, runtime
     )
+
+
+def _run_here(plan: _Plan, ts, stars, say: Progress) -> list[RunRecord]:
+    """The plan's runs in this process: one batch, or one by one."""
+    return (_run_batch if plan.batched else _run_each)(plan, ts, stars, say)
 
 
 def _run_on_cluster(plan: _Plan, ts, stars, say: Progress, client, cluster) -> tuple[list, dict]:
@@ -1153,10 +1156,7 @@ def _run_on_worker(resolved, items, base_dir, batched):
     ts = np.linspace(0.0, experiment.run.t1, experiment.run.samples)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", NashseekWarning)
-        if batched:
-            records = _run_batch(plan, ts, stars, lambda msg: None)
-        else:
-            records = _run_each(plan, ts, stars, lambda msg: None)
+        records = _run_here(plan, ts, stars, lambda msg: None)
     return [
         (index, r.t, r.x, r.v, r.status) for (index, _, _), r in zip(items, records, strict=True)
     ]
