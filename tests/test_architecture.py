@@ -30,7 +30,7 @@ def test_every_module_has_a_layer():
 def test_data_classes_sit_below_the_view_layer():
     order = [sorted(layer) for layer in layers()]
     flat = [m for layer in order for m in layer]
-    for data in ("nashseek._result", "nashseek._graph", "nashseek.analysis", "nashseek._game"):
+    for data in ("nashseek.edge", "nashseek.domain", "nashseek.analysis", "nashseek.models"):
         assert flat.index(data) > flat.index("nashseek.plotting")
 
 

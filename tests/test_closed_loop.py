@@ -9,7 +9,7 @@ import pytest
 import _cases
 import _reference as ref
 import nashseek as ns
-from nashseek.laws import State
+from nashseek import State
 
 
 def to_state(d):

@@ -17,7 +17,8 @@ import numpy as np
 import pytest
 
 from nashseek import cli
-from nashseek.experiments import cluster, config
+from nashseek.experiments import config
+from nashseek.runtime import dask as cluster
 
 distributed = pytest.importorskip("distributed")
 

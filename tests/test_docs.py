@@ -51,7 +51,7 @@ def test_readme_quick_start_has_the_two_commands():
 
 
 def test_docstring_examples():
-    for module in (ns._game,):
+    for module in (ns.domain.game,):
         failures, _ = doctest.testmod(module, verbose=False)
         assert failures == 0
 

@@ -129,7 +129,7 @@ TARGETS = {
             "divergence_bound": bad_positive(),
             "coordinates": bad_choice(("state", "errors")),
             "init": st.one_of(bad_mapping(), st.just({"nope": 1.0}), st.just({"xbar": [1.0]})),
-            "solver": bad_choice(sorted(ns._simulate.SOLVERS)).filter(lambda v: v is not None),
+            "solver": bad_choice(sorted(ns.edge.simulate.SOLVERS)).filter(lambda v: v is not None),
             "progress": st.one_of(st.text(max_size=2), st.integers(2, 5)),
             "graph": st.one_of(st.text(max_size=2), st.integers(), st.just(nx.path_graph(5))),
             "measurement": junk_not_none,

@@ -248,7 +248,7 @@ def test_huge_filter_gain_gives_the_right_abscissa(k2):
 
 
 def test_root_backward_errors_tell_a_root_from_a_wrong_one():
-    from nashseek.laws._base import backward_errors, polynomial_roots
+    from nashseek.laws._roots import backward_errors, polynomial_roots
 
     row = np.array([1.0, 6.0, 11.0, 6.0])  # (s + 1)(s + 2)(s + 3)
     assert np.max(backward_errors(row, polynomial_roots(row))) < 1e-14

@@ -179,7 +179,7 @@ def test_the_mpi_runtime_checks_its_input_before_any_message(tmp_path):
 def test_mpi4py_and_dask_are_imported_only_when_asked_for():
     code = (
         "import sys, nashseek.cli\n"
-        "from nashseek.experiments import mpi, cluster\n"
+        "from nashseek.experiments import mpi\nfrom nashseek.runtime import dask\n"
         "assert 'mpi4py' not in sys.modules and 'distributed' not in sys.modules\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True, timeout=60)

@@ -20,8 +20,8 @@ from typing import NoReturn
 from tqdm import tqdm
 
 from . import __version__
-from ._graph import Graph
 from ._validation import check_int, check_output_dir, check_real
+from .domain.graph import Graph
 from .errors import InputError, NashseekError
 from .experiments import analyze, bench, config, paper, studies
 
@@ -199,7 +199,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     with contextlib.ExitStack() as stack:
         client = None
         if args.scheduler is not None:  # connect first: a bad address is one line, exit 2
-            from .experiments import cluster  # imports dask.distributed
+            from .runtime import dask as cluster  # imports dask.distributed
 
             client = stack.enter_context(
                 cluster.connect(args.scheduler, timeout=args.scheduler_timeout)

@@ -18,8 +18,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from ._game import AbstractGame, Game, QuadraticGame, check_dims
 from ._validation import as_real_array, as_vector, check_int, check_real
+from .domain.game import AbstractGame, Game, QuadraticGame, check_dims
 from .errors import InputError
 
 __all__ = [

@@ -28,10 +28,10 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 from matplotlib.ticker import NullFormatter
 
-from ._graph import Graph
-from ._result import SimulationResult
 from ._validation import check_int
 from .analysis.maps import StabilityMap
+from .domain.graph import Graph
+from .edge.result import SimulationResult
 from .errors import InputError
 from .laws import LAWS
 

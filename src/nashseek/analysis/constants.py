@@ -27,8 +27,8 @@ import jax.numpy as jnp
 import numpy as np
 import scipy.optimize
 
-from .._game import AbstractGame, QuadraticGame
 from .._validation import check_int
+from ..domain.game import AbstractGame, QuadraticGame
 from ..errors import InputError
 
 __all__ = ["GameConstants", "game_constants", "as_quadratic"]

@@ -46,14 +46,15 @@ import scipy.sparse.linalg as spla
 from jax.flatten_util import ravel_pytree
 from jaxtyping import Complex, Float
 
-from .._closed_loop import ClosedLoop, closed_loop
-from .._equilibrium import nash_equilibrium
-from .._game import AbstractGame
-from .._graph import Graph
 from .._validation import check_choice, check_int, check_real
+from ..core.closed_loop import ClosedLoop, closed_loop
+from ..core.state import State
+from ..domain.equilibrium import nash_equilibrium
+from ..domain.game import AbstractGame
+from ..domain.graph import Graph
 from ..errors import InputError, NumericalError, PrecisionError
-from ..laws import SeekingLaw, State
-from ..laws._base import polynomial_roots
+from ..laws import SeekingLaw
+from ..laws._roots import polynomial_roots
 
 __all__ = [
     "Linearization",

@@ -8,10 +8,10 @@ from typing import Any
 
 import numpy as np
 
-from .._equilibrium import nash_equilibrium
-from .._game import AbstractGame
-from .._graph import Graph
 from .._validation import check_int, check_mapping, check_range, check_real
+from ..domain.equilibrium import nash_equilibrium
+from ..domain.game import AbstractGame
+from ..domain.graph import Graph
 from ..errors import InputError
 from ..laws import LAWS, law_spec
 from .constants import GameConstants, game_constants

@@ -23,12 +23,12 @@ import jax.numpy as jnp
 import numpy as np
 from jax.flatten_util import ravel_pytree
 
-from .._closed_loop import closed_loop
-from .._equilibrium import nash_equilibrium
-from .._game import AbstractGame
-from .._graph import Graph
-from .._sampled import period_map
 from .._validation import check_real
+from ..core.closed_loop import closed_loop
+from ..core.sampled import period_map
+from ..domain.equilibrium import nash_equilibrium
+from ..domain.game import AbstractGame
+from ..domain.graph import Graph
 from ..errors import InputError, NumericalError
 from ..laws import SeekingLaw
 from .constants import as_quadratic

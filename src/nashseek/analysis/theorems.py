@@ -32,9 +32,9 @@ from typing import Any
 import numpy as np
 import scipy.sparse.linalg
 
-from .._game import AbstractGame
-from .._graph import Graph
 from .._validation import check_real
+from ..domain.game import AbstractGame
+from ..domain.graph import Graph
 from ..errors import GraphError, InputError, PrecisionError
 from ..laws import LAWS, LawSpec, SeekingLaw, Theorem, law_spec
 from .constants import GameConstants, game_constants

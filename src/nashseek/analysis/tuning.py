@@ -9,10 +9,10 @@ from typing import Any
 import numpy as np
 import scipy.optimize
 
-from .._equilibrium import nash_equilibrium
-from .._game import AbstractGame
-from .._graph import Graph
 from .._validation import check_int, check_mapping, check_range
+from ..domain.equilibrium import nash_equilibrium
+from ..domain.game import AbstractGame
+from ..domain.graph import Graph
 from ..errors import InputError
 from ..laws import SeekingLaw, law_spec
 from .linear import abscissa_function

@@ -28,10 +28,6 @@ from typing import Any
 
 import numpy as np
 
-from .._equilibrium import nash_equilibrium
-from .._graph import Graph
-from .._result import SimulationResult
-from .._simulate import simulate
 from .._validation import check_int, check_real
 from ..analysis import (
     StabilityMap,
@@ -44,6 +40,10 @@ from ..analysis import (
     tune,
 )
 from ..analysis.theorems import leader_follower_lambda
+from ..domain.equilibrium import nash_equilibrium
+from ..domain.graph import Graph
+from ..edge.result import SimulationResult
+from ..edge.simulate import simulate
 from ..errors import InputError
 from ..games import PAPER_X0, connectivity_game
 from ..laws import LAWS

@@ -40,12 +40,12 @@ import numpy as np
 import scipy.integrate
 import scipy.sparse
 
-from .._batch import simulate_batch
-from .._closed_loop import closed_loop
-from .._graph import Graph
-from .._imex import IMEX
-from .._simulate import choose_solver, simulate
 from ..analysis import spectral_abscissa
+from ..core.closed_loop import closed_loop
+from ..core.imex import IMEX
+from ..domain.graph import Graph
+from ..edge.batch import simulate_batch
+from ..edge.simulate import choose_solver, simulate
 from ..games import PAPER_X0, Cournot, connectivity_game_quadratic
 from ..laws import LAWS
 from . import paper

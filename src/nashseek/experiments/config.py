@@ -47,7 +47,7 @@ The schema (every table and key; anything else is an error):
     ``t1`` (the horizon, required); ``x0`` (a list of ``sum(dims)`` numbers
     or ``"zeros"``; required unless swept); ``v0`` (likewise, default
     ``"zeros"``); ``samples`` (saved times from 0 to ``t1``, default 201);
-    ``solver`` (a name of :data:`nashseek._simulate.SOLVERS`, default
+    ``solver`` (a name of :data:`nashseek.edge.simulate.SOLVERS`, default
     ``"tsit5"``; a noisy run uses diffrax's SDE solver ShARK and takes no
     ``solver``); ``sample_period`` (sampled-data control); ``tolerance``
     (a run has converged when ``‖x(t1) - x*‖`` and ``‖v(t1)‖`` are below it,
@@ -113,18 +113,18 @@ from pydantic import (
 from pydantic_core import PydanticCustomError
 
 from .. import __version__
-from .._actuator import saturation
-from .._batch import simulate_batch
-from .._closed_loop import closed_loop
-from .._equilibrium import nash_equilibrium
-from .._game import AbstractGame
-from .._graph import Graph
-from .._measurement import MeasurementNoise
-from .._result import SimulationResult
-from .._simulate import SOLVERS, check_noise_options, noise_measurement, simulate
 from .._validation import check_int
+from ..core.closed_loop import closed_loop
+from ..domain.equilibrium import nash_equilibrium
+from ..domain.game import AbstractGame
+from ..domain.graph import Graph
+from ..edge.batch import simulate_batch
+from ..edge.result import SimulationResult
+from ..edge.simulate import SOLVERS, check_noise_options, noise_measurement, simulate
 from ..errors import GraphError, InputError, NashseekError, NashseekWarning, NumericalError
 from ..laws import LAWS
+from ..models.actuator import saturation
+from ..models.measurement import MeasurementNoise
 from ..plotting import new_axes
 from ._files import output_directory
 
@@ -1039,7 +1039,7 @@ def run(
     (:attr:`Experiment.batched`), else one :func:`~nashseek.simulate` per run.
 
     ``scheduler`` sends the sweep to a Dask cluster in chunks (see
-    :mod:`nashseek.experiments.cluster`): ``"local"`` (a
+    :mod:`nashseek.runtime.dask`): ``"local"`` (a
     :class:`distributed.LocalCluster` on this machine, shut down at the end), a
     scheduler's address such as ``"tcp://host:8786"`` (connected within
     ``scheduler_timeout`` seconds) or a :class:`distributed.Client`. The
@@ -1068,7 +1068,7 @@ def run(
     ts = np.linspace(0.0, cfg.t1, cfg.samples)
     runtime = None
     if scheduler is not None:
-        from . import cluster  # imports dask.distributed: only when a scheduler is asked for
+        from ..runtime import dask as cluster  # imports dask.distributed: only when asked for
 
         with cluster.connect(scheduler, timeout=scheduler_timeout) as client:
             start = time.perf_counter()
@@ -1098,7 +1098,7 @@ def _run_here(plan: _Plan, ts, stars, say: Progress) -> list[RunRecord]:
 
 def _run_on_cluster(plan: _Plan, ts, stars, say: Progress, client, cluster) -> tuple[list, dict]:
     """The sweep's chunks on ``client``'s Dask cluster: the records in sweep order and
-    the runtime block (see :mod:`nashseek.experiments.cluster`)."""
+    the runtime block (see :mod:`nashseek.runtime.dask`)."""
     points = plan.points
     members = cluster.chunks(len(points), plan.batched, cluster.threads(client))
     resolved = plan.experiment.to_dict()

@@ -79,12 +79,12 @@ import networkx as nx
 import numpy as np
 
 from .. import __version__
-from .._actuator import IdealActuator
-from .._equilibrium import nash_equilibrium
-from .._graph import Graph
 from .._validation import check_output_dir
+from ..domain.equilibrium import nash_equilibrium
+from ..domain.graph import Graph
 from ..errors import InputError, NashseekError
 from ..laws import ConsensusEstimate, FullInformation, HighPassFilter, MeasuredVelocity, Observer
+from ..models.actuator import IdealActuator
 from . import config
 
 __all__ = ["main", "partition", "FAULT_ENV"]

@@ -30,11 +30,11 @@ from typing import Any
 
 import numpy as np
 
-from .._equilibrium import nash_equilibrium
-from .._graph import Graph
-from .._result import SimulationResult
-from .._simulate import simulate
 from .._validation import check_int, check_real
+from ..domain.equilibrium import nash_equilibrium
+from ..domain.graph import Graph
+from ..edge.result import SimulationResult
+from ..edge.simulate import simulate
 from ..errors import InputError
 from ..games import PAPER_X0, connectivity_game
 from ..laws import LAWS, SeekingLaw

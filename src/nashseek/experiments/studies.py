@@ -29,18 +29,18 @@ from typing import Any
 
 import numpy as np
 
-from .._actuator import saturation
-from .._batch import simulate_batch
-from .._equilibrium import nash_equilibrium
-from .._graph import Graph
-from .._measurement import MeasurementNoise
-from .._schedule import GraphSchedule
-from .._simulate import simulate
 from .._validation import check_choice, check_int
 from ..analysis.sampling import max_sample_period
+from ..domain.equilibrium import nash_equilibrium
+from ..domain.graph import Graph
+from ..edge.batch import simulate_batch
+from ..edge.simulate import simulate
 from ..errors import InputError, SimulationError
 from ..games import PAPER_X0, connectivity_game
 from ..laws import LAWS
+from ..models.actuator import saturation
+from ..models.measurement import MeasurementNoise
+from ..models.schedule import GraphSchedule
 from ..plotting import new_axes, plot_sweep
 from ._files import output_directory
 

@@ -12,7 +12,6 @@ from ._base import AbstractGradientInformation as AbstractGradientInformation
 from ._base import AbstractPart as AbstractPart
 from ._base import AbstractVelocityEstimate as AbstractVelocityEstimate
 from ._base import SeekingLaw as SeekingLaw
-from ._base import State as State
 from ._spec import LAWS as LAWS
 from ._spec import Constants as Constants
 from ._spec import LawSpec as LawSpec
@@ -46,3 +45,19 @@ DEFAULT_GAINS = {name: dict(spec.default_gains) for name, spec in LAWS.items()}
 def gains_for(kind, overrides=None, *, name="gains"):
     """The default gains of law ``kind`` updated by ``overrides`` (see :meth:`LawSpec.gains`)."""
     return law_spec(kind).gains(overrides, name=name)
+
+
+def __getattr__(name):
+    # ns.laws.State moved to ns.State (nashseek.core.state) in 0.3.0; the old name works for
+    # one release (imported here only when asked for: the core sits above the laws)
+    if name == "State":
+        import importlib
+        import warnings
+
+        warnings.warn(
+            "nashseek.laws.State moved to nashseek.State; the old name will be removed in 0.4",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return importlib.import_module("nashseek.core.state").State
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -14,8 +14,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._operator import ConsensusFactors, GraphOperator
 from .._validation import check_gain
+from ..domain.topology import ConsensusFactors, GraphOperator
 from ..errors import InputError
 from ._base import AbstractGradientInformation, replace_gain
 

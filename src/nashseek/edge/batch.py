@@ -23,23 +23,23 @@ from jax.flatten_util import ravel_pytree
 from jaxtyping import Float, Int
 from tqdm import tqdm
 
-from ._closed_loop import closed_loop
-from ._game import AbstractGame
-from ._graph import Graph
-from ._imex import IMEX
-from ._measurement import MeasurementNoise
-from ._schedule import GraphSchedule
-from ._simulate import check_noise_options, check_solver_options, noise_measurement, noise_stats
-from ._solve import Outcome, solve
-from ._validation import (
+from .._validation import (
     as_real_array,
     check_choice,
     check_int,
     check_mapping,
     check_times,
 )
-from .errors import InputError, NashseekWarning
-from .laws._base import SeekingLaw
+from ..core.closed_loop import closed_loop
+from ..core.imex import IMEX
+from ..core.solve import Outcome, solve
+from ..domain.game import AbstractGame
+from ..domain.graph import Graph
+from ..errors import InputError, NashseekWarning
+from ..laws._base import SeekingLaw
+from ..models.measurement import MeasurementNoise
+from ..models.schedule import GraphSchedule
+from .simulate import check_noise_options, check_solver_options, noise_measurement, noise_stats
 
 __all__ = ["BatchResult", "simulate_batch"]
 

@@ -24,10 +24,10 @@ import jax.numpy as jnp
 import networkx as nx
 import numpy as np
 
-from ._graph import Graph
-from ._operator import AbstractTopology, GraphOperator
-from ._validation import check_int, check_real
-from .errors import GraphError, InputError
+from .._validation import check_int, check_real
+from ..domain.graph import Graph
+from ..domain.topology import AbstractTopology, GraphOperator
+from ..errors import GraphError, InputError
 
 __all__ = ["GraphSchedule", "SwitchingOperator"]
 

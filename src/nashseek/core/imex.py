@@ -36,7 +36,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .errors import InputError
+from ..errors import InputError
 
 __all__ = ["AbstractLinearSplit", "IMEX"]
 

@@ -23,9 +23,9 @@ import numpy as np
 import scipy.optimize
 from jaxtyping import Float
 
-from ._game import AbstractGame, Game
-from ._validation import check_int, check_real
-from .errors import EquilibriumNotFoundError, InputError, NashseekWarning
+from .._validation import check_int, check_real
+from ..errors import EquilibriumNotFoundError, InputError, NashseekWarning
+from .game import AbstractGame, Game
 
 __all__ = ["nash_equilibrium", "check_equilibrium"]
 

@@ -22,8 +22,8 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from ._validation import check_choice, check_gain, check_real, is_traced
-from .errors import InputError
+from .._validation import check_choice, check_gain, check_real, is_traced
+from ..errors import InputError
 
 __all__ = ["AbstractMeasurement", "ExactMeasurement", "MeasurementNoise", "NOISE_KINDS"]
 

@@ -16,20 +16,21 @@ import jax
 import numpy as np
 from jaxtyping import ArrayLike, Float
 
-from ._actuator import AbstractActuator
-from ._closed_loop import ClosedLoop, closed_loop
-from ._game import AbstractGame
-from ._graph import Graph
-from ._imex import IMEX
-from ._measurement import AbstractMeasurement, MeasurementNoise
-from ._operator import GraphOperator
-from ._result import SimulationResult
-from ._sampled import solve_sampled
-from ._schedule import GraphSchedule
-from ._solve import Outcome, Solution, imex_obstacle, solve, stiffness
-from ._validation import check_choice, check_int, check_real, check_times
-from .errors import InputError, SimulationDivergedError, SimulationError
-from .laws._base import SeekingLaw, State
+from .._validation import check_choice, check_int, check_real, check_times
+from ..core.closed_loop import ClosedLoop, closed_loop
+from ..core.imex import IMEX
+from ..core.sampled import solve_sampled
+from ..core.solve import Outcome, Solution, imex_obstacle, solve, stiffness
+from ..core.state import State
+from ..domain.game import AbstractGame
+from ..domain.graph import Graph
+from ..domain.topology import GraphOperator
+from ..errors import InputError, SimulationDivergedError, SimulationError
+from ..laws._base import SeekingLaw
+from ..models.actuator import AbstractActuator
+from ..models.measurement import AbstractMeasurement, MeasurementNoise
+from ..models.schedule import GraphSchedule
+from .result import SimulationResult
 
 __all__ = ["simulate", "resolve_solver"]
 
@@ -238,7 +239,7 @@ def simulate(
         ``result.stats["save"]`` says which ran.
     sample_period
         Run every controller in discrete time with this period (sampled-data
-        control, exact zero-order hold; see :func:`nashseek._sampled.solve_sampled`):
+        control, exact zero-order hold; see :func:`nashseek.core.sampled.solve_sampled`):
         inputs are computed at ``t0 + k·sample_period`` and held, estimators
         advance by their exact discretisation, the plant exactly. No ODE solver
         runs, so ``solver``, ``rtol``, ``atol`` and ``max_steps`` do not apply.

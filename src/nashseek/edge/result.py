@@ -14,11 +14,11 @@ from typing import Any
 import numpy as np
 from jaxtyping import Float
 
-from ._game import AbstractGame
-from ._graph import Graph
-from ._schedule import GraphSchedule
-from .errors import InputError
-from .laws._base import SeekingLaw
+from ..domain.game import AbstractGame
+from ..domain.graph import Graph
+from ..errors import InputError
+from ..laws._base import SeekingLaw
+from ..models.schedule import GraphSchedule
 
 __all__ = ["SimulationResult"]
 

@@ -14,7 +14,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from ._validation import check_choice, check_gain
+from .._validation import check_choice, check_gain
 
 __all__ = ["AbstractActuator", "IdealActuator", "Saturation", "saturation"]
 

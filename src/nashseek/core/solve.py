@@ -31,12 +31,13 @@ import numpy as np
 from jax.flatten_util import ravel_pytree
 from jaxtyping import Array, ArrayLike, Float, Int
 
-from ._closed_loop import ClosedLoop, LinearSplit
-from ._imex import IMEX
-from ._operator import GraphOperator
-from ._validation import check_choice, is_traced
-from .errors import InputError
-from .laws._base import AbstractGradientInformation, State
+from .._validation import check_choice, is_traced
+from ..domain.topology import GraphOperator
+from ..errors import InputError
+from ..laws._base import AbstractGradientInformation
+from .closed_loop import ClosedLoop, LinearSplit
+from .imex import IMEX
+from .state import State
 
 __all__ = ["Solution", "Outcome", "solve", "default_controller", "stiffness", "imex_obstacle"]
 

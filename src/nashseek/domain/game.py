@@ -29,8 +29,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float, Int
 
-from ._validation import as_matrix, as_vector, is_traced
-from .errors import EquilibriumNotFoundError, InputError
+from .._validation import as_matrix, as_vector, is_traced
+from ..errors import EquilibriumNotFoundError, InputError
 
 __all__ = ["AbstractGame", "Game", "QuadraticGame", "check_dims"]
 

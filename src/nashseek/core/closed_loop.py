@@ -25,17 +25,18 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._actuator import AbstractActuator, IdealActuator, Saturation
-from ._game import AbstractGame
-from ._graph import Graph
-from ._imex import AbstractLinearSplit
-from ._measurement import AbstractMeasurement, ExactMeasurement, MeasurementNoise
-from ._operator import AbstractTopology, GraphOperator
-from ._plant import DoubleIntegrator
-from ._schedule import GraphSchedule
-from ._validation import is_traced
-from .errors import GraphError, InputError
-from .laws._base import SeekingLaw, State, zeros_like_dict
+from .._validation import is_traced
+from ..domain.game import AbstractGame
+from ..domain.graph import Graph
+from ..domain.topology import AbstractTopology, GraphOperator
+from ..errors import GraphError, InputError
+from ..laws._base import SeekingLaw
+from ..models.actuator import AbstractActuator, IdealActuator, Saturation
+from ..models.measurement import AbstractMeasurement, ExactMeasurement, MeasurementNoise
+from ..models.plant import DoubleIntegrator
+from ..models.schedule import GraphSchedule
+from .imex import AbstractLinearSplit
+from .state import State, zeros_like_dict
 
 __all__ = ["ClosedLoop", "LinearSplit", "closed_loop"]
 

@@ -19,10 +19,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._closed_loop import ClosedLoop
-from ._solve import Outcome, Solution
-from ._validation import check_choice
-from .laws._base import State
+from .._validation import check_choice
+from .closed_loop import ClosedLoop
+from .solve import Outcome, Solution
+from .state import State
 
 __all__ = ["solve_sampled", "period_map"]
 

@@ -8,7 +8,7 @@ repeats each ``a_ij`` once per coordinate of player ``j``.
 
 :class:`Graph` validates and stores the adjacency (NumPy, at the edges of the
 library). :meth:`Graph.operator` gives the sparse, JAX-side form the
-vector fields use (:class:`~nashseek._operator.GraphOperator`): an edge list,
+vector fields use (:class:`~nashseek.GraphOperator`): an edge list,
 so the cost of a consensus step is ``O(|E| · n)`` rather than ``O(N² · n)``.
 Drawing a graph is :func:`nashseek.plotting.plot_graph`.
 """
@@ -24,9 +24,9 @@ import numpy as np
 import scipy.sparse
 from jaxtyping import Float
 
-from ._operator import GraphOperator
-from ._validation import as_matrix, check_int, check_real
-from .errors import GraphError, InputError
+from .._validation import as_matrix, check_int, check_real
+from ..errors import GraphError, InputError
+from .topology import GraphOperator
 
 __all__ = ["Graph"]
 

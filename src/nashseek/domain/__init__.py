@@ -1,0 +1,1 @@
+"""The problem: games, their Nash equilibria, communication graphs and their JAX operators."""

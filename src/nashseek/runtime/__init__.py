@@ -1,0 +1,1 @@
+"""Existing engines for runs that outgrow one process: Dask sweeps (and MPI ranks)."""
