@@ -81,6 +81,21 @@ def test_shared_steps_match_single_runs(kind):
         assert shared.num_steps[b] >= one.stats["num_steps"]  # the hardest member sets them
 
 
+def test_shared_steps_on_a_switching_schedule_match_single_runs():
+    # the batch is one loop solved by ns.solve, so it steps on every switch as simulate does
+    law = _cases.make_law("distributed_filter")
+    schedule = ns.GraphSchedule.periodic([RING, ns.Graph.path(5)], dwell=0.37)
+    k1s = np.linspace(3.0, 5.0, 3)
+    kw = dict(graph=schedule, n_points=13)
+    shared = ns.simulate_batch(PAPER, law, X0S[0], 6.0, gains={"k1": k1s}, stepping="shared", **kw)
+    assert shared.ok.all()
+    for b, k1 in enumerate(k1s):
+        one = ns.simulate(PAPER, law.with_gains(k1=k1), X0S[0], 6.0, **kw)
+        np.testing.assert_allclose(shared.x[b], one.x, rtol=0, atol=1e-9)
+        # stepping on the switches, the batch needs about the steps of its hardest member
+        assert shared.num_steps[b] <= 1.1 * one.stats["num_steps"]
+
+
 def test_shared_steps_freeze_a_diverging_member_and_go_on():
     law = _cases.make_law("distributed_observer")
     k4s = np.array([200.0, 5.0, 200.0])  # k4 = 5 is unstable on the ring

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 from typing import Any
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -30,18 +29,19 @@ from ..domain.game import AbstractGame
 from ..domain.graph import Graph
 from ..domain.topology import AbstractTopology, GraphOperator
 from ..errors import GraphError, InputError
-from ..laws._base import SeekingLaw
+from ..laws._base import AbstractGradientInformation, SeekingLaw
 from ..models.actuator import AbstractActuator, IdealActuator, Saturation
 from ..models.measurement import AbstractMeasurement, ExactMeasurement, MeasurementNoise
 from ..models.plant import DoubleIntegrator
 from ..models.schedule import GraphSchedule
 from .imex import AbstractLinearSplit
+from .loop import AbstractLoop
 from .state import State, zeros_like_dict
 
 __all__ = ["ClosedLoop", "LinearSplit", "closed_loop"]
 
 
-class ClosedLoop(eqx.Module):
+class ClosedLoop(AbstractLoop):
     """Vector field of a game, a seeking law, a graph and the signal models.
 
     Build it with :func:`closed_loop`, which validates the combination.
@@ -198,6 +198,25 @@ class ClosedLoop(eqx.Module):
         factors = self.law.gradient_info.linear_factors(self.game, graph)
         return None if factors is None else LinearSplit(self, factors)
 
+    def imex_obstacle(self, coordinates: str) -> str | None:
+        """Why the :class:`~nashseek.IMEX` solver cannot run this loop, or None (shared by
+        :func:`~nashseek.solve` and the automatic choice of :func:`~nashseek.simulate`)."""
+        if coordinates != "state":
+            return "solver='imex' integrates in state coordinates: use coordinates='state'"
+        if self.brownian_dim() > 0:
+            return (
+                "solver='imex' is for deterministic runs; a noisy run needs an SDE solver "
+                "(default ShARK)"
+            )
+        if not isinstance(self.graph, GraphOperator) or not _has_split(self):
+            return (
+                f"solver='imex' needs a law with a stiff linear part on a fixed graph (the "
+                f"consensus of the distributed laws); the {self.law.kind} law "
+                + ("on a switching schedule " if self.graph is not None else "")
+                + "has none: use solver='tsit5' or an implicit solver such as 'kvaerno5'"
+            )
+        return None
+
     # -- error coordinates (for analysis) ----------------------------------
     def to_errors(self, s: State) -> State:
         """``(x, v, estimator errors)``: the linear change of coordinates used in
@@ -214,10 +233,6 @@ class ClosedLoop(eqx.Module):
             gradient=self.law.gradient_info.from_errors(e.gradient, e.x),
             velocity=self.law.velocity_estimate.from_errors(e.velocity, e.x, e.v),
         )
-
-    def error_field(self, t: Any, e: State, args: Any = None) -> State:
-        """The vector field in error coordinates: ``T F(T⁻¹ e)``."""
-        return self.to_errors(self(t, self.from_errors(e), args))
 
     # -- states ----------------------------------------------------------
     def initial_state(self, x0: Any, v0: Any = None, init: dict | None = None) -> State:
@@ -311,6 +326,12 @@ class LinearSplit(AbstractLinearSplit):
                 self.factors, sigma, r.gradient, r.x, self.loop.game, factored
             )
         )
+
+
+def _has_split(loop: ClosedLoop) -> bool:
+    """Whether the gradient part overrides ``linear_factors`` (has a stiff linear part)."""
+    part = type(loop.law.gradient_info)
+    return part.linear_factors is not AbstractGradientInformation.linear_factors
 
 
 def _check_init(name: str, value: Any, expected: tuple[int, ...]) -> jax.Array:

@@ -7,48 +7,53 @@ by the exact zero-order-hold solution of their linear dynamics, and the plant
 by the exact double-integrator step (:meth:`~nashseek.ClosedLoop.sampled_step`).
 There is no ODE solver: the run is a scan of one-period maps, exact between
 samples, and states between samples come from the same map over part of a
-period.
+period. :func:`~nashseek.solve` runs this path when given ``sample_period``; it ends,
+as the continuous path does, in :func:`~nashseek.core.solution.assemble`.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
+import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from .._validation import check_choice
-from .closed_loop import ClosedLoop
-from .solve import Outcome, Solution
+from ..errors import InputError
+from .loop import AbstractLoop
+from .solution import HELD_SIGNALS, Solution, assemble, outcome
 from .state import State
 
-__all__ = ["solve_sampled", "period_map"]
+__all__ = ["solve_sampled", "period_map", "count_periods"]
 
 
-def period_map(loop: ClosedLoop, t: Any, s: State, dt: Any) -> State:
+def period_map(loop: AbstractLoop, t: Any, s: State, dt: Any) -> State:
     """One sample-and-hold period, with the held input dropped (state to state)."""
     return loop.sampled_step(t, s, dt)._replace(hold={})
+
+
+def count_periods(t0: float, t1: float, sample_period: float) -> int:
+    """The number of whole periods in ``[t0, t1]`` (a period that ends within 1e-9
+    periods of ``t1`` counts)."""
+    return int(np.floor((t1 - t0) / sample_period + 1e-9))
 
 
 @eqx.filter_jit
 def _run(loop, state0, ts, t0, t1, period, n_periods, bound, save):
     # each saved time's last sample k_j; the state is advanced period by period and only
     # what is saved at t_j is kept (memory: the saved outputs, never every period)
-    k = jnp.clip(jnp.floor((ts - t0) / period + 1e-9).astype(jnp.int32), 0, n_periods)
+    k = jnp.clip(jnp.floor((ts - t0) / period + 1e-9).astype(jnp.int64), 0, n_periods)
     tau = ts - (t0 + k * period)
-    never = jnp.int32(n_periods + 1)
-
-    def fine(s):
-        leaves = jax.tree_util.tree_leaves(s)
-        return jnp.all(jnp.stack([jnp.all(jnp.isfinite(a) & (jnp.abs(a) <= bound))
-                                  for a in leaves]))  # fmt: skip
+    never = jnp.int64(n_periods + 1)
 
     def advance(carry, target):
         def period_step(c):
             k_now, s, first_bad = c
-            first_bad = jnp.where((first_bad == never) & ~fine(s), k_now, first_bad)
+            healthy = loop.alive(s, bound)
+            first_bad = jnp.where((first_bad == never) & ~healthy, k_now, first_bad)
             return k_now + 1, period_map(loop, t0 + k_now * period, s, period), first_bad
 
         return jax.lax.while_loop(lambda c: c[0] < target, period_step, carry)
@@ -63,41 +68,32 @@ def _run(loop, state0, ts, t0, t1, period, n_periods, bound, save):
         out = {
             "x": moved.x,
             "v": moved.v,
-            "signals": {**now, **{key: held[key] for key in ("u", "u_applied", "w_hat")}},
+            "signals": {**now, **{key: held[key] for key in HELD_SIGNALS}},
         }
         if save == "all":
             out["states"] = {**moved.gradient, **moved.velocity}
         return carry, out
 
-    carry, outs = jax.lax.scan(saved, (jnp.int32(0), state0, never), (k, tau))
-    _, last, first_bad = advance(carry, jnp.int32(n_periods))
-    first_bad = jnp.where((first_bad == never) & ~fine(last), n_periods, first_bad)
-    diverged = first_bad != never
-    t_final = jnp.where(diverged, t0 + first_bad * period, t1)
-    held = outs["signals"]
-    estimates = dict(outs.get("states", {}))
-    estimates.update({k_: v for k_, v in held.items() if k_ not in ("u", "u_applied", "w_hat")})
+    first_bad0 = jnp.full(jnp.shape(loop.alive(state0, bound)), never)
+    carry, outs = jax.lax.scan(saved, (jnp.int64(0), state0, first_bad0), (k, tau))
+    _, last, first_bad = advance(carry, jnp.int64(n_periods))
+    first_bad = jnp.where((first_bad == never) & ~loop.alive(last, bound), n_periods, first_bad)
+    healthy = first_bad == never
     final = loop.sampled_step(t0 + n_periods * period, last, t1 - (t0 + n_periods * period))
-    return Solution(
-        ts=ts,
-        x=outs["x"],
-        v=outs["v"],
-        estimates=estimates,
-        u=held["u"],
-        u_applied=held["u_applied"],
-        w_hat=held["w_hat"],
-        result=jnp.where(diverged, Outcome.DIVERGED, Outcome.SUCCESS).astype(jnp.int32),
-        t_final=t_final,
-        final_state=final._replace(hold={}),
-        num_steps=jnp.asarray(n_periods),
-        num_accepted_steps=jnp.asarray(n_periods),
-        num_rejected_steps=jnp.asarray(0),
-        solver_result=None,
+    return assemble(
+        loop,
+        ts,
+        outs,
+        final._replace(hold={}),
+        outcome(diffrax.RESULTS.successful, healthy),
+        jnp.where(healthy, t1, t0 + first_bad * period),
+        (jnp.asarray(n_periods), jnp.asarray(n_periods), jnp.asarray(0)),
+        None,
     )
 
 
 def solve_sampled(
-    loop: ClosedLoop,
+    loop: AbstractLoop,
     state0: State,
     ts: Any,
     *,
@@ -106,6 +102,7 @@ def solve_sampled(
     t1: float | None = None,
     divergence_bound: float = 1e8,
     save: str = "all",
+    max_periods: int | None = None,
 ) -> Solution:
     """Sampled-data control from ``state0`` (see the module docstring).
 
@@ -113,11 +110,19 @@ def solve_sampled(
     state that leaves ``divergence_bound`` or becomes non-finite at a sample
     gives :attr:`~nashseek.Outcome.DIVERGED` with that sample's time.
     ``save="signals"`` keeps ``x``, ``v`` and the signals only, as in
-    :func:`~nashseek.solve`.
+    :func:`~nashseek.solve`. More than ``max_periods`` periods raise
+    :class:`~nashseek.errors.InputError` before anything runs.
     """
     ts = np.asarray(ts, dtype=np.float64)
+    t0 = float(t0)
     t1 = float(ts[-1]) if t1 is None else float(t1)
-    n_periods = int(np.floor((t1 - t0) / sample_period + 1e-9))
+    sample_period = float(sample_period)
+    n_periods = count_periods(t0, t1, sample_period)
+    if max_periods is not None and n_periods > max_periods:
+        raise InputError(
+            f"sample_period = {sample_period:g} over [{t0:g}, {t1:g}] runs {n_periods} periods, "
+            f"more than max_steps = {max_periods}: lengthen the period or raise max_steps"
+        )
     state0 = state0._replace(hold={})
     return _run(
         loop,

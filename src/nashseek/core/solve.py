@@ -20,7 +20,6 @@ any of them::
 
 from __future__ import annotations
 
-import enum
 from typing import Any
 
 import diffrax
@@ -29,74 +28,19 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.flatten_util import ravel_pytree
-from jaxtyping import Array, ArrayLike, Float, Int
+from jaxtyping import ArrayLike, Float
 
 from .._validation import check_choice, is_traced
 from ..domain.topology import GraphOperator
 from ..errors import InputError
-from ..laws._base import AbstractGradientInformation
 from .closed_loop import ClosedLoop, LinearSplit
 from .imex import IMEX
+from .loop import AbstractLoop
+from .sampled import solve_sampled
+from .solution import Outcome, Solution, assemble, outcome, record
 from .state import State
 
 __all__ = ["Solution", "Outcome", "solve", "default_controller", "stiffness", "imex_obstacle"]
-
-
-class Outcome(enum.IntEnum):
-    """How a solve ended (the value of :attr:`Solution.result`)."""
-
-    #: reached ``t1``
-    SUCCESS = 0
-    #: the state became non-finite or exceeded the divergence bound
-    DIVERGED = 1
-    #: the solver used all ``max_steps`` steps
-    MAX_STEPS = 2
-    #: another solver failure (e.g. an implicit solver's Newton iteration)
-    FAILED = 3
-
-
-class Solution(eqx.Module):
-    """The result of :func:`solve`: JAX arrays only (batched under ``vmap``).
-
-    Attributes
-    ----------
-    ts : (T,)
-        The saved times.
-    x, v : (T, n)
-        Actions and velocities at ``ts``.
-    estimates : dict of arrays
-        The law's estimator states by name (``xbar``, ``vbar``, ``xhat``, ``z``
-        of shape ``(T, N, n)``) and its recorded signals (``y``).
-    u, u_applied : (T, n)
-        The commanded input and the input the plant received.
-    w_hat : (T, n)
-        The velocity estimate the law fed back.
-    result : int array
-        An :class:`Outcome` code. Saved values after a failure are not finite.
-    t_final : scalar
-        The time the solve reached (``t1`` on success).
-    final_state : State
-        The state at ``t_final``.
-    num_steps, num_accepted_steps, num_rejected_steps : int arrays
-        Solver statistics.
-    solver_result : diffrax.RESULTS
-        diffrax's own result, for its message.
-    """
-
-    ts: Float[Array, " T"]
-    x: Float[Array, "T n"]
-    v: Float[Array, "T n"]
-    estimates: dict[str, Float[Array, "T ..."]]
-    u: Float[Array, "T n"]
-    u_applied: Float[Array, "T n"]
-    w_hat: Float[Array, "T n"]
-    result: Int[Array, ""]
-    t_final: Float[Array, ""]
-    final_state: State
-    num_steps: Int[Array, ""]
-    num_accepted_steps: Int[Array, ""]
-    num_rejected_steps: Int[Array, ""]
-    solver_result: Any
 
 
 def default_controller(rtol: Any = 1e-8, atol: Any = 1e-10) -> diffrax.PIDController:
@@ -138,7 +82,7 @@ def _f64(name: str, value: Any) -> Any:
 
 
 def solve(
-    loop: ClosedLoop,
+    loop: AbstractLoop,
     state0: State,
     ts: Float[ArrayLike, " T"],
     *,
@@ -155,6 +99,7 @@ def solve(
     atol: Any = 1e-10,
     save: str = "all",
     key: Any = None,
+    sample_period: Any = None,
 ) -> Solution:
     """Integrate ``loop`` from ``state0`` and save at ``ts``.
 
@@ -167,7 +112,10 @@ def solve(
     Parameters
     ----------
     loop
-        The closed loop (:func:`~nashseek.closed_loop`).
+        The closed loop (:func:`~nashseek.closed_loop`), or any
+        :class:`~nashseek.core.loop.AbstractLoop`: a
+        :class:`~nashseek.core.batched.BatchedLoop` of many members solved with shared
+        steps gives every field of the :class:`Solution` a leading member axis.
     state0
         Initial state (:meth:`~nashseek.ClosedLoop.initial_state`).
     ts
@@ -210,10 +158,22 @@ def solve(
         additive noise) with the constant step ``dt0`` on a
         :class:`diffrax.VirtualBrownianTree`, so the path is the same Brownian
         motion whatever the step.
+    sample_period
+        Sampled-data control with this period (exact zero-order hold; see
+        :mod:`nashseek.core.sampled`): no ODE solver runs, so ``solver``,
+        ``controller``, ``rtol``, ``atol``, ``dt0``, ``coordinates`` and ``key`` do
+        not apply and ``max_steps`` bounds the number of periods. A concrete number:
+        it sets how many periods run.
     """
     ts_f64 = _f64("ts", ts)
     if ts_f64.ndim != 1 or ts_f64.shape[0] < 1:
         raise InputError(f"ts must be a non-empty 1-D array of times, got shape {ts_f64.shape}")
+    save = check_choice("save", save, ("all", "signals"))
+    if sample_period is not None:
+        return solve_sampled(
+            loop, state0, ts_f64, sample_period=sample_period, t0=t0, t1=t1,
+            divergence_bound=divergence_bound, save=save, max_periods=max_steps,
+        )  # fmt: skip
     times = {
         "t0": _f64("t0", t0),
         "t1": ts_f64[-1] if t1 is None else _f64("t1", t1),
@@ -233,58 +193,41 @@ def solve(
         key = None
         solver = _TSIT5 if solver is None else solver
     if isinstance(solver, IMEX):
-        obstacle = imex_obstacle(loop, coordinates)
-        if obstacle is not None:
-            raise InputError(obstacle)
-        if solver.split is None:
-            try:
-                split = loop.linear_split()
-            except (
-                jax.errors.ConcretizationTypeError,
-                jax.errors.TracerArrayConversionError,
-            ) as err:
-                raise InputError(
-                    "the IMEX solver factors the graph with NumPy: inside jit or vmap, build "
-                    "its split first, solver=ns.IMEX(split=loop.linear_split())"
-                ) from err
-            if split is None:  # the part has a linear_factors that declined this game
-                raise InputError(
-                    f"solver='imex': the {loop.law.kind} law has no stiff linear part here"
-                )
-            solver = eqx.tree_at(lambda sv: sv.split, solver, split, is_leaf=lambda v: v is None)
-        elif isinstance(solver.split, LinearSplit):
-            _check_factored_graph(solver.split, loop)
+        solver = _imex_for(loop, solver, coordinates)
     meter = _NO_METER if progress_meter is None else progress_meter
-    save = check_choice("save", save, ("all", "signals"))
     return _solve(
         loop, state0, ts_f64, times, solver, controller, meter, max_steps, coordinates, save, key
     )
 
 
-def imex_obstacle(loop: ClosedLoop, coordinates: str) -> str | None:
+def imex_obstacle(loop: AbstractLoop, coordinates: str) -> str | None:
     """Why the :class:`~nashseek.IMEX` solver cannot run this loop, or None (shared by
     :func:`solve` and the automatic choice of :func:`~nashseek.simulate`)."""
-    if coordinates != "state":
-        return "solver='imex' integrates in state coordinates: use coordinates='state'"
-    if loop.brownian_dim() > 0:
-        return (
-            "solver='imex' is for deterministic runs; a noisy run needs an SDE solver "
-            "(default ShARK)"
-        )
-    if not isinstance(loop.graph, GraphOperator) or not _has_split(loop):
-        return (
-            f"solver='imex' needs a law with a stiff linear part on a fixed graph (the "
-            f"consensus of the distributed laws); the {loop.law.kind} law "
-            + ("on a switching schedule " if loop.graph is not None else "")
-            + "has none: use solver='tsit5' or an implicit solver such as 'kvaerno5'"
-        )
-    return None
+    return loop.imex_obstacle(coordinates)
 
 
-def _has_split(loop: ClosedLoop) -> bool:
-    """Whether the gradient part overrides ``linear_factors`` (has a stiff linear part)."""
-    part = type(loop.law.gradient_info)
-    return part.linear_factors is not AbstractGradientInformation.linear_factors
+def _imex_for(loop: AbstractLoop, solver: IMEX, coordinates: str) -> IMEX:
+    """The IMEX solver with the loop's stiff linear part, or InputError why it cannot run."""
+    obstacle = loop.imex_obstacle(coordinates)
+    if obstacle is not None:
+        raise InputError(obstacle)
+    assert isinstance(loop, ClosedLoop)  # (only a closed loop has no obstacle)
+    if solver.split is None:
+        try:
+            split = loop.linear_split()
+        except (jax.errors.ConcretizationTypeError, jax.errors.TracerArrayConversionError) as err:
+            raise InputError(
+                "the IMEX solver factors the graph with NumPy: inside jit or vmap, build "
+                "its split first, solver=ns.IMEX(split=loop.linear_split())"
+            ) from err
+        if split is None:  # the part has a linear_factors that declined this game
+            raise InputError(
+                f"solver='imex': the {loop.law.kind} law has no stiff linear part here"
+            )
+        return eqx.tree_at(lambda sv: sv.split, solver, split, is_leaf=lambda v: v is None)
+    if isinstance(solver.split, LinearSplit):
+        _check_factored_graph(solver.split, loop)
+    return solver
 
 
 def _check_factored_graph(split: LinearSplit, loop: ClosedLoop) -> None:
@@ -305,13 +248,6 @@ def _check_factored_graph(split: LinearSplit, loop: ClosedLoop) -> None:
             "the IMEX split was factored for another graph than this loop's: build it from "
             "this loop, solver=ns.IMEX(split=loop.linear_split())"
         )
-
-
-def _diverging(t, y, args, **kwargs):
-    leaves = jax.tree_util.tree_leaves(y)
-    finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(leaf)) for leaf in leaves]))
-    biggest = jnp.max(jnp.stack([jnp.max(jnp.abs(leaf), initial=0.0) for leaf in leaves]))
-    return jnp.logical_or(~finite, biggest > args)
 
 
 _TSIT5 = diffrax.Tsit5()
@@ -354,12 +290,16 @@ def _noise_term(loop, start, times, key, solver, errors):
     return diffrax.ControlTerm(matrix, brownian)
 
 
-@eqx.filter_jit
-def _solve(loop, state0, ts, times, solver, controller, meter, max_steps, coordinates, save, key):
+def _controller(loop, solver, controller, times):
+    """The step-size controller: the default PID one where none is given (with the loop's
+    error norm), shortened to land on every switch of the graph."""
     if controller is None:
         # the IMEX steps are long and few: a PI controller rejects fewer of them
         # (measured on the Cournot networks of docs/performance.md)
         gains = {"pcoeff": 0.3, "icoeff": 0.4} if isinstance(solver, IMEX) else {}
+        norm = loop.error_norm()
+        if norm is not None:
+            gains["norm"] = norm
         controller = diffrax.PIDController(rtol=times["rtol"], atol=times["atol"], **gains)
     jumps = loop.jump_times()
     if jumps is not None:
@@ -370,45 +310,60 @@ def _solve(loop, state0, ts, times, solver, controller, meter, max_steps, coordi
                 rtol=1e30, atol=1e30, dtmax=times["dt0"], factormax=1e30
             )
         controller = diffrax.ClipStepSizeController(controller, jump_ts=jumps)
-    errors = coordinates == "errors"
-    if errors:  # integrate T F(T⁻¹ e) from T s0, then map back
-        field, start = loop.error_field, loop.to_errors(state0)
-    else:
-        field, start = loop, state0
-    back = loop.from_errors if errors else (lambda state: state)
+    return controller
+
+
+def _terms(loop, start, solver, times, key, errors):
+    """The diffrax terms, the initial value and the map back to named states."""
+    field = loop.error_field if errors else loop
     if isinstance(solver, IMEX):
         # the IMEX solver works on the named states, where its split acts; it is for
         # large states, on which per-leaf work is negligible
         y0, unravel = start, (lambda state: state)
         terms = diffrax.ODETerm(field)
-        if isinstance(solver.split, LinearSplit):
-            # act with this loop's gains and graph (the split's own loop may be an
-            # unbatched copy); the factors keep the eigenvectors they were built with
-            split = eqx.tree_at(lambda sp: sp.loop, solver.split, loop)
-            if isinstance(loop.graph, GraphOperator) and hasattr(split.factors, "graph"):
-                split = eqx.tree_at(lambda sp: sp.factors.graph, split, loop.graph)
-            solver = eqx.tree_at(lambda sv: sv.split, solver, split)
     else:
-        # integrate one flat vector: the solver's per-leaf work then runs once, not
-        # once per named state (about twice as fast; the error norm is the same)
-        y0, unravel = ravel_pytree(start)
+        # integrate one flat vector (a row per member of a batch): the solver's per-leaf
+        # work then runs once, not once per named state (about twice as fast)
+        y0, unravel = loop.ravel(start)
 
         def flat_field(t, y, args):
-            return ravel_pytree(field(t, unravel(y), args))[0]
+            return loop.ravel(field(t, unravel(y), args))[0]
 
         terms = diffrax.ODETerm(flat_field)
     if key is not None:
         terms = diffrax.MultiTerm(terms, _noise_term(loop, start, times, key, solver, errors))
+    return terms, y0, unravel
 
-    def record(t, y, args):
-        """What is kept at each saved time: the plant, the signals and (save="all")
-        the estimator states; never more than asked, so large networks need not
-        hold their estimate matrices."""
+
+def _bind_split(loop, solver):
+    """The IMEX solver acting with this loop's gains and graph (the split's own loop may be
+    an unbatched copy); the factors keep the eigenvectors they were built with."""
+    if not (isinstance(solver, IMEX) and isinstance(solver.split, LinearSplit)):
+        return solver
+    split = eqx.tree_at(lambda sp: sp.loop, solver.split, loop)
+    if isinstance(loop.graph, GraphOperator) and hasattr(split.factors, "graph"):
+        split = eqx.tree_at(lambda sp: sp.factors.graph, split, loop.graph)
+    return eqx.tree_at(lambda sv: sv.split, solver, split)
+
+
+@eqx.filter_jit
+def _solve(loop, state0, ts, times, solver, controller, meter, max_steps, coordinates, save, key):
+    controller = _controller(loop, solver, controller, times)
+    errors = coordinates == "errors"
+    start = loop.to_errors(state0) if errors else state0
+    back = loop.from_errors if errors else (lambda state: state)
+    solver = _bind_split(loop, solver)
+    terms, y0, unravel = _terms(loop, start, solver, times, key, errors)
+    bound = times["bound"]
+
+    def saved(t, y, args):
         state = back(unravel(y))
-        out = {"x": state.x, "v": state.v, "signals": loop.signals(t, state)}
-        if save == "all":
-            out["states"] = {**state.gradient, **state.velocity}
+        out = record(loop, t, state, save)
+        out["alive"] = loop.alive(state, bound).astype(jnp.float64)
         return out
+
+    def diverging(t, y, args, **kwargs):
+        return ~jnp.any(loop.alive(y, args))
 
     sol = diffrax.diffeqsolve(
         terms,
@@ -417,44 +372,28 @@ def _solve(loop, state0, ts, times, solver, controller, meter, max_steps, coordi
         times["t1"],
         times["dt0"],
         y0,
-        args=times["bound"],
+        args=bound,
         saveat=diffrax.SaveAt(
-            subs=[diffrax.SubSaveAt(ts=ts, fn=record), diffrax.SubSaveAt(t1=True)]
+            subs=[diffrax.SubSaveAt(ts=ts, fn=saved), diffrax.SubSaveAt(t1=True)]
         ),
         stepsize_controller=controller,
-        event=diffrax.Event(_diverging),
+        event=diffrax.Event(diverging),
         max_steps=max_steps,
         throw=False,
         progress_meter=meter,
     )
-    saved, y_final = sol.ys
+    out, y_final = sol.ys
     final_state = back(unravel(jax.tree_util.tree_map(lambda leaf: leaf[0], y_final)))
-    signals = saved["signals"]
-    estimates = dict(saved.get("states", {}))
-    estimates.update({k: v for k, v in signals.items() if k not in ("u", "u_applied", "w_hat")})
-    r = sol.result
-    code = jnp.where(
-        r == diffrax.RESULTS.successful,
-        Outcome.SUCCESS,
-        jnp.where(
-            r == diffrax.RESULTS.event_occurred,
-            Outcome.DIVERGED,
-            jnp.where(r == diffrax.RESULTS.max_steps_reached, Outcome.MAX_STEPS, Outcome.FAILED),
-        ),
-    )
-    return Solution(
-        ts=ts,
-        x=saved["x"],
-        v=saved["v"],
-        estimates=estimates,
-        u=signals["u"],
-        u_applied=signals["u_applied"],
-        w_hat=signals["w_hat"],
-        result=code.astype(jnp.int32),
-        t_final=sol.ts[1][0],
-        final_state=final_state,
-        num_steps=sol.stats["num_steps"],
-        num_accepted_steps=sol.stats["num_accepted_steps"],
-        num_rejected_steps=sol.stats["num_rejected_steps"],
-        solver_result=r,
+    alive = out.pop("alive")
+    t_end = sol.ts[1][0]
+    stats = sol.stats
+    return assemble(
+        loop,
+        ts,
+        out,
+        final_state,
+        outcome(sol.result, loop.alive(final_state, bound)),
+        loop.reached(t_end, alive, ts),
+        (stats["num_steps"], stats["num_accepted_steps"], stats["num_rejected_steps"]),
+        sol.result,
     )

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 
-__all__ = ["State", "zeros_like_dict"]
+__all__ = ["State", "zeros_like_dict", "within_bound"]
 
 
 class State(NamedTuple):
@@ -30,3 +30,18 @@ class State(NamedTuple):
 def zeros_like_dict(d: dict[str, jax.Array]) -> dict[str, jax.Array]:
     """A dict of zeros with the same keys and shapes (derivative of a held value)."""
     return {k: jnp.zeros_like(v) for k, v in d.items()}
+
+
+def within_bound(tree: Any, bound: Any) -> jax.Array:
+    """Whether every entry of ``tree`` is finite and at most ``bound`` in magnitude.
+
+    The one test of a healthy state: the divergence event of :func:`~nashseek.solve`,
+    the samples of sampled-data control, the members of a batch and the MPI ranks all
+    use it. A scalar boolean array (True for an empty tree).
+    """
+    leaves = jax.tree_util.tree_leaves(tree)
+    if not leaves:
+        return jnp.asarray(True)
+    return jnp.all(
+        jnp.stack([jnp.all(jnp.isfinite(leaf) & (jnp.abs(leaf) <= bound)) for leaf in leaves])
+    )

@@ -14,10 +14,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-import diffrax
 import equinox as eqx
 import jax
-import jax.numpy as jnp
 import numpy as np
 from jax.flatten_util import ravel_pytree
 from jaxtyping import Float, Int
@@ -30,6 +28,7 @@ from .._validation import (
     check_mapping,
     check_times,
 )
+from ..core.batched import BatchedLoop
 from ..core.closed_loop import closed_loop
 from ..core.imex import IMEX
 from ..core.solve import Outcome, solve
@@ -204,82 +203,27 @@ def _run_chunk(base, gains, X0, V0, seeds, ts, numbers, solver, max_steps, coord
 
 @eqx.filter_jit
 def _run_chunk_shared(base, gains, X0, V0, ts, numbers, solver, max_steps, coordinates, save):
-    """One chunk as one ODE of all its members, with steps they share
-    (``stepping="shared"``): the outputs of :func:`_run_chunk`.
-
-    The step size is controlled by the worst member (the error norm is the
-    largest of the members' RMS norms, so every member meets the tolerances).
-    A member whose state leaves the divergence bound or stops being finite is
-    frozen (its derivative set to zero and its error left out of the norm), so
-    that it cannot stall the others, and is reported as diverged.
-    """
-    errors = coordinates == "errors"
-
-    def start(g, x0, v0):
-        loop = _member(base, g)
-        s0 = loop.initial_state(x0, v0)
-        return ravel_pytree(loop.to_errors(s0) if errors else s0)[0]
-
-    Y0 = jax.vmap(start)(gains, X0, V0)
-    unravel = ravel_pytree(base.initial_state(X0[0], V0[0]))[1]
-    bound = numbers["bound"]
-
-    def field(t, Y, args):
-        def one(g, y):
-            loop = _member(base, g)
-            f = loop.error_field if errors else loop
-            dy = ravel_pytree(f(t, unravel(y), None))[0]
-            alive = jnp.all(jnp.isfinite(y)) & (jnp.max(jnp.abs(y)) <= bound)
-            return jnp.where(alive, dy, 0.0)
-
-        return jax.vmap(one)(gains, Y)
-
-    def norm(scaled):
-        finite = jnp.where(jnp.isfinite(scaled), scaled, 0.0)
-        return jnp.max(jnp.sqrt(jnp.mean(finite**2, axis=-1)))
-
-    def plant(t, Y, args):
-        states = jax.vmap(unravel)(Y)  # x and v are the same in error coordinates
-        return states.x, states.v
-
-    sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(field),
-        solver,
-        numbers["t0"],
-        numbers["t1"],
-        None,
-        Y0,
-        saveat=diffrax.SaveAt(
-            subs=[diffrax.SubSaveAt(ts=ts, fn=plant), diffrax.SubSaveAt(t1=True, fn=plant)]
-        ),
-        stepsize_controller=diffrax.PIDController(
-            rtol=numbers["rtol"], atol=numbers["atol"], norm=norm
-        ),
+    """One chunk as one :class:`~nashseek.core.batched.BatchedLoop` of all its members,
+    solved by :func:`~nashseek.solve` with the steps they share (``stepping="shared"``):
+    the outputs of :func:`_run_chunk`."""
+    loop = BatchedLoop.from_vmapped(lambda g: _member(base, g), gains)
+    sol = solve(
+        loop,
+        loop.initial_state(X0, V0),
+        ts,
+        t0=numbers["t0"],
+        t1=numbers["t1"],
+        solver=solver,
+        rtol=numbers["rtol"],
+        atol=numbers["atol"],
         max_steps=max_steps,
-        throw=False,
+        divergence_bound=numbers["bound"],
+        coordinates=coordinates,
+        save="signals",
     )
-    (xs, vs), (fx, fv) = sol.ys
-    xs, vs = jnp.swapaxes(xs, 0, 1), jnp.swapaxes(vs, 0, 1)  # (B, T, n)
-    fx, fv = fx[0], fv[0]
-    reached = sol.result == diffrax.RESULTS.successful
-    bad_t = ~(jnp.isfinite(xs) & (jnp.abs(xs) <= bound)).all(axis=-1) | ~(
-        jnp.isfinite(vs) & (jnp.abs(vs) <= bound)
-    ).all(axis=-1)  # (B, T): saved times at which a member had left the bound
-    bad_end = ~(jnp.isfinite(fx).all(-1) & jnp.isfinite(fv).all(-1))
-    bad_end |= (jnp.abs(fx) > bound).any(-1) | (jnp.abs(fv) > bound).any(-1)
-    diverged = bad_t.any(axis=1) | bad_end
-    first = jnp.argmax(bad_t, axis=1)
-    t_bad = jnp.where(bad_t.any(axis=1), ts[first], numbers["t1"])
-    failed_code = jnp.where(
-        sol.result == diffrax.RESULTS.max_steps_reached, Outcome.MAX_STEPS, Outcome.FAILED
-    )
-    code = jnp.where(
-        diverged, Outcome.DIVERGED, jnp.where(reached, Outcome.SUCCESS, failed_code)
-    ).astype(jnp.int32)
-    t_final = jnp.where(diverged, t_bad, jnp.where(reached, numbers["t1"], sol.ts[1][0]))
-    steps = jnp.broadcast_to(sol.stats["num_steps"], code.shape)
-    keep = (xs, vs) if save == "trajectories" else (None, None)
-    return keep, fx, fv, code, t_final, steps
+    keep = (sol.x, sol.v) if save == "trajectories" else (None, None)
+    final = sol.final_state
+    return keep, final.x, final.v, sol.result, sol.t_final, sol.num_steps
 
 
 def simulate_batch(

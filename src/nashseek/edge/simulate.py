@@ -19,7 +19,6 @@ from jaxtyping import ArrayLike, Float
 from .._validation import check_choice, check_int, check_real, check_times
 from ..core.closed_loop import ClosedLoop, closed_loop
 from ..core.imex import IMEX
-from ..core.sampled import solve_sampled
 from ..core.solve import Outcome, Solution, imex_obstacle, solve, stiffness
 from ..core.state import State
 from ..domain.game import AbstractGame
@@ -239,7 +238,7 @@ def simulate(
         ``result.stats["save"]`` says which ran.
     sample_period
         Run every controller in discrete time with this period (sampled-data
-        control, exact zero-order hold; see :func:`nashseek.core.sampled.solve_sampled`):
+        control, exact zero-order hold; see :mod:`nashseek.core.sampled`):
         inputs are computed at ``t0 + k·sample_period`` and held, estimators
         advance by their exact discretisation, the plant exactly. No ODE solver
         runs, so ``solver``, ``rtol``, ``atol`` and ``max_steps`` do not apply.
@@ -300,8 +299,9 @@ def simulate(
 
     if sample_period is not None:
         return _simulate_sampled(
-            loop, s0, game, strategy, graph, t0, t1, ts_np, sample_period, divergence_bound, save
-        )
+            loop, s0, game, strategy, graph, t0, t1, ts_np, sample_period, divergence_bound, save,
+            max_steps,
+        )  # fmt: skip
     start = time.perf_counter()
     sol: Solution = jax.block_until_ready(
         solve(
@@ -437,7 +437,9 @@ def _pack(sol, ts_np, strategy, game, graph, stats) -> SimulationResult:
     )
 
 
-def _simulate_sampled(loop, s0, game, strategy, graph, t0, t1, ts_np, sample_period, bound, save):
+def _simulate_sampled(
+    loop, s0, game, strategy, graph, t0, t1, ts_np, sample_period, bound, save, max_steps
+):
     sample_period = check_real("sample_period", sample_period, positive=True)
     if jax.tree_util.tree_leaves(s0.measurement):
         raise InputError(
@@ -447,7 +449,7 @@ def _simulate_sampled(loop, s0, game, strategy, graph, t0, t1, ts_np, sample_per
     try:
         start = time.perf_counter()
         sol = jax.block_until_ready(
-            solve_sampled(
+            solve(
                 loop,
                 s0,
                 ts_np,
@@ -456,6 +458,7 @@ def _simulate_sampled(loop, s0, game, strategy, graph, t0, t1, ts_np, sample_per
                 t1=t1,
                 divergence_bound=bound,
                 save=save,
+                max_steps=max_steps,
             )  # fmt: skip
         )
         wall = time.perf_counter() - start
