@@ -121,7 +121,7 @@ def test_shared_steps_freeze_a_diverging_member_and_go_on():
         ({"x0s": np.zeros(10)}, "nothing to batch"),
         ({"x0s": np.zeros((3, 9))}, "x0s"),
         ({"x0s": np.zeros(10), "gains": {"k1": [1.0, -2.0]}}, "positive"),
-        ({"x0s": np.zeros((2, 10)), "save": "all"}, "save"),
+        ({"x0s": np.zeros((2, 10)), "save": "everything"}, "save"),
     ],
 )
 def test_bad_batches(kwargs, match):

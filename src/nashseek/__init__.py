@@ -22,6 +22,7 @@ from .core.closed_loop import LinearSplit as LinearSplit  # noqa: E402
 from .core.closed_loop import closed_loop as closed_loop  # noqa: E402
 from .core.imex import IMEX as IMEX  # noqa: E402
 from .core.imex import AbstractLinearSplit as AbstractLinearSplit  # noqa: E402
+from .core.options import Save as Save  # noqa: E402
 from .core.solve import Outcome as Outcome  # noqa: E402
 from .core.solve import Solution as Solution  # noqa: E402
 from .core.solve import solve as solve  # noqa: E402

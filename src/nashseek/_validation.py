@@ -11,12 +11,15 @@ values pass through so that constructors can be used under ``jit`` and
 
 from __future__ import annotations
 
+import functools
+import inspect
 import math
 import os
 import tempfile
-from collections.abc import Mapping, Sequence
+import warnings
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import jax
 import numpy as np
@@ -36,6 +39,7 @@ __all__ = [
     "as_real_array",
     "check_times",
     "check_output_dir",
+    "renamed",
 ]
 
 
@@ -263,3 +267,35 @@ def _existing_parent(path: Path) -> Path:
         if parent.exists():
             return parent
     return Path("/")  # pragma: no cover - the root always exists
+
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def renamed(**old_to_new: str) -> Callable[[F], F]:
+    """Accept the old keyword names ``old_to_new`` for one release, with a
+    :class:`DeprecationWarning`; giving both the old and the new name is an error."""
+
+    def decorate(fn: F) -> F:
+        positional = list(inspect.signature(fn).parameters)
+
+        @functools.wraps(fn)
+        def wrapper(*args: Any, **kwargs: Any) -> Any:
+            for old, new in old_to_new.items():
+                if old in kwargs:
+                    if new in kwargs or new in positional[: len(args)]:
+                        raise InputError(
+                            f"give {new}= only ({old}= is its old name, deprecated), not both"
+                        )
+                    warnings.warn(
+                        f"{fn.__name__}({old}=...) is deprecated: use {new}= (the old name "
+                        "will be removed in nashseek 0.4)",
+                        DeprecationWarning,
+                        stacklevel=2,
+                    )
+                    kwargs[new] = kwargs.pop(old)
+            return fn(*args, **kwargs)
+
+        return wrapper  # type: ignore[return-value]
+
+    return decorate

@@ -113,7 +113,9 @@ def solve_sampled(
     :func:`~nashseek.solve`. More than ``max_periods`` periods raise
     :class:`~nashseek.errors.InputError` before anything runs.
     """
-    ts = np.asarray(ts, dtype=np.float64)
+    # t0, t1 and the period set how many periods run: concrete numbers; the saved times
+    # may be traced (a batch passes them to its compiled chunks)
+    ts = jnp.asarray(ts, dtype=jnp.float64)
     t0 = float(t0)
     t1 = float(ts[-1]) if t1 is None else float(t1)
     sample_period = float(sample_period)

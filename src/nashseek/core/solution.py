@@ -13,6 +13,7 @@ from typing import Any
 
 import diffrax
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float, Int
 
@@ -126,6 +127,8 @@ def assemble(
     estimates = dict(saved.get("states", {}))
     estimates.update({k: v for k, v in signals.items() if k not in HELD_SIGNALS})
     num, accepted, rejected = (loop.per_member(jnp.asarray(s)) for s in steps)
+    if solver_result is not None:
+        solver_result = jax.tree_util.tree_map(loop.per_member, solver_result)
     return Solution(
         ts=ts,
         x=saved["x"],

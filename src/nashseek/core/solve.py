@@ -30,12 +30,13 @@ import numpy as np
 from jax.flatten_util import ravel_pytree
 from jaxtyping import ArrayLike, Float
 
-from .._validation import check_choice, is_traced
+from .._validation import is_traced, renamed
 from ..domain.topology import GraphOperator
 from ..errors import InputError
 from .closed_loop import ClosedLoop, LinearSplit
 from .imex import IMEX
 from .loop import AbstractLoop
+from .options import Save, progress_meter
 from .sampled import solve_sampled
 from .solution import Outcome, Solution, assemble, outcome, record
 from .state import State
@@ -81,6 +82,7 @@ def _f64(name: str, value: Any) -> Any:
         raise InputError(f"{name} must be real numbers, got {value!r}") from None
 
 
+@renamed(dt0="dt", progress_meter="progress")
 def solve(
     loop: AbstractLoop,
     state0: State,
@@ -93,11 +95,11 @@ def solve(
     max_steps: int = 200_000,
     divergence_bound: Any = 1e8,
     coordinates: str = "state",
-    progress_meter: diffrax.AbstractProgressMeter | None = None,
-    dt0: Any = None,
+    progress: Any = None,
+    dt: Any = None,
     rtol: Any = 1e-8,
     atol: Any = 1e-10,
-    save: str = "all",
+    save: Any = "all",
     key: Any = None,
     sample_period: Any = None,
 ) -> Solution:
@@ -139,23 +141,27 @@ def solve(
     coordinates
         ``"state"``, or ``"errors"`` to integrate the same dynamics in the
         paper's proof coordinates (see :meth:`~nashseek.ClosedLoop.to_errors`).
-    progress_meter
-        A diffrax progress meter (default none).
-    dt0
-        Initial step size; required with ``diffrax.ConstantStepSize()``, and
-        chosen automatically by adaptive controllers when None.
+    progress
+        True (a tqdm bar), False or None (none), or a diffrax progress meter.
+        (Its old name ``progress_meter=`` works for one more release.)
+    dt
+        Initial step size; required with ``diffrax.ConstantStepSize()`` (and the
+        constant step of a noisy loop), and chosen automatically by adaptive
+        controllers when None. (Its old name ``dt0=`` works for one more release.)
     rtol, atol
         Tolerances of the default controller (ignored when ``controller`` is given).
     save
-        ``"all"`` records the estimator states at ``ts``; ``"signals"`` only
-        ``x``, ``v`` and the signals (``u``, ``y``, the consensus error ...),
-        which is what a large network can afford.
+        ``"all"`` (or ``ns.Save(states=True)``) records the estimator states at
+        ``ts``; ``"signals"`` (``ns.Save(states=False)``) only ``x``, ``v`` and the
+        signals (``u``, ``y``, the consensus error ...), which is what a large network
+        can afford. (The core saves at every time of ``ts``: to keep only the final
+        state, pass ``ts=[t1]``.)
     key
         A ``jax.random`` key for the Brownian path of a noisy measurement
         (``loop.brownian_dim() > 0``); required then, ignored otherwise. The
         same key gives the same path. A noisy loop is an SDE with additive
         noise: by default it runs the ShARK solver (strong order 1.5 for
-        additive noise) with the constant step ``dt0`` on a
+        additive noise) with the constant step ``dt`` on a
         :class:`diffrax.VirtualBrownianTree`, so the path is the same Brownian
         motion whatever the step.
     sample_period
@@ -168,7 +174,7 @@ def solve(
     ts_f64 = _f64("ts", ts)
     if ts_f64.ndim != 1 or ts_f64.shape[0] < 1:
         raise InputError(f"ts must be a non-empty 1-D array of times, got shape {ts_f64.shape}")
-    save = check_choice("save", save, ("all", "signals"))
+    save = _core_save(save)
     if sample_period is not None:
         return solve_sampled(
             loop, state0, ts_f64, sample_period=sample_period, t0=t0, t1=t1,
@@ -177,15 +183,15 @@ def solve(
     times = {
         "t0": _f64("t0", t0),
         "t1": ts_f64[-1] if t1 is None else _f64("t1", t1),
-        "dt0": None if dt0 is None else _f64("dt0", dt0),
+        "dt0": None if dt is None else _f64("dt", dt),
         "bound": _f64("divergence_bound", divergence_bound),
         "rtol": _f64("rtol", rtol),
         "atol": _f64("atol", atol),
     }
     stochastic = loop.brownian_dim() > 0
     if stochastic:
-        if key is None or dt0 is None:
-            raise InputError("a noisy loop needs key= and dt0= (its constant step)")
+        if key is None or dt is None:
+            raise InputError("a noisy loop needs key= and dt= (its constant step)")
         solver = _SHARK if solver is None else solver
         if controller is None:
             controller = _CONSTANT
@@ -194,10 +200,23 @@ def solve(
         solver = _TSIT5 if solver is None else solver
     if isinstance(solver, IMEX):
         solver = _imex_for(loop, solver, coordinates)
-    meter = _NO_METER if progress_meter is None else progress_meter
+    meter = progress_meter(progress)
     return _solve(
         loop, state0, ts_f64, times, solver, controller, meter, max_steps, coordinates, save, key
     )
+
+
+def _core_save(save: Any) -> str:
+    """``"all"`` or ``"signals"`` from a :class:`~nashseek.Save` or a short name."""
+    if isinstance(save, str) and save in ("all", "signals"):
+        return save
+    resolved = Save.of(save)
+    if resolved.states is None or not resolved.trajectories:
+        raise InputError(
+            "save: the core saves at every time of ts, with the estimator states or without "
+            f"them: give 'all', 'signals' or ns.Save(states=True or False), got {save!r}"
+        )
+    return resolved.core
 
 
 def imex_obstacle(loop: AbstractLoop, coordinates: str) -> str | None:
@@ -253,7 +272,6 @@ def _check_factored_graph(split: LinearSplit, loop: ClosedLoop) -> None:
 _TSIT5 = diffrax.Tsit5()
 _SHARK = diffrax.ShARK()
 _CONSTANT = diffrax.ConstantStepSize()
-_NO_METER = diffrax.NoProgressMeter()
 
 
 def _noise_term(loop, start, times, key, solver, errors):

@@ -1,9 +1,12 @@
 """Batches: many simulations of one law structure in one compiled call.
 
-:func:`simulate_batch` vmaps the pure core :func:`~nashseek.solve` over
-initial conditions and gains (any combination), in chunks of a fixed size so
-that memory stays bounded and every chunk reuses one compiled program. A
-member that fails is reported by its index; it never comes back as numbers.
+:func:`simulate_batch` prepares one run (:func:`~nashseek.edge.prepare.prepare`, the same
+checks and defaults as :func:`~nashseek.simulate`) and solves its members in chunks of a
+fixed size, so that memory stays bounded and every chunk reuses one compiled program:
+each chunk is :func:`~nashseek.solve` vmapped over the members (``stepping="independent"``)
+or ``solve`` of one :class:`~nashseek.core.batched.BatchedLoop` (``stepping="shared"``).
+The result is a :class:`~nashseek.SimulationResult` with a leading member axis. A member
+that fails is reported by its index; it never comes back as numbers.
 """
 
 from __future__ import annotations
@@ -11,118 +14,31 @@ from __future__ import annotations
 import time
 import warnings
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import replace
 from typing import Any
 
 import equinox as eqx
 import jax
 import numpy as np
 from jax.flatten_util import ravel_pytree
-from jaxtyping import Float, Int
 from tqdm import tqdm
 
-from .._validation import (
-    as_real_array,
-    check_choice,
-    check_int,
-    check_mapping,
-    check_times,
-)
+from .._validation import as_real_array, check_choice, check_int, check_mapping, renamed
 from ..core.batched import BatchedLoop
-from ..core.closed_loop import closed_loop
 from ..core.imex import IMEX
-from ..core.solve import Outcome, solve
+from ..core.options import Save
+from ..core.solve import solve
 from ..domain.game import AbstractGame
-from ..domain.graph import Graph
 from ..errors import InputError, NashseekWarning
 from ..laws._base import SeekingLaw
-from ..models.measurement import MeasurementNoise
-from ..models.schedule import GraphSchedule
-from .simulate import check_noise_options, check_solver_options, noise_measurement, noise_stats
+from .prepare import DEFAULTS, MAX_SEED, Run, prepare
+from .result import BatchResult, SimulationResult
+from .simulate import pack
 
 __all__ = ["BatchResult", "simulate_batch"]
 
 #: Trajectory memory per chunk when ``chunk_size`` is not given.
 CHUNK_BYTES = 256 * 2**20
-
-
-@dataclass(frozen=True, eq=False)
-class BatchResult:
-    """The results of :func:`simulate_batch`, member ``b`` along the first axis.
-
-    Attributes
-    ----------
-    t : ndarray, shape (T,)
-        Saved times.
-    x, v : ndarray, shape (B, T, n), or None
-        Trajectories (``save="trajectories"``); NaN for failed members.
-    final_x, final_v : ndarray, shape (B, n)
-        States at ``t1``; NaN for failed members.
-    outcome : ndarray of int, shape (B,)
-        :class:`~nashseek.Outcome` code per member.
-    t_final : ndarray, shape (B,)
-        Time each member reached.
-    num_steps : ndarray of int, shape (B,)
-        Solver steps per member.
-    x0s : ndarray, shape (B, n)
-        Initial actions.
-    gains : dict of ndarray, shape (B,)
-        Every gain of the law, per member.
-    stats : dict
-        Wall time, chunking, solver.
-    """
-
-    t: Float[np.ndarray, " T"]
-    x: Float[np.ndarray, "B T n"] | None
-    v: Float[np.ndarray, "B T n"] | None
-    final_x: Float[np.ndarray, "B n"]
-    final_v: Float[np.ndarray, "B n"]
-    outcome: Int[np.ndarray, " B"]
-    t_final: Float[np.ndarray, " B"]
-    num_steps: Int[np.ndarray, " B"]
-    x0s: Float[np.ndarray, "B n"]
-    gains: dict[str, Float[np.ndarray, " B"]]
-    strategy: SeekingLaw
-    game: AbstractGame
-    stats: dict[str, Any] = field(default_factory=dict)
-
-    def __len__(self) -> int:
-        return len(self.outcome)
-
-    @property
-    def ok(self) -> np.ndarray:
-        """Boolean mask of the members that reached ``t1``."""
-        return self.outcome == Outcome.SUCCESS
-
-    @property
-    def failed(self) -> np.ndarray:
-        """Indices of the members that did not reach ``t1``."""
-        return np.flatnonzero(~self.ok)
-
-    def failures(self) -> dict[int, str]:
-        """``{index: what happened}`` for every failed member."""
-        return {
-            int(b): f"{Outcome(int(self.outcome[b])).name.lower()} at t = {self.t_final[b]:.6g}"
-            for b in self.failed
-        }
-
-    def distance_to(self, x_star: Any) -> Float[np.ndarray, "B T"]:
-        """``‖x(t) - x*‖`` per member and time, shape ``(B, T)`` (needs trajectories)."""
-        if self.x is None:
-            raise InputError("distance_to needs trajectories: run with save='trajectories'")
-        x_star = self.game.check_action("x_star", x_star)
-        return np.linalg.norm(self.x - x_star, axis=-1)
-
-    def final_distance_to(self, x_star: Any) -> Float[np.ndarray, " B"]:
-        """``‖x(t1) - x*‖`` per member, shape ``(B,)``."""
-        x_star = self.game.check_action("x_star", x_star)
-        return np.linalg.norm(self.final_x - x_star, axis=-1)
-
-    def __repr__(self) -> str:
-        return (
-            f"BatchResult({self.strategy!r}, B={len(self)}, T={len(self.t)}, "
-            f"failed={len(self.failed)})"
-        )
 
 
 class _BatchLength:
@@ -150,7 +66,7 @@ def _batched_gains(law: SeekingLaw, gains: Any, length: _BatchLength) -> dict[st
     unknown = set(gains) - set(known)
     if unknown:
         raise InputError(
-            f"gains names unknown gain(s) {sorted(unknown)} for the {law.kind} law; its gains "
+            f"gains names unknown gain(s) {sorted(unknown)} for the {law.name} law; its gains "
             f"are {sorted(known)}"
         )
     out = {}
@@ -166,114 +82,132 @@ def _batched_gains(law: SeekingLaw, gains: Any, length: _BatchLength) -> dict[st
     return out
 
 
+def _batched_seeds(seeds: Any, length: _BatchLength) -> np.ndarray | None:
+    """Seeds as int64 (the same key alone and in a batch: no float or uint32 on the way)."""
+    if seeds is None:
+        return None
+    arr = np.asarray(seeds, dtype=object) if not isinstance(seeds, np.ndarray) else seeds
+    flat = np.ravel(arr)
+    ok = arr.ndim <= 1 and all(
+        isinstance(s, int | np.integer) and not isinstance(s, bool | np.bool_) for s in flat
+    )
+    if not ok or any(not 0 <= int(s) <= MAX_SEED for s in flat):
+        raise InputError(
+            "seeds must be integers in [0, 2**63 - 1], one per member (shape (B,)) or one "
+            f"shared, got {seeds!r}"
+        )
+    out = np.asarray([int(s) for s in flat], dtype=np.int64).reshape(arr.shape)
+    if out.ndim == 1:
+        length.add("seeds", out.size, "entries")
+    return out
+
+
 def _member(base, gain_values):
     """The chunk's loop with one member's gains."""
     return eqx.tree_at(lambda lp: lp.law, base, base.law.with_gains(**gain_values))
 
 
 @eqx.filter_jit
-def _run_chunk(base, gains, X0, V0, seeds, ts, numbers, solver, max_steps, coordinates, save):
+def _run_chunk(base, gains, X0, V0, seeds, init, ts, numbers, static):
     """One chunk: ``solve`` vmapped over gain sets, initial states and seeds
     (compiled once per law structure, chunk size and number of saved times)."""
+    options, sampled = static
 
     def one(gain_values, x0, v0, seed):
         loop = _member(base, gain_values)
-        sol = solve(
-            loop,
-            loop.initial_state(x0, v0),
-            ts,
-            t0=numbers["t0"],
-            t1=numbers["t1"],
-            solver=solver,
-            rtol=numbers["rtol"],
-            atol=numbers["atol"],
-            max_steps=max_steps,
-            divergence_bound=numbers["bound"],
-            coordinates=coordinates,
-            key=None if seed is None else jax.random.key(seed),
-            dt0=numbers.get("dt"),
-            save="signals",  # a batch keeps x and v at most, never the estimate matrices
-        )
-        keep = (sol.x, sol.v) if save == "trajectories" else (None, None)
-        final = sol.final_state
-        return keep, final.x, final.v, sol.result, sol.t_final, sol.num_steps
+        key = None if seed is None else jax.random.key(seed)
+        return solve(loop, loop.initial_state(x0, v0, init), ts, **_options(options, numbers,
+                     sampled), key=key)  # fmt: skip
 
     return jax.vmap(one)(gains, X0, V0, seeds)
 
 
 @eqx.filter_jit
-def _run_chunk_shared(base, gains, X0, V0, ts, numbers, solver, max_steps, coordinates, save):
+def _run_chunk_shared(base, gains, X0, V0, init, ts, numbers, static):
     """One chunk as one :class:`~nashseek.core.batched.BatchedLoop` of all its members,
-    solved by :func:`~nashseek.solve` with the steps they share (``stepping="shared"``):
-    the outputs of :func:`_run_chunk`."""
+    solved by :func:`~nashseek.solve` with the steps they share (``stepping="shared"``)."""
+    options, sampled = static
     loop = BatchedLoop.from_vmapped(lambda g: _member(base, g), gains)
-    sol = solve(
-        loop,
-        loop.initial_state(X0, V0),
-        ts,
-        t0=numbers["t0"],
-        t1=numbers["t1"],
-        solver=solver,
-        rtol=numbers["rtol"],
-        atol=numbers["atol"],
-        max_steps=max_steps,
-        divergence_bound=numbers["bound"],
-        coordinates=coordinates,
-        save="signals",
-    )
-    keep = (sol.x, sol.v) if save == "trajectories" else (None, None)
-    final = sol.final_state
-    return keep, final.x, final.v, sol.result, sol.t_final, sol.num_steps
+    return solve(loop, loop.initial_state(X0, V0, init), ts, **_options(options, numbers,
+                 sampled))  # fmt: skip
 
 
+def _options(options: tuple, numbers: dict[str, Any], sampled: tuple | None) -> dict[str, Any]:
+    """The solve options of a chunk: the static ones, the numbers as traced leaves, and a
+    sample period with its horizon as concrete numbers (they set how many periods run)."""
+    out = dict(options)
+    if sampled is not None:
+        t0, t1, period = sampled
+        return {**out, "t0": t0, "t1": t1, "sample_period": period}
+    return {**out, **numbers}
+
+
+def _static_options(run: Run) -> tuple:
+    """The hashable (static) solve options of a run."""
+    opts = run.solve_options()
+    for name in ("t0", "t1", "rtol", "atol", "divergence_bound", "dt", "key", "sample_period"):
+        opts.pop(name, None)
+    return tuple(sorted(opts.items(), key=lambda kv: kv[0]))
+
+
+@renamed(strategy="law")
 def simulate_batch(
     game: AbstractGame,
-    strategy: SeekingLaw,
+    law: SeekingLaw,
     x0s: Any,
     t1: float,
     *,
     gains: Mapping[str, Any] | None = None,
-    graph: Graph | GraphSchedule | None = None,
+    graph: Any = None,
     v0s: Any = None,
     ts: Any = None,
+    init: dict[str, Any] | None = None,
     t0: float = 0.0,
     n_points: int = 101,
     solver: Any = None,
-    rtol: float = 1e-8,
-    atol: float = 1e-10,
-    max_steps: int = 200_000,
-    divergence_bound: float = 1e8,
-    coordinates: str = "state",
-    save: str = "trajectories",
+    rtol: float = DEFAULTS["rtol"],
+    atol: float = DEFAULTS["atol"],
+    max_steps: int = DEFAULTS["max_steps"],
+    divergence_bound: float = DEFAULTS["divergence_bound"],
+    coordinates: str = DEFAULTS["coordinates"],
+    save: Save | str = "trajectories",
     chunk_size: int | None = None,
     progress: bool | None = None,
-    noise: MeasurementNoise | None = None,
+    measurement: Any = None,
+    actuator: Any = None,
+    noise: Any = None,
     seeds: Any = None,
     dt: float | None = None,
+    sample_period: float | None = None,
     stepping: str = "independent",
-) -> BatchResult:
+) -> SimulationResult:
     """Simulate many initial conditions and gain sets in one compiled call.
 
     The batch size ``B`` is the length of every batched argument: ``x0s`` of
-    shape ``(B, n)`` (or ``(n,)``, shared), ``v0s`` likewise, and each entry
-    of ``gains`` an array of shape ``(B,)`` (or a number, shared). Members run
-    in chunks of ``chunk_size``; each chunk is one vmapped :func:`~nashseek.solve`,
-    and every chunk (the last one padded) reuses the same compiled program.
+    shape ``(B, n)`` (or ``(n,)``, shared), ``v0s`` likewise, each entry of
+    ``gains`` an array of shape ``(B,)`` (or a number, shared) and ``seeds``.
+    Members run in chunks of ``chunk_size``; each chunk is one vmapped
+    :func:`~nashseek.solve`, and every chunk (the last one padded) reuses the
+    same compiled program.
 
     Parameters
     ----------
-    game, strategy, graph, t1, ts, t0, n_points
-        As for :func:`nashseek.simulate`.
+    game, law, graph, t1, ts, t0, n_points, init
+        As for :func:`nashseek.simulate` (``init`` is shared by the members).
     solver, rtol, atol, max_steps, divergence_bound, coordinates
-        As for :func:`nashseek.simulate`.
+        As for :func:`nashseek.simulate` (a batch does not run the IMEX solver).
+    measurement, actuator, sample_period
+        As for :func:`nashseek.simulate`, shared by the members.
     x0s, v0s
         Initial actions and velocities, ``(B, n)`` or ``(n,)``.
     gains
         Gains to vary by name (the paper's names), e.g. ``{"k1": np.geomspace(1, 10, B)}``;
         the law's other gains are shared.
     save
-        ``"trajectories"`` keeps ``x`` and ``v`` at every saved time; ``"final"``
-        keeps only the final states, for batches too large to hold.
+        What to keep, as for :func:`nashseek.simulate` (an :class:`~nashseek.Save` or a
+        short name): by default ``"trajectories"`` (``x``, ``v`` and the signals at
+        every saved time, no estimator states); ``"final"`` keeps only the final
+        states, for batches too large to hold.
     chunk_size
         Members per compiled call; by default as many as fit in about 256 MB of
         trajectories.
@@ -285,99 +219,135 @@ def simulate_batch(
     stepping
         ``"independent"`` (default): every member is its own vmapped
         :func:`~nashseek.solve`, with its own steps. ``"shared"``: each chunk
-        is one ODE of all its members with the same steps, chosen so that the
-        worst member meets ``rtol`` and ``atol``; fewer, wider operations per
-        step, so faster where members need similar steps (about 1.9× on the
-        paper's example, see ``docs/performance.md``), and every member takes
-        as many steps as the hardest one. A member that diverges is frozen and
-        reported; the others go on. Not for noisy runs.
+        is one :class:`~nashseek.core.batched.BatchedLoop` of all its members,
+        solved by ``solve`` with the same steps, chosen so that the worst member
+        meets ``rtol`` and ``atol``: fewer, wider operations per step, so faster
+        where members need similar steps (see ``docs/performance.md``), and every
+        member takes as many steps as the hardest one. It steps on every switch of a
+        :class:`~nashseek.GraphSchedule`, as ``simulate`` does. A member that
+        diverges is frozen and reported; the others go on. Not for noisy runs.
     seeds
-        Seeds of the members' Brownian paths, non-negative integers of shape
-        ``(B,)`` (or one, shared); by default ``0, 1, ..., B-1``, so that every
-        member sees its own noise. Member ``b`` equals
+        Seeds of the members' Brownian paths, integers in ``[0, 2**63 - 1]`` of
+        shape ``(B,)`` (or one, shared); by default ``0, 1, ..., B-1``, so that
+        every member sees its own noise. Member ``b`` equals
         ``ns.simulate(..., noise=noise, key=seeds[b])``.
 
     Returns
     -------
-    BatchResult
-        Failed members are listed by index (:attr:`BatchResult.failed`) with a
-        :class:`~nashseek.errors.NashseekWarning`; their numbers are NaN.
+    SimulationResult
+        Every array with a leading member axis ``B`` (``result[b]`` is member ``b``).
+        Failed members are listed by index (:attr:`~nashseek.SimulationResult.failed`)
+        with a :class:`~nashseek.errors.NashseekWarning`; their numbers are NaN.
     """
-    t0, t1, ts_np = check_times(t0, t1, ts, n_points)
-    base = closed_loop(
-        game, strategy, graph, measurement=noise_measurement(noise, None), horizon=t1
-    )
-    n = game.n
+    if not isinstance(law, SeekingLaw):
+        raise InputError(
+            "law must be a seeking law such as ns.observer_based(k1=..., k2=..., k3=...), "
+            f"got {type(law).__name__}"
+        )
+    n = game.n if isinstance(game, AbstractGame) else None
     length = _BatchLength()
-    batched = _batched_gains(strategy, gains, length)
-    noisy = base.brownian_dim() > 0
-    if seeds is not None:
-        seeds = as_real_array("seeds", seeds, what="non-negative integer seeds of shape (B,)")
-        if seeds.ndim > 1 or np.any(seeds < 0) or np.any(seeds != np.round(seeds)):
-            raise InputError(
-                f"seeds must be non-negative integers of shape (B,) or one integer, got {seeds!r}"
-            )
-        if seeds.ndim == 1:
-            length.add("seeds", seeds.size, "entries")
-    x0s = as_real_array("x0s", x0s, what=f"initial actions of shape (B, {n}) or ({n},)")
-    v0s = np.zeros(n) if v0s is None else as_real_array("v0s", v0s, what="initial velocities")
-    for name, arr in (("x0s", x0s), ("v0s", v0s)):
-        if arr.shape[-1:] != (n,) or arr.ndim not in (1, 2):
-            raise InputError(f"{name} must have shape (B, {n}) or ({n},), got {arr.shape}")
-        if arr.ndim == 2:
-            length.add(name, arr.shape[0], "rows")
+    batched = _batched_gains(law, gains, length)
+    seeds_arr = _batched_seeds(seeds, length)
+    X0, V0 = _initial_states(x0s, v0s, n, length)
     if length.size is None:
         raise InputError(
             "nothing to batch: give x0s of shape (B, n) or gains as arrays of shape (B,)"
         )
     size = length.size
-    solver_obj, rtol, atol, max_steps, divergence_bound, coordinates = check_solver_options(
-        solver, rtol, atol, max_steps, divergence_bound, coordinates, stochastic=noisy
-    )
-    if isinstance(solver_obj, IMEX):
+    stepping = check_choice("stepping", stepping, ("independent", "shared"))
+    run = prepare(
+        game, law, X0[0], t1, graph=graph, v0=V0[0], ts=ts, init=init, t0=t0,
+        n_points=n_points, solver=solver, rtol=rtol, atol=atol, max_steps=max_steps,
+        divergence_bound=divergence_bound, coordinates=coordinates, measurement=measurement,
+        actuator=actuator, save=save, sample_period=sample_period, noise=noise,
+        key=0, dt=dt, members=size, auto_imex=False,
+    )  # fmt: skip
+    if isinstance(run.solver, IMEX):
         raise InputError(
             "solver='imex' runs single simulations (ns.simulate) of large networks; "
             "simulate_batch does not run it: use an explicit or implicit diffrax solver"
         )
-    s0 = base.initial_state(np.broadcast_to(x0s, (size, n))[0])
-    _, dt = check_noise_options(base, s0, 0, dt, t0, t1, max_steps)
-    save = check_choice("save", save, ("trajectories", "final"))
-    stepping = check_choice("stepping", stepping, ("independent", "shared"))
-    if stepping == "shared" and noisy:
+    if stepping == "shared" and run.noisy:
         raise InputError(
             "stepping='shared' runs deterministic batches; a noisy batch steps each member "
             "on its own Brownian path: use stepping='independent'"
         )
+    if progress is not None and not isinstance(progress, bool):
+        raise InputError(f"progress must be True, False or None, got {progress!r}")
+    chunk_size = _chunk_size(run, size, chunk_size)
+    all_gains = {
+        k: np.broadcast_to(batched.get(k, v), (size,)).astype(float)
+        for k, v in law.gains().items()
+    }
+    if not run.noisy:
+        seeds_all = None
+    elif seeds_arr is None:
+        seeds_all = np.arange(size, dtype=np.int64)
+    else:
+        seeds_all = np.broadcast_to(seeds_arr, (size,))
+    sol, wall, chunks = _solve_chunks(
+        run, all_gains, X0, V0, seeds_all, chunk_size, stepping, progress
+    )
+    stats = {
+        **run.stats((sol.num_steps, sol.num_accepted_steps, sol.num_rejected_steps), wall),
+        "stepping": stepping,
+        "chunk_size": chunk_size,
+        "chunks": chunks,
+        **({} if seeds_all is None else {"seeds": seeds_all.tolist()}),
+    }
+    for name in ("num_steps", "num_accepted_steps", "num_rejected_steps"):
+        stats.pop(name)
+    result = _failed_as_nan(pack(sol, run, graph, stats), all_gains, X0)
+    if not result.ok.all():
+        bad = ~result.ok
+        shown = dict(list(result.failures().items())[:5])
+        warnings.warn(
+            f"{int(bad.sum())} of {size} batch members did not reach t1 = {run.t1:g} (their "
+            f"numbers are NaN); e.g. {shown}. See SimulationResult.failures().",
+            NashseekWarning,
+            stacklevel=3,
+        )
+    return result
+
+
+def _initial_states(x0s: Any, v0s: Any, n: int | None, length: _BatchLength):
+    """``X0`` and ``V0`` of shape ``(B, n)`` once ``B`` is known (broadcast later)."""
+    what = f"initial actions of shape (B, {n}) or ({n},)"
+    x0s = as_real_array("x0s", x0s, what=what)
+    v0s = np.zeros(x0s.shape[-1:]) if v0s is None else as_real_array(
+        "v0s", v0s, what="initial velocities")  # fmt: skip
+    for name, arr in (("x0s", x0s), ("v0s", v0s)):
+        if (n is not None and arr.shape[-1:] != (n,)) or arr.ndim not in (1, 2):
+            raise InputError(f"{name} must have shape (B, {n}) or ({n},), got {arr.shape}")
+        if arr.ndim == 2:
+            length.add(name, arr.shape[0], "rows")
+    size = length.size or 1
+    return np.broadcast_to(x0s, (size, x0s.shape[-1])), np.broadcast_to(v0s, (size, v0s.shape[-1]))
+
+
+def _chunk_size(run: Run, size: int, chunk_size: Any) -> int:
     # bytes per member inside a compiled chunk: the saved signals (x, v, u, u_applied,
     # w_hat and the consensus error) at every saved time, plus the solver's working copies
     # of the whole state (estimate matrices included: about a dozen stages and buffers)
-    state_size = int(ravel_pytree(s0)[0].size)
-    per_member = 8 * (ts_np.size * (5 * n + 1) + 12 * state_size)
+    n = run.loop.game.n
+    state_size = int(ravel_pytree(run.state0)[0].size)
+    kept = state_size if run.save.states else 5 * n + 1
+    per_member = 8 * (run.ts.size * kept + 12 * state_size)
     if chunk_size is None:
         chunk_size = int(max(1, min(size, CHUNK_BYTES // max(per_member, 1))))
-    chunk_size = min(check_int("chunk_size", chunk_size, minimum=1), size)
-    if progress is not None and not isinstance(progress, bool):
-        raise InputError(f"progress must be True, False or None, got {progress!r}")
+    return min(check_int("chunk_size", chunk_size, minimum=1), size)
 
-    # every member's full gain set, x0 and v0
-    all_gains = {
-        k: np.broadcast_to(batched.get(k, v), (size,)).astype(float)
-        for k, v in strategy.gains().items()
-    }
-    X0 = np.broadcast_to(x0s, (size, n))
-    V0 = np.broadcast_to(v0s, (size, n))
-    if not noisy:
-        seeds_all = None
-    elif seeds is None:
-        seeds_all = np.arange(size, dtype=np.uint32)
-    else:
-        seeds_all = np.broadcast_to(seeds, (size,)).astype(np.uint32)
 
-    numbers = {k: np.float64(v) for k, v in (("t0", t0), ("t1", t1), ("rtol", rtol),
-               ("atol", atol), ("bound", divergence_bound))}  # fmt: skip
-    if dt is not None:
-        numbers["dt"] = np.float64(dt)
-    static = (solver_obj, max_steps, coordinates, save)
+def _solve_chunks(run, all_gains, X0, V0, seeds_all, chunk_size, stepping, progress):
+    """Every chunk's vmapped solution, concatenated: ``(solution, wall time, chunks)``."""
+    size = X0.shape[0]
+    ts = run.ts if run.save.trajectories else np.asarray([run.t1])
+    numbers = {k: np.float64(v) for k, v in (("t0", run.t0), ("t1", run.t1), ("rtol", run.rtol),
+               ("atol", run.atol), ("divergence_bound", run.divergence_bound))}  # fmt: skip
+    if run.dt is not None:
+        numbers["dt"] = np.float64(run.dt)
+    sampled = None if run.sample_period is None else (run.t0, run.t1, run.sample_period)
+    static = (_static_options(run), sampled)
     chunks = range(0, size, chunk_size)
     show = len(chunks) > 1 if progress is None else progress
     parts = []
@@ -386,54 +356,38 @@ def simulate_batch(
         idx = np.minimum(np.arange(lo, lo + chunk_size), size - 1)  # pad the last chunk
         chunk_gains = {k: v[idx] for k, v in all_gains.items()}
         if stepping == "shared":
-            out = _run_chunk_shared(base, chunk_gains, X0[idx], V0[idx], ts_np, numbers, *static)
-        else:
-            seeds_chunk = None if seeds_all is None else seeds_all[idx]
-            out = _run_chunk(
-                base, chunk_gains, X0[idx], V0[idx], seeds_chunk, ts_np, numbers, *static
+            out = _run_chunk_shared(
+                run.loop, chunk_gains, X0[idx], V0[idx], run.init, ts, numbers, static
             )
-        out = jax.tree_util.tree_map(np.asarray, out)
-        take = slice(0, min(chunk_size, size - lo))
-        parts.append(jax.tree_util.tree_map(lambda a, take=take: a[take], out))
+        else:
+            seeds = None if seeds_all is None else seeds_all[idx]
+            out = _run_chunk(
+                run.loop, chunk_gains, X0[idx], V0[idx], seeds, run.init, ts, numbers, static
+            )
+        take = min(chunk_size, size - lo)
+        parts.append(jax.tree_util.tree_map(lambda a, take=take: np.asarray(a)[:take], out))
     wall = time.perf_counter() - start
-    (xs, vs), fx, fv, outcome, t_final, steps = jax.tree_util.tree_map(
-        lambda *a: np.concatenate(a), *parts
+    sol = jax.tree_util.tree_map(lambda *a: np.concatenate(a), *parts)
+    return sol, wall, len(chunks)
+
+
+def _failed_as_nan(result: SimulationResult, gains: dict, X0: np.ndarray) -> SimulationResult:
+    """Failed members' numbers as NaN (they never come back as numbers), and the members'
+    gains and initial actions."""
+    bad = ~np.asarray(result.ok)
+
+    def nan(a):
+        if a is None:
+            return None
+        a = np.array(a, dtype=float)
+        a[bad] = np.nan
+        return a
+
+    arrays = ("x", "v", "u", "u_applied", "w_hat", "final_x", "final_v")
+    return replace(
+        result,
+        **{name: nan(getattr(result, name)) for name in arrays},
+        estimates={k: nan(a) for k, a in result.estimates.items()},
+        gains={k: np.array(v) for k, v in gains.items()},
+        x0=np.array(X0),
     )
-    outcome = outcome.astype(int)
-    bad = outcome != Outcome.SUCCESS
-    fx, fv = np.where(bad[:, None], np.nan, fx), np.where(bad[:, None], np.nan, fv)
-    if xs is not None:
-        xs = np.where(bad[:, None, None], np.nan, xs)
-        vs = np.where(bad[:, None, None], np.nan, vs)
-    result = BatchResult(
-        t=ts_np,
-        x=xs,
-        v=vs,
-        final_x=fx,
-        final_v=fv,
-        outcome=outcome,
-        t_final=t_final,
-        num_steps=steps.astype(int),
-        x0s=np.array(X0),
-        gains={k: np.array(v) for k, v in all_gains.items()},
-        strategy=strategy,
-        game=game,
-        stats={
-            "solver": type(solver_obj).__name__,
-            "stepping": stepping,
-            "chunk_size": chunk_size,
-            "chunks": len(chunks),
-            "wall_time_s": wall,
-            **noise_stats(base, dt),
-            **({} if seeds_all is None else {"seeds": seeds_all.tolist()}),
-        },
-    )
-    if bad.any():
-        shown = dict(list(result.failures().items())[:5])
-        warnings.warn(
-            f"{int(bad.sum())} of {size} batch members did not reach t1 = {t1:g} (their "
-            f"numbers are NaN); e.g. {shown}. See BatchResult.failures().",
-            NashseekWarning,
-            stacklevel=2,
-        )
-    return result

@@ -1,146 +1,67 @@
 """Simulation: the NumPy edge around the pure :func:`~nashseek.solve`.
 
-:func:`simulate` validates its arguments, assembles the closed loop, calls
-:func:`~nashseek.solve`, turns a failed solve into a typed exception and packs
-the arrays into a :class:`~nashseek.SimulationResult`.
+:func:`simulate` prepares the run (:func:`~nashseek.edge.prepare.prepare`: every check, the
+closed loop, the solver), calls :func:`~nashseek.solve`, turns a failed solve into a typed
+exception and packs the arrays into a :class:`~nashseek.SimulationResult`.
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from typing import Any, cast
+from typing import Any
 
 import diffrax
 import jax
 import numpy as np
 from jaxtyping import ArrayLike, Float
 
-from .._validation import check_choice, check_int, check_real, check_times
-from ..core.closed_loop import ClosedLoop, closed_loop
-from ..core.imex import IMEX
-from ..core.solve import Outcome, Solution, imex_obstacle, solve, stiffness
+from .._validation import renamed
+from ..core.closed_loop import ClosedLoop
+from ..core.options import Save
+from ..core.solution import Outcome, Solution
+from ..core.solve import solve
 from ..core.state import State
 from ..domain.game import AbstractGame
 from ..domain.graph import Graph
-from ..domain.topology import GraphOperator
 from ..errors import InputError, SimulationDivergedError, SimulationError
 from ..laws._base import SeekingLaw
 from ..models.actuator import AbstractActuator
 from ..models.measurement import AbstractMeasurement, MeasurementNoise
 from ..models.schedule import GraphSchedule
+from .prepare import (
+    DEFAULTS,
+    SOLVERS,
+    Run,
+    as_key,
+    choose_solver,
+    noise_measurement,
+    noise_options,
+    noise_stats,
+    prepare,
+    resolve_solver,
+)
 from .result import SimulationResult
 
-__all__ = ["simulate", "resolve_solver"]
+#: (the TOML planner's name for it, until it prepares its runs with ``prepare``)
+check_noise_options = noise_options
 
-#: Solvers that can be named by string, e.g. ``solver="kvaerno5"``.
-SOLVERS = {
-    "tsit5": diffrax.Tsit5,
-    "dopri5": diffrax.Dopri5,
-    "dopri8": diffrax.Dopri8,
-    "bosh3": diffrax.Bosh3,
-    "heun": diffrax.Heun,
-    "kvaerno3": diffrax.Kvaerno3,
-    "kvaerno4": diffrax.Kvaerno4,
-    "kvaerno5": diffrax.Kvaerno5,
-    "imex": IMEX,
-}
-
-#: ``solver=None`` picks the structured IMEX solver when an explicit one would need
-#: more steps than this (the consensus term's stiffness over the horizon) ...
-AUTO_IMEX_STEPS = 20_000
-#: ... on a network of at least this many players (below it explicit steps are cheap)
-AUTO_IMEX_PLAYERS = 20
+__all__ = [
+    "simulate",
+    "resolve_solver",
+    "choose_solver",
+    "raise_for_outcome",
+    "SOLVERS",
+    "as_key",
+    "noise_measurement",
+    "noise_stats",
+]
 
 
-#: Estimator-state numbers (times × states) above which ``save="auto"`` keeps only signals:
-#: 10⁶ numbers, 8 MB (the paper's example saves 5·10⁴; 100 scalar players at 101 times, 10⁶).
-AUTO_SAVE_LIMIT = 10**6
-
-
-def resolve_solver(solver: Any) -> diffrax.AbstractSolver:
-    """A diffrax solver from an instance, ``None`` (Tsit5) or a name in :data:`SOLVERS`."""
-    if solver is None or (isinstance(solver, str) and solver.lower() == "auto"):
-        return diffrax.Tsit5()
-    if isinstance(solver, str):
-        try:
-            return SOLVERS[solver.lower()]()
-        except KeyError:
-            raise InputError(
-                f"solver {solver!r} is not known; use 'auto' or one of {sorted(SOLVERS)}, "
-                "or pass a diffrax solver instance"
-            ) from None
-    if isinstance(solver, diffrax.AbstractSolver):
-        return solver
-    raise InputError(
-        f"solver must be a diffrax solver, a solver name or None, got {type(solver).__name__}"
-    )
-
-
-def choose_solver(loop: ClosedLoop, t0: float, t1: float, coordinates: str) -> tuple[Any, str]:
-    """The solver ``solver=None`` (``"auto"``) runs, and why.
-
-    The structured :class:`~nashseek.IMEX` solver where the law has a stiff
-    linear part on a fixed graph (the consensus of the distributed laws), the
-    loop is a deterministic ODE in state coordinates, the network has at least
-    :data:`AUTO_IMEX_PLAYERS` players, and an explicit solver would need more
-    than :data:`AUTO_IMEX_STEPS` steps: about ``ρ (t1 - t0) / 3.5`` with
-    ``ρ = k λ_max(L ⊗ I + A_0) <= k (2 d_max + a_max)`` the fastest consensus
-    mode. Tsit5 otherwise.
-    """
-    gain = getattr(loop.law.gradient_info, "gain", None)
-    if gain is None or imex_obstacle(loop, coordinates) is not None:
-        return diffrax.Tsit5(), "explicit (Tsit5): no stiff linear part to treat implicitly"
-    assert isinstance(loop.graph, GraphOperator)  # (no obstacle: a fixed graph)
-    weights = np.asarray(loop.graph.weights)
-    degree = np.asarray(loop.graph.degree)
-    rho = float(gain) * (2.0 * float(degree.max()) + float(weights.max(initial=0.0)))
-    steps = rho * (t1 - t0) / 3.5
-    players = loop.game.n_players
-    if steps > AUTO_IMEX_STEPS and players >= AUTO_IMEX_PLAYERS:
-        return IMEX(), (
-            f"IMEX: the consensus term is stiff (fastest mode <= {rho:.3g}, about "
-            f"{steps:.2g} explicit steps) on {players} players"
-        )
-    return diffrax.Tsit5(), (
-        f"explicit (Tsit5): about {steps:.2g} explicit steps on {players} players "
-        f"(IMEX from {AUTO_IMEX_STEPS} steps on {AUTO_IMEX_PLAYERS} players)"
-    )
-
-
-def check_imex(loop: ClosedLoop, solver: Any, coordinates: str) -> None:
-    """Raise :class:`InputError` unless the IMEX solver can run this loop."""
-    if isinstance(solver, IMEX):
-        obstacle = imex_obstacle(loop, coordinates)
-        if obstacle is not None:
-            raise InputError(obstacle)
-
-
-def check_solver_options(
-    solver, rtol, atol, max_steps, divergence_bound, coordinates, *, stochastic=False
-):
-    """The solver and its options, validated (shared by simulate and simulate_batch)."""
-    if stochastic:
-        if solver is not None and not isinstance(solver, diffrax.AbstractSolver):
-            raise InputError(
-                f"a noisy run needs a diffrax SDE solver instance (default ShARK), got {solver!r}"
-            )
-        resolved = diffrax.ShARK() if solver is None else solver
-    else:
-        resolved = resolve_solver(solver)
-    return (
-        resolved,
-        check_real("rtol", rtol, positive=True),
-        check_real("atol", atol, positive=True),
-        check_int("max_steps", max_steps, minimum=1),
-        check_real("divergence_bound", divergence_bound, positive=True),
-        check_choice("coordinates", coordinates, ("state", "errors")),
-    )
-
-
+@renamed(strategy="law")
 def simulate(
     game: AbstractGame,
-    strategy: SeekingLaw,
+    law: SeekingLaw,
     x0: Float[ArrayLike, " n"] | Sequence[float],
     t1: float,
     *,
@@ -151,15 +72,15 @@ def simulate(
     t0: float = 0.0,
     n_points: int = 1001,
     solver: Any = None,
-    rtol: float = 1e-8,
-    atol: float = 1e-10,
-    max_steps: int = 200_000,
-    divergence_bound: float = 1e8,
-    coordinates: str = "state",
-    progress: bool = False,
+    rtol: float = DEFAULTS["rtol"],
+    atol: float = DEFAULTS["atol"],
+    max_steps: int = DEFAULTS["max_steps"],
+    divergence_bound: float = DEFAULTS["divergence_bound"],
+    coordinates: str = DEFAULTS["coordinates"],
+    progress: Any = False,
     measurement: AbstractMeasurement | None = None,
     actuator: AbstractActuator | None = None,
-    save: str = "auto",
+    save: Save | str = "auto",
     sample_period: float | None = None,
     noise: MeasurementNoise | None = None,
     key: Any = 0,
@@ -171,8 +92,10 @@ def simulate(
     ----------
     game
         The game (:class:`~nashseek.Game` or :class:`~nashseek.QuadraticGame`).
-    strategy
-        A seeking law, e.g. ``ns.observer_based(k1=1, k2=2, k3=3)``.
+    law
+        A seeking law, e.g. ``ns.observer_based(k1=1, k2=2, k3=3)``, or one composed
+        from parts of your own (:class:`~nashseek.SeekingLaw`). (Its old name
+        ``strategy=`` works for one more release, with a :class:`DeprecationWarning`.)
     x0
         Initial actions, shape ``(n,)`` with ``n = sum(game.dims)``.
     t1
@@ -220,7 +143,8 @@ def simulate(
         (theorem-sized) gains this avoids the cancellation of huge terms such
         as ``k4 (z - x)``, so stiff solvers can take long steps.
     progress
-        Show a progress bar (tqdm) during the solve.
+        True shows a progress bar (tqdm) during the solve; a diffrax progress meter
+        (e.g. ``diffrax.TextProgressMeter()``) is used as it is.
     measurement
         What the law sees of ``(x, v)``: an :class:`~nashseek.AbstractMeasurement`
         (default: the exact values).
@@ -229,19 +153,21 @@ def simulate(
         :class:`~nashseek.AbstractActuator` (default: exactly the command). The
         result records both ``u`` (commanded) and ``u_applied``.
     save
-        ``"all"`` records every estimator state at the saved times;
-        ``"signals"`` only ``x``, ``v`` and the signals (``u``, the filter
-        output ``y``, the consensus error ``max_i ‖z_i - x‖``), for large
-        networks; ``"auto"`` (default) records the estimator states only where
-        they take at most 10⁶ numbers (8 MB) over the saved times, so a large
-        network keeps its estimate matrices only when asked (``save="all"``).
-        ``result.stats["save"]`` says which ran.
+        What to keep (an :class:`~nashseek.Save`, or its short name): ``"all"``
+        records every estimator state at the saved times; ``"signals"`` only
+        ``x``, ``v`` and the signals (``u``, the filter output ``y``, the
+        consensus error ``max_i ‖z_i - x‖``), for large networks; ``"auto"``
+        (default) records the estimator states only where they take at most 10⁶
+        numbers (8 MB) over the saved times, so a large network keeps its estimate
+        matrices only when asked (``save="all"``); ``"final"`` the final state
+        only. ``result.stats["save"]`` says which ran.
     sample_period
         Run every controller in discrete time with this period (sampled-data
         control, exact zero-order hold; see :mod:`nashseek.core.sampled`):
         inputs are computed at ``t0 + k·sample_period`` and held, estimators
         advance by their exact discretisation, the plant exactly. No ODE solver
-        runs, so ``solver``, ``rtol``, ``atol`` and ``max_steps`` do not apply.
+        runs, so ``solver``, ``rtol`` and ``atol`` do not apply; ``max_steps``
+        bounds the number of periods.
     noise
         Measurement noise (:class:`~nashseek.MeasurementNoise`), the same as
         ``measurement=noise``. The run is then a stochastic differential
@@ -258,7 +184,8 @@ def simulate(
         ``ρ`` an estimate of the spectral radius of the field's Jacobian at
         the start, so that the explicit SDE solver stays stable). With
         ``solver`` an SDE solver of diffrax may be chosen (default ShARK,
-        strong order 1.5 for additive noise).
+        strong order 1.5 for additive noise). Elsewhere the initial step of the
+        adaptive solver (chosen automatically by default).
 
     Returns
     -------
@@ -275,231 +202,61 @@ def simulate(
     SimulationError
         If the solver runs out of steps (often a sign of stiffness).
     """
-    t0, t1, ts_np = check_times(t0, t1, ts, n_points)
-    measurement = noise_measurement(noise, measurement)
-    loop: ClosedLoop = closed_loop(
-        game, strategy, graph, measurement=measurement, actuator=actuator, horizon=t1
-    )
-    s0: State = loop.initial_state(x0, v0, init)
-    solver_obj, rtol, atol, max_steps, divergence_bound, coordinates = check_solver_options(
-        solver, rtol, atol, max_steps, divergence_bound, coordinates, stochastic=_noisy(loop)
-    )
-    reason = "as given"
-    if (solver is None or solver == "auto") and not _noisy(loop) and sample_period is None:
-        solver_obj, reason = choose_solver(loop, t0, t1, coordinates)
-    check_imex(loop, solver_obj, coordinates)
-    key_arr, dt = check_noise_options(loop, s0, key, dt, t0, t1, max_steps, sample_period)
-    if not isinstance(progress, bool | np.bool_):
-        raise InputError(f"progress must be True or False, got {progress!r}")
-    meter = diffrax.TqdmProgressMeter() if progress else None
-    save = check_choice("save", save, ("auto", "all", "signals"))
-    if save == "auto":
-        estimate_size = sum(int(np.size(a)) for a in jax.tree_util.tree_leaves(s0)) - 2 * game.n
-        save = "all" if estimate_size * ts_np.size <= AUTO_SAVE_LIMIT else "signals"
-
-    if sample_period is not None:
-        return _simulate_sampled(
-            loop, s0, game, strategy, graph, t0, t1, ts_np, sample_period, divergence_bound, save,
-            max_steps,
-        )  # fmt: skip
+    run = prepare(
+        game, law, x0, t1, graph=graph, v0=v0, ts=ts, init=init, t0=t0, n_points=n_points,
+        solver=solver, rtol=rtol, atol=atol, max_steps=max_steps,
+        divergence_bound=divergence_bound, coordinates=coordinates, progress=progress,
+        measurement=measurement, actuator=actuator, save=save, sample_period=sample_period,
+        noise=noise, key=key, dt=dt,
+    )  # fmt: skip
+    ts_run = run.ts if run.save.trajectories else np.asarray([run.t1])
     start = time.perf_counter()
-    sol: Solution = jax.block_until_ready(
-        solve(
-            loop,
-            s0,
-            ts_np,
-            t0=t0,
-            t1=t1,
-            solver=solver_obj,
-            rtol=rtol,
-            atol=atol,
-            max_steps=max_steps,
-            divergence_bound=divergence_bound,
-            coordinates=coordinates,
-            progress_meter=meter,
-            save=save,
-            key=key_arr,
-            dt0=dt,
+    try:
+        sol: Solution = jax.block_until_ready(
+            solve(run.loop, run.state0, ts_run, **run.solve_options())
         )
-    )
+    except NotImplementedError as err:  # a part with no sampled-data form
+        raise InputError(f"the {law.name} law cannot run with sample_period: {err}") from None
     wall = time.perf_counter() - start
-    raise_for_outcome(
-        sol, loop, solver=solver_obj, max_steps=max_steps, t1=t1, divergence_bound=divergence_bound
-    )
-    return _pack(
-        sol,
-        ts_np,
-        strategy,
-        game,
-        graph,
-        {
-            "solver": type(solver_obj).__name__,
-            "solver_choice": reason,
-            "coordinates": coordinates,
-            "save": save,
-            **({} if _noisy(loop) else {"rtol": rtol, "atol": atol}),
-            "num_steps": int(sol.num_steps),
-            "num_accepted_steps": int(sol.num_accepted_steps),
-            "num_rejected_steps": int(sol.num_rejected_steps),
-            "wall_time_s": wall,
-            **noise_stats(loop, dt),
-        },
-    )
+    raise_for_outcome(sol, run)
+    steps = (sol.num_steps, sol.num_accepted_steps, sol.num_rejected_steps)
+    return pack(sol, run, graph, run.stats(steps, wall))
 
 
-def noise_measurement(noise: Any, measurement: Any) -> Any:
-    """The measurement model from ``noise=`` and ``measurement=`` (at most one)."""
-    if noise is None:
-        return measurement
-    if not isinstance(noise, MeasurementNoise):
-        raise InputError(
-            f"noise must be an ns.MeasurementNoise(sigma_x=..., sigma_v=...), got "
-            f"{type(noise).__name__}"
-        )
-    if measurement is not None:
-        raise InputError("give noise= or measurement=, not both (noise is a measurement model)")
-    return None if noise.is_zero else noise
-
-
-def _noisy(loop: ClosedLoop) -> bool:
-    return loop.brownian_dim() > 0
-
-
-def check_noise_options(loop, s0, key, dt, t0, t1, max_steps, sample_period=None):
-    """The Brownian key and the constant step of a noisy loop (None, None otherwise)."""
-    if not _noisy(loop):
-        if dt is not None:
-            check_real("dt", dt, positive=True)
-        return None, None
-    if sample_period is not None:
-        raise InputError(
-            "noise cannot be combined with sample_period: white noise has no value at a "
-            "sampling instant. Run the noisy loop in continuous time"
-        )
-    key_arr = as_key("key", key)
-    if dt is None:
-        rho = float(stiffness(loop, s0, t0))
-        dt = min(0.005, 1.0 / rho) if np.isfinite(rho) and rho > 0 else 0.005
-    dt = check_real("dt", dt, positive=True)
-    if dt > t1 - t0:
-        raise InputError(f"dt = {dt:g} must not exceed t1 - t0 = {t1 - t0:g}")
-    if (t1 - t0) / dt > max_steps:
-        raise InputError(
-            f"the noisy run takes (t1 - t0)/dt = {(t1 - t0) / dt:.0f} constant steps, more "
-            f"than max_steps = {max_steps}: raise max_steps or dt"
-        )
-    return key_arr, dt
-
-
-def as_key(name: str, key: Any) -> jax.Array:
-    """A ``jax.random`` key from a seed or a key."""
-    if isinstance(key, jax.Array) and jax.dtypes.issubdtype(key.dtype, jax.dtypes.prng_key):
-        if key.shape != ():
-            raise InputError(f"{name} must be a single key, got keys of shape {key.shape}")
-        return key
-    if isinstance(key, jax.Array | np.ndarray) and key.dtype == np.uint32 and key.shape == (2,):
-        return jax.random.wrap_key_data(jax.numpy.asarray(key))  # a legacy jax.random.PRNGKey
-    if isinstance(key, int | np.integer) and not isinstance(key, bool):
-        return jax.random.key(check_int(name, key, minimum=0))
-    raise InputError(
-        f"{name} must be an integer seed >= 0 or a jax.random key (jax.random.key(seed), or "
-        f"the legacy jax.random.PRNGKey(seed)), got {key!r}"
-    )
-
-
-def noise_stats(loop: ClosedLoop, dt: float | None) -> dict[str, Any]:
-    """What a result records about its noise."""
-    kind = loop.noise_kind
-    if kind == "none":
-        return {"noise": "none"}
-    m = cast(MeasurementNoise, loop.measurement)  # the noisy measurement model
-    out = {"noise": kind, "sigma_x": float(m.sigma_x), "sigma_v": float(m.sigma_v), "dt": dt}
-    if kind == "coloured":
-        out["tau"] = float(m.tau)
-    return out
-
-
-def _pack(sol, ts_np, strategy, game, graph, stats) -> SimulationResult:
-    """The NumPy result of a successful (unbatched) solve."""
+def pack(sol: Solution, run: Run, graph: Any, stats: dict[str, Any]) -> SimulationResult:
+    """The NumPy result of a solve (one run, or a batch with a member axis first)."""
     sol = jax.tree_util.tree_map(np.asarray, sol)
+    trajectories = run.save.trajectories
+    keep = (lambda a: a) if trajectories else (lambda a: None)  # noqa: E731
+    law = run.loop.law
     return SimulationResult(
-        t=ts_np,
-        x=sol.x,
-        v=sol.v,
-        u=sol.u,
-        u_applied=sol.u_applied,
-        w_hat=sol.w_hat,
-        estimates=dict(sol.estimates),
-        strategy=strategy,
-        game=game,
+        t=run.ts,
+        x=keep(sol.x),
+        v=keep(sol.v),
+        u=keep(sol.u),
+        u_applied=keep(sol.u_applied),
+        w_hat=keep(sol.w_hat),
+        estimates=dict(sol.estimates) if trajectories else {},
+        law=law,
+        game=run.loop.game,
         graph=graph,
         stats=stats,
+        # the saved state at ts[-1] where a trajectory is kept, else the state at t1
+        final_x=sol.x[..., -1, :] if trajectories else sol.final_state.x,
+        final_v=sol.v[..., -1, :] if trajectories else sol.final_state.v,
+        outcome=_item(sol.result),
+        t_final=_item(sol.t_final),
+        num_steps=_item(sol.num_steps),
+        x0=np.asarray(run.state0.x),
     )
 
 
-def _simulate_sampled(
-    loop, s0, game, strategy, graph, t0, t1, ts_np, sample_period, bound, save, max_steps
-):
-    sample_period = check_real("sample_period", sample_period, positive=True)
-    if jax.tree_util.tree_leaves(s0.measurement):
-        raise InputError(
-            "sample_period needs a memoryless measurement model: this one has a state "
-            f"({sorted(s0.measurement)}) that sampled-data control does not advance"
-        )
-    try:
-        start = time.perf_counter()
-        sol = jax.block_until_ready(
-            solve(
-                loop,
-                s0,
-                ts_np,
-                sample_period=sample_period,
-                t0=t0,
-                t1=t1,
-                divergence_bound=bound,
-                save=save,
-                max_steps=max_steps,
-            )  # fmt: skip
-        )
-        wall = time.perf_counter() - start
-    except NotImplementedError as err:
-        raise InputError(f"the {strategy.kind} law cannot run with sample_period: {err}") from None
-    if int(sol.result) != Outcome.SUCCESS:
-        t_end = float(sol.t_final)
-        raise SimulationDivergedError(
-            f"the sampled-data run diverged at the sample t = {t_end:.6g}: the state became "
-            f"non-finite or exceeded divergence_bound = {bound:g}. The sample period "
-            f"{sample_period:g} may be too long for these gains (see "
-            "nashseek.analysis.max_sample_period).",
-            time=t_end,
-        )
-    return _pack(
-        sol,
-        ts_np,
-        strategy,
-        game,
-        graph,
-        {
-            "solver": "sampled-data (exact zero-order hold)",
-            "sample_period": sample_period,
-            "num_steps": int(sol.num_steps),
-            "num_accepted_steps": int(sol.num_steps),
-            "num_rejected_steps": 0,
-            "save": save,
-            "wall_time_s": wall,
-        },
-    )
+def _item(a: np.ndarray) -> Any:
+    """A Python number for a single run, the array for a batch."""
+    return a.item() if a.ndim == 0 else a
 
 
-def raise_for_outcome(
-    sol: Solution,
-    loop: ClosedLoop,
-    *,
-    solver: diffrax.AbstractSolver,
-    max_steps: int,
-    t1: float,
-    divergence_bound: float,
-) -> None:
+def raise_for_outcome(sol: Solution, run: Run) -> None:
     """Raise the typed error that a failed (unbatched) :class:`Solution` calls for.
 
     A solve that runs out of steps or fails is first checked for a right-hand
@@ -510,7 +267,17 @@ def raise_for_outcome(
     outcome = Outcome(int(sol.result))
     if outcome == Outcome.SUCCESS:
         return
+    loop, solver = run.loop, run.solver
+    max_steps, t1, divergence_bound = run.max_steps, run.t1, run.divergence_bound
     t_end = float(sol.t_final)
+    if run.sample_period is not None:
+        raise SimulationDivergedError(
+            f"the sampled-data run diverged at the sample t = {t_end:.6g}: the state became "
+            f"non-finite or exceeded divergence_bound = {divergence_bound:g}. The sample "
+            f"period {run.sample_period:g} may be too long for these gains (see "
+            "nashseek.analysis.max_sample_period).",
+            time=t_end,
+        )
     implicit = isinstance(solver, diffrax.AbstractImplicitSolver)
     solver_hint = (
         "raise max_steps or loosen rtol/atol"

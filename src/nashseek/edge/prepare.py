@@ -1,0 +1,397 @@
+"""One preparation step for every entry point: validate the options and build the run.
+
+:func:`prepare` checks every argument of a run once and builds what :func:`~nashseek.solve`
+needs: the closed loop, its initial state, the saved times, the solver and its options, the
+noise key and step. :func:`~nashseek.simulate`, :func:`~nashseek.simulate_batch` and the TOML
+planner all call it, so the defaults and the checks live here and nowhere else.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, cast
+
+import diffrax
+import jax
+import numpy as np
+
+from .._validation import check_choice, check_int, check_real, check_times
+from ..core.closed_loop import ClosedLoop, closed_loop
+from ..core.imex import IMEX
+from ..core.options import Save, progress_meter
+from ..core.sampled import count_periods
+from ..core.solve import stiffness
+from ..core.state import State
+from ..domain.topology import GraphOperator
+from ..errors import InputError
+from ..models.measurement import MeasurementNoise
+
+__all__ = [
+    "Run",
+    "prepare",
+    "SOLVERS",
+    "resolve_solver",
+    "choose_solver",
+    "as_key",
+    "noise_measurement",
+    "noise_stats",
+    "noise_options",
+    "DEFAULTS",
+    "MAX_SEED",
+]
+
+#: Solvers that can be named by string, e.g. ``solver="kvaerno5"``.
+SOLVERS = {
+    "tsit5": diffrax.Tsit5,
+    "dopri5": diffrax.Dopri5,
+    "dopri8": diffrax.Dopri8,
+    "bosh3": diffrax.Bosh3,
+    "heun": diffrax.Heun,
+    "kvaerno3": diffrax.Kvaerno3,
+    "kvaerno4": diffrax.Kvaerno4,
+    "kvaerno5": diffrax.Kvaerno5,
+    "imex": IMEX,
+}
+
+#: The defaults of every entry point (simulate, simulate_batch, the TOML experiments).
+DEFAULTS: dict[str, Any] = {
+    "rtol": 1e-8,
+    "atol": 1e-10,
+    "max_steps": 200_000,
+    "divergence_bound": 1e8,
+    "coordinates": "state",
+}
+
+#: ``solver=None`` picks the structured IMEX solver when an explicit one would need
+#: more steps than this (the consensus term's stiffness over the horizon) ...
+AUTO_IMEX_STEPS = 20_000
+#: ... on a network of at least this many players (below it explicit steps are cheap)
+AUTO_IMEX_PLAYERS = 20
+
+#: The largest seed: seeds are int64 end to end (``jax.random.key`` of the same seed,
+#: alone and in a batch).
+MAX_SEED = 2**63 - 1
+
+
+@dataclass(frozen=True, eq=False)
+class Run:
+    """A validated run: the loop, its initial state, the saved times and how to solve.
+
+    ``save`` is resolved (its ``states`` decided); ``solver`` is None for sampled data.
+    """
+
+    loop: ClosedLoop
+    state0: State
+    ts: np.ndarray
+    t0: float
+    t1: float
+    solver: Any
+    solver_choice: str
+    rtol: float
+    atol: float
+    max_steps: int
+    divergence_bound: float
+    coordinates: str
+    dt: float | None
+    key: Any
+    sample_period: float | None
+    save: Save
+    meter: Any
+    init: dict[str, Any] | None = None
+
+    @property
+    def noisy(self) -> bool:
+        return self.loop.brownian_dim() > 0
+
+    def solve_options(self) -> dict[str, Any]:
+        """The keyword arguments of :func:`~nashseek.solve` (but the loop, the state and
+        the saved times)."""
+        common = {
+            "t0": self.t0,
+            "t1": self.t1,
+            "max_steps": self.max_steps,
+            "divergence_bound": self.divergence_bound,
+            "save": self.save.core,
+        }
+        if self.sample_period is not None:
+            return {**common, "sample_period": self.sample_period}
+        return {
+            **common,
+            "solver": self.solver,
+            "rtol": self.rtol,
+            "atol": self.atol,
+            "coordinates": self.coordinates,
+            "progress": self.meter,
+            "key": self.key,
+            "dt": self.dt,
+        }
+
+    def stats(self, steps: tuple[Any, Any, Any], wall: float) -> dict[str, Any]:
+        """What a result records about how it ran."""
+        num, accepted, rejected = (np.asarray(s).tolist() for s in steps)
+        if self.sample_period is not None:
+            return {
+                "solver": "sampled-data (exact zero-order hold)",
+                "sample_period": self.sample_period,
+                "num_steps": num,
+                "num_accepted_steps": num,
+                "num_rejected_steps": 0,
+                "save": self.save.name,
+                "wall_time_s": wall,
+            }
+        return {
+            "solver": type(self.solver).__name__,
+            "solver_choice": self.solver_choice,
+            "coordinates": self.coordinates,
+            "save": self.save.name,
+            **({} if self.noisy else {"rtol": self.rtol, "atol": self.atol}),
+            "num_steps": num,
+            "num_accepted_steps": accepted,
+            "num_rejected_steps": rejected,
+            "wall_time_s": wall,
+            **noise_stats(self.loop, self.dt),
+        }
+
+
+def prepare(
+    game: Any,
+    law: Any,
+    x0: Any,
+    t1: Any,
+    *,
+    graph: Any = None,
+    v0: Any = None,
+    ts: Any = None,
+    init: Any = None,
+    t0: Any = 0.0,
+    n_points: Any = 1001,
+    solver: Any = None,
+    rtol: Any = DEFAULTS["rtol"],
+    atol: Any = DEFAULTS["atol"],
+    max_steps: Any = DEFAULTS["max_steps"],
+    divergence_bound: Any = DEFAULTS["divergence_bound"],
+    coordinates: Any = DEFAULTS["coordinates"],
+    progress: Any = False,
+    measurement: Any = None,
+    actuator: Any = None,
+    save: Any = None,
+    sample_period: Any = None,
+    noise: Any = None,
+    key: Any = 0,
+    dt: Any = None,
+    members: int = 1,
+    auto_imex: bool = True,
+) -> Run:
+    """Check every option of a run and build it (see :func:`~nashseek.simulate` for each).
+
+    ``members`` is the number of runs that will share these options (a batch): the
+    automatic save counts their estimator states together; ``auto_imex=False`` keeps the
+    automatic solver choice explicit (a batch does not run the IMEX solver).
+    """
+    t0, t1, ts_np = check_times(t0, t1, ts, n_points)
+    loop = closed_loop(
+        game,
+        law,
+        graph,
+        measurement=noise_measurement(noise, measurement),
+        actuator=actuator,
+        horizon=t1,
+    )
+    s0 = loop.initial_state(x0, v0, init)
+    noisy = loop.brownian_dim() > 0
+    max_steps = check_int("max_steps", max_steps, minimum=1)
+    divergence_bound = check_real("divergence_bound", divergence_bound, positive=True)
+    coordinates = check_choice("coordinates", coordinates, ("state", "errors"))
+    rtol = check_real("rtol", rtol, positive=True)
+    atol = check_real("atol", atol, positive=True)
+    meter = progress_meter(progress)
+    solver_obj, reason = _solver(
+        loop, solver, noisy, sample_period, t0, t1, coordinates, auto_imex
+    )
+    period = None
+    if sample_period is not None:
+        period = _check_sampled(loop, s0, sample_period, t0, t1, max_steps)
+    key_arr, dt = noise_options(loop, s0, key, dt, t0, t1, max_steps, period)
+    estimate_size = sum(int(np.size(a)) for a in jax.tree_util.tree_leaves(s0)) - 2 * game.n
+    resolved = Save.of(save).resolve(members * estimate_size * ts_np.size)
+    return Run(
+        loop, s0, ts_np, t0, t1, solver_obj, reason, rtol, atol, max_steps, divergence_bound,
+        coordinates, dt, key_arr, period, resolved, meter, _init_arrays(s0, init),
+    )  # fmt: skip
+
+
+def _init_arrays(s0: State, init: Any) -> dict[str, Any] | None:
+    """The validated ``init`` (as ``s0`` holds it), for members built from the same run."""
+    if not init:
+        return None
+    named = {**s0.gradient, **s0.velocity}
+    return {k: named[k] for k in init}
+
+
+# -- solvers -----------------------------------------------------------------------------
+
+
+def resolve_solver(solver: Any) -> diffrax.AbstractSolver:
+    """A diffrax solver from an instance, ``None`` (Tsit5) or a name in :data:`SOLVERS`."""
+    if solver is None or (isinstance(solver, str) and solver.lower() == "auto"):
+        return diffrax.Tsit5()
+    if isinstance(solver, str):
+        try:
+            return SOLVERS[solver.lower()]()
+        except KeyError:
+            raise InputError(
+                f"solver {solver!r} is not known; use 'auto' or one of {sorted(SOLVERS)}, "
+                "or pass a diffrax solver instance"
+            ) from None
+    if isinstance(solver, diffrax.AbstractSolver):
+        return solver
+    raise InputError(
+        f"solver must be a diffrax solver, a solver name or None, got {type(solver).__name__}"
+    )
+
+
+def _solver(loop, solver, noisy, sample_period, t0, t1, coordinates, auto_imex=True):
+    """The solver a run uses and why: checked, chosen where asked (``None``/``"auto"``)."""
+    if noisy:
+        if solver is not None and not isinstance(solver, diffrax.AbstractSolver):
+            raise InputError(
+                f"a noisy run needs a diffrax SDE solver instance (default ShARK), got {solver!r}"
+            )
+        return (diffrax.ShARK() if solver is None else solver), "as given"
+    resolved = resolve_solver(solver)
+    reason = "as given"
+    if (solver is None or solver == "auto") and sample_period is None and auto_imex:
+        resolved, reason = choose_solver(loop, t0, t1, coordinates)
+    if isinstance(resolved, IMEX):
+        obstacle = loop.imex_obstacle(coordinates)
+        if obstacle is not None:
+            raise InputError(obstacle)
+    return resolved, reason
+
+
+def choose_solver(loop: ClosedLoop, t0: float, t1: float, coordinates: str) -> tuple[Any, str]:
+    """The solver ``solver=None`` (``"auto"``) runs, and why.
+
+    The structured :class:`~nashseek.IMEX` solver where the law has a stiff
+    linear part on a fixed graph (the consensus of the distributed laws), the
+    loop is a deterministic ODE in state coordinates, the network has at least
+    :data:`AUTO_IMEX_PLAYERS` players, and an explicit solver would need more
+    than :data:`AUTO_IMEX_STEPS` steps: about ``ρ (t1 - t0) / 3.5`` with
+    ``ρ = k λ_max(L ⊗ I + A_0) <= k (2 d_max + a_max)`` the fastest consensus
+    mode. Tsit5 otherwise.
+    """
+    gain = getattr(loop.law.gradient_info, "gain", None)
+    if gain is None or loop.imex_obstacle(coordinates) is not None:
+        return diffrax.Tsit5(), "explicit (Tsit5): no stiff linear part to treat implicitly"
+    assert isinstance(loop.graph, GraphOperator)  # (no obstacle: a fixed graph)
+    weights = np.asarray(loop.graph.weights)
+    degree = np.asarray(loop.graph.degree)
+    rho = float(gain) * (2.0 * float(degree.max()) + float(weights.max(initial=0.0)))
+    steps = rho * (t1 - t0) / 3.5
+    players = loop.game.n_players
+    if steps > AUTO_IMEX_STEPS and players >= AUTO_IMEX_PLAYERS:
+        return IMEX(), (
+            f"IMEX: the consensus term is stiff (fastest mode <= {rho:.3g}, about "
+            f"{steps:.2g} explicit steps) on {players} players"
+        )
+    return diffrax.Tsit5(), (
+        f"explicit (Tsit5): about {steps:.2g} explicit steps on {players} players "
+        f"(IMEX from {AUTO_IMEX_STEPS} steps on {AUTO_IMEX_PLAYERS} players)"
+    )
+
+
+def _check_sampled(loop, s0, sample_period, t0, t1, max_steps) -> float:
+    """The sample period, checked against the loop and the number of periods it runs."""
+    period = check_real("sample_period", sample_period, positive=True)
+    if jax.tree_util.tree_leaves(s0.measurement):
+        raise InputError(
+            "sample_period needs a memoryless measurement model: this one has a state "
+            f"({sorted(s0.measurement)}) that sampled-data control does not advance"
+        )
+    if period > t1 - t0:
+        raise InputError(
+            f"sample_period = {period:g} is longer than the horizon t1 - t0 = {t1 - t0:g}: "
+            "no period would run"
+        )
+    periods = (t1 - t0) / period
+    if not periods <= max_steps:
+        raise InputError(
+            f"sample_period = {period:g} over t1 - t0 = {t1 - t0:g} runs "
+            f"{count_periods(t0, t1, period) if np.isfinite(periods) else periods:.0f} periods, "
+            f"more than max_steps = {max_steps}: lengthen the period or raise max_steps"
+        )
+    return period
+
+
+# -- noise ----------------------------------------------------------------------------------
+
+
+def noise_measurement(noise: Any, measurement: Any) -> Any:
+    """The measurement model from ``noise=`` and ``measurement=`` (at most one)."""
+    if noise is None:
+        return measurement
+    if not isinstance(noise, MeasurementNoise):
+        raise InputError(
+            f"noise must be an ns.MeasurementNoise(sigma_x=..., sigma_v=...), got "
+            f"{type(noise).__name__}"
+        )
+    if measurement is not None:
+        raise InputError("give noise= or measurement=, not both (noise is a measurement model)")
+    return None if noise.is_zero else noise
+
+
+def noise_options(loop, s0, key, dt, t0, t1, max_steps, sample_period=None):
+    """The Brownian key and the constant step of a noisy loop (None, None otherwise)."""
+    if loop.brownian_dim() == 0:
+        if dt is not None:
+            check_real("dt", dt, positive=True)
+        return None, None
+    if sample_period is not None:
+        raise InputError(
+            "noise cannot be combined with sample_period: white noise has no value at a "
+            "sampling instant. Run the noisy loop in continuous time"
+        )
+    key_arr = as_key("key", key)
+    if dt is None:
+        rho = float(stiffness(loop, s0, t0))
+        dt = min(0.005, 1.0 / rho) if np.isfinite(rho) and rho > 0 else 0.005
+    dt = check_real("dt", dt, positive=True)
+    if dt > t1 - t0:
+        raise InputError(f"dt = {dt:g} must not exceed t1 - t0 = {t1 - t0:g}")
+    if (t1 - t0) / dt > max_steps:
+        raise InputError(
+            f"the noisy run takes (t1 - t0)/dt = {(t1 - t0) / dt:.0f} constant steps, more "
+            f"than max_steps = {max_steps}: raise max_steps or dt"
+        )
+    return key_arr, dt
+
+
+def as_key(name: str, key: Any) -> jax.Array:
+    """A ``jax.random`` key from a seed (an integer in ``[0, 2**63 - 1]``) or a key."""
+    if isinstance(key, jax.Array) and jax.dtypes.issubdtype(key.dtype, jax.dtypes.prng_key):
+        if key.shape != ():
+            raise InputError(f"{name} must be a single key, got keys of shape {key.shape}")
+        return key
+    if isinstance(key, jax.Array | np.ndarray) and key.dtype == np.uint32 and key.shape == (2,):
+        return jax.random.wrap_key_data(jax.numpy.asarray(key))  # a legacy jax.random.PRNGKey
+    if isinstance(key, int | np.integer) and not isinstance(key, bool):
+        seed = check_int(name, key, minimum=0)
+        if seed > MAX_SEED:
+            raise InputError(f"{name} must be an integer seed at most 2**63 - 1, got {seed}")
+        return jax.random.key(seed)
+    raise InputError(
+        f"{name} must be an integer seed >= 0 or a jax.random key (seeds up to 2**63 - 1: "
+        f"jax.random.key(seed), or the legacy jax.random.PRNGKey(seed)), got {key!r}"
+    )
+
+
+def noise_stats(loop: ClosedLoop, dt: float | None) -> dict[str, Any]:
+    """What a result records about its noise."""
+    kind = loop.noise_kind
+    if kind == "none":
+        return {"noise": "none"}
+    m = cast(MeasurementNoise, loop.measurement)  # the noisy measurement model
+    out = {"noise": kind, "sigma_x": float(m.sigma_x), "sigma_v": float(m.sigma_v), "dt": dt}
+    if kind == "coloured":
+        out["tau"] = float(m.tau)
+    return out
