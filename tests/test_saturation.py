@@ -50,3 +50,50 @@ def test_saturation_validation():
         ns.saturation(-1.0)
     with pytest.raises(InputError, match="kind"):
         ns.saturation(1.0, kind="soft")
+
+
+def _kinked_reference(loop, x0, ts, bound):
+    """An independent integration of the saturated loop: scipy's DOP853 at rtol 1e-13, stopped
+    at every kink (an event on u_i = ±ū, located by scipy's root finder) and restarted there."""
+    import jax
+    import scipy.integrate
+    from jax.flatten_util import ravel_pytree
+
+    y, unravel = ravel_pytree(loop.initial_state(x0))
+    y = np.asarray(y)
+    field = jax.jit(lambda t, y: ravel_pytree(loop(t, unravel(y)))[0])
+    control = jax.jit(lambda t, y: loop.control(t, unravel(y)))
+    n = len(x0)
+    events = []
+    for i in range(n):
+        for sign in (1.0, -1.0):
+            event = lambda t, y, i=i, sign=sign: float(control(t, y)[i]) - sign * bound  # noqa: E731
+            event.terminal = True
+            events.append(event)
+    t, t1, out = 0.0, float(ts[-1]), {}
+    while t < t1:
+        sol = scipy.integrate.solve_ivp(
+            lambda tt, yy: np.asarray(field(tt, yy)), (t, t1), y, method="DOP853",
+            rtol=1e-13, atol=1e-15, events=events, dense_output=True,
+        )  # fmt: skip
+        for k in np.flatnonzero((ts >= t) & (ts <= sol.t[-1])):
+            out[k] = sol.sol(ts[k])[:n]
+        t, y = sol.t[-1], sol.y[:, -1]
+        if sol.status == 1:  # past the kink by a step far below every tolerance
+            y, t = y + 1e-12 * np.asarray(field(t, y)), t + 1e-12
+    return np.stack([out[k] for k in range(len(ts))])
+
+
+@pytest.mark.slow
+def test_a_clipped_run_meets_the_requested_tolerance():
+    # the solver lands its steps on the clip's kinks and runs at a tighter tolerance there:
+    # at the default rtol = 1e-8 the error was 1e-5 (measured against this reference)
+    loop = ns.closed_loop(PAPER, _cases.make_law("observer"), actuator=ns.saturation(2.0))
+    ts = np.linspace(0.0, 12.0, 121)
+    want = _kinked_reference(loop, ref.PAPER_X0, ts, 2.0)
+    res = ns.simulate(PAPER, _cases.make_law("observer"), ref.PAPER_X0, 12.0, ts=ts,
+                      actuator=ns.saturation(2.0))  # fmt: skip
+    assert np.max(np.abs(res.x - want)) < 10 * 1e-8
+    smooth = ns.simulate(PAPER, _cases.make_law("observer"), ref.PAPER_X0, 12.0, ts=ts,
+                         actuator=ns.saturation(2.0, kind="tanh"))  # fmt: skip
+    assert smooth.stats["num_steps"] < res.stats["num_steps"]  # tanh has no kinks to land on

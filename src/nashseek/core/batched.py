@@ -132,6 +132,11 @@ class BatchedLoop(AbstractLoop):
     def jump_times(self) -> jax.Array | None:
         return self.first.jump_times()
 
+    def kinks(self, t: Any, s: State) -> jax.Array | None:
+        if self.first.kinks(t, jax.tree_util.tree_map(lambda a: a[0], s)) is None:
+            return None
+        return jnp.ravel(self._each("kinks", t, s, batched=(False, True)))
+
     def brownian_dim(self) -> int:
         return self.first.brownian_dim()
 

@@ -183,6 +183,10 @@ class ClosedLoop(AbstractLoop):
         """Times at which the right-hand side jumps (the solver steps on them)."""
         return None if self.graph is None else self.graph.jump_times()
 
+    def kinks(self, t: Any, s: State) -> jax.Array | None:
+        """The actuator's switching functions of the commanded input (None: smooth)."""
+        return self.actuator.kinks(t, self.control(t, s))
+
     # -- the stiff linear part (for the structured IMEX solver) -------------
     def linear_split(self) -> LinearSplit | None:
         """The law's stiff linear part with its factored solve, or None.

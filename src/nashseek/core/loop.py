@@ -60,6 +60,11 @@ class AbstractLoop(eqx.Module):
         """Entries of the Brownian motion driving the loop (0: an ODE)."""
         return 0
 
+    def kinks(self, t: Any, s: State) -> jax.Array | None:
+        """Switching functions whose sign changes mark where the field's derivative jumps
+        (a clipping actuator), or None for a smooth field."""
+        return None
+
     def imex_obstacle(self, coordinates: str) -> str | None:
         """Why the :class:`~nashseek.IMEX` solver cannot run this loop, or None."""
         return "solver='imex' runs a single closed loop with a stiff linear part"

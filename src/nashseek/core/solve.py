@@ -35,6 +35,7 @@ from ..domain.topology import GraphOperator
 from ..errors import InputError
 from .closed_loop import ClosedLoop, LinearSplit
 from .imex import IMEX
+from .kinks import KINK_TOLERANCE, KinkController
 from .loop import AbstractLoop
 from .options import Save, progress_meter
 from .sampled import solve_sampled
@@ -132,7 +133,10 @@ def solve(
         A diffrax solver (default :class:`diffrax.Tsit5`).
     controller
         A diffrax step-size controller; by default a PID controller with
-        ``rtol`` and ``atol`` (:func:`default_controller`).
+        ``rtol`` and ``atol`` (:func:`default_controller`). For a loop with kinks (a
+        clipping actuator) the default controller lands its steps on them and runs at
+        ``rtol`` and ``atol`` times :data:`~nashseek.core.kinks.KINK_TOLERANCE`, so that
+        the error stays within what was asked (see :mod:`nashseek.core.kinks`).
     max_steps
         Maximum number of solver steps.
     divergence_bound
@@ -308,9 +312,10 @@ def _noise_term(loop, start, times, key, solver, errors):
     return diffrax.ControlTerm(matrix, brownian)
 
 
-def _controller(loop, solver, controller, times):
+def _controller(loop, solver, controller, times, surface):
     """The step-size controller: the default PID one where none is given (with the loop's
-    error norm), shortened to land on every switch of the graph."""
+    error norm), landing on the loop's kinks where it has some (``surface`` is not None),
+    and shortened to land on every switch of the graph."""
     if controller is None:
         # the IMEX steps are long and few: a PI controller rejects fewer of them
         # (measured on the Cournot networks of docs/performance.md)
@@ -318,7 +323,12 @@ def _controller(loop, solver, controller, times):
         norm = loop.error_norm()
         if norm is not None:
             gains["norm"] = norm
-        controller = diffrax.PIDController(rtol=times["rtol"], atol=times["atol"], **gains)
+        scale = 1.0 if surface is None else KINK_TOLERANCE
+        controller = diffrax.PIDController(
+            rtol=scale * times["rtol"], atol=scale * times["atol"], **gains
+        )
+        if surface is not None:
+            controller = KinkController(controller, surface)
     jumps = loop.jump_times()
     if jumps is not None:
         if isinstance(controller, diffrax.ConstantStepSize):
@@ -366,13 +376,19 @@ def _bind_split(loop, solver):
 
 @eqx.filter_jit
 def _solve(loop, state0, ts, times, solver, controller, meter, max_steps, coordinates, save, key):
-    controller = _controller(loop, solver, controller, times)
     errors = coordinates == "errors"
     start = loop.to_errors(state0) if errors else state0
     back = loop.from_errors if errors else (lambda state: state)
     solver = _bind_split(loop, solver)
     terms, y0, unravel = _terms(loop, start, solver, times, key, errors)
     bound = times["bound"]
+    surface = None
+    if key is None and loop.kinks(times["t0"], state0) is not None:
+
+        def surface(t, y):
+            return loop.kinks(t, back(unravel(y)))
+
+    controller = _controller(loop, solver, controller, times, surface)
 
     def saved(t, y, args):
         state = back(unravel(y))

@@ -29,6 +29,12 @@ class AbstractActuator(eqx.Module):
     def __call__(self, t: Any, u: jax.Array) -> jax.Array:
         """The applied input, same shape as ``u``."""
 
+    def kinks(self, t: Any, u: jax.Array) -> jax.Array | None:
+        """Switching functions of ``u`` whose sign changes mark the kinks of the map (where
+        its derivative jumps), or None for a smooth map. The solver lands its steps on
+        them (:class:`~nashseek.core.kinks.KinkController`)."""
+        return None
+
 
 class IdealActuator(AbstractActuator):
     """The identity: the plant receives exactly the commanded input."""
@@ -59,6 +65,12 @@ class Saturation(AbstractActuator):
         if self.kind == "clip":
             return jnp.clip(u, -self.bound, self.bound)
         return self.bound * jnp.tanh(u / self.bound)
+
+    def kinks(self, t, u):
+        # the clip's derivative jumps where an entry crosses ±ū; tanh is smooth
+        if self.kind != "clip":
+            return None
+        return jnp.concatenate([jnp.ravel(u - self.bound), jnp.ravel(u + self.bound)])
 
 
 def saturation(bound: Any, kind: str = "clip") -> Saturation:
