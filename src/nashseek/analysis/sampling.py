@@ -31,6 +31,7 @@ from ..domain.game import AbstractGame
 from ..domain.graph import Graph
 from ..errors import InputError, NumericalError
 from ..laws import SeekingLaw
+from ..models.schedule import GraphSchedule
 from .constants import as_quadratic
 
 __all__ = ["SamplePeriodBound", "max_sample_period", "period_spectral_radius"]
@@ -117,6 +118,14 @@ def max_sample_period(
     if not longest > shortest:
         raise InputError(f"longest must exceed shortest = {shortest:g}, got {longest:g}")
     rtol = check_real("rtol", rtol, positive=True)
+    if not rtol < 1:
+        raise InputError(f"rtol must be a relative accuracy in (0, 1), got {rtol:g}")
+    if isinstance(graph, GraphSchedule):
+        raise InputError(
+            "graph: max_sample_period analyses the period map of one fixed graph, and a "
+            "GraphSchedule switches between several; analyse each of its graphs "
+            "(max_sample_period(..., graph=g) for g in schedule.graphs) or simulate the schedule"
+        )
     loop = closed_loop(game, strategy, graph)
     x_star = nash_equilibrium(game) if at is None else game.check_action("at", at)
     rest = loop.equilibrium_state(x_star)

@@ -27,13 +27,14 @@ from .._validation import as_real_array, check_choice, check_int, check_mapping,
 from ..core.batched import BatchedLoop
 from ..core.imex import IMEX
 from ..core.options import Save
+from ..core.solution import Outcome
 from ..core.solve import solve
 from ..domain.game import AbstractGame
 from ..errors import InputError, NashseekWarning
 from ..laws._base import SeekingLaw
 from .prepare import DEFAULTS, MAX_SEED, Run, prepare
 from .result import BatchResult, SimulationResult
-from .simulate import pack
+from .simulate import nonfinite_rhs, pack
 
 __all__ = ["BatchResult", "simulate_batch"]
 
@@ -267,6 +268,11 @@ def simulate_batch(
             "solver='imex' runs single simulations (ns.simulate) of large networks; "
             "simulate_batch does not run it: use an explicit or implicit diffrax solver"
         )
+    if seeds is not None and not run.noisy:
+        raise InputError(
+            "seeds are the members' Brownian paths: they need noise= (a noiseless batch has "
+            "no path to seed)"
+        )
     if stepping == "shared" and run.noisy:
         raise InputError(
             "stepping='shared' runs deterministic batches; a noisy batch steps each member "
@@ -297,6 +303,9 @@ def simulate_batch(
     }
     for name in ("num_steps", "num_accepted_steps", "num_rejected_steps"):
         stats.pop(name)
+    reasons = _why_failed(run, sol, all_gains)
+    if reasons:
+        stats["failure_reasons"] = reasons
     result = _failed_as_nan(pack(sol, run, graph, stats), all_gains, X0)
     if not result.ok.all():
         bad = ~result.ok
@@ -369,6 +378,25 @@ def _solve_chunks(run, all_gains, X0, V0, seeds_all, chunk_size, stepping, progr
     wall = time.perf_counter() - start
     sol = jax.tree_util.tree_map(lambda *a: np.concatenate(a), *parts)
     return sol, wall, len(chunks)
+
+
+#: Failed members whose right-hand side is probed for non-finite values (the first ones).
+PROBED_FAILURES = 5
+
+
+def _why_failed(run: Run, sol: Any, gains: dict[str, np.ndarray]) -> dict[int, str]:
+    """For members that ran out of steps or failed: where the field is not finite (a NaN
+    gradient names its player, as :func:`~nashseek.simulate` does) rather than stiffness."""
+    outcome = np.asarray(sol.result)
+    stuck = np.flatnonzero((outcome == Outcome.MAX_STEPS) | (outcome == Outcome.FAILED))
+    reasons = {}
+    for b in stuck[:PROBED_FAILURES]:
+        loop = _member(run.loop, {k: v[b] for k, v in gains.items()})
+        state = jax.tree_util.tree_map(lambda a, b=b: a[b], sol.final_state)
+        bad = nonfinite_rhs(loop, float(sol.t_final[b]), state)
+        if bad is not None:
+            reasons[int(b)] = f"the right-hand side is not finite there: {bad}"
+    return reasons
 
 
 def _failed_as_nan(result: SimulationResult, gains: dict, X0: np.ndarray) -> SimulationResult:

@@ -199,6 +199,7 @@ def prepare(
     )
     s0 = loop.initial_state(x0, v0, init)
     noisy = loop.brownian_dim() > 0
+    _check_switches(loop, graph, max_steps)
     max_steps = check_int("max_steps", max_steps, minimum=1)
     divergence_bound = check_real("divergence_bound", divergence_bound, positive=True)
     coordinates = check_choice("coordinates", coordinates, ("state", "errors"))
@@ -300,6 +301,19 @@ def choose_solver(loop: ClosedLoop, t0: float, t1: float, coordinates: str) -> t
     )
 
 
+def _check_switches(loop: ClosedLoop, graph: Any, max_steps: Any) -> None:
+    """Refuse a schedule whose switches alone take more steps than ``max_steps`` (the
+    solver steps to each switch and restarts after it: two steps at least)."""
+    jumps = loop.jump_times()
+    count = 0 if jumps is None else int(np.size(jumps))
+    if 2 * count > check_int("max_steps", max_steps, minimum=1):
+        raise InputError(
+            f"graph: the schedule switches {count} times before t1, and the solver takes two "
+            f"steps at least per switch, more than max_steps = {max_steps}: lengthen the "
+            "dwell times, shorten t1 or raise max_steps"
+        )
+
+
 def _check_sampled(loop, s0, sample_period, t0, t1, max_steps) -> float:
     """The sample period, checked against the loop and the number of periods it runs."""
     period = check_real("sample_period", sample_period, positive=True)
@@ -352,18 +366,31 @@ def noise_options(loop, s0, key, dt, t0, t1, max_steps, sample_period=None):
             "sampling instant. Run the noisy loop in continuous time"
         )
     key_arr = as_key("key", key)
+    why = ""
     if dt is None:
         rho = float(stiffness(loop, s0, t0))
         dt = min(0.005, 1.0 / rho) if np.isfinite(rho) and rho > 0 else 0.005
+        why = _fastest_mode(loop, rho)
     dt = check_real("dt", dt, positive=True)
     if dt > t1 - t0:
         raise InputError(f"dt = {dt:g} must not exceed t1 - t0 = {t1 - t0:g}")
     if (t1 - t0) / dt > max_steps:
         raise InputError(
             f"the noisy run takes (t1 - t0)/dt = {(t1 - t0) / dt:.0f} constant steps, more "
-            f"than max_steps = {max_steps}: raise max_steps or dt"
+            f"than max_steps = {max_steps}{why}: raise max_steps or dt"
         )
     return key_arr, dt
+
+
+def _fastest_mode(loop: ClosedLoop, rho: float) -> str:
+    """What sets the automatic step of a noisy run, in words (for the message)."""
+    tau = getattr(loop.measurement, "tau", None)
+    if loop.noise_kind == "coloured" and tau is not None and 1.0 / float(tau) >= 0.5 * rho:
+        return (
+            f" (the step dt = 1/ρ follows the coloured noise's correlation time tau = "
+            f"{float(tau):g}: its state relaxes at rate 1/tau; a longer tau allows longer steps)"
+        )
+    return f" (the step dt = 1/ρ follows the loop's fastest mode, ρ ≈ {rho:.3g})"
 
 
 def as_key(name: str, key: Any) -> jax.Array:

@@ -159,10 +159,12 @@ class SimulationResult:
         """``{index: what happened}`` for every failed member."""
         outcome = np.atleast_1d(self.outcome)
         t_final = np.atleast_1d(self.t_final)
-        return {
-            int(b): f"{Outcome(int(outcome[b])).name.lower()} at t = {t_final[b]:.6g}"
-            for b in self.failed
-        }
+        reasons = self.stats.get("failure_reasons", {})
+        out = {}
+        for b in map(int, self.failed):
+            text = f"{Outcome(int(outcome[b])).name.lower()} at t = {t_final[b]:.6g}"
+            out[b] = f"{text}: {reasons[b]}" if b in reasons else text
+        return out
 
     @property
     def x0s(self) -> np.ndarray:

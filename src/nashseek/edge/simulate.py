@@ -315,6 +315,12 @@ def raise_for_outcome(sol: Solution, run: Run) -> None:
             else "The system may be stiff (large gains): try solver='kvaerno5', or raise "
             "max_steps."
         )
+        reached = (t_end - run.t0) / (t1 - run.t0)
+        if 0 < reached < 1e-3:  # a fair pace over a horizon far beyond max_steps
+            stiff = (
+                f"At that pace the horizon t1 - t0 = {t1 - run.t0:g} needs about "
+                f"{max_steps / reached:.2g} steps: shorten t1 (or raise max_steps)."
+            )
         raise SimulationError(
             f"the solver ({type(solver).__name__}) used all max_steps = {max_steps} steps and "
             f"stopped at t = {t_end:.6g} < t1 = {t1:g}. {stiff}",

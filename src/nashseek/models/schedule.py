@@ -32,6 +32,11 @@ from ..errors import GraphError, InputError
 __all__ = ["GraphSchedule", "SwitchingOperator"]
 
 
+#: Switches drawn at a time by :meth:`GraphSchedule.random` (fixed: the draws, and so the
+#: switches, are the same whatever the horizon).
+_BLOCK = 4096
+
+
 class SwitchingOperator(AbstractTopology):
     """The graph in force at ``t`` among several on one union edge list.
 
@@ -109,7 +114,9 @@ class GraphSchedule:
     ) -> GraphSchedule:
         """Dwell times uniform in ``[min_dwell, max_dwell]``; at each switch the next
         graph is drawn uniformly from the others (so every switch changes the
-        graph). Deterministic for a given ``seed``."""
+        graph). Deterministic for a given ``seed``, and the same switches whatever the
+        horizon asked for (the draws come in fixed blocks from two streams of the seed,
+        vectorised: millions of switches take a fraction of a second)."""
         graphs = _check_graphs(graphs)
         lo = check_real("min_dwell", min_dwell, positive=True)
         hi = check_real("max_dwell", max_dwell, positive=True)
@@ -119,16 +126,22 @@ class GraphSchedule:
         m = len(graphs)
 
         def switches(horizon: float):
-            rng = np.random.default_rng(seed)
-            times, modes, t = [], [int(rng.integers(m))], 0.0
-            while True:
-                t += rng.uniform(lo, hi)
-                if t >= horizon:
-                    break
-                times.append(t)
-                step = int(rng.integers(1, m)) if m > 1 else 0
-                modes.append((modes[-1] + step) % m)
-            return np.asarray(times), np.asarray(modes)
+            dwells, steps = (
+                np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2)
+            )
+            first = int(steps.integers(m))
+            times: list[np.ndarray] = []
+            moves: list[np.ndarray] = []
+            end = 0.0
+            while end < horizon:
+                block = end + np.cumsum(dwells.uniform(lo, hi, _BLOCK))
+                times.append(block)
+                moves.append(steps.integers(1, m, _BLOCK) if m > 1 else np.zeros(_BLOCK, int))
+                end = float(block[-1])
+            t = np.concatenate(times)
+            keep = t < horizon
+            modes = (first + np.concatenate([[0], np.cumsum(np.concatenate(moves)[keep])])) % m
+            return t[keep], modes
 
         return cls(graphs, name=f"random(m={m}, dwell in [{lo:g}, {hi:g}], seed={seed})",
                    dwell_fn=switches, horizon_hint=10 * hi * m)  # fmt: skip
