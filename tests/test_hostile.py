@@ -326,19 +326,21 @@ def test_cli_rejects_bad_flags_in_one_line(argv, flag, no_work, capsys):
 
 def test_failed_save_leaves_no_half_written_set(tmp_path, monkeypatch):
     example = ns.experiments.paper.run(t1=0.5)
-    real_write = ns.experiments.paper._write
+    report = ns.experiments.report
+    real_write = report._write
 
-    def write_then_fail(ex, out, dpi, written, **options):
+    def write_then_fail(rep, out, dpi, written):
+        assert rep is example
         (out / "summary.json").write_text("{}")
         written.append(out / "summary.json")
         raise OSError("disk full")
 
-    monkeypatch.setattr(ns.experiments.paper, "_write", write_then_fail)
+    monkeypatch.setattr(report, "_write", write_then_fail)
     with pytest.raises(OSError):
         ns.experiments.paper.save(example, tmp_path / "out")
     assert not (tmp_path / "out").exists()
     assert list(tmp_path.iterdir()) == []  # no temporary directory left behind
-    monkeypatch.setattr(ns.experiments.paper, "_write", real_write)
+    monkeypatch.setattr(report, "_write", real_write)
     written = ns.experiments.paper.save(example, tmp_path / "out", dpi=30)
     assert all(p.parent == tmp_path / "out" and p.exists() for p in written)
     assert json.loads((tmp_path / "out" / "summary.json").read_text())["runs"]

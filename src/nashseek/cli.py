@@ -176,7 +176,7 @@ def _cmd_study(args: argparse.Namespace) -> int:
     out = args.out if args.out is not None else check_output_dir("--out", f"nashseek-{args.name}")
     written = studies.save(report, out, dpi=args.dpi)
     print()
-    print(report.table)
+    print(report.table())
     print()
     print(f"wrote {len(written)} files to {out} in {time.perf_counter() - start:.1f} s")
     return 0
@@ -205,7 +205,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
                 cluster.connect(args.scheduler, timeout=args.scheduler_timeout)
             )
             how = f"{how}, in chunks on the Dask cluster at {client.scheduler.address}"
-        print(f"nashseek {__version__}: {args.experiment}, the {experiment.law.name} law, "
+        print(f"nashseek {__version__}: {args.experiment}, the {experiment.law_kind} law, "
               f"{runs} run{'s' if runs > 1 else ''} ({how})")  # fmt: skip
         with _progress(None if client is not None else runs, "run") as say:
             result = config.run(experiment, progress=say, scheduler=client)

@@ -19,7 +19,6 @@ tolerances from being met.
 
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -47,9 +46,9 @@ from ..edge.simulate import simulate
 from ..errors import InputError
 from ..games import PAPER_X0, connectivity_game
 from ..laws import LAWS
-from ..plotting import plot_stability_map
+from ..plotting import new_grid, plot_distances, plot_stability_map
 from . import paper
-from ._files import output_directory
+from .report import Report, save_report
 
 __all__ = ["LawAnalysis", "AnalysisReport", "run", "save", "STIFF_TOLERANCES"]
 
@@ -79,8 +78,9 @@ class LawAnalysis:
 
 
 @dataclass(frozen=True)
-class AnalysisReport:
-    """The analysis of all four laws on the paper's example."""
+class AnalysisReport(Report):
+    """The analysis of all four laws on the paper's example (a
+    :class:`~nashseek.experiments.report.Report`: see :func:`save` for its files)."""
 
     x_star: np.ndarray
     graph: Graph
@@ -97,6 +97,18 @@ class AnalysisReport:
             "t1": self.t1,
             "laws": {k: _law_dict(v, self.x_star) for k, v in self.laws.items()},
         }
+
+    def data(self) -> dict[str, Any]:
+        """``analysis.json``: :meth:`to_dict`."""
+        return {"analysis.json": self.to_dict()}
+
+    def figures(self) -> dict[str, Any]:
+        """``stability_map_<law>`` per law and ``convergence`` (every law's distances)."""
+        figs = {}
+        for kind, la in self.laws.items():
+            figs[f"stability_map_{kind}"], _ = plot_stability_map(la.stability_map)
+        figs["convergence"] = _convergence(self)
+        return figs
 
     def table(self) -> str:
         c = self.constants
@@ -260,49 +272,27 @@ def run(
 
 
 def save(report: AnalysisReport, out_dir: str | os.PathLike, *, dpi: int = 200) -> list[Path]:
-    """Write ``analysis.json``, the stability maps and the convergence figure."""
-    dpi = check_int("dpi", dpi, minimum=1)
-    written: list[Path] = []
-    with output_directory(out_dir, written) as out:
-        _write(report, out, dpi, written)
-    return written
+    """Write ``analysis.json``, the stability maps and the convergence figure (all
+    together or not at all: :func:`~nashseek.experiments.report.save_report`)."""
+    if not isinstance(report, AnalysisReport):
+        raise InputError(f"report must be an AnalysisReport, got {type(report).__name__}")
+    return save_report(report, out_dir, dpi=dpi)
 
 
-def _write(report, out: Path, dpi: int, written: list[Path]) -> None:
-    from matplotlib.figure import Figure
+#: The line style of each simulated gain set in the convergence figure.
+_STYLES = {"default": "-", "tuned": "--", "certified": ":"}
 
-    def savefig(fig, stem):
-        for ext in ("png", "pdf"):
-            p = out / f"{stem}.{ext}"
-            fig.savefig(p, dpi=dpi)
-            written.append(p)
 
-    for kind, la in report.laws.items():
-        fig, _ = plot_stability_map(la.stability_map)
-        savefig(fig, f"stability_map_{kind}")
-
-    kinds = list(report.laws)
-    ncols = 2 if len(kinds) > 1 else 1
-    nrows = (len(kinds) + ncols - 1) // ncols
-    fig = Figure(figsize=(5.2 * ncols, 3.8 * nrows), layout="constrained")
-    axes = fig.subplots(nrows, ncols, squeeze=False).ravel()
-    styles = {"default": "-", "tuned": "--", "certified": ":"}
-    for ax, kind in zip(axes, kinds, strict=False):
-        la = report.laws[kind]
+def _convergence(report: AnalysisReport):
+    """One panel per law: ``‖x(t) - x*‖`` for its default, tuned and certified gains."""
+    fig, axes = new_grid(len(report.laws), ncols=2, panel_size=(5.2, 3.8))
+    for ax, (kind, la) in zip(axes, report.laws.items(), strict=True):
+        curves, styles = {}, {}
         for label, res in la.simulations.items():
             gains = ", ".join(f"{k}={v:.3g}" for k, v in res.strategy.gains().items())
-            d = np.maximum(res.distance_to(report.x_star), 1e-300)
-            ax.semilogy(res.t, d, ls=styles[label], lw=1.6, label=f"{label}: {gains}")
-        ax.set_title(LAWS[kind].title, fontsize="medium")
-        ax.set_xlabel("time $t$")
-        ax.set_ylabel(r"$\|x(t) - x^*\|$")
-        ax.set_ylim(1e-12, 10)
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize="x-small", frameon=False, loc="upper right")
-    for ax in axes[len(kinds) :]:
-        ax.set_axis_off()
-    savefig(fig, "convergence")
-
-    path = out / "analysis.json"
-    path.write_text(json.dumps(report.to_dict(), indent=2) + "\n")
-    written.append(path)
+            name = f"{label}: {gains}"
+            curves[name] = (res.t, res.distance_to(report.x_star))
+            styles[name] = {"ls": _STYLES[label], "lw": 1.6}
+        plot_distances(curves, ax, styles=styles, title=LAWS[kind].title, ylim=(1e-12, 10),
+                       legend={"fontsize": "x-small", "loc": "upper right"})  # fmt: skip
+    return fig

@@ -20,7 +20,6 @@ Compute (:func:`run`) is separate from writing files (:func:`save`).
 
 from __future__ import annotations
 
-import json
 import multiprocessing
 import os
 import platform
@@ -46,10 +45,12 @@ from ..core.imex import IMEX
 from ..domain.graph import Graph
 from ..edge.batch import simulate_batch
 from ..edge.simulate import choose_solver, simulate
+from ..errors import InputError
 from ..games import PAPER_X0, Cournot, connectivity_game_quadratic
 from ..laws import LAWS
+from ..plotting import plot_sweep
 from . import paper
-from ._files import output_directory
+from .report import Report, save_report
 
 __all__ = ["BenchReport", "run", "save", "baseline_field", "SCALE_SIZES", "QUICK_SIZES"]
 
@@ -399,8 +400,9 @@ def bench_scale(*, quick: bool, say: Callable[[str], None], sizes=None) -> dict[
 
 
 @dataclass(frozen=True)
-class BenchReport:
-    """Everything ``nashseek bench`` measured."""
+class BenchReport(Report):
+    """Everything ``nashseek bench`` measured (a
+    :class:`~nashseek.experiments.report.Report`: ``bench.json`` and ``scaling``)."""
 
     paper: dict[str, Any]
     batch: dict[str, Any]
@@ -411,6 +413,27 @@ class BenchReport:
     def to_dict(self) -> dict[str, Any]:
         return {"machine": self.machine, "quick": self.quick, "paper": self.paper,
                 "batch": self.batch, "scale": self.scale}  # fmt: skip
+
+    def data(self) -> dict[str, Any]:
+        """``bench.json``: :meth:`to_dict`."""
+        return {"bench.json": self.to_dict()}
+
+    def figures(self) -> dict[str, Any]:
+        """``scaling``: the wall time of the scale runs against ``N``, both programs."""
+        sizes = self.scale["sizes"]
+        players = [int(N) for N in sizes]
+        labels = {"nashseek": "nashseek", "baseline": "scipy RK45"}
+        walls = {
+            label: [row[key].get("wall_s", np.nan) for row in sizes.values()]
+            for key, label in labels.items()
+        }
+        walls = {label: w for label, w in walls.items() if np.isfinite(w).any()}
+        fig, _ = plot_sweep(
+            players, walls, xlabel="players $N$ (estimates $N^2$)",
+            ylabel="wall time to $t_1 = 100$ [s]",
+            title="distributed filter law on a Cournot market, 6-regular graph",
+        )  # fmt: skip
+        return {"scaling": fig}
 
     def table(self) -> str:
         lines = [f"{'law':<22} {'nashseek':>10} {'scipy':>10} {'speedup':>8}"]
@@ -463,28 +486,8 @@ def run(
 
 
 def save(report: BenchReport, out_dir: str | os.PathLike, *, dpi: int = 150) -> list[Path]:
-    """Write ``bench.json`` and the scaling plot (PNG and PDF)."""
-    from matplotlib.figure import Figure
-
-    written: list[Path] = []
-    with output_directory(out_dir, written) as out:
-        path = out / "bench.json"
-        path.write_text(json.dumps(report.to_dict(), indent=2, default=float) + "\n")
-        written.append(path)
-        fig = Figure(figsize=(5.5, 4.0), layout="constrained")
-        ax = fig.add_subplot()
-        for key, label, marker in (("nashseek", "nashseek", "o"), ("baseline", "scipy RK45", "s")):
-            pts = [(int(N), r[key]["wall_s"]) for N, r in report.scale["sizes"].items()
-                   if "wall_s" in r[key]]  # fmt: skip
-            if pts:
-                ax.loglog(*zip(*pts, strict=True), marker=marker, label=label)
-        ax.set_xlabel("players $N$ (estimates $N^2$)")
-        ax.set_ylabel("wall time to $t_1 = 100$ [s]")
-        ax.set_title("distributed filter law on a Cournot market, 6-regular graph")
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(frameon=False)
-        for ext in ("png", "pdf"):
-            p = out / f"scaling.{ext}"
-            fig.savefig(p, dpi=dpi)
-            written.append(p)
-    return written
+    """Write ``bench.json`` and the scaling plot (PNG and PDF), all together or not at
+    all (:func:`~nashseek.experiments.report.save_report`)."""
+    if not isinstance(report, BenchReport):
+        raise InputError(f"report must be a BenchReport, got {type(report).__name__}")
+    return save_report(report, out_dir, dpi=dpi)

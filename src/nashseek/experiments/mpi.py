@@ -192,7 +192,7 @@ def _load(args: argparse.Namespace, size: int) -> _Job:
     out = args.out
     if out is None:
         out = check_output_dir("--out", f"nashseek-run-{Path(source).stem}")
-    plan = config._prepare(experiment, source, Path.cwd())
+    plan = config.plan_for(experiment, source)  # what load built and checked
     point = plan.points[0]
     game, law = point.game, point.law
     gi, ve = law.gradient_info, law.velocity_estimate
@@ -525,7 +525,7 @@ def _run(job: _Job, MPI, world, rank: int, size: int, start: float, period_k: li
     point = job.point
     experiment = job.experiment
     if rank == 0:
-        law = experiment.law.name
+        law = experiment.law_kind
         how = (
             "neighbourhood exchange of estimates and actions"
             if job.consensus
@@ -680,7 +680,7 @@ def _run(job: _Job, MPI, world, rank: int, size: int, start: float, period_k: li
         )
     else:
         notes.append(
-            f"MPI runtime, {size} rank{'s' if size > 1 else ''}: the {experiment.law.name} law "
+            f"MPI runtime, {size} rank{'s' if size > 1 else ''}: the {experiment.law_kind} law "
             "is centralized (every player needs every action), so each period is an allgather "
             "of x: every rank sent its players' actions to every other rank"
         )

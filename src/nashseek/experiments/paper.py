@@ -21,7 +21,6 @@ Compute (:func:`run`) is separate from writing files (:func:`save`).
 
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -46,7 +45,7 @@ from ..plotting import (
     plot_positions,
     plot_velocities,
 )
-from ._files import output_directory
+from .report import Report, save_report
 
 __all__ = [
     "DEFAULT_GAINS",
@@ -95,8 +94,9 @@ def default_laws(gains: Mapping[str, Mapping[str, float]] | None = None) -> dict
 
 
 @dataclass(frozen=True)
-class PaperExample:
-    """Results of the paper's example: one simulation per law."""
+class PaperExample(Report):
+    """Results of the paper's example: one simulation per law (a
+    :class:`~nashseek.experiments.report.Report`: see :func:`save` for its files)."""
 
     x_star: np.ndarray
     x0: np.ndarray
@@ -122,6 +122,32 @@ class PaperExample:
             "x0": self.x0.tolist(),
             "runs": runs,
         }
+
+    def data(self) -> dict[str, Any]:
+        """``<law>.csv`` per law (:meth:`~nashseek.SimulationResult.to_csv`), ``summary.json``."""
+        csvs = {f"{name}.csv": res.to_csv for name, res in self.results.items()}
+        return {**csvs, "summary.json": self.summary()}
+
+    def figures(self) -> dict[str, Any]:
+        """Per law its actions, velocities and the sensors' plane; the graph; the distances."""
+        figs = {}
+        for name, res in self.results.items():
+            title = LAWS[name].title
+            figs[f"{name}_positions"], _ = plot_positions(
+                res, x_star=self.x_star, title=f"Actions: {title}"
+            )
+            figs[f"{name}_velocities"], _ = plot_velocities(res, title=f"Velocities: {title}")
+            # links only where the law uses the graph (the centralised laws do not), drawn at
+            # the start, where they can be told apart (the sensors end in a tight cluster)
+            links = "start" if LAWS[name].requires_graph else None
+            figs[f"{name}_plane"], _ = plot_plane(
+                res, x_star=self.x_star, title=f"Sensors in the plane: {title}", links=links
+            )
+        figs["graph"], _ = plot_graph(self.graph, title=f"Communication graph: {self.graph.name}")
+        figs["distance"], _ = plot_distance(
+            self.results, self.x_star, title="Distance to the Nash equilibrium"
+        )
+        return figs
 
     def table(self) -> str:
         """A plain-text table of final errors against both equilibria."""
@@ -203,56 +229,43 @@ def save(
     """Write figures (PNG and PDF), one CSV per law and ``summary.json``.
 
     Per law: ``<law>_positions``, ``<law>_velocities`` and ``<law>_plane``
-    (the sensors' paths in the plane) as PNG and PDF, and ``<law>.csv``.
-    ``animate=True`` also writes ``<law>.gif``, the sensors moving with their
-    links (up to 120 frames, at ``min(dpi, 100)`` dpi). Returns the paths written.
+    (the sensors' paths in the plane) as PNG and PDF, and ``<law>.csv``; then
+    ``graph`` and ``distance``. ``animate=True`` also writes ``<law>.gif``, the
+    sensors moving with their links (up to 120 frames, at ``min(dpi, 100)``
+    dpi). All files appear together or not at all
+    (:func:`~nashseek.experiments.report.save_report`). Returns the paths written.
     """
+    if not isinstance(example, PaperExample):
+        raise InputError(f"example must be a PaperExample, got {type(example).__name__}")
     dpi = check_int("dpi", dpi, minimum=1)
     if not isinstance(animate, bool | np.bool_):
         raise InputError(f"animate must be True or False, got {animate!r}")
-    written: list[Path] = []
-    with output_directory(out_dir, written) as out:
-        _write(example, out, dpi, written, animate=bool(animate))
-    return written
+    report = _Animated(example, min(dpi, ANIMATION_DPI)) if animate else example
+    return save_report(report, out_dir, dpi=dpi)
 
 
-def _write(example, out: Path, dpi: int, written: list[Path], *, animate: bool = False) -> None:
+class _Animated(Report):
+    """The example's report with one animation per law (``<law>.gif``) among its data."""
 
-    def savefig(fig, stem: str) -> None:
-        for ext in ("png", "pdf"):
-            path = out / f"{stem}.{ext}"
-            fig.savefig(path, dpi=dpi)
-            written.append(path)
+    def __init__(self, example: PaperExample, dpi: int):
+        self.example, self.dpi = example, dpi
 
-    for name, res in example.results.items():
-        title = LAWS[name].title
-        fig, _ = plot_positions(res, x_star=example.x_star, title=f"Actions: {title}")
-        savefig(fig, f"{name}_positions")
-        fig, _ = plot_velocities(res, title=f"Velocities: {title}")
-        savefig(fig, f"{name}_velocities")
-        # links only where the law uses the graph (the centralised laws do not), drawn at
-        # the start, where they can be told apart (the sensors end in a tight cluster)
-        uses_graph = LAWS[name].requires_graph
-        fig, _ = plot_plane(res, x_star=example.x_star, title=f"Sensors in the plane: {title}",
-                            links="start" if uses_graph else None)  # fmt: skip
-        savefig(fig, f"{name}_plane")
-        if animate:
-            path = out / f"{name}.gif"
+    def data(self) -> dict[str, Any]:
+        gifs = {
+            f"{name}.gif": self._writer(name, res) for name, res in self.example.results.items()
+        }
+        return {**gifs, **self.example.data()}
+
+    def _writer(self, name: str, res: SimulationResult):
+        def write(path: Path) -> None:
             write_animation(res, path, frames=min(len(res.t), ANIMATION_FRAMES),
-                            x_star=example.x_star, dpi=min(dpi, ANIMATION_DPI),
-                            links=uses_graph)  # fmt: skip
-            written.append(path)
-        path = out / f"{name}.csv"
-        res.to_csv(path)
-        written.append(path)
+                            x_star=self.example.x_star, dpi=self.dpi,
+                            links=LAWS[name].requires_graph)  # fmt: skip
 
-    fig, _ = plot_graph(example.graph, title=f"Communication graph: {example.graph.name}")
-    savefig(fig, "graph")
-    fig, _ = plot_distance(
-        example.results, example.x_star, title="Distance to the Nash equilibrium"
-    )
-    savefig(fig, "distance")
+        return write
 
-    path = out / "summary.json"
-    path.write_text(json.dumps(example.summary(), indent=2) + "\n")
-    written.append(path)
+    def figures(self) -> dict[str, Any]:
+        return self.example.figures()
+
+    def table(self) -> str:
+        return self.example.table()

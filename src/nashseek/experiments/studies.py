@@ -20,7 +20,6 @@ place; ``nashseek study NAME`` runs one.
 
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -29,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from .._validation import check_choice, check_int
+from .._validation import check_choice
 from ..analysis.sampling import max_sample_period
 from ..domain.equilibrium import nash_equilibrium
 from ..domain.graph import Graph
@@ -41,8 +40,8 @@ from ..laws import LAWS
 from ..models.actuator import saturation
 from ..models.measurement import MeasurementNoise
 from ..models.schedule import GraphSchedule
-from ..plotting import new_axes, plot_sweep
-from ._files import output_directory
+from ..plotting import new_axes, plot_distances, plot_sweep
+from .report import Report, save_report
 
 __all__ = ["STUDIES", "Study", "StudyReport", "run", "save", "FIVE_LAWS"]
 
@@ -73,14 +72,26 @@ Progress = Callable[[str], None]
 
 
 @dataclass(frozen=True)
-class StudyReport:
-    """What a study found: ``data`` is ``study.json``, ``figures`` by file stem."""
+class StudyReport(Report):
+    """What a study found (a :class:`~nashseek.experiments.report.Report`): ``results``
+    are the numbers behind its figures (``study.json``), ``plots`` its figures by file
+    stem, ``text`` its table."""
 
     name: str
-    data: dict[str, Any]
-    figures: dict[str, Any]
-    table: str
+    results: dict[str, Any]
+    plots: dict[str, Any]
+    text: str
     notes: list[str] = field(default_factory=list)
+
+    def data(self) -> dict[str, Any]:
+        """``study.json``: the study's name and its results."""
+        return {"study.json": {"study": self.name, **self.results}}
+
+    def figures(self) -> dict[str, Any]:
+        return dict(self.plots)
+
+    def table(self) -> str:
+        return self.text
 
 
 @dataclass(frozen=True)
@@ -197,7 +208,6 @@ def switching(*, quick: bool = False, progress: Progress = _quiet) -> StudyRepor
     final = {k: np.full(dwells.size, np.nan) for k in laws}
     outcome: dict[str, list[str]] = {k: [] for k in laws}
     traces = {}
-    fig_t, ax_t = new_axes(figsize=(6.4, 4.4))
     for law_name in laws:
         law = _law(law_name)
         for k, dwell in enumerate(dwells):
@@ -213,16 +223,16 @@ def switching(*, quick: bool = False, progress: Progress = _quiet) -> StudyRepor
             traces[(law_name, float(dwell))] = d
         progress(f"{law_name}: final errors {', '.join(_fmt(v) for v in final[law_name])}")
     shown = [dwells[0], dwells[len(dwells) // 2], dwells[-1]]
+    curves, styles = {}, {}
     for (law_name, dwell), d in traces.items():
         if dwell in shown:
-            style = "-" if law_name == "distributed_observer" else "--"
-            ax_t.semilogy(ts, np.maximum(d, 1e-300), style, lw=1.3,
-                          label=f"{LAWS[law_name].title}, dwell {dwell:.2g}")  # fmt: skip
-    ax_t.set_xlabel("time $t$")
-    ax_t.set_ylabel(r"$\|x(t) - x^*\|$")
-    ax_t.grid(True, which="both", alpha=0.3)
-    ax_t.set_title("Switching between two disconnected halves of the ring")
-    ax_t.legend(fontsize="x-small", frameon=False)
+            label = f"{LAWS[law_name].title}, dwell {dwell:.2g}"
+            curves[label] = (ts, d)
+            styles[label] = {"ls": "-" if law_name == "distributed_observer" else "--", "lw": 1.3}
+    fig_t, _ = plot_distances(
+        curves, new_axes(figsize=(6.4, 4.4))[1], styles=styles, legend={"fontsize": "x-small"},
+        title="Switching between two disconnected halves of the ring",
+    )  # fmt: skip
     fig_s, _ = plot_sweep(dwells, final, xlabel="dwell time on each graph",
                           ylabel=rf"$\|x(t_1) - x^*\|$ at $t_1 = {t1:g}$",
                           title="Final error against the dwell time")  # fmt: skip
@@ -279,11 +289,9 @@ def saturation_study(*, quick: bool = False, progress: Progress = _quiet) -> Stu
                                      f"not within {level:g} by t1")  # fmt: skip
         progress(f"{law_name}: {_fmt(reach[law_name][0])} s at ū={bounds[0]:g}, "
                  f"{_fmt(free[law_name])} s unbounded")  # fmt: skip
-    fig, ax = plot_sweep(bounds, reach, xlabel=r"input bound $\bar u$ (clip)",
+    fig, _ = plot_sweep(bounds, reach, xlabel=r"input bound $\bar u$ (clip)",
                          ylabel=r"time to reach $\|x - x^*\| < 10^{-3}$",
-                         title="Bounded inputs", logy=True)  # fmt: skip
-    for line, law_name in zip(ax.get_lines(), FIVE_LAWS, strict=False):
-        ax.axhline(free[law_name], color=line.get_color(), ls=":", lw=1)
+                         title="Bounded inputs", logy=True, levels=free)  # fmt: skip
     rows = [[k, *(_fmt(v) for v in reach[k]), _fmt(free[k])] for k in FIVE_LAWS]
     table = _table(["law", *(f"ū={b:.2g}" for b in bounds), "unbounded"], rows)
     as_json = lambda a: [None if not np.isfinite(v) else float(v) for v in a]  # noqa: E731
@@ -308,9 +316,8 @@ def sampling(*, quick: bool = False, progress: Progress = _quiet) -> StudyReport
     periods: dict[str, float] = {}
     finals: dict[str, dict[str, float]] = {}
     exact = True
-    fig, axes = new_axes(figsize=(6.4, 4.4))
-    colors: dict[str, Any] = {}
-    for law_name in FIVE_LAWS:
+    curves, styles = {}, {}
+    for k, law_name in enumerate(FIVE_LAWS):
         law = _law(law_name)
         g = graph if law.requires_graph else None
         bound = max_sample_period(game, law, g, rtol=1e-4 if quick else 1e-6)
@@ -321,16 +328,15 @@ def sampling(*, quick: bool = False, progress: Progress = _quiet) -> StudyReport
             res = simulate(game, law, x0, t1, graph=g, ts=ts, sample_period=frac * bound.period)
             d = res.distance_to(x_star)
             finals[law_name][str(frac)] = float(d[-1])
-            kw = {"color": colors[law_name]} if law_name in colors else {}
-            (line,) = axes.semilogy(ts, np.maximum(d, 1e-300), style, lw=1.2, **kw,
-                                    label=f"{LAWS[law_name].title}, {frac:.0%}")  # fmt: skip
-            colors[law_name] = line.get_color()
+            label = f"{LAWS[law_name].title}, {frac:.0%}"
+            curves[label] = (ts, d)
+            styles[label] = {"ls": style, "lw": 1.2, "color": f"C{k}"}
         progress(f"{law_name}: Ts* = {bound.period:.4g}")
-    axes.set_xlabel("time $t$")
-    axes.set_ylabel(r"$\|x(t) - x^*\|$")
-    axes.grid(True, which="both", alpha=0.3)
-    axes.set_title(r"Sampled-data control at 50% (solid) and 95% (dashed) of $T_s^*$")
-    axes.legend(fontsize="x-small", frameon=False, ncol=2)
+    fig, _ = plot_distances(
+        curves, new_axes(figsize=(6.4, 4.4))[1], styles=styles,
+        title=r"Sampled-data control at 50% (solid) and 95% (dashed) of $T_s^*$",
+        legend={"fontsize": "x-small", "ncol": 2},
+    )  # fmt: skip
     rows = [[k, f"{periods[k]:.4g}", _fmt(finals[k]["0.5"]), _fmt(finals[k]["0.95"])]
             for k in FIVE_LAWS]  # fmt: skip
     table = _table(["law", "Ts*", f"|x-x*| at t={t1:g}, 50%", "95%"], rows)
@@ -363,16 +369,8 @@ def run(name: str, *, quick: bool = False, progress: Progress = _quiet) -> Study
 
 
 def save(report: StudyReport, out_dir: str | os.PathLike, *, dpi: int = 200) -> list[Path]:
-    """Write the figures (PNG and PDF) and ``study.json``; returns the paths."""
-    dpi = check_int("dpi", dpi, minimum=1)
-    written: list[Path] = []
-    with output_directory(out_dir, written) as out:
-        for stem, fig in report.figures.items():
-            for ext in ("png", "pdf"):
-                path = out / f"{stem}.{ext}"
-                fig.savefig(path, dpi=dpi)
-                written.append(path)
-        path = out / "study.json"
-        path.write_text(json.dumps({"study": report.name, **report.data}, indent=2) + "\n")
-        written.append(path)
-    return written
+    """Write the figures (PNG and PDF) and ``study.json``, all together or not at all
+    (:func:`~nashseek.experiments.report.save_report`); returns the paths."""
+    if not isinstance(report, StudyReport):
+        raise InputError(f"report must be a StudyReport, got {type(report).__name__}")
+    return save_report(report, out_dir, dpi=dpi)

@@ -1,0 +1,330 @@
+"""One run's objects, built from its configuration with every check done.
+
+The game and (optionally) the law come from factories, ``"module:callable"``
+imported with a directory at the front of ``sys.path`` (``path``, relative to the
+experiment file's directory, by default that directory itself); the graph from
+its kind; the closed loop is assembled as :func:`~nashseek.simulate` will, without
+solving anything. Every error is a :class:`~.messages.Bad` on its dotted key.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib
+import json
+import os
+import sys
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import networkx as nx
+import numpy as np
+
+from ...core.closed_loop import closed_loop
+from ...domain.game import AbstractGame
+from ...domain.graph import Graph
+from ...edge.simulate import check_noise_options, noise_measurement
+from ...errors import GraphError, InputError
+from ...laws import LAWS, SeekingLaw
+from ...models.actuator import saturation
+from ...models.measurement import MeasurementNoise
+from .messages import Bad, options
+from .schema import Experiment, GameConfig, GraphConfig, LawConfig, RunConfig
+
+__all__ = ["Point", "build_point", "factory_law"]
+
+#: The max_steps of simulate (and simulate_batch), for the check of a noisy run.
+MAX_STEPS = 200_000
+
+Cache = dict[str, Any]
+
+
+@dataclass
+class Point:
+    """One run of the sweep: its configuration and the objects it needs."""
+
+    params: dict[str, Any]
+    config: Experiment
+    game: AbstractGame
+    law: Any
+    graph: Graph | None
+    x0: np.ndarray
+    v0: np.ndarray
+    noise: MeasurementNoise | None
+    actuator: Any
+
+
+# -- factories -----------------------------------------------------------------
+
+
+@contextlib.contextmanager
+def _on_sys_path(directory: Path) -> Iterator[None]:
+    entry = str(directory)
+    sys.path.insert(0, entry)
+    try:
+        yield
+    finally:
+        with contextlib.suppress(ValueError):
+            sys.path.remove(entry)
+
+
+def _found_in(module_name: str, directory: Path) -> bool:
+    """Whether the top-level package of ``module_name`` was imported from ``directory``."""
+    top = sys.modules.get(module_name.split(".")[0])
+    origin = getattr(top, "__file__", None)
+    if origin is None:
+        return False
+    origin = Path(origin).resolve()
+    here = directory.resolve()
+    return origin.parent == here or (origin.name == "__init__.py" and origin.parent.parent == here)
+
+
+def _import(factory: str, table: str, directory: Path, what: str) -> Callable[..., Any]:
+    """The callable ``factory`` names (``sys.path`` must hold ``directory``)."""
+    module_name, _, attr = factory.partition(":")
+    key = f"{table}.factory"
+    try:
+        obj: Any = importlib.import_module(module_name)
+    except ModuleNotFoundError as err:
+        raise Bad(
+            key,
+            f"cannot import {factory!r}: {err} (searched "
+            f"{os.fspath(directory)!r} and the installed packages)",
+        ) from None
+    except Exception as err:
+        raise Bad(
+            key, f"importing module {module_name!r} failed: {type(err).__name__}: {err}"
+        ) from None
+    for part in attr.split("."):
+        if not hasattr(obj, part):
+            raise Bad(
+                key,
+                f"{getattr(obj, '__name__', attr)!r} has no attribute {part!r} (from {factory!r})",
+            )
+        obj = getattr(obj, part)
+    if not callable(obj):
+        raise Bad(
+            key,
+            f"{factory!r} is not callable (it is a "
+            f"{type(obj).__name__}); name a function or class that returns {what}",
+        )
+    return obj
+
+
+def call_factory(
+    table: str, factory: str, args: dict[str, Any], path: str | None, base_dir: Path, what: str
+) -> tuple[Any, str | None]:
+    """What ``factory(**args)`` returns, and the directory its module came from (if it
+    was found there). ``table`` (``"game"``, ``"law"``) names the keys in errors;
+    ``what`` the object it must return, for the message of a value that is not callable."""
+    directory = base_dir if path is None else base_dir / path
+    module_name = factory.partition(":")[0]
+    with _on_sys_path(directory):
+        make = _import(factory, table, directory, what)
+        try:
+            obj = make(**args)
+        except (TypeError, ValueError) as err:
+            raise Bad(f"{table}.args", f"{factory}(**args) failed: {err}") from None
+        except Exception as err:
+            raise Bad(
+                f"{table}.factory", f"{factory}(**args) raised {type(err).__name__}: {err}"
+            ) from None
+    used = os.fspath(directory.resolve()) if _found_in(module_name, directory) else None
+    return obj, used
+
+
+def _build_game(config: GameConfig, base_dir: Path) -> tuple[AbstractGame, str | None]:
+    """The game from its factory, and the directory its module came from (if it was used)."""
+    game, used = call_factory("game", config.factory, config.args, config.path, base_dir, "a game")
+    if not isinstance(game, AbstractGame):
+        raise Bad(
+            "game.factory",
+            f"{config.factory} returned a {type(game).__name__}, not a "
+            "nashseek game (an ns.AbstractGame such as ns.Game)",
+        )
+    return game, used
+
+
+def factory_law(config: LawConfig, base_dir: Path, cache: Cache) -> tuple[SeekingLaw, str | None]:
+    """The law from its factory (before ``gains``; built once per cache), and the directory
+    its module came from."""
+    key = ["law", config.model_dump(exclude={"gains"})]
+    return cached(cache, key, lambda: _factory_law(config, base_dir))
+
+
+def _factory_law(config: LawConfig, base_dir: Path) -> tuple[SeekingLaw, str | None]:
+    assert config.factory is not None  # (LawConfig has a factory where it has no name)
+    law, used = call_factory(
+        "law", config.factory, config.args or {}, config.path, base_dir, "a law"
+    )
+    if not isinstance(law, SeekingLaw):
+        raise Bad(
+            "law.factory",
+            f"{config.factory} returned a {type(law).__name__}, not a nashseek law (an "
+            "ns.SeekingLaw: k1 with a gradient-information part and a velocity-estimate part, "
+            "e.g. ns.SeekingLaw(k1, ns.laws.FullInformation(), MyEstimate(...)))",
+        )
+    for gain, value in law.gains().items():
+        if not isinstance(value, float):
+            raise Bad(
+                "law.factory",
+                f"{config.factory} returned a law whose gain {gain!r} is not one number "
+                f"({type(value).__name__}); an experiment's gains are numbers",
+            )
+    return law, used
+
+
+def _unknown_gain(law: str, names: list[str], given: dict[str, Any]) -> None:
+    unknown = sorted(set(given) - set(names))
+    if unknown:
+        raise Bad(
+            f"law.gains.{unknown[0]}",
+            f"the {law} law has no gain {unknown[0]!r}; its gains are {', '.join(names)}",
+        )
+
+
+def _build_law(config: LawConfig, base_dir: Path, cache: Cache) -> tuple[SeekingLaw, str | None]:
+    """The law with its gains, and the directory its factory's module came from."""
+    if config.factory is not None:
+        law, used = factory_law(config, base_dir, cache)
+        _unknown_gain(law.kind, sorted(law.gains()), config.gains)
+        try:
+            return (law.with_gains(**config.gains) if config.gains else law), used
+        except InputError as err:
+            raise Bad("law.gains", str(err)) from None
+    spec = LAWS.get(config.name or "")
+    if spec is None:
+        raise Bad("law.name", f"expected one of {options(LAWS)}, got {config.name!r}")
+    _unknown_gain(spec.name, list(spec.gain_names), config.gains)
+    try:
+        return spec(**spec.gains(config.gains, name="law.gains")), None
+    except InputError as err:
+        raise Bad("law.gains", str(err)) from None
+
+
+def _build_graph(config: GraphConfig, n_players: int) -> Graph:
+    try:
+        if config.kind == "edges":
+            assert config.edges is not None  # (GraphConfig requires them with kind "edges")
+            try:
+                return Graph.from_edges(n_players, config.edges, name="edges")
+            except GraphError as err:
+                raise Bad("graph.edges", f"{err} (the game has {n_players} players)") from None
+        if config.kind == "random_regular":
+            d, seed = config.degree, config.seed
+            try:
+                g = nx.random_regular_graph(d, n_players, seed=seed)
+            except nx.NetworkXError as err:
+                raise Bad(
+                    "graph.degree", f"no {d}-regular graph on {n_players} players: {err}"
+                ) from None
+            return Graph.from_networkx(g).renamed(f"random_regular({n_players}, {d}, seed={seed})")
+        return getattr(Graph, config.kind)(n_players)
+    except GraphError as err:
+        raise Bad("graph.kind", f"{err} (the game has {n_players} players)") from None
+
+
+def _vector(name: str, value: Any, game: AbstractGame) -> np.ndarray:
+    n = game.n
+    if isinstance(value, str):  # "zeros" (the schema allows no other string)
+        return np.zeros(n)
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != (n,):
+        raise Bad(
+            name,
+            f"expected {n} numbers (sum(dims) = {n} for the game's dims "
+            f"{list(game.dims)}), got {arr.size}",
+        )
+    return arr
+
+
+def cached(cache: Cache, key: Any, build: Callable[[], Any]) -> Any:
+    """``build()``, once per ``key`` (compared as JSON) in ``cache``."""
+    text = json.dumps(key, sort_keys=True, default=repr)
+    if text not in cache:
+        cache[text] = build()
+    return cache[text]
+
+
+def _graph_for(config: Experiment, game: AbstractGame, law: SeekingLaw, cache: Cache):
+    """The graph of ``config`` on the game's players, checked for the law if it needs one."""
+    graph = None
+    if config.graph is not None:
+        graph_config = config.graph
+        graph = cached(
+            cache,
+            ["graph", graph_config.model_dump(), game.n_players],
+            lambda: _build_graph(graph_config, game.n_players),
+        )
+    if law.requires_graph:
+        if graph is None:
+            raise Bad(
+                "graph",
+                f"the {law.kind} law is distributed and needs a communication "
+                'graph: add a [graph] table, e.g. kind = "ring"',
+            )
+        try:
+            graph.check_for_distributed_law(game.n_players)
+        except GraphError as err:
+            raise Bad("graph", str(err)) from None
+    return graph
+
+
+def _signal_models(run_cfg: RunConfig) -> tuple[MeasurementNoise | None, Any]:
+    """The measurement noise and the actuator of ``[run]`` (None where there is none)."""
+    noise = actuator = None
+    if run_cfg.noise is not None:
+        cfg = run_cfg.noise
+        try:
+            noise = MeasurementNoise(cfg.sigma_x, cfg.sigma_v, tau=cfg.tau, kind=cfg.kind)
+        except InputError as err:
+            raise Bad("run.noise", str(err)) from None
+    if run_cfg.saturation is not None:
+        actuator = saturation(run_cfg.saturation.bound, run_cfg.saturation.kind)
+    return noise, actuator
+
+
+def _check_loop(point: Point) -> None:
+    """Assemble the closed loop as simulate will, without solving anything."""
+    run_cfg = point.config.run
+    try:
+        loop = closed_loop(
+            point.game,
+            point.law,
+            point.graph,
+            measurement=noise_measurement(point.noise, None),
+            actuator=point.actuator,
+            horizon=run_cfg.t1,
+        )
+        s0 = loop.initial_state(point.x0, point.v0)
+        if run_cfg.noise is not None:  # (then point.noise is its model)
+            check_noise_options(loop, s0, run_cfg.noise.seed, None, 0.0, run_cfg.t1, MAX_STEPS)
+    except GraphError as err:
+        raise Bad("graph", str(err)) from None
+    except InputError as err:
+        text = str(err)
+        noisy = point.noise is not None and "nois" in text
+        raise Bad("run.noise" if noisy else "run", text) from None
+
+
+def build_point(
+    config: Experiment, params: dict[str, Any], base_dir: Path, cache: Cache
+) -> tuple[Point, dict[str, str | None]]:
+    """One run's objects, every check done; and the directories the game's and the law's
+    factories came from (by table; None where not from ``base_dir`` or ``path``)."""
+    game, game_dir = cached(
+        cache, ["game", config.game.model_dump()], lambda: _build_game(config.game, base_dir)
+    )
+    law, law_dir = _build_law(config.law, base_dir, cache)
+    graph = _graph_for(config, game, law, cache)
+    run_cfg = config.run
+    if run_cfg.x0 is None:
+        raise Bad("run.x0", f"required key is missing (a list of {game.n} numbers or 'zeros')")
+    x0 = _vector("run.x0", run_cfg.x0, game)
+    v0 = _vector("run.v0", run_cfg.v0, game)
+    noise, actuator = _signal_models(run_cfg)
+    point = Point(params, config, game, law, graph, x0, v0, noise, actuator)
+    _check_loop(point)
+    return point, {"game": game_dir, "law": law_dir}

@@ -1,0 +1,258 @@
+"""Running an experiment's plan: here or on a Dask cluster, as one batch or run by run."""
+
+from __future__ import annotations
+
+import os
+import time
+import warnings
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ...domain.equilibrium import nash_equilibrium
+from ...edge.batch import simulate_batch
+from ...edge.simulate import simulate
+from ...errors import InputError, NashseekError, NashseekWarning, NumericalError
+from .build import Point, build_point
+from .plan import Plan, describe_run, plan_for
+from .records import ExperimentResult, RunRecord
+from .schema import Experiment
+
+__all__ = ["run"]
+
+Progress = Callable[[str], None]
+
+
+def run(
+    experiment: Experiment,
+    *,
+    progress: Progress | None = None,
+    scheduler: Any = None,
+    scheduler_timeout: float = 10.0,
+) -> ExperimentResult:
+    """Run every point of ``experiment`` and collect the results.
+
+    The runs are those :func:`~nashseek.experiments.config.load` built and checked
+    (an :class:`Experiment` made otherwise, or changed since, is checked and built
+    here first, its factories' paths relative to the current directory).
+    ``progress`` is called with a line of text after each step. A run whose
+    solver fails is recorded with its message as ``status``; bad
+    configuration raises :class:`~nashseek.errors.InputError` before anything
+    runs. The sweep runs as one :func:`~nashseek.simulate_batch` where it can
+    (:attr:`Experiment.batched`), else one :func:`~nashseek.simulate` per run.
+
+    ``scheduler`` sends the sweep to a Dask cluster in chunks (see
+    :mod:`nashseek.runtime.dask`): ``"local"`` (a
+    :class:`distributed.LocalCluster` on this machine, shut down at the end), a
+    scheduler's address such as ``"tcp://host:8786"`` (connected within
+    ``scheduler_timeout`` seconds) or a :class:`distributed.Client`. The
+    results equal the in-process ones and come back in sweep order; a chunk
+    that fails twice is recorded as failed runs and the others are kept.
+    """
+    if not isinstance(experiment, Experiment):
+        raise InputError(
+            f"experiment must be a config.Experiment, got {type(experiment).__name__}"
+        )
+    say = progress or (lambda msg: None)
+    plan = plan_for(experiment)
+    notes = list(plan.notes)
+    start = time.perf_counter()
+    stars = _equilibria(plan, notes)
+    cfg = plan.experiment.run
+    ts = np.linspace(0.0, cfg.t1, cfg.samples)
+    runtime = None
+    if scheduler is not None:
+        from ...runtime import dask as cluster  # imports dask.distributed: only when asked for
+
+        with cluster.connect(scheduler, timeout=scheduler_timeout) as client:
+            start = time.perf_counter()
+            records, runtime = _run_on_cluster(plan, ts, stars, say, client, cluster)
+        chunks = len(runtime["chunks"])
+        notes.append(
+            f"ran on the Dask cluster at {runtime['scheduler']} in {chunks} "
+            f"chunk{'s' if chunks > 1 else ''} ({'batches' if plan.batched else 'one run each'})"
+        )
+    else:
+        records = _run_here(plan, ts, stars, say)
+    wall = time.perf_counter() - start
+    varies_game = len(stars) > 1
+    x_star = None if varies_game else next(iter(stars.values()))
+    if varies_game:
+        notes.append("the game varies with the sweep: see each run's nash_equilibrium")
+    mode = "batch" if plan.batched else "sequential"
+    return ExperimentResult(
+        plan.experiment, records, x_star, wall, mode, notes, varies_game, runtime
+    )
+
+
+def _equilibria(plan: Plan, notes: list[str]) -> dict[int, np.ndarray | None]:
+    """The Nash equilibrium of each game of the plan (by ``id``), None where none is found."""
+    stars: dict[int, np.ndarray | None] = {}
+    for point in plan.points:
+        if id(point.game) not in stars:
+            try:
+                stars[id(point.game)] = nash_equilibrium(point.game)
+            except NashseekError as err:
+                stars[id(point.game)] = None
+                notes.append(
+                    f"no Nash equilibrium: {err}; x_error is null and no run counts as converged"
+                )
+    return stars
+
+
+def _run_here(plan: Plan, ts, stars, say: Progress) -> list[RunRecord]:
+    """The plan's runs in this process: one batch, or one by one."""
+    return (_run_batch if plan.batched else _run_each)(plan, ts, stars, say)
+
+
+def _run_on_cluster(plan: Plan, ts, stars, say: Progress, client, cluster) -> tuple[list, dict]:
+    """The sweep's chunks on ``client``'s Dask cluster: the records in sweep order and
+    the runtime block (see :mod:`nashseek.runtime.dask`)."""
+    points = plan.points
+    members = cluster.chunks(len(points), plan.batched, cluster.threads(client))
+    resolved = plan.experiment.to_dict()
+    base_dir = os.fspath(plan.base_dir)
+    cfg = plan.experiment.run
+    records: list[Any] = [None] * len(points)
+    failed_chunks: list[dict[str, Any]] = []
+
+    def args_of(runs: list[int]) -> tuple[Any, ...]:
+        items = [(i, points[i].params, points[i].config.to_dict()) for i in runs]
+        return resolved, items, base_dir, plan.batched
+
+    def on_done(k: int, done: int, rows: Any, error: str | None) -> None:
+        runs = members[k]
+        if error is not None:
+            failed_chunks.append(
+                {"chunk": k, "runs": runs, "params": [points[i].params for i in runs]}
+            )
+            for i in runs:
+                p = points[i]
+                status = f"chunk {k} failed on the cluster after a retry: {error}"
+                records[i] = RunRecord(
+                    i, p.params, ts, None, None, status, stars[id(p.game)], cfg.tolerance
+                )
+            shown = "; ".join(describe_run(points[i].params, i) for i in runs)
+            say(f"chunk {done}/{len(members)} failed after a retry ({shown}): {error}")
+            return
+        for i, t, x, v, status in rows:
+            p = points[i]
+            records[i] = RunRecord(i, p.params, t, x, v, status, stars[id(p.game)], cfg.tolerance)
+        bad = sum(1 for i in runs if not records[i].ok)
+        which = f"run {runs[0]}" if len(runs) == 1 else f"runs {runs[0]}-{runs[-1]}"
+        say(
+            f"chunk {done}/{len(members)} ({which}{f', {bad} failed' if bad else ''}) done "
+            "on the cluster"
+        )
+
+    runtime = cluster.run_chunks(client, _run_on_worker, members, args_of, on_done)
+    runtime["failed_chunks"] = failed_chunks
+    return records, runtime
+
+
+def _run_on_worker(resolved, items, base_dir, batched):
+    """On a Dask worker: rebuild a chunk's runs from their resolved configuration and
+    simulate them (one batch, or one by one); their trajectories, for the client."""
+    experiment = Experiment.model_validate(resolved)
+    base = Path(base_dir)
+    cache: dict[str, Any] = {}
+    points = []
+    for _, params, cfg in items:
+        point, _ = build_point(Experiment.model_validate(cfg), params, base, cache)
+        points.append(point)
+    plan = Plan(experiment, points, batched, [], base)
+    stars = {id(p.game): None for p in points}
+    ts = np.linspace(0.0, experiment.run.t1, experiment.run.samples)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", NashseekWarning)
+        records = _run_here(plan, ts, stars, lambda msg: None)
+    return [
+        (index, r.t, r.x, r.v, r.status) for (index, _, _), r in zip(items, records, strict=True)
+    ]
+
+
+def _simulate_options(point: Point) -> dict[str, Any]:
+    cfg = point.config.run
+    return {
+        "graph": point.graph,
+        "v0": point.v0,
+        "n_points": cfg.samples,
+        "solver": cfg.solver,
+        "sample_period": cfg.sample_period,
+        "noise": point.noise,
+        "key": 0 if cfg.noise is None else cfg.noise.seed,
+        "actuator": point.actuator,
+    }
+
+
+def _run_each(plan: Plan, ts, stars, say: Progress) -> list[RunRecord]:
+    records = []
+    n = len(plan.points)
+    for i, point in enumerate(plan.points):
+        cfg = point.config.run
+        x_star = stars[id(point.game)]
+        tick = time.perf_counter()
+        try:
+            res = simulate(point.game, point.law, point.x0, cfg.t1, **_simulate_options(point))
+        except NumericalError as err:  # the solver failed: record it, run the rest
+            records.append(
+                RunRecord(i, point.params, ts, None, None, str(err), x_star, cfg.tolerance)
+            )
+            say(f"run {i + 1}/{n} failed: {err}")
+            continue
+        record = RunRecord(i, point.params, res.t, res.x, res.v, "ok", x_star, cfg.tolerance, res)
+        records.append(record)
+        gap = "-" if record.x_error is None else f"{record.x_error:.2e}"
+        say(f"run {i + 1}/{n}: |x(t1) - x*| = {gap} in {time.perf_counter() - tick:.1f} s")
+    return records
+
+
+def _run_batch(plan: Plan, ts, stars, say: Progress) -> list[RunRecord]:
+    first = plan.points[0]
+    cfg = plan.experiment.run
+    swept = list(plan.experiment.sweep)
+    names = [k.removeprefix("law.gains.") for k in swept if k.startswith("law.gains.")]
+    gains = {g: np.array([float(p.law.gains()[g]) for p in plan.points]) for g in names}
+    x0s = np.stack([p.x0 for p in plan.points]) if "run.x0" in swept else first.x0
+    v0s = np.stack([p.v0 for p in plan.points]) if "run.v0" in swept else first.v0
+    seeds = None if cfg.noise is None else np.full(len(plan.points), cfg.noise.seed)
+    tick = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", NashseekWarning)  # failures are recorded per run
+        batch = simulate_batch(
+            first.game,
+            first.law,
+            x0s,
+            cfg.t1,
+            gains=gains,
+            graph=first.graph,
+            v0s=v0s,
+            n_points=cfg.samples,
+            solver=cfg.solver,
+            noise=first.noise,
+            seeds=seeds,
+            progress=False,
+        )
+    assert batch.x is not None and batch.v is not None  # (save="trajectories", the default)
+    failures = batch.failures()
+    x_star = stars[id(first.game)]
+    records = []
+    for i, point in enumerate(plan.points):
+        if i in failures:
+            status = f"the solver failed: {failures[i]}"
+            records.append(
+                RunRecord(i, point.params, batch.t, None, None, status, x_star, cfg.tolerance)
+            )
+        else:
+            records.append(
+                RunRecord(
+                    i, point.params, batch.t, batch.x[i], batch.v[i], "ok", x_star, cfg.tolerance
+                )
+            )
+    say(
+        f"batch of {len(records)} runs ({len(failures)} failed) in "
+        f"{time.perf_counter() - tick:.1f} s"
+    )
+    return records

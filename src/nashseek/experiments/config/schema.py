@@ -1,0 +1,313 @@
+"""The tables of an experiment file, as strict pydantic models (anything else is an error).
+
+The models check types, ranges and the keys that go together; what needs the
+game, the law or the graph built (names, gains, shapes) is checked when the
+runs are built (:mod:`.plan`).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Any, Literal
+
+import tomli_w
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    PrivateAttr,
+    field_validator,
+    model_validator,
+)
+
+from ...edge.simulate import SOLVERS
+from ...laws import LAWS
+from .messages import bad_value, custom, options, show
+
+__all__ = [
+    "BATCH_KEYS",
+    "GRAPH_KINDS",
+    "Experiment",
+    "GameConfig",
+    "GraphConfig",
+    "LawConfig",
+    "NoiseConfig",
+    "RunConfig",
+    "SaturationConfig",
+]
+
+#: Keys whose sweep can run as one simulate_batch (gains are "law.gains.NAME").
+BATCH_KEYS = ("run.x0", "run.v0")
+
+GRAPH_KINDS = ("ring", "path", "star", "complete", "random_regular", "edges")
+
+Positive = Annotated[float, Field(gt=0)]
+NonNegative = Annotated[float, Field(ge=0)]
+
+
+def _numbers(value: Any, what: str) -> Any:
+    """A list of finite numbers (as floats) or ``"zeros"``; anything else is an error."""
+    if value is None or (isinstance(value, str) and value == "zeros"):
+        return value
+    if isinstance(value, list) and all(
+        isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in value
+    ):
+        return [float(v) for v in value]
+    raise custom(f"expected {what} or 'zeros', got {show(value)}")
+
+
+def _factory_name(value: str, example: str) -> str:
+    """``"module:callable"`` (``"module:Class.method"`` too), every part an identifier."""
+    module, sep, attr = value.partition(":")
+    parts = module.split(".") + attr.split(".")
+    if not sep or not all(p.isidentifier() for p in parts):
+        raise custom(f"expected 'module:callable', e.g. {example!r}, got {value!r}")
+    return value
+
+
+class _Table(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True, frozen=True, allow_inf_nan=False)
+
+
+class GameConfig(_Table):
+    """``[game]``: the factory that builds the game and its keyword arguments."""
+
+    factory: str
+    args: dict[str, Any] = Field(default_factory=dict)
+    path: str | None = None
+
+    @field_validator("factory")
+    @classmethod
+    def _module_colon_callable(cls, value: str) -> str:
+        return _factory_name(value, "nashseek.games:connectivity_game")
+
+
+class GraphConfig(_Table):
+    """``[graph]``: a standard topology on the game's players, or an edge list."""
+
+    kind: Literal["ring", "path", "star", "complete", "random_regular", "edges"]
+    edges: list[list[int]] | None = None
+    degree: Annotated[int, Field(ge=0)] | None = None
+    seed: Annotated[int, Field(ge=0)] | None = None
+
+    @field_validator("edges", mode="before")
+    @classmethod
+    def _pairs(cls, value: Any) -> Any:
+        for k, edge in enumerate(value if isinstance(value, list) else []):
+            if not (
+                isinstance(edge, list)
+                and len(edge) == 2
+                and all(isinstance(i, int) and not isinstance(i, bool) for i in edge)
+            ):
+                raise bad_value(
+                    str(k), f"expected a pair [i, j] of 0-based player indices, got {show(edge)}"
+                )
+        return value
+
+    @model_validator(mode="before")
+    @classmethod
+    def _fill(cls, data: Any) -> Any:
+        if not isinstance(data, dict):
+            return data
+        data = dict(data)
+        if "kind" not in data:
+            if "edges" not in data:
+                raise bad_value(
+                    "kind",
+                    f"required key is missing; give kind = one of "
+                    f"{options(GRAPH_KINDS)}, or edges = [[i, j], ...]",
+                )
+            data["kind"] = "edges"
+        if data["kind"] == "random_regular" and "seed" not in data:
+            data["seed"] = 0
+        return data
+
+    @model_validator(mode="after")
+    def _consistent(self) -> GraphConfig:
+        if self.kind == "edges" and self.edges is None:
+            raise bad_value(
+                "edges",
+                "required key is missing for kind = 'edges' (a list of "
+                "[i, j] pairs of 0-based player indices)",
+            )
+        if self.kind != "edges" and self.edges is not None:
+            raise bad_value("edges", f"only with kind = 'edges', not kind = {self.kind!r}")
+        if self.kind == "random_regular" and self.degree is None:
+            raise bad_value("degree", "required key is missing for kind = 'random_regular'")
+        if self.kind != "random_regular":
+            for key in ("degree", "seed"):
+                if getattr(self, key) is not None:
+                    raise bad_value(
+                        key, f"only with kind = 'random_regular', not kind = {self.kind!r}"
+                    )
+        return self
+
+
+class LawConfig(_Table):
+    """``[law]``: a named law, or the factory that builds one; and (some of) its gains."""
+
+    name: str | None = None
+    factory: str | None = None
+    args: dict[str, Any] | None = None
+    path: str | None = None
+    gains: dict[str, Positive] = Field(default_factory=dict)
+
+    @field_validator("factory")
+    @classmethod
+    def _module_colon_callable(cls, value: str | None) -> str | None:
+        return None if value is None else _factory_name(value, "my_law:make")
+
+    @model_validator(mode="after")
+    def _name_or_factory(self) -> LawConfig:
+        if self.name is None and self.factory is None:
+            raise bad_value(
+                "name",
+                f"required key is missing; give name = one of {options(LAWS)}, or "
+                "factory = 'module:callable' (a function that returns a nashseek.SeekingLaw)",
+            )
+        if self.name is not None and self.factory is not None:
+            raise bad_value(
+                "factory",
+                f"give either name or factory, not both (name = {self.name!r} is a law of "
+                "nashseek.laws.LAWS; a factory builds a law of its own)",
+            )
+        if self.name is not None:
+            for key in ("args", "path"):
+                if getattr(self, key) is not None:
+                    raise bad_value(
+                        key,
+                        f"only with factory = 'module:callable', not with name = {self.name!r}",
+                    )
+        return self
+
+
+class NoiseConfig(_Table):
+    """``run.noise``: measurement noise and the seed of its Brownian path."""
+
+    sigma_x: NonNegative = 0.0
+    sigma_v: NonNegative = 0.0
+    tau: Positive = 0.01
+    kind: Literal["auto", "white", "coloured"] = "auto"
+    seed: Annotated[int, Field(ge=0)] = 0
+
+
+class SaturationConfig(_Table):
+    """``run.saturation``: bounded inputs."""
+
+    bound: Positive
+    kind: Literal["clip", "tanh"] = "clip"
+
+
+class RunConfig(_Table):
+    """``[run]``: initial state, horizon, saved times and the simulation options."""
+
+    t1: Positive
+    x0: list[float] | Literal["zeros"] | None = None
+    v0: list[float] | Literal["zeros"] = "zeros"
+    samples: Annotated[int, Field(ge=2)] = 201
+    solver: str | None = None
+    sample_period: Positive | None = None
+    tolerance: Positive = 1e-4
+    noise: NoiseConfig | None = None
+    saturation: SaturationConfig | None = None
+
+    @field_validator("x0", "v0", mode="before")
+    @classmethod
+    def _vector(cls, value: Any) -> Any:
+        return _numbers(value, "a list of numbers")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _fill(cls, data: Any) -> Any:
+        if isinstance(data, dict) and "solver" not in data and "noise" not in data:
+            data = {**data, "solver": "tsit5"}
+        return data
+
+    @field_validator("solver")
+    @classmethod
+    def _known_solver(cls, value: str | None) -> str | None:
+        if value is not None and value not in SOLVERS:
+            raise custom(f"expected one of {options(SOLVERS)}, got {value!r}")
+        return value
+
+    @model_validator(mode="after")
+    def _consistent(self) -> RunConfig:
+        if self.noise is not None and self.solver is not None:
+            raise bad_value(
+                "solver",
+                "a noisy run uses diffrax's SDE solver ShARK and takes "
+                "no solver; remove run.solver",
+            )
+        if self.noise is not None and self.sample_period is not None:
+            raise bad_value(
+                "sample_period",
+                "cannot be combined with run.noise: white noise "
+                "has no value at a sampling instant",
+            )
+        return self
+
+
+class Experiment(_Table):
+    """A whole experiment file: ``[game]``, ``[graph]``, ``[law]``, ``[run]``, ``[sweep]``.
+
+    What :func:`~nashseek.experiments.config.load` returns also carries the runs it
+    built and checked (its plan), which :func:`~nashseek.experiments.config.run`
+    reuses; the plan is not part of the experiment's value (two experiments are
+    equal when their tables are), of its dumps, or of its pickle.
+    """
+
+    game: GameConfig
+    graph: GraphConfig | None = None
+    law: LawConfig
+    run: RunConfig
+    sweep: dict[str, list[Any]] = Field(default_factory=dict)
+
+    #: the plan built for this experiment (see .plan.plan_for); not part of its value
+    _plan: Any = PrivateAttr(default=None)
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Experiment):
+            return NotImplemented
+        return self.__dict__ == other.__dict__
+
+    __hash__ = None  # type: ignore[assignment]  # (its tables hold dicts)
+
+    def __getstate__(self) -> dict[Any, Any]:
+        state = super().__getstate__()
+        return {**state, "__pydantic_private__": {"_plan": None}}
+
+    def to_dict(self, *, mode: str = "python") -> dict[str, Any]:
+        """The experiment as a dict of tables (unset optional tables left out)."""
+        return self.model_dump(mode=mode, exclude_none=True)
+
+    def to_toml(self) -> str:
+        """The experiment as TOML text (what ``config.toml`` holds; empty tables left out)."""
+        data = self.to_dict()
+        if not data["game"]["args"]:
+            del data["game"]["args"]
+        if not data["sweep"]:
+            del data["sweep"]
+        return tomli_w.dumps(data)
+
+    @property
+    def n_runs(self) -> int:
+        return math.prod(len(v) for v in self.sweep.values())
+
+    @property
+    def batched(self) -> bool:
+        """Whether the sweep runs as one :func:`~nashseek.simulate_batch`."""
+        if not self.sweep or self.run.sample_period is not None:
+            return False
+        if self.run.saturation is not None:
+            return False  # simulate_batch has no actuator model
+        return all(k in BATCH_KEYS or k.startswith("law.gains.") for k in self.sweep)
+
+    @property
+    def law_kind(self) -> str:
+        """The name of the law (:attr:`~nashseek.SeekingLaw.kind`): ``law.name``, or
+        the name of the law its factory built (the factory itself until it is built);
+        the names joined by ``", "`` where the sweep changes the law."""
+        built = getattr(self._plan, "law_kind", None)
+        if built is not None:
+            return built
+        return self.law.name if self.law.name is not None else str(self.law.factory)

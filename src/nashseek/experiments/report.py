@@ -1,0 +1,107 @@
+"""What every experiment hands back, and the one function that writes it.
+
+``nashseek reproduce``, ``analyze``, ``study``, ``bench`` and ``run`` each compute a
+report (:class:`~nashseek.experiments.paper.PaperExample`,
+:class:`~nashseek.experiments.analyze.AnalysisReport`,
+:class:`~nashseek.experiments.studies.StudyReport`,
+:class:`~nashseek.experiments.bench.BenchReport`,
+:class:`~nashseek.experiments.config.ExperimentResult`). Each is a :class:`Report`:
+its data files by name, its figures by stem and a plain-text table. Their ``save``
+functions all call :func:`save_report`, which writes every figure as PNG and PDF and
+every data file, all together or not at all.
+"""
+
+from __future__ import annotations
+
+import abc
+import json
+import os
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from .._validation import check_int
+from ..errors import InputError
+from ._files import output_directory
+
+__all__ = ["FIGURE_FORMATS", "Report", "save_report"]
+
+#: The formats every figure is written in.
+FIGURE_FORMATS = ("png", "pdf")
+
+
+class Report(abc.ABC):
+    """The result of an experiment, as files and a table.
+
+    Subclasses implement :meth:`data`, :meth:`figures` and :meth:`table`;
+    :func:`save_report` writes the first two.
+    """
+
+    @abc.abstractmethod
+    def data(self) -> dict[str, Any]:
+        """The data files by file name (``"summary.json"``, ``"run-000.csv"``, ...).
+
+        What a file holds: for a name ending in ``.json``, anything :func:`json.dumps`
+        takes (NumPy scalars become floats), written indented; otherwise a ``str``
+        (written as text), ``bytes``, or a callable that writes the file at the path
+        it is given (a CSV from :meth:`~nashseek.SimulationResult.to_csv`, an
+        animation).
+        """
+
+    @abc.abstractmethod
+    def figures(self) -> dict[str, Any]:
+        """The figures (:class:`matplotlib.figure.Figure`) by file stem, drawn on each call."""
+
+    @abc.abstractmethod
+    def table(self) -> str:
+        """A plain-text table of what was found, for the terminal."""
+
+
+Writer = Callable[[Path], Any]
+
+
+def save_report(report: Report, out_dir: str | os.PathLike, *, dpi: int = 200) -> list[Path]:
+    """Write ``report``'s figures (``STEM.png`` and ``STEM.pdf`` at ``dpi``) and data files.
+
+    Every file is written into a temporary directory beside ``out_dir`` and moved
+    into place only when all of them are written
+    (:func:`~nashseek.experiments._files.output_directory`): an error leaves
+    ``out_dir`` as it was. Returns the paths written: the figures in the order of
+    :meth:`Report.figures`, then the data files in the order of :meth:`Report.data`.
+    """
+    if not isinstance(report, Report):
+        raise InputError(f"report must be an experiment report, got {type(report).__name__}")
+    dpi = check_int("dpi", dpi, minimum=1)
+    written: list[Path] = []
+    with output_directory(out_dir, written) as out:
+        _write(report, out, dpi, written)
+    return written
+
+
+def _write(report: Report, out: Path, dpi: int, written: list[Path]) -> None:
+    """Every file of ``report`` into the directory ``out``; each path is added to ``written``."""
+    for stem, fig in report.figures().items():
+        for ext in FIGURE_FORMATS:
+            path = out / f"{stem}.{ext}"
+            fig.savefig(path, dpi=dpi)
+            written.append(path)
+    for name, payload in report.data().items():
+        path = out / name
+        _write_file(path, payload)
+        written.append(path)
+
+
+def _write_file(path: Path, payload: Any) -> None:
+    if callable(payload):
+        payload(path)
+    elif isinstance(payload, bytes):
+        path.write_bytes(payload)
+    elif isinstance(payload, str):
+        path.write_text(payload)
+    elif path.suffix == ".json":
+        path.write_text(json.dumps(payload, indent=2, default=float) + "\n")
+    else:
+        raise InputError(
+            f"{path.name}: a data file holds text, bytes or a writer (or JSON data for a "
+            f".json file), got {type(payload).__name__}"
+        )
