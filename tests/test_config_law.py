@@ -1,0 +1,323 @@
+"""``[law] factory = "module:callable"``: a law of the user's own, and a plan built once.
+
+The law under test is written here, into the test's directory, as a user would
+write it beside the TOML file: a velocity estimate subclassing
+``nashseek.laws.AbstractVelocityEstimate`` from scratch (a "dirty derivative"
+``q' = a (x - q)``, ``ŵ = a (x - q)``: the paper's high-pass filter in another
+state coordinate, ``x̂ = a q``, with its gain named ``a``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib
+import io
+import itertools
+import json
+import pickle
+import sys
+import tomllib
+
+import numpy as np
+import pytest
+
+import nashseek as ns
+from nashseek import cli
+from nashseek.experiments import config
+
+LAW_MODULE = """
+from typing import ClassVar
+
+import jax.numpy as jnp
+
+import nashseek as ns
+from nashseek.laws import AbstractVelocityEstimate, ConsensusEstimate, FullInformation
+
+CALLS = []
+
+
+class DirtyDerivative(AbstractVelocityEstimate):
+    a: object
+    state_names: ClassVar[tuple] = ("q",)
+
+    def __init__(self, a):
+        self.a = jnp.asarray(a, dtype=float)
+
+    def gains(self):
+        return {"a": self.a}
+
+    def with_gains(self, gains):
+        return DirtyDerivative(gains["a"]) if "a" in gains else self
+
+    def init(self, x0, v0):
+        return {"q": jnp.zeros_like(x0)}
+
+    def equilibrium(self, x_star):
+        return {"q": x_star}
+
+    def output(self, t, state, x, v):
+        return self.a * (x - state["q"])
+
+    def rhs(self, t, state, x, v, u):
+        return {"q": self.a * (x - state["q"])}
+
+
+def make(k1=4.0, a=40.0, distributed=False, k3=200.0):
+    CALLS.append((k1, a, distributed))
+    info = ConsensusEstimate(k3, label="k3") if distributed else FullInformation()
+    return ns.SeekingLaw(k1, info, DirtyDerivative(a), name="dirty_derivative")
+
+
+def not_a_law():
+    return {"k1": 1.0}
+
+
+def broken():
+    raise RuntimeError("no law today")
+"""
+
+GAME = """
+[game]
+factory = "nashseek.games:Cournot"
+args = { a = 20.0, b = 2.0, c = [1.0, 1.5, 2.0], d = [0.4, 0.5, 0.3] }
+"""
+
+RUN = """
+[run]
+t1 = 3.0
+x0 = [1.0, -0.5, 0.25]
+samples = 31
+"""
+
+_names = itertools.count()
+
+
+@pytest.fixture
+def module(tmp_path, monkeypatch):
+    """The law module, written beside the experiment under a fresh name (imported
+    modules are cached by name); its name and the module as the test imports it."""
+    name = f"user_law_{next(_names)}"
+    (tmp_path / f"{name}.py").write_text(LAW_MODULE)
+
+    def imported():
+        monkeypatch.syspath_prepend(str(tmp_path))
+        return importlib.import_module(name)
+
+    yield name, imported
+    sys.modules.pop(name, None)
+
+
+def write(tmp_path, law: str, extra: str = "", game: str = GAME) -> object:
+    path = tmp_path / "exp.toml"
+    path.write_text(game + "\n[law]\n" + law + "\n" + RUN + extra)
+    return path
+
+
+def game():
+    return ns.games.Cournot(20.0, 2.0, [1.0, 1.5, 2.0], [0.4, 0.5, 0.3])
+
+
+def simulate(law, graph=None):
+    return ns.simulate(game(), law, [1.0, -0.5, 0.25], 3.0, n_points=31, graph=graph)
+
+
+def run_cli(*argv) -> tuple[int, str, str]:
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        rc = cli.main(["run", *map(str, argv)])
+    return rc, out.getvalue(), err.getvalue()
+
+
+def test_a_law_of_ones_own_runs_and_equals_simulate(tmp_path, module):
+    name, imported = module
+    law = f'factory = "{name}:make"\nargs = {{ a = 30.0 }}\ngains = {{ k1 = 3.0 }}'
+    path = write(tmp_path, law)
+    out = tmp_path / "out"
+    rc, stdout, stderr = run_cli(path, "--out", out)
+    assert rc == 0 and stderr == "", stdout + stderr
+    assert "the dirty_derivative law, 1 run" in stdout
+    user = imported()
+    law = user.make(a=30.0).with_gains(k1=3.0)
+    one = simulate(law)
+    header, *rows = (out / "run-000.csv").read_text().splitlines()
+    data = np.array([r.split(",") for r in rows], dtype=float)
+    np.testing.assert_allclose(data[:, 1:4], one.x, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(data[:, 4:7], one.v, rtol=0, atol=1e-9)
+    # and it is the paper's filter law with k2 = a, in another state coordinate
+    paper = simulate(ns.filter_based(k1=3.0, k2=30.0))
+    np.testing.assert_allclose(one.x, paper.x, rtol=0, atol=1e-5)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["law"] == "dirty_derivative"
+    assert summary["runs"][0]["status"] == "ok"
+    # the resolved file records the factory, its args, its directory and every gain
+    written = tomllib.loads((out / "config.toml").read_text())
+    assert written["law"] == {
+        "factory": f"{name}:make",
+        "args": {"a": 30.0},
+        "path": str(tmp_path),
+        "gains": {"a": 30.0, "k1": 3.0},
+    }
+    assert "name" not in written["law"]
+    assert config.load(out / "config.toml") == config.load(path)
+
+
+def test_gains_go_through_with_gains(tmp_path, module):
+    name, imported = module
+    path = write(tmp_path, f'factory = "{name}:make"\ngains = {{ a = 12.0, k1 = 2.0 }}')
+    exp = config.load(path)
+    assert exp.law.gains == {"a": 12.0, "k1": 2.0}
+    result = config.run(exp)
+    one = simulate(imported().make(k1=2.0, a=12.0))
+    np.testing.assert_allclose(result.runs[0].x, one.x, rtol=0, atol=1e-9)
+
+
+def test_a_sweep_over_the_users_gain_runs_as_one_batch(tmp_path, module):
+    name, imported = module
+    path = write(
+        tmp_path,
+        f'factory = "{name}:make"',
+        '\n[sweep]\n"law.gains.a" = [10.0, 25.0, 60.0]\n"law.gains.k1" = [2.0, 5.0]\n',
+    )
+    exp = config.load(path)
+    assert exp.batched and exp.n_runs == 6
+    result = config.run(exp)
+    assert result.mode == "batch"
+    user = imported()
+    for i, (a, k1) in enumerate(itertools.product([10.0, 25.0, 60.0], [2.0, 5.0])):
+        record = result.runs[i]
+        assert record.params == {"law.gains.a": a, "law.gains.k1": k1}
+        one = simulate(user.make().with_gains(a=a, k1=k1))
+        np.testing.assert_allclose(record.x, one.x, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(record.v, one.v, rtol=0, atol=1e-9)
+
+
+def test_a_sweep_over_the_factorys_args(tmp_path, module):
+    name, imported = module
+    path = write(
+        tmp_path,
+        f'factory = "{name}:make"\nargs = {{ k1 = 3.0 }}',
+        '\n[graph]\nkind = "ring"\n[sweep]\n"law.args.distributed" = [false, true]\n',
+    )
+    exp = config.load(path)
+    assert not exp.batched
+    result = config.run(exp)
+    assert result.mode == "sequential"
+    user = imported()
+    for i, distributed in enumerate([False, True]):
+        law = user.make(k1=3.0, distributed=distributed)
+        graph = ns.Graph.ring(3) if distributed else None
+        np.testing.assert_allclose(result.runs[i].x, simulate(law, graph).x, rtol=0, atol=1e-9)
+    # the first run does not use the graph; the distributed one does
+    assert result.notes[0] == "the dirty_derivative law is not distributed: the graph is not used"
+
+
+def test_a_distributed_law_of_ones_own_needs_a_graph(tmp_path, module):
+    name, _ = module
+    law = f'factory = "{name}:make"\nargs = {{ distributed = true }}'
+    with pytest.raises(ns.errors.InputError, match="graph: the dirty_derivative law is distrib"):
+        config.load(write(tmp_path, law))
+    exp = config.load(write(tmp_path, law, '\n[graph]\nkind = "ring"\n'))
+    assert exp.law.gains == {"a": 40.0, "k1": 4.0, "k3": 200.0}
+
+
+BAD = {
+    "both": (
+        'name = "observer"\nfactory = "{m}:make"',
+        "law.factory: give either name or factory, not both",
+    ),
+    "neither": ("gains = { k1 = 2.0 }", "law.name: required key is missing; give name = one of"),
+    "not a law": (
+        'factory = "{m}:not_a_law"',
+        "law.factory: {m}:not_a_law returned a dict, not a nashseek law",
+    ),
+    "no module": ('factory = "no_such_law_module:make"', "law.factory: cannot import"),
+    "no attribute": ('factory = "{m}:nope"', "law.factory: '{m}' has no attribute 'nope'"),
+    "not callable": ('factory = "{m}:CALLS"', "law.factory: '{m}:CALLS' is not callable"),
+    "raises": ('factory = "{m}:broken"', "law.factory: {m}:broken(**args) raised RuntimeError"),
+    "bad args": ('factory = "{m}:make"\nargs = { b = 1.0 }', "law.args: {m}:make(**args) failed"),
+    "bad name": ('factory = "make"', "law.factory: expected 'module:callable'"),
+    "unknown gain": (
+        'factory = "{m}:make"\ngains = { k2 = 1.0 }',
+        "law.gains.k2: the dirty_derivative law has no gain 'k2'; its gains are a, k1",
+    ),
+    "bad gain": (
+        'factory = "{m}:make"\ngains = { a = -1.0 }',
+        "law.gains.a: expected a number > 0",
+    ),
+    "args with a name": (
+        'name = "observer"\nargs = { a = 1.0 }',
+        "law.args: only with factory = 'module:callable', not with name = 'observer'",
+    ),
+    "sweep of an unknown gain": (
+        'factory = "{m}:make"\n[sweep]\n"law.gains.zz" = [1.0]',
+        "sweep.\"law.gains.zz\": the dirty_derivative law has no gain 'zz'; its gains are a, k1",
+    ),
+    "sweep of a bad arg": (
+        'factory = "{m}:make"\n[sweep]\n"law.args.b" = [1.0]',
+        "law.args (sweep run 0: law.args.b = 1.0): {m}:make(**args) failed",
+    ),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD))
+def test_a_bad_law_is_one_line_naming_the_key(tmp_path, module, case):
+    name, _ = module
+    law, expected = (s.replace("{m}", name) for s in BAD[case])
+    if "[sweep]" in law:  # the sweep table comes after [run]
+        law, sweep = law.split("\n[sweep]")
+        path = write(tmp_path, law, "\n[sweep]" + sweep + "\n")
+    else:
+        path = write(tmp_path, law)
+    out = tmp_path / "out"
+    rc, stdout, stderr = run_cli(path, "--out", out)
+    assert rc == 2 and stdout == ""
+    assert stderr.count("\n") == 1 and "Traceback" not in stderr, stderr
+    assert stderr.startswith(f"nashseek: error: {path}: "), stderr
+    assert expected in stderr, stderr
+    assert not out.exists()
+
+
+def test_load_builds_once_and_run_reuses_it(tmp_path, module):
+    name, imported = module
+    path = write(tmp_path, f'factory = "{name}:make"', '\n[sweep]\n"run.t1" = [1.0, 2.0, 3.0]\n')
+    exp = config.load(path)
+    user = imported()
+    assert len(user.CALLS) == 1  # three runs, one law built (and one game)
+    first = config.run(exp)
+    assert len(user.CALLS) == 1  # run reused what load built
+    assert [r.t[-1] for r in first.runs] == [1.0, 2.0, 3.0]
+    # an experiment built otherwise has no plan: run builds it (from its resolved path)
+    bare = config.Experiment.model_validate(exp.to_dict())
+    assert bare == exp and bare._plan is None
+    again = config.run(bare)
+    assert len(user.CALLS) == 2
+    for a, b in zip(first.runs, again.runs, strict=True):
+        np.testing.assert_array_equal(a.x, b.x)
+    # a changed experiment is built again, not run with the old plan
+    changed = exp.model_copy(update={"sweep": {"run.t1": [0.5]}})
+    assert [r.t[-1] for r in config.run(changed).runs] == [0.5]
+    assert len(user.CALLS) == 3
+    # the plan is not part of the experiment: not in its dumps, nor in its pickle
+    assert "_plan" not in json.dumps(exp.to_dict(mode="json"))
+    assert pickle.loads(pickle.dumps(exp))._plan is None
+
+
+def test_a_dask_worker_finds_the_users_module(tmp_path, module, monkeypatch):
+    # what a worker does with a chunk, in this process: rebuild the runs from their resolved
+    # configuration, with the module neither imported nor on sys.path, from another directory
+    name, imported = module
+    path = write(tmp_path, f'factory = "{name}:make"', '\n[sweep]\n"law.gains.a" = [10.0, 20.0]\n')
+    exp = config.load(path)
+    plan = config.plan_for(exp)
+    sys.modules.pop(name)
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    items = [(i, p.params, p.config.to_dict()) for i, p in enumerate(plan.points)]
+    from nashseek.experiments.config import runner
+
+    rows = runner._run_on_worker(exp.to_dict(), items, str(plan.base_dir), plan.batched)
+    user = imported()
+    for (index, _, x, _, status), a in zip(rows, [10.0, 20.0], strict=True):
+        assert status == "ok" and rows[index][0] == index
+        np.testing.assert_allclose(x, simulate(user.make(a=a)).x, rtol=0, atol=1e-9)
