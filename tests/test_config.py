@@ -52,7 +52,7 @@ def examples(tmp_path_factory) -> dict[str, tuple[int, Path, str]]:
 
 
 def test_the_examples_exist():
-    assert {p.stem for p in EXAMPLES} >= {"paper", "cournot-sweep", "custom-game"}
+    assert {p.stem for p in EXAMPLES} >= {"paper", "cournot-sweep", "custom-game", "custom-law"}
 
 
 @pytest.mark.parametrize("path", EXAMPLES, ids=lambda p: p.stem)
@@ -114,7 +114,11 @@ def test_config_toml_round_trips(examples, path):
     assert config.loads(resolved.to_toml(), base_dir=out) == resolved
     # every default is written out
     written = tomllib.loads((out / "config.toml").read_text())
-    assert set(written["law"]["gains"]) == set(LAWS[resolved.law.name].gain_names)
+    if resolved.law.name is not None:
+        names = LAWS[resolved.law.name].gain_names
+    else:  # a factory's law: the gains of the law it built
+        names = config.plan_for(resolved).points[0].law.gains()
+    assert set(written["law"]["gains"]) == set(names)
     assert {"t1", "v0", "samples", "solver", "tolerance"} <= set(written["run"])
 
 
@@ -132,6 +136,25 @@ def test_custom_game_records_where_its_module_is(examples):
     written = tomllib.loads((out / "config.toml").read_text())
     assert Path(written["game"]["path"]) == ROOT / "examples"
     assert "path" not in tomllib.loads((examples["paper"][1] / "config.toml").read_text())["game"]
+
+
+def test_the_custom_law_is_the_papers_observer_placed_by_its_poles(examples):
+    _, out, _ = examples["custom-law"]
+    spec = tomllib.loads((ROOT / "examples" / "custom-law.toml").read_text())
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["law"] == "pole_observer" and summary["mode"] == "batch"
+    game = ns.games.Cournot(**spec["game"]["args"])
+    k1, p1 = spec["law"]["args"]["k1"], spec["law"]["gains"]["p1"]
+    for i, p2 in enumerate(spec["sweep"]["law.gains.p2"]):
+        # the observer (d3) with its error poles at -p1 and -p2: k2 = p1 + p2, k3 = p1 p2
+        law = ns.observer_based(k1=k1, k2=p1 + p2, k3=p1 * p2)
+        one = ns.simulate(game, law, spec["run"]["x0"], spec["run"]["t1"], n_points=161)
+        _, data = read_csv(out / f"run-{i:03d}.csv")
+        np.testing.assert_allclose(data[:, 1 : 1 + game.n], one.x, rtol=0, atol=1e-6)
+        assert summary["runs"][i]["converged"]
+    written = tomllib.loads((out / "config.toml").read_text())
+    assert Path(written["law"]["path"]) == ROOT / "examples"
+    assert written["law"]["gains"] == {"k1": k1, "p1": p1, "p2": 7.2}  # make's default p2
 
 
 def test_a_batched_sweep_equals_the_runs_one_by_one(examples):
