@@ -229,19 +229,13 @@ def animate(
     from matplotlib import animation
     from matplotlib.collections import LineCollection
     from matplotlib.colors import to_rgba
-    from tqdm import tqdm
 
     T, N, _ = pos.shape
     colors = _player_colors(N)
     fig, ax = new_axes(None, figsize=(6.4, 4.8))
     static = [ax.plot(*pos[0, i], "o", mfc="white", mec=c, mew=1.5, ms=7, zorder=3)[0]
               for i, c in enumerate(colors)]  # fmt: skip
-    # fixed limits around everything that will be drawn, so the view does not jump
-    pts = pos.reshape(-1, 2) if star is None else np.vstack([pos.reshape(-1, 2), star])
-    lo, hi = pts.min(axis=0), pts.max(axis=0)
-    pad = 0.08 * max(float(np.max(hi - lo)), 1e-9)
-    ax.set_xlim(lo[0] - pad, hi[0] + pad)
-    ax.set_ylim(lo[1] - pad, hi[1] + pad)
+    _fixed_limits(ax, pos, star)
     _plane_axes(ax, adjustable="box")
     title = result.strategy.title
     if title:
@@ -263,29 +257,9 @@ def animate(
     trail_len = max(2, T // 4)  # saved samples a trail spans before it has faded out
     rgba = np.array([to_rgba(c) for c in colors])
     t = np.asarray(result.t, dtype=float)
-    gaps = np.diff(t[idx])
-    step = float(np.min(gaps[gaps > 0])) if np.any(gaps > 0) else 1.0
-    # enough decimals that consecutive frames show different times
-    decimals = int(np.clip(np.ceil(-np.log10(step) - 1e-9), 1, 9))
+    decimals = _clock_decimals(t[idx])
 
-    # Lay the figure out and render what does not move once, at the movie's dpi;
-    # every frame then draws that picture and the moving artists over it (text
-    # and constrained layout on every frame would cost ten times more).
-    fig.set_dpi(dpi)
-    for a in moving:
-        a.set_visible(False)
-    canvas = FigureCanvasAgg(fig)
-    canvas.draw()
-    background = np.asarray(canvas.buffer_rgba()).copy()
-    FigureCanvasBase(fig)  # a canvas that does not draw on draw_idle, as new_axes gives
-    fig.set_layout_engine(None)
-    for a in static + [ax.patch, ax.get_legend()]:
-        a.set_visible(False)
-    ax.set_title("")  # (an empty title is not placed again on every frame)
-    ax.set_axis_off()
-    for a in moving:
-        a.set_visible(True)
-    fig.figimage(background, 0, 0, origin="upper", zorder=-1)
+    _freeze_background(fig, ax, static, moving, dpi)
 
     def draw(k: int):
         s = idx[k]
@@ -306,14 +280,60 @@ def animate(
     anim = animation.FuncAnimation(
         fig, draw, frames=len(idx), repeat=False, cache_frame_data=False
     )
-    # a temporary name beside the target (same suffix: the writers go by it); the
-    # writer creates the file, so it gets the usual permissions
+    _save_movie(anim, target, writer, dpi, len(idx), progress)
+    return target
+
+
+def _clock_decimals(times: np.ndarray) -> int:
+    """Enough decimals that consecutive frames show different times (1 to 9)."""
+    gaps = np.diff(times)
+    step = float(np.min(gaps[gaps > 0])) if np.any(gaps > 0) else 1.0
+    return int(np.clip(np.ceil(-np.log10(step) - 1e-9), 1, 9))
+
+
+def _fixed_limits(ax, pos: np.ndarray, star: np.ndarray | None) -> None:
+    """Fixed limits around everything that will be drawn, so the view does not jump."""
+    pts = pos.reshape(-1, 2) if star is None else np.vstack([pos.reshape(-1, 2), star])
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    pad = 0.08 * max(float(np.max(hi - lo)), 1e-9)
+    ax.set_xlim(lo[0] - pad, hi[0] + pad)
+    ax.set_ylim(lo[1] - pad, hi[1] + pad)
+
+
+def _freeze_background(fig, ax, static: list, moving: list, dpi: int) -> None:
+    """Lay the figure out and render what does not move once, at the movie's dpi.
+
+    Every frame then draws that picture and the moving artists over it (text and
+    constrained layout on every frame would cost ten times more).
+    """
+    fig.set_dpi(dpi)
+    for a in moving:
+        a.set_visible(False)
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    background = np.asarray(canvas.buffer_rgba()).copy()
+    FigureCanvasBase(fig)  # a canvas that does not draw on draw_idle, as new_axes gives
+    fig.set_layout_engine(None)
+    for a in static + [ax.patch, ax.get_legend()]:
+        a.set_visible(False)
+    ax.set_title("")  # (an empty title is not placed again on every frame)
+    ax.set_axis_off()
+    for a in moving:
+        a.set_visible(True)
+    fig.figimage(background, 0, 0, origin="upper", zorder=-1)
+
+
+def _save_movie(anim, target: Path, writer, dpi: int, n_frames: int, progress: bool) -> None:
+    """Write ``anim`` under a temporary name beside ``target``, then move it into place."""
+    from tqdm import tqdm
+
+    # the same suffix as the target (the writers go by it); the writer creates the file,
+    # so it gets the usual permissions
     tmp = target.with_name(f".{target.stem}.partial-{uuid.uuid4().hex[:12]}{target.suffix}")
-    bar = tqdm(total=len(idx), unit="frame", desc=target.name, disable=not progress)
+    bar = tqdm(total=n_frames, unit="frame", desc=target.name, disable=not progress)
     try:
         anim.save(tmp, writer=writer, dpi=dpi, progress_callback=lambda i, n: bar.update(1))
         os.replace(tmp, target)
     finally:
         bar.close()
         tmp.unlink(missing_ok=True)
-    return target
