@@ -18,11 +18,14 @@ import json
 import os
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from .._validation import check_int
 from ..errors import InputError
 from ._files import output_directory
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 __all__ = ["FIGURE_FORMATS", "Report", "save_report"]
 
@@ -49,8 +52,8 @@ class Report(abc.ABC):
         """
 
     @abc.abstractmethod
-    def figures(self) -> dict[str, Any]:
-        """The figures (:class:`matplotlib.figure.Figure`) by file stem, drawn on each call."""
+    def figures(self) -> dict[str, Figure]:
+        """The figures by file stem (drawn by :mod:`nashseek.plotting`)."""
 
     @abc.abstractmethod
     def table(self) -> str:

@@ -218,7 +218,7 @@ def _resolved(experiment: Experiment, found, base_dir: Path, cache: Cache) -> Ex
     """The experiment with every default filled in and the factories' directories recorded."""
     resolved = experiment.to_dict()
     law = experiment.law
-    if law.factory is None and "law.name" not in experiment.sweep:
+    if law.name is not None and "law.name" not in experiment.sweep:
         resolved["law"]["gains"] = LAWS[law.name].gains(law.gains, name="law.gains")
     elif law.factory is not None and not _swept_law(experiment):
         resolved["law"]["gains"] = {**factory_law(law, base_dir, cache)[0].gains(), **law.gains}

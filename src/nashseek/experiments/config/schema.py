@@ -307,7 +307,7 @@ class Experiment(_Table):
         """The name of the law (:attr:`~nashseek.SeekingLaw.kind`): ``law.name``, or
         the name of the law its factory built (the factory itself until it is built);
         the names joined by ``", "`` where the sweep changes the law."""
-        built = getattr(self._plan, "law_kind", None)
-        if built is not None:
-            return built
+        plan = self._plan  # (a .plan.Plan, if one was built for this experiment as it is)
+        if plan is not None and plan.snapshot == self.to_dict():
+            return plan.law_kind
         return self.law.name if self.law.name is not None else str(self.law.factory)
