@@ -66,12 +66,12 @@ The schema (every table and key; anything else is an error):
 ``[sweep]`` (optional)
     Dotted keys of the values above mapped to non-empty lists, e.g.
     ``"law.gains.k3" = [10, 40, 160]``, ``"law.args.order" = [1, 2]`` or
-    ``"run.x0" = [[...], [...]]``. The
-    runs are the Cartesian product (:func:`itertools.product`) of the lists
-    in the order the keys are written, the last key varying fastest: run
-    ``i`` is the ``i``-th tuple. When only gains, ``run.x0`` and ``run.v0``
-    vary (and there is no ``sample_period`` or ``saturation``) the sweep runs
-    as one :func:`~nashseek.simulate_batch`; otherwise as one
+    ``"run.x0" = [[...], [...]]``. The runs are the Cartesian product
+    (:func:`itertools.product`) of the lists in the order the keys are written,
+    the last key varying fastest: run ``i`` is the ``i``-th tuple. When only
+    gains, ``run.x0`` and ``run.v0`` vary (and there is no ``sample_period`` or
+    ``saturation``) the sweep runs as one :func:`~nashseek.simulate_batch`;
+    otherwise as one
     :func:`~nashseek.simulate` per run. Either way member ``i`` equals
     ``ns.simulate`` of run ``i``'s configuration.
 
