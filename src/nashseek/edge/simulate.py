@@ -36,15 +36,11 @@ from .prepare import (
     as_key,
     choose_solver,
     noise_measurement,
-    noise_options,
     noise_stats,
     prepare,
     resolve_solver,
 )
 from .result import SimulationResult
-
-#: (the TOML planner's name for it, until it prepares its runs with ``prepare``)
-check_noise_options = noise_options
 
 __all__ = [
     "simulate",
@@ -251,6 +247,11 @@ def pack(sol: Solution, run: Run, graph: Any, stats: dict[str, Any]) -> Simulati
     )
 
 
+#: Steps beyond any run (hours at the fastest): a horizon that needs more is named as the
+#: cause of running out of steps, rather than stiffness.
+HOPELESS_STEPS = 1e9
+
+
 def _item(a: np.ndarray) -> Any:
     """A Python number for a single run, the array for a batch."""
     return a.item() if a.ndim == 0 else a
@@ -316,7 +317,7 @@ def raise_for_outcome(sol: Solution, run: Run) -> None:
             "max_steps."
         )
         reached = (t_end - run.t0) / (t1 - run.t0)
-        if 0 < reached < 1e-3:  # a fair pace over a horizon far beyond max_steps
+        if 0 < reached and max_steps / reached > HOPELESS_STEPS:  # a horizon beyond any run
             stiff = (
                 f"At that pace the horizon t1 - t0 = {t1 - run.t0:g} needs about "
                 f"{max_steps / reached:.2g} steps: shorten t1 (or raise max_steps)."

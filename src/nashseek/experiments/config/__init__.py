@@ -69,10 +69,9 @@ The schema (every table and key; anything else is an error):
     ``"run.x0" = [[...], [...]]``. The runs are the Cartesian product
     (:func:`itertools.product`) of the lists in the order the keys are written,
     the last key varying fastest: run ``i`` is the ``i``-th tuple. When only
-    gains, ``run.x0`` and ``run.v0`` vary (and there is no ``sample_period`` or
-    ``saturation``) the sweep runs as one :func:`~nashseek.simulate_batch`;
-    otherwise as one
-    :func:`~nashseek.simulate` per run. Either way member ``i`` equals
+    gains, ``run.x0`` and ``run.v0`` vary the sweep runs as one
+    :func:`~nashseek.simulate_batch` (sampled data and saturation included); otherwise
+    as one :func:`~nashseek.simulate` per run. Either way member ``i`` equals
     ``ns.simulate`` of run ``i``'s configuration.
 
 :func:`load` validates a file completely (types, names, the game, law and

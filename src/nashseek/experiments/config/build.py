@@ -22,10 +22,9 @@ from typing import Any
 import networkx as nx
 import numpy as np
 
-from ...core.closed_loop import closed_loop
 from ...domain.game import AbstractGame
 from ...domain.graph import Graph
-from ...edge.simulate import check_noise_options, noise_measurement
+from ...edge.prepare import prepare
 from ...errors import GraphError, InputError
 from ...laws import LAWS, SeekingLaw
 from ...models.actuator import saturation
@@ -34,9 +33,6 @@ from .messages import Bad, options
 from .schema import Experiment, GameConfig, GraphConfig, LawConfig, RunConfig
 
 __all__ = ["Point", "build_point", "factory_law"]
-
-#: The max_steps of simulate (and simulate_batch), for the check of a noisy run.
-MAX_STEPS = 200_000
 
 Cache = dict[str, Any]
 
@@ -287,26 +283,30 @@ def _signal_models(run_cfg: RunConfig) -> tuple[MeasurementNoise | None, Any]:
 
 
 def _check_loop(point: Point) -> None:
-    """Assemble the closed loop as simulate will, without solving anything."""
+    """Prepare the run as simulate will (:func:`~nashseek.edge.prepare.prepare`: every check
+    and default in one place), without solving anything."""
     run_cfg = point.config.run
     try:
-        loop = closed_loop(
-            point.game,
-            point.law,
-            point.graph,
-            measurement=noise_measurement(point.noise, None),
-            actuator=point.actuator,
-            horizon=run_cfg.t1,
-        )
-        s0 = loop.initial_state(point.x0, point.v0)
-        if run_cfg.noise is not None:  # (then point.noise is its model)
-            check_noise_options(loop, s0, run_cfg.noise.seed, None, 0.0, run_cfg.t1, MAX_STEPS)
+        prepare(
+            point.game, point.law, point.x0, run_cfg.t1, graph=point.graph, v0=point.v0,
+            n_points=run_cfg.samples, solver=run_cfg.solver, noise=point.noise,
+            key=0 if run_cfg.noise is None else run_cfg.noise.seed, actuator=point.actuator,
+            sample_period=run_cfg.sample_period,
+        )  # fmt: skip
     except GraphError as err:
         raise Bad("graph", str(err)) from None
     except InputError as err:
-        text = str(err)
-        noisy = point.noise is not None and "nois" in text
-        raise Bad("run.noise" if noisy else "run", text) from None
+        raise Bad(_run_key(str(err), point), str(err)) from None
+
+
+def _run_key(text: str, point: Point) -> str:
+    """The dotted key a message of :func:`prepare` is about (it names its argument)."""
+    for name in ("sample_period", "solver", "samples"):
+        if text.startswith(name):
+            return f"run.{name}"
+    if point.noise is not None and "nois" in text:
+        return "run.noise"
+    return "run"
 
 
 def build_point(

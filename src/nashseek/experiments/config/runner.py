@@ -233,6 +233,8 @@ def _run_batch(plan: Plan, ts, stars, say: Progress) -> list[RunRecord]:
             solver=cfg.solver,
             noise=first.noise,
             seeds=seeds,
+            actuator=first.actuator,
+            sample_period=cfg.sample_period,
             progress=False,
         )
     assert batch.x is not None and batch.v is not None  # (save="trajectories", the default)

@@ -296,10 +296,8 @@ class Experiment(_Table):
     @property
     def batched(self) -> bool:
         """Whether the sweep runs as one :func:`~nashseek.simulate_batch`."""
-        if not self.sweep or self.run.sample_period is not None:
+        if not self.sweep:
             return False
-        if self.run.saturation is not None:
-            return False  # simulate_batch has no actuator model
         return all(k in BATCH_KEYS or k.startswith("law.gains.") for k in self.sweep)
 
     @property
