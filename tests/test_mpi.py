@@ -8,7 +8,6 @@ seconds on two cores) and compare with the single-process run to 1e-12.
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import csv
 import json
@@ -157,23 +156,19 @@ def test_partition_covers_every_player_once_and_keeps_neighbours_together():
         mpi.partition(ring, 12, 13)
 
 
-def args_for(path: Path, out: Path) -> argparse.Namespace:
-    return argparse.Namespace(experiment=str(path), out=out, mpi_timeout=30.0, dpi=10)
-
-
 def test_the_mpi_runtime_checks_its_input_before_any_message(tmp_path):
     path = tmp_path / "exp.toml"
     path.write_text(experiment_text("distributed_filter", sample_period=None))
     with pytest.raises(InputError, match=r"exp.toml: run.sample_period: required"):
-        mpi._load(args_for(path, tmp_path / "o"), 2)
+        mpi.load_job(str(path), 2)
     path.write_text(experiment_text("distributed_filter"))
     with pytest.raises(InputError, match="at most one rank per player"):
-        mpi._load(args_for(path, tmp_path / "o"), 6)
-    job = mpi._load(args_for(path, tmp_path / "o"), 5)
+        mpi.load_job(str(path), 6)
+    job, _ = mpi.load_job(str(path), 5)
     assert job.n_periods == 200 and job.consensus
     path.write_text(experiment_text("observer", sweep='[sweep]\n"law.gains.k1" = [2.0, 4.0]\n'))
     with pytest.raises(InputError, match="not a sweep"):
-        mpi._load(args_for(path, tmp_path / "o"), 2)
+        mpi.load_job(str(path), 2)
 
 
 def test_mpi4py_and_dask_are_imported_only_when_asked_for():

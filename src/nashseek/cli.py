@@ -182,13 +182,54 @@ def _cmd_study(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_run_mpi(args: argparse.Namespace) -> int:
+    """``nashseek run EXP.toml --runtime mpi`` on this rank (rank 0 prints the report)."""
+    from .experiments import mpi  # imports the MPI runtime (and mpi4py when it runs)
+
+    start = time.perf_counter()
+    source = args.experiment
+    out = args.out
+    if out is None:
+        out = check_output_dir("--out", f"nashseek-run-{Path(source).stem}")
+
+    def header(job) -> None:
+        ranks = int(job.info.get("ranks", 0)) or None
+        how = (
+            "neighbourhood exchange of estimates and actions"
+            if job.consensus
+            else "centralized: an allgather of x per period"
+        )
+        plural = "" if ranks is None else f"{ranks} rank{'s' if ranks > 1 else ''}, "
+        print(f"nashseek {__version__}: {source}, the {job.loop.law.name} law, 1 run (MPI: "
+              f"{plural}{job.n_periods} periods, {how})", flush=True)  # fmt: skip
+
+    status, message, done = mpi.run(
+        source, out=Path(out), timeout=args.mpi_timeout, dpi=args.dpi, on_start=header
+    )
+    if message is not None:
+        print(f"nashseek: error: {message}", file=sys.stderr, flush=True)
+    if done is None:
+        return status
+    runtime = done.result.runtime or {}
+    print()
+    print(done.result.table())
+    print()
+    ranks = runtime["ranks"]
+    print(f"{runtime['messages']} messages ({runtime['bytes']} bytes) between {ranks} "
+          f"rank{'s' if ranks > 1 else ''} in {runtime['wall_s']:.2f} s "
+          f"({runtime['periods']} periods)")  # fmt: skip
+    print(f"wrote {len(done.written)} files to {out} in {time.perf_counter() - start:.1f} s")
+    if done.diverged:
+        print("warning: 1 of 1 runs failed: [0]")
+        return 1
+    return 0
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     if args.runtime == "mpi":
         if args.scheduler is not None:
             raise InputError("--scheduler and --runtime mpi exclude each other: choose one")
-        from .experiments import mpi  # imports mpi4py: only for --runtime mpi
-
-        return mpi.main(args)
+        return _cmd_run_mpi(args)
     start = time.perf_counter()
     experiment = config.load(args.experiment)  # every check, before anything runs or is written
     out = args.out

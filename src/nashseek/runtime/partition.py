@@ -1,0 +1,318 @@
+"""A rank's view of a closed loop: its own players, their neighbours, nothing else.
+
+The MPI runtime splits the players over ranks (:func:`partition`). Each rank runs the *same*
+:class:`~nashseek.ClosedLoop` period map (:meth:`~nashseek.ClosedLoop.sampled_step`) on a
+view of the loop that holds only what the rank knows:
+
+- :class:`LocalGame`: the game as its own players see it. Their own partial gradients,
+  :meth:`~nashseek.AbstractGame.own_gradients`, are the only costs it evaluates; its
+  ``n_players`` are the rank's players, so the consensus rows ``z_i`` a part keeps are
+  theirs alone.
+- :class:`HaloGraph`: the communication graph with the rank's players as receivers and
+  its players plus the *halo* (their neighbours on other ranks) as senders; the
+  neighbours' last broadcast rows are a leaf, replaced each period.
+
+A rank's state is laid out as the whole loop's: every action coordinate is there, its own
+ones true, a neighbour's the value it last broadcast, the others held at their start
+(:class:`RankLayout` masks them after each period); only the gradient part's rows are the
+rank's own. Every number of the period is then computed by the parts themselves, with the
+same arithmetic as in one process: nothing of a law is copied here.
+
+What a part must be to run this way (every built-in part is): its velocity estimate acts
+per action coordinate (its state leaves of shape ``(n,)``, like ``x``), and a distributed
+gradient part keeps one state of rows, one per player (``z``, shape ``(N, n)``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import networkx as nx
+import numpy as np
+
+from ..core.closed_loop import ClosedLoop
+from ..core.state import State
+from ..domain.game import AbstractGame
+from ..domain.graph import Graph
+from ..domain.topology import AbstractTopology
+from ..errors import InputError
+from ..models.plant import DoubleIntegrator
+
+__all__ = ["partition", "LocalGame", "HaloGraph", "RankLayout", "rank_loop"]
+
+
+# -- the partition ---------------------------------------------------------------------------
+
+
+def partition(graph: Graph | None, n_players: int, ranks: int) -> list[list[int]]:
+    """Split players ``0..N-1`` into ``ranks`` non-empty groups, graph neighbours together.
+
+    With a graph: recursive bisection, each cut started from the
+    breadth-first order of the part (so that it is contiguous along the
+    graph) and refined by Kernighan-Lin, which keeps the sizes and never
+    cuts more edges than it started with; sizes differ by at most one.
+    Without one: the contiguous split of the indices. Deterministic (the
+    same on every rank). Groups are sorted, and ordered by their first player.
+    """
+    if not 1 <= ranks <= n_players:
+        raise InputError(f"ranks must be in [1, {n_players}] (one player per rank at most)")
+    if graph is None or graph.n_players != n_players:
+        return [part.tolist() for part in np.array_split(np.arange(n_players), ranks)]
+    g = graph.to_networkx()
+    parts = _bisect(g, list(range(n_players)), ranks)
+    return sorted((sorted(p) for p in parts), key=lambda p: p[0])
+
+
+def _bfs_order(g: nx.Graph, nodes: list[int]) -> list[int]:
+    sub = g.subgraph(nodes)
+    order: list[int] = []
+    seen: set[int] = set()
+    for start in sorted(nodes):
+        if start not in seen:
+            comp = [start] + [v for _, v in nx.bfs_edges(sub, start, sort_neighbors=sorted)]
+            order += comp
+            seen.update(comp)
+    return order
+
+
+def _bisect(g: nx.Graph, nodes: list[int], k: int) -> list[list[int]]:
+    if k == 1:
+        return [nodes]
+    k1 = k // 2
+    n1 = round(len(nodes) * k1 / k)
+    order = _bfs_order(g, nodes)
+    left, right = set(order[:n1]), set(order[n1:])
+    sub = g.subgraph(nodes)
+    if sub.number_of_edges() and left and right:
+        a, b = nx.algorithms.community.kernighan_lin_bisection(
+            sub, partition=(left, right), seed=0
+        )
+        left, right = (a, b) if len(a) == n1 else (b, a)  # KL keeps the sizes, not the order
+    return _bisect(g, sorted(left), k1) + _bisect(g, sorted(right), k - k1)
+
+
+# -- the views -------------------------------------------------------------------------------
+
+
+class LocalGame(AbstractGame):
+    """The game as the players ``own`` see it: their own partial gradients only.
+
+    Actions are the whole profile (``n`` coordinates); :meth:`player_gradients` takes one
+    point per own player and returns the profile-shaped vector with their blocks filled
+    (zero elsewhere). ``owner[c]`` is the row of coordinate ``c``'s owner among ``own``
+    (-1 for another rank's).
+    """
+
+    game: AbstractGame
+    own: tuple[int, ...] = eqx.field(static=True)
+    dims: tuple[int, ...] = eqx.field(static=True)
+
+    def __init__(self, game: AbstractGame, own: Sequence[int]):
+        self.game = game
+        self.own = tuple(int(i) for i in own)
+        self.dims = tuple(game.dims)
+
+    @property
+    def n_players(self) -> int:
+        return len(self.own)
+
+    @property
+    def coords(self) -> np.ndarray:
+        """The coordinates the own players control, in their order."""
+        return np.concatenate([np.arange(self.n)[self.game.block(i)] for i in self.own])
+
+    @property
+    def owner(self) -> np.ndarray:
+        row = {i: k for k, i in enumerate(self.own)}
+        out = np.array([row.get(int(i), -1) for i in self.game.owner])
+        out.flags.writeable = False
+        return out
+
+    def player_gradients(self, points):
+        grads = self.game.own_gradients(self.own, jnp.asarray(points))
+        return jnp.zeros(self.n, dtype=grads.dtype).at[self.coords].set(grads)
+
+    def pseudo_gradient(self, x):
+        x = jnp.asarray(x)
+        return self.player_gradients(jnp.broadcast_to(x, (self.n_players, self.n)))
+
+    def is_affine(self, *, seed: int = 0, n_checks: int = 3) -> bool:
+        return bool(self.game.is_affine(seed=seed, n_checks=n_checks))
+
+
+class HaloGraph(AbstractTopology):
+    """The graph as a rank's players hear it: receivers are its rows, senders its rows
+    and then the halo's (``halo``: the neighbours' last broadcast rows, a leaf).
+
+    Its edges are the whole graph's edges into the rank's players, in the same order, so
+    every sum over neighbours adds the same terms in the same order as in one process.
+    """
+
+    senders: jax.Array
+    receivers: jax.Array
+    weights: jax.Array
+    anchor: jax.Array  # a_{i, owner(c)} for the rank's players i, shape (m, n)
+    halo: jax.Array  # the halo players' rows, shape (h, n)
+    n_players: int = eqx.field(static=True)
+
+    def at(self, t: Any) -> HaloGraph:
+        return self
+
+    @property
+    def degree(self) -> jax.Array:
+        return jax.ops.segment_sum(self.weights, self.receivers, num_segments=self.n_players)
+
+    def laplacian_apply(self, Z: jax.Array) -> jax.Array:
+        rows = jnp.concatenate([Z, self.halo.reshape((-1,) + Z.shape[1:])])
+        shape = (-1,) + (1,) * (Z.ndim - 1)
+        incoming = jax.ops.segment_sum(
+            self.weights.reshape(shape) * rows[self.senders],
+            self.receivers,
+            num_segments=self.n_players,
+        )
+        return self.degree.reshape(shape) * Z - incoming
+
+    def anchor_weights(self, owner: Any) -> jax.Array:
+        # built for the rank's players and the game's owners (the owner map a LocalGame
+        # hands in is the local one; the anchors are the whole game's)
+        return self.anchor
+
+    def anchor_apply(self, owner: Any, D: jax.Array) -> jax.Array:
+        return self.anchor * D
+
+
+# -- a rank's layout -----------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class RankLayout:
+    """Which players, coordinates and rows a rank holds, and what it exchanges.
+
+    ``send_rows[q]`` / ``send_coords[q]``: the rows (of the rank's own) and action
+    coordinates it sends to peer ``q``; ``recv_players[q]``: whose rows and actions it
+    receives from ``q``, in the order they arrive.
+    """
+
+    own: list[int]
+    coords: np.ndarray
+    peers: list[int]
+    send_players: dict[int, list[int]]
+    recv_players: dict[int, list[int]]
+    weights: list[int]
+    rows: bool  # whether the exchange carries the gradient part's rows (a distributed law)
+
+    @classmethod
+    def build(cls, game: AbstractGame, graph: Graph | None, parts: list[list[int]], rank: int):
+        own = parts[rank]
+        owner_rank = np.empty(game.n_players, dtype=int)
+        for q, part in enumerate(parts):
+            owner_rank[part] = q
+        coords = np.concatenate([np.arange(game.n)[game.block(i)] for i in own])
+        if graph is None:  # centralized: every player needs every action (an allgather)
+            peers = [q for q in range(len(parts)) if q != rank]
+            send = {q: list(own) for q in peers}
+            recv = {q: list(parts[q]) for q in peers}
+            weights = [len(own) * len(parts[q]) for q in peers]
+            return cls(own, coords, peers, send, recv, weights, False)
+        A = graph.adjacency
+        sends: dict[int, set[int]] = {}
+        recvs: dict[int, set[int]] = {}
+        for i in own:
+            for j in map(int, np.flatnonzero(A[i])):
+                q = int(owner_rank[j])
+                if q != rank:
+                    sends.setdefault(q, set()).add(i)
+                    recvs.setdefault(q, set()).add(j)
+        peers = sorted(sends)
+        weights = [int(np.count_nonzero(A[np.ix_(own, parts[q])])) for q in peers]
+        return cls(own, coords, peers, {q: sorted(sends[q]) for q in peers},
+                   {q: sorted(recvs[q]) for q in peers}, weights, True)  # fmt: skip
+
+    @property
+    def halo(self) -> list[int]:
+        """The neighbours on other ranks, in the order their rows arrive."""
+        return [j for q in self.peers for j in self.recv_players[q]]
+
+    def sizes(self, game: AbstractGame, which: str) -> list[int]:
+        """Numbers sent to (``"send"``) or received from (``"recv"``) each peer."""
+        players = self.send_players if which == "send" else self.recv_players
+        row = game.n if self.rows else 0
+        return [sum(row + game.dims[i] for i in players[q]) for q in self.peers]
+
+    def halo_graph(self, graph: Graph, game: AbstractGame) -> HaloGraph:
+        """The rank's :class:`HaloGraph` (edges in the whole graph's order)."""
+        A = graph.adjacency
+        own = np.asarray(self.own)
+        index = {i: k for k, i in enumerate(self.own)}
+        index.update({j: len(self.own) + k for k, j in enumerate(self.halo)})
+        recv_e, send_e = np.nonzero(A[own])  # row-major, as Graph.operator orders them
+        return HaloGraph(
+            senders=jnp.asarray([index[int(j)] for j in send_e], dtype=jnp.int32),
+            receivers=jnp.asarray(recv_e, dtype=jnp.int32),
+            weights=jnp.asarray(A[own[recv_e], send_e]),
+            anchor=jnp.asarray(A[own][:, np.asarray(game.owner)]),
+            halo=jnp.zeros((len(self.halo), game.n)),
+            n_players=len(self.own),
+        )
+
+
+def rank_loop(loop: ClosedLoop, layout: RankLayout, graph: Graph | None) -> ClosedLoop:
+    """The rank's view of ``loop`` (the whole closed loop): the same law, measurement and
+    actuator on its :class:`LocalGame` and :class:`HaloGraph`."""
+    game = loop.game
+    gradient = loop.law.gradient_info
+    if layout.rows and len(gradient.state_names) != 1:
+        raise InputError(
+            f"law: --runtime mpi exchanges one state of rows per player for a distributed "
+            f"law; the {type(gradient).__name__} part keeps {list(gradient.state_names)}"
+        )
+    view = None if graph is None or not layout.rows else layout.halo_graph(graph, game)
+    return ClosedLoop(
+        game=LocalGame(game, layout.own),
+        law=loop.law,
+        graph=view,
+        measurement=loop.measurement,
+        actuator=loop.actuator,
+        plant=DoubleIntegrator(),
+    )
+
+
+def keep_own(state: State, start: State, coords: np.ndarray, n: int) -> State:
+    """``state`` with every coordinate that is not the rank's held at ``start`` (the plant,
+    the velocity estimate's and the measurement's per-coordinate leaves; the gradient
+    part's rows are the rank's own)."""
+    mine = np.zeros(n, dtype=bool)
+    mine[np.asarray(coords, dtype=int)] = True
+    mask = jnp.asarray(mine)
+
+    def hold(a, b):
+        return jnp.where(mask, a, b) if jnp.ndim(a) >= 1 and jnp.shape(a)[-1] == n else a
+
+    return state._replace(
+        x=hold(state.x, start.x),
+        v=hold(state.v, start.v),
+        velocity=jax.tree_util.tree_map(hold, state.velocity, start.velocity),
+        measurement=jax.tree_util.tree_map(hold, state.measurement, start.measurement),
+    )
+
+
+def own_part(state: State, coords: np.ndarray) -> Any:
+    """What the rank is responsible for: its coordinates and its rows (for the health
+    test of a period)."""
+
+    coords = np.asarray(coords, dtype=int)
+
+    def take(a):
+        return a[..., coords] if jnp.ndim(a) >= 1 else a
+
+    return (
+        state.x[coords],
+        state.v[coords],
+        state.gradient,
+        jax.tree_util.tree_map(take, state.velocity),
+    )
