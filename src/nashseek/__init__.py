@@ -29,6 +29,7 @@ from .core.state import State as State  # noqa: E402
 from .domain.equilibrium import nash_equilibrium as nash_equilibrium  # noqa: E402
 from .domain.game import AbstractGame as AbstractGame  # noqa: E402
 from .domain.game import Game as Game  # noqa: E402
+from .domain.game import IndexedGame as IndexedGame  # noqa: E402
 from .domain.game import QuadraticGame as QuadraticGame  # noqa: E402
 from .domain.graph import Graph as Graph  # noqa: E402
 from .domain.topology import AbstractTopology as AbstractTopology  # noqa: E402
@@ -47,12 +48,16 @@ from .laws import filter_based as filter_based  # noqa: E402
 from .laws import observer_based as observer_based  # noqa: E402
 from .laws import velocity_feedback as velocity_feedback  # noqa: E402
 from .models.actuator import AbstractActuator as AbstractActuator  # noqa: E402
+from .models.actuator import ClipSaturation as ClipSaturation  # noqa: E402
 from .models.actuator import IdealActuator as IdealActuator  # noqa: E402
 from .models.actuator import Saturation as Saturation  # noqa: E402
+from .models.actuator import TanhSaturation as TanhSaturation  # noqa: E402
 from .models.actuator import saturation as saturation  # noqa: E402
 from .models.measurement import AbstractMeasurement as AbstractMeasurement  # noqa: E402
+from .models.measurement import ColouredNoise as ColouredNoise  # noqa: E402
 from .models.measurement import ExactMeasurement as ExactMeasurement  # noqa: E402
 from .models.measurement import MeasurementNoise as MeasurementNoise  # noqa: E402
+from .models.measurement import WhiteNoise as WhiteNoise  # noqa: E402
 from .models.plant import DoubleIntegrator as DoubleIntegrator  # noqa: E402
 from .models.schedule import GraphSchedule as GraphSchedule  # noqa: E402
 

@@ -18,6 +18,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import equinox as eqx
 import jax
 import numpy as np
 
@@ -36,6 +37,8 @@ __all__ = [
     "as_real_array",
     "check_times",
     "check_output_dir",
+    "check_scalar_leaves",
+    "ChoosesVariant",
 ]
 
 
@@ -263,3 +266,38 @@ def _existing_parent(path: Path) -> Path:
         if parent.exists():
             return parent
     return Path("/")  # pragma: no cover - the root always exists
+
+
+def check_scalar_leaves(name: str, module: Any) -> None:
+    """Refuse a model with a numeric leaf that is not a single number (one loop runs one
+    value of each; a batch of values is a ``vmap`` over :func:`~nashseek.solve`)."""
+    leaves, _ = jax.tree_util.tree_flatten_with_path(module)
+    for path, leaf in leaves:
+        shape = np.shape(leaf)
+        if shape != ():
+            where = jax.tree_util.keystr(path).lstrip(".") or "its value"
+            raise InputError(
+                f"{name}: {where} of {type(module).__name__} must be a single number for a "
+                f"simulation or an analysis, got an array of shape {shape}; it is never applied "
+                "per coordinate. To run several values, vmap over ns.solve"
+            )
+
+
+class ChoosesVariant(type(eqx.Module)):  # type: ignore[misc]
+    """Metaclass of a user-facing class whose variants are subclasses.
+
+    A class that defines ``_variant`` in its own body (a classmethod taking the
+    constructor's arguments and returning ``(variant, args, kwargs)``) builds, when
+    called, the variant its arguments name: ``Saturation(1.0, kind="tanh")`` is
+    ``TanhSaturation(1.0)``. The variant may be the class itself. Subclasses (which do
+    not define ``_variant`` themselves) are built as usual.
+    """
+
+    def __call__(cls, *args: Any, **kwargs: Any) -> Any:
+        choose = cls.__dict__.get("_variant")
+        if choose is None:
+            return super().__call__(*args, **kwargs)
+        variant, args, kwargs = choose.__get__(None, cls)(*args, **kwargs)
+        if variant is cls:
+            return super().__call__(*args, **kwargs)
+        return variant(*args, **kwargs)

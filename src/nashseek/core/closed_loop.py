@@ -30,9 +30,9 @@ from ..domain.game import AbstractGame
 from ..domain.graph import Graph
 from ..domain.topology import AbstractTopology, GraphOperator
 from ..errors import GraphError, InputError
-from ..laws._base import SeekingLaw
-from ..models.actuator import AbstractActuator, IdealActuator, Saturation
-from ..models.measurement import AbstractMeasurement, ExactMeasurement, MeasurementNoise
+from ..laws._base import AbstractLinearGradientInformation, SeekingLaw
+from ..models.actuator import AbstractActuator, IdealActuator
+from ..models.measurement import AbstractMeasurement, ExactMeasurement
 from ..models.plant import DoubleIntegrator
 from ..models.schedule import GraphSchedule
 from .imex import AbstractLinearSplit
@@ -187,15 +187,17 @@ class ClosedLoop(eqx.Module):
     def linear_split(self) -> LinearSplit | None:
         """The law's stiff linear part with its factored solve, or None.
 
-        Available where the gradient part offers one
-        (:meth:`~nashseek.laws.AbstractGradientInformation.linear_factors`) on a
-        fixed graph: the consensus of the distributed laws. Computed with NumPy
-        (call it outside ``jit``).
+        Available where the gradient part has one (an
+        :class:`~nashseek.laws.AbstractLinearGradientInformation`) on a fixed
+        graph: the consensus of the distributed laws. Computed with NumPy (call
+        it outside ``jit``).
         """
-        graph = self.graph if isinstance(self.graph, GraphOperator) else None
-        if graph is None:
+        part = self.law.gradient_info
+        if not isinstance(self.graph, GraphOperator) or not isinstance(
+            part, AbstractLinearGradientInformation
+        ):
             return None
-        factors = self.law.gradient_info.linear_factors(self.game, graph)
+        factors = part.linear_factors(self.game, self.graph)
         return None if factors is None else LinearSplit(self, factors)
 
     # -- error coordinates (for analysis) ----------------------------------
@@ -343,40 +345,6 @@ def _model(name: str, value: Any, base: type, default: type) -> Any:
     return value
 
 
-def _resolve_noise(noise, game, strategy, actuator) -> MeasurementNoise:
-    """White noise where the loop reads the noisy signals affinely, else coloured.
-
-    The velocity is only ever read affinely (by the full-state baseline), so noise on
-    the velocity alone is white whatever the game; noise on the positions is white
-    only where the law's gradient information reads them affinely."""
-    if not actuator.is_linear:
-        why = f"the actuator ({type(actuator).__name__}) is nonlinear"
-    elif not _is_zero(noise.sigma_x) and not strategy.gradient_info.reads_measurement_affinely(
-        game
-    ):
-        why = (
-            f"the {strategy.kind} law evaluates the game's gradient, which is not affine, "
-            "at the measured positions"
-        )
-    else:
-        return noise.with_kind("white")
-    if noise.kind == "white":
-        raise InputError(
-            f"noise kind='white' is not defined here: {why}, and a nonlinear function of "
-            "white noise is not defined. Use kind='coloured' (an Ornstein-Uhlenbeck state "
-            "with correlation time tau) or kind='auto'"
-        )
-    return noise.with_kind("coloured")
-
-
-def _is_zero(value: Any) -> bool:
-    """Whether ``value`` is known, outside any trace, to be zero everywhere."""
-    try:
-        return bool(np.all(np.asarray(value) == 0))
-    except (jax.errors.ConcretizationTypeError, jax.errors.TracerArrayConversionError):
-        return False
-
-
 def _check_schedule(schedule: GraphSchedule, n_players: int, horizon: Any) -> None:
     if schedule.n_players != n_players:
         raise GraphError(
@@ -417,12 +385,14 @@ def closed_loop(
         that switch over time; required by distributed laws.
     measurement
         What the law sees of ``(x, v)`` (an :class:`~nashseek.AbstractMeasurement`);
-        exact by default. A :class:`~nashseek.MeasurementNoise` of
-        ``kind="auto"`` becomes white where the loop reads the measurement
-        affinely and coloured elsewhere.
+        exact by default. The loop runs what its :meth:`~nashseek.AbstractMeasurement.resolve`
+        returns: a :class:`~nashseek.MeasurementNoise` of ``kind="auto"`` becomes
+        :class:`~nashseek.WhiteNoise` where the loop reads the measurement affinely and
+        :class:`~nashseek.ColouredNoise` elsewhere.
     actuator
         What the plant receives of the commanded input (an
-        :class:`~nashseek.AbstractActuator`); ideal by default.
+        :class:`~nashseek.AbstractActuator`); ideal by default. Its
+        :meth:`~nashseek.AbstractActuator.check` refuses what one loop cannot run.
     horizon
         The final time, needed to place the switches of a schedule.
     """
@@ -446,14 +416,8 @@ def closed_loop(
             )
     measurement = _model("measurement", measurement, AbstractMeasurement, ExactMeasurement)
     actuator = _model("actuator", actuator, AbstractActuator, IdealActuator)
-    if isinstance(actuator, Saturation) and np.shape(actuator.bound) != ():
-        raise InputError(
-            "actuator: the bound of ns.saturation must be a single number for a simulation "
-            f"or an analysis, got an array of shape {np.shape(actuator.bound)}; it is never "
-            "applied per coordinate. To run several bounds, vmap over ns.solve"
-        )
-    if isinstance(measurement, MeasurementNoise) and measurement.kind != "coloured":
-        measurement = _resolve_noise(measurement, game, strategy, actuator)
+    actuator.check()
+    measurement = measurement.resolve(game, strategy, actuator)
     op: AbstractTopology | None = None
     if strategy.requires_graph:
         if graph is None:
@@ -469,21 +433,20 @@ def closed_loop(
             raise GraphError(
                 f"graph must be a nashseek Graph or GraphSchedule, got {type(graph).__name__}"
             )
-        if (
-            game.n_players == 1
-            and getattr(strategy.gradient_info, "self_estimate", None) == "consensus"
-        ):
+        if game.n_players == 1 and not strategy.gradient_info.anchors_own_estimate:
             # with a_ii = 0, L ⊗ I + A_0 = 0 for one player: z never tracks x
             raise GraphError(
-                f"the {strategy.kind} law with self_estimate='consensus' needs at least two "
-                "players: with a single player a_11 = 0, so L ⊗ I + A_0 = 0 and the "
-                "estimate z never follows x; use self_estimate='measured'"
+                f"the {strategy.kind} law's {type(strategy.gradient_info).__name__} never "
+                "anchors a player's estimate of its own action (self_estimate='consensus'), "
+                "so it needs at least two players: with a single player a_11 = 0, so "
+                "L ⊗ I + A_0 = 0 and the estimate z never follows x; use "
+                "self_estimate='measured'"
             )
         if isinstance(graph, GraphSchedule):
             assert horizon is not None  # (_check_schedule refuses a schedule without one)
-            op = graph.operator(horizon)
+            op = graph.operator(horizon, owner=game.owner)
         else:
-            op = graph.operator()
+            op = graph.operator(owner=game.owner)
     elif graph is not None and not isinstance(graph, Graph | GraphSchedule):
         raise GraphError(f"graph must be a nashseek Graph, got {type(graph).__name__}")
     return ClosedLoop(

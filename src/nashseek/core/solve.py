@@ -34,7 +34,7 @@ from jaxtyping import Array, ArrayLike, Float, Int
 from .._validation import check_choice, is_traced
 from ..domain.topology import GraphOperator
 from ..errors import InputError
-from ..laws._base import AbstractGradientInformation
+from ..laws._base import AbstractLinearGradientInformation
 from .closed_loop import ClosedLoop, LinearSplit
 from .imex import IMEX
 from .state import State
@@ -282,9 +282,8 @@ def imex_obstacle(loop: ClosedLoop, coordinates: str) -> str | None:
 
 
 def _has_split(loop: ClosedLoop) -> bool:
-    """Whether the gradient part overrides ``linear_factors`` (has a stiff linear part)."""
-    part = type(loop.law.gradient_info)
-    return part.linear_factors is not AbstractGradientInformation.linear_factors
+    """Whether the gradient part has a stiff linear part (the ability class says so)."""
+    return isinstance(loop.law.gradient_info, AbstractLinearGradientInformation)
 
 
 def _check_factored_graph(split: LinearSplit, loop: ClosedLoop) -> None:

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import abc
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, ClassVar
 
 import equinox as eqx
 import jax
@@ -32,7 +32,7 @@ from jaxtyping import Array, ArrayLike, Float, Int
 from .._validation import as_matrix, as_vector, is_traced
 from ..errors import EquilibriumNotFoundError, InputError
 
-__all__ = ["AbstractGame", "Game", "QuadraticGame", "check_dims"]
+__all__ = ["AbstractGame", "Game", "IndexedGame", "QuadraticGame", "check_dims"]
 
 Cost = Callable[..., jax.Array]
 
@@ -233,7 +233,9 @@ class Game(AbstractGame):
     dims: tuple[int, ...] = eqx.field(static=True)
     params: Any
     cost_functions: tuple[Cost, ...] = eqx.field(static=True)
-    indexed_cost: Cost | None = eqx.field(static=True)
+
+    #: the one cost ``cost(i, x)`` of an :class:`IndexedGame`; None for a list of costs
+    indexed_cost: ClassVar[Cost | None] = None
 
     def __init__(
         self,
@@ -261,37 +263,27 @@ class Game(AbstractGame):
         self.dims = check_dims(dims, len(costs))
         self.params = _as_params(params)
         self.cost_functions = costs
-        self.indexed_cost = None
         for i in range(len(costs)):
             self._check_scalar(f"costs[{i}]", i)
         self._check_own_dependence("costs[{i}]")
 
     @classmethod
-    def from_indexed_cost(cls, cost: Cost, dims: Sequence[int], *, params: Any = None) -> Game:
-        """Build a game from one cost ``cost(i, x)`` (or ``cost(i, x, params)``).
+    def from_indexed_cost(
+        cls, cost: Cost, dims: Sequence[int], *, params: Any = None
+    ) -> IndexedGame:
+        """Build a game from one cost ``cost(i, x)`` (or ``cost(i, x, params)``): an
+        :class:`IndexedGame`.
 
         The cost is traced once and vectorised over players with ``vmap``,
         rather than traced once per player, which is what large games need.
         ``i`` arrives as a traced integer, so index arrays with it
         (``weights[i]``) instead of branching on it in Python.
         """
-        if not callable(cost):
-            raise InputError(f"cost must be callable, got {type(cost).__name__}")
-        game = object.__new__(cls)
-        object.__setattr__(game, "dims", check_dims(dims, None))
-        object.__setattr__(game, "params", _as_params(params))
-        object.__setattr__(game, "cost_functions", ())
-        object.__setattr__(game, "indexed_cost", cost)
-        game._check_scalar("cost(i, x)", 0)
-        game._check_own_dependence("cost(i, x) for player i = {i}")
-        return game
+        return IndexedGame(cost, dims, params=params)
 
     # -- costs -------------------------------------------------------------
     def cost(self, i: Any, x: jax.Array) -> jax.Array:
-        """``f_i(x)`` for player ``i`` (an int, or a traced int for indexed games)."""
-        if self.indexed_cost is not None:
-            args = (jnp.asarray(i), x) if self.params is None else (jnp.asarray(i), x, self.params)
-            return self.indexed_cost(*args)
+        """``f_i(x)`` for player ``i``."""
         f = self.cost_functions[i]
         return f(x) if self.params is None else f(x, self.params)
 
@@ -348,10 +340,6 @@ class Game(AbstractGame):
 
     def player_gradients(self, points: Float[Array, "N n"]) -> Float[Array, " n"]:
         points = jnp.asarray(points)
-        if self.indexed_cost is not None:
-            players = jnp.arange(self.n_players)
-            full = jax.vmap(jax.grad(self.cost, argnums=1))(players, points)  # (N, n)
-            return full[jnp.asarray(self.owner), jnp.arange(self.n)]
         parts = [
             jax.grad(lambda x, i=i: self.cost(i, x))(points[i])[self.block(i)]
             for i in range(self.n_players)
@@ -366,11 +354,45 @@ class Game(AbstractGame):
         point = jnp.asarray(point)
         return jax.grad(lambda xi: self.cost(i, point.at[b].set(xi)))(point[b])
 
+
+class IndexedGame(Game):
+    """A game given by one cost ``cost(i, x)`` for every player ``i`` (or
+    ``cost(i, x, params)``): build it with :meth:`Game.from_indexed_cost`.
+
+    The cost is traced once and vectorised over players with ``vmap`` (the player
+    gradients are one ``vmap`` of its gradient), which is what large games need.
+    ``i`` arrives as a traced integer, so index arrays with it (``weights[i]``)
+    instead of branching on it in Python.
+    """
+
+    indexed_cost: Cost = eqx.field(static=True)  # type: ignore[assignment]
+
+    def __init__(self, cost: Cost, dims: Sequence[int], *, params: Any = None):
+        if not callable(cost):
+            raise InputError(f"cost must be callable, got {type(cost).__name__}")
+        self.dims = check_dims(dims, None)
+        self.params = _as_params(params)
+        self.cost_functions = ()
+        self.indexed_cost = cost
+        self._check_scalar("cost(i, x)", 0)
+        self._check_own_dependence("cost(i, x) for player i = {i}")
+
+    def cost(self, i: Any, x: jax.Array) -> jax.Array:
+        """``f_i(x)`` for player ``i`` (an int or a traced int)."""
+        args = (jnp.asarray(i), x) if self.params is None else (jnp.asarray(i), x, self.params)
+        return self.indexed_cost(*args)
+
+    def player_gradients(self, points: Float[Array, "N n"]) -> Float[Array, " n"]:
+        points = jnp.asarray(points)
+        players = jnp.arange(self.n_players)
+        full = jax.vmap(jax.grad(self.cost, argnums=1))(players, points)  # (N, n)
+        return full[jnp.asarray(self.owner), jnp.arange(self.n)]
+
     def own_gradients(
         self, players: Sequence[int], points: Float[ArrayLike, "m n"]
     ) -> Float[Array, " k"]:
         points = jnp.asarray(points)
-        if self.indexed_cost is None or len(set(self.dims)) != 1 or len(players) == 0:
+        if len(set(self.dims)) != 1 or len(players) == 0:
             return super().own_gradients(players, points)
         d = self.dims[0]  # one cost traced once, vmapped over the players
 

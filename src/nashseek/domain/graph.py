@@ -26,7 +26,7 @@ from jaxtyping import Float
 
 from .._validation import as_matrix, check_int, check_real
 from ..errors import GraphError, InputError
-from .topology import GraphOperator
+from .topology import GraphOperator, check_owner
 
 __all__ = ["Graph"]
 
@@ -254,15 +254,24 @@ class Graph:
         g.name = self.name or ""
         return g
 
-    def operator(self) -> GraphOperator:
-        """The JAX-side edge-list form (see :class:`GraphOperator`)."""
+    def operator(self, *, owner: Any = None) -> GraphOperator:
+        """The JAX-side edge-list form (see :class:`GraphOperator`).
+
+        With ``owner`` (``game.owner``: the player of each action coordinate) it
+        also carries where the anchoring weights ``a_{i, owner(c)}`` sit
+        (:class:`~nashseek.domain.topology.AnchorPattern`), computed once here
+        rather than at every evaluation of the consensus.
+        """
         recv, send = np.nonzero(self._A)
-        return GraphOperator(
+        op = GraphOperator(
             senders=jnp.asarray(send, dtype=jnp.int32),
             receivers=jnp.asarray(recv, dtype=jnp.int32),
             weights=jnp.asarray(self._A[recv, send]),
             n_players=self.n_players,
         )
+        if owner is None:
+            return op
+        return op.with_anchor(check_owner(owner, self.n_players))
 
     def check_for_distributed_law(self, n_players: int) -> None:
         """Raise :class:`GraphError` unless the graph fits a distributed law."""

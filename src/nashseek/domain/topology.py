@@ -23,7 +23,24 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["AbstractTopology", "GraphOperator", "ConsensusFactors"]
+from ..errors import InputError
+
+__all__ = ["AbstractTopology", "GraphOperator", "AnchorPattern", "ConsensusFactors", "check_owner"]
+
+
+def check_owner(owner: Any, n_players: int) -> np.ndarray:
+    """``owner`` as a 1-D integer array of players in ``[0, n_players)``."""
+    arr = np.asarray(owner)
+    if arr.ndim != 1 or arr.size == 0 or arr.dtype.kind not in "iu":
+        raise InputError(
+            f"owner must be a non-empty 1-D array of player indices (game.owner), got {owner!r}"
+        )
+    if arr.min() < 0 or arr.max() >= n_players:
+        raise InputError(
+            f"owner must name players in [0, {n_players}) (the graph has {n_players}), got "
+            f"entries from {int(arr.min())} to {int(arr.max())}"
+        )
+    return arr
 
 
 class AbstractTopology(eqx.Module):
@@ -43,19 +60,67 @@ class AbstractTopology(eqx.Module):
         return None
 
 
+class AnchorPattern(eqx.Module):
+    """Where the anchoring weights ``a_{i, owner(c)}`` of an edge list sit, for one owner map.
+
+    Entry ``(i, c)`` of the ``(N, n)`` anchor matrix is the weight of the edge
+    from ``owner(c)`` to ``i``: so the matrix has one entry per pair of an edge
+    and a coordinate its sender owns, ``rows[p], cols[p]`` taking the weight of
+    edge ``edges[p]``. Built once per loop (:meth:`build`, NumPy), it turns the
+    anchor weights into one scatter of ``O(|E| d)`` weights, with no dense
+    ``N × N`` adjacency; the values are still read from the operator's
+    ``weights``, so changing or batching them changes the anchors consistently.
+    """
+
+    rows: jax.Array
+    cols: jax.Array
+    edges: jax.Array
+    #: ``owner[c]``, the player who controls coordinate ``c``
+    owner: tuple[int, ...] = eqx.field(static=True)
+
+    @classmethod
+    def build(cls, senders: Any, receivers: Any, owner: Any) -> AnchorPattern:
+        """The pattern of the edge list ``(senders, receivers)`` for coordinates owned by
+        ``owner`` (concrete arrays)."""
+        senders = np.asarray(senders, dtype=np.int64)
+        owner = np.asarray(owner, dtype=np.int64)
+        n_players = int(max(owner.max(initial=-1), senders.max(initial=-1))) + 1
+        order = np.argsort(owner, kind="stable")  # the coordinates, player by player
+        count = np.bincount(owner, minlength=n_players)
+        start = np.concatenate([[0], np.cumsum(count)[:-1]]).astype(np.int64)
+        per_edge = count[senders]  # the number of coordinates each edge's sender owns
+        edges = np.repeat(np.arange(senders.size), per_edge)
+        within = np.arange(edges.size) - np.repeat(np.cumsum(per_edge) - per_edge, per_edge)
+        cols = order[np.repeat(start[senders], per_edge) + within]
+        return cls(
+            rows=jnp.asarray(np.asarray(receivers)[edges], dtype=jnp.int32),
+            cols=jnp.asarray(cols, dtype=jnp.int32),
+            edges=jnp.asarray(edges, dtype=jnp.int32),
+            owner=tuple(int(o) for o in owner),
+        )
+
+    def weights(self, graph: GraphOperator) -> jax.Array:
+        """``a_{i, owner(c)}`` of ``graph`` (shape ``(N, n)``)."""
+        A = jnp.zeros((graph.n_players, len(self.owner)), dtype=graph.weights.dtype)
+        return A.at[self.rows, self.cols].add(graph.weights[self.edges])
+
+
 class GraphOperator(AbstractTopology):
     """Edge-list form of a graph for use inside JAX vector fields.
 
     ``receivers[e]`` hears ``senders[e]`` with weight ``weights[e]``; each
-    undirected edge appears once in each direction. Degrees and the dense
+    undirected edge appears once in each direction. Degrees and the
     anchoring weights are derived from the edge list, so changing
-    ``weights`` changes everything consistently.
+    ``weights`` changes everything consistently. ``anchor`` (built by
+    ``Graph.operator(owner=...)``, as :func:`~nashseek.closed_loop` does) is
+    where the anchoring weights of the game's coordinates sit, computed once.
     """
 
     senders: jax.Array
     receivers: jax.Array
     weights: jax.Array
     n_players: int = eqx.field(static=True)
+    anchor: AnchorPattern | None = None
 
     def at(self, t: Any) -> GraphOperator:
         return self
@@ -85,8 +150,21 @@ class GraphOperator(AbstractTopology):
         """``a_{i, owner(c)}``: player ``i``'s anchoring weight on coordinate ``c``.
 
         Shape ``(N, n)``; ``owner[c]`` is the player who controls coordinate ``c``.
+        From the :attr:`anchor` pattern where it was built for this ``owner``
+        (one scatter of the edge weights), else from the dense adjacency.
         """
+        if self.anchor is not None and self.anchor.owner == tuple(int(o) for o in owner):
+            return self.anchor.weights(self)
         return self.adjacency[:, jnp.asarray(owner)]
+
+    def with_anchor(self, owner: Any) -> GraphOperator:
+        """This operator with the :class:`AnchorPattern` of ``owner`` (concrete edges)."""
+        return eqx.tree_at(
+            lambda op: op.anchor,
+            self,
+            AnchorPattern.build(self.senders, self.receivers, owner),
+            is_leaf=lambda v: v is None,
+        )
 
 
 class ConsensusFactors(eqx.Module):

@@ -9,7 +9,11 @@ import importlib as _importlib
 import pkgutil as _pkgutil
 
 from ._base import AbstractGradientInformation as AbstractGradientInformation
+from ._base import AbstractLinearGradientInformation as AbstractLinearGradientInformation
 from ._base import AbstractPart as AbstractPart
+from ._base import AbstractSampledGradientInformation as AbstractSampledGradientInformation
+from ._base import AbstractSampledVelocityEstimate as AbstractSampledVelocityEstimate
+from ._base import AbstractStructuredVelocityEstimate as AbstractStructuredVelocityEstimate
 from ._base import AbstractVelocityEstimate as AbstractVelocityEstimate
 from ._base import SeekingLaw as SeekingLaw
 from ._spec import LAWS as LAWS
@@ -24,6 +28,7 @@ from .filter import distributed_filter_based as distributed_filter_based
 from .filter import filter_based as filter_based
 from .gradient import ConsensusEstimate as ConsensusEstimate
 from .gradient import FullInformation as FullInformation
+from .gradient import MeasuredSelfConsensus as MeasuredSelfConsensus
 from .measured import VELOCITY_FEEDBACK as VELOCITY_FEEDBACK
 from .measured import MeasuredVelocity as MeasuredVelocity
 from .measured import velocity_feedback as velocity_feedback

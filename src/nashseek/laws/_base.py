@@ -14,6 +14,14 @@ and is made of two swappable parts, each owning its state and dynamics:
   (the full-state baseline), the observer ``v̄_i`` (eq. d3) or the high-pass
   filter output ``y_i`` (eqs. eq2-eq3).
 
+What a part can do beyond that is said by the abstract classes it subclasses
+(checked with ``isinstance``): :class:`AbstractLinearGradientInformation` (a
+stiff linear part, which the IMEX solver treats implicitly),
+:class:`AbstractStructuredVelocityEstimate` (characteristic polynomials, the
+structured spectrum of a centralized law), and
+:class:`AbstractSampledGradientInformation` /
+:class:`AbstractSampledVelocityEstimate` (an exact sampled-data step).
+
 Both are abstract :class:`equinox.Module` classes: a new part subclasses one
 and implements its abstract methods. Gains are array leaves (a change of gain
 does not recompile, and gains can be vmapped); the state of each part is a
@@ -34,18 +42,27 @@ import numpy as np
 
 from .._validation import check_gain
 from ..errors import InputError
+from ._deprecated import AdoptsOldParts, adopt_old_api
 from ._roots import polynomial_roots
 from ._spec import LawSpec
 
 __all__ = [
     "AbstractPart",
     "AbstractGradientInformation",
+    "AbstractLinearGradientInformation",
+    "AbstractSampledGradientInformation",
     "AbstractVelocityEstimate",
+    "AbstractStructuredVelocityEstimate",
+    "AbstractSampledVelocityEstimate",
     "SeekingLaw",
     "Gains",
 ]
 
 Gains = dict[str, Any]
+
+#: the abilities of each kind of part (filled below, once they are defined)
+_GRADIENT_ABILITIES: list[tuple[type, str, dict[str, Any]]] = []
+_VELOCITY_ABILITIES: list[tuple[type, str, dict[str, Any]]] = []
 
 
 class AbstractPart(eqx.Module):
@@ -80,6 +97,14 @@ class AbstractGradientInformation(AbstractPart):
     #: whether ``ξ_i = x`` exactly, so that the linearised closed loop is a
     #: polynomial in ``H`` (see :meth:`SeekingLaw.structured_spectrum`)
     uses_true_actions: ClassVar[bool] = False
+    #: whether a player's estimate of its own action follows its measured action
+    #: (False for the consensus of eq. dd3, where ``a_ii = 0``: it then needs a
+    #: neighbour, and so at least two players)
+    anchors_own_estimate: ClassVar[bool] = True
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        adopt_old_api(cls, _GRADIENT_ABILITIES)
 
     def init(self, x0: jax.Array, game: Any) -> dict[str, jax.Array]:
         """The default (zero) initial state."""
@@ -117,67 +142,15 @@ class AbstractGradientInformation(AbstractPart):
         Every input from outside the part (the sampled actions ``x``, the
         neighbours' estimates read through ``graph``) is held at its value at
         the sample; the part's own linear dynamics are integrated exactly.
-        Stateless parts keep the default.
+        Stateless parts keep the default; a stateful part with a sampled-data form
+        subclasses :class:`AbstractSampledGradientInformation`.
         """
         if self.state_names:
             raise NotImplementedError(
-                f"{type(self).__name__} has no sampled-data form: implement sampled_step"
+                f"{type(self).__name__} has no sampled-data form: subclass "
+                "nashseek.laws.AbstractSampledGradientInformation and implement sampled_step"
             )
         return {}
-
-    # -- a stiff linear part, for the structured IMEX solver ----------------
-    def linear_factors(self, game: Any, graph: Any) -> Any:
-        """Factors of the part's stiff linear dynamics on a fixed ``graph``, or None.
-
-        Parts whose state follows linear, possibly stiff dynamics (the consensus
-        of eq. dd3) return what :meth:`linear_solve` needs, computed once with
-        NumPy; :class:`~nashseek.IMEX` then treats that part implicitly.
-        """
-        return None
-
-    def linear_rhs(
-        self, factors: Any, state: dict[str, jax.Array], x: jax.Array, game: Any
-    ) -> dict[str, jax.Array]:
-        """The stiff linear part ``J`` of :meth:`rhs` applied to ``(state, x)``."""
-        raise NotImplementedError(f"{type(self).__name__} has no stiff linear part")
-
-    def explicit_rhs(
-        self,
-        factors: Any,
-        t: Any,
-        state: dict[str, jax.Array],
-        x_measured: jax.Array,
-        x: jax.Array,
-        game: Any,
-        graph: Any,
-    ) -> dict[str, jax.Array]:
-        """:meth:`rhs` less its stiff linear part: ``rhs(x_measured) - J(state, x)``.
-
-        ``graph`` is the graph the factors were built from (the IMEX solver runs
-        only on it). Override where the difference is cheaper to compute directly.
-        """
-        full = self.rhs(t, state, x_measured, game, graph)
-        linear = self.linear_rhs(factors, state, x, game)
-        return jax.tree_util.tree_map(jnp.subtract, full, linear)
-
-    def linear_factor(self, factors: Any, sigma: Any) -> Any:
-        """What solves with the same ``σ`` share (see :meth:`linear_solve`); None by default."""
-        return None
-
-    def linear_solve(
-        self,
-        factors: Any,
-        sigma: Any,
-        state: dict[str, jax.Array],
-        x: jax.Array,
-        game: Any,
-        factored: Any = None,
-    ) -> dict[str, jax.Array]:
-        """The part's state ``w`` with ``w - σ J(w, x) = state``, for the given ``x``.
-
-        ``factored`` is :meth:`linear_factor` of the same ``σ``, or None.
-        """
-        raise NotImplementedError(f"{type(self).__name__} has no stiff linear part")
 
     def to_errors(self, state: dict[str, jax.Array], x: jax.Array) -> dict[str, jax.Array]:
         """Linear map to estimation-error coordinates (zero at rest), e.g. ``z - 1 ⊗ x``.
@@ -195,13 +168,17 @@ class AbstractVelocityEstimate(AbstractPart):
     """The signal ``ŵ`` that stands in for the velocity in the control law.
 
     Implement :meth:`output`; stateful estimates also implement :meth:`init`,
-    :meth:`equilibrium`, :meth:`rhs` and the error coordinates, and
-    :meth:`characteristic_polynomials` where their linearised loop is a
-    polynomial in ``H``.
+    :meth:`equilibrium`, :meth:`rhs` and the error coordinates. An estimate whose
+    linearised loop is a polynomial in ``H`` subclasses
+    :class:`AbstractStructuredVelocityEstimate`.
     """
 
     #: whether the estimate uses the (unmeasurable) true velocity
     uses_velocity: ClassVar[bool] = False
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        adopt_old_api(cls, _VELOCITY_ABILITIES)
 
     def init(self, x0: jax.Array, v0: jax.Array) -> dict[str, jax.Array]:
         return {}
@@ -242,18 +219,114 @@ class AbstractVelocityEstimate(AbstractPart):
     ) -> dict[str, jax.Array]:
         """The state after ``dt`` with ``x``, ``v`` and the applied ``u`` held (exact ZOH).
 
-        Stateless estimates keep the default.
+        Stateless estimates keep the default; a stateful estimate with a sampled-data
+        form subclasses :class:`AbstractSampledVelocityEstimate`.
         """
         if self.state_names:
             raise NotImplementedError(
-                f"{type(self).__name__} has no sampled-data form: implement sampled_step"
+                f"{type(self).__name__} has no sampled-data form: subclass "
+                "nashseek.laws.AbstractSampledVelocityEstimate and implement sampled_step"
             )
         return {}
 
+
+# ---------------------------------------------------------------------------
+# abilities: what a part can do beyond the base interface (checked with isinstance)
+# ---------------------------------------------------------------------------
+class AbstractLinearGradientInformation(AdoptsOldParts, AbstractGradientInformation):
+    """A gradient part whose state follows linear, possibly stiff, dynamics on a fixed graph.
+
+    The structured :class:`~nashseek.IMEX` solver treats this part implicitly
+    (:meth:`~nashseek.ClosedLoop.linear_split`) and ``solver="auto"`` weighs its
+    :meth:`stiffness`. Implement :meth:`linear_factors`, :meth:`linear_rhs`,
+    :meth:`linear_solve` and :meth:`stiffness`; override :meth:`linear_factor`
+    and :meth:`explicit_rhs` where that is cheaper. The consensus of eq. (dd3)
+    (:class:`~nashseek.laws.ConsensusEstimate`) is one.
+    """
+
+    @abc.abstractmethod
+    def linear_factors(self, game: Any, graph: Any) -> Any:
+        """Factors of the part's stiff linear dynamics on a fixed ``graph``, or None.
+
+        What :meth:`linear_solve` needs, computed once with NumPy (outside
+        ``jit``); None where the part has no linear part on this ``graph``.
+        """
+
+    @abc.abstractmethod
+    def linear_rhs(
+        self, factors: Any, state: dict[str, jax.Array], x: jax.Array, game: Any
+    ) -> dict[str, jax.Array]:
+        """The stiff linear part ``J`` of :meth:`rhs` applied to ``(state, x)``."""
+
+    @abc.abstractmethod
+    def linear_solve(
+        self,
+        factors: Any,
+        sigma: Any,
+        state: dict[str, jax.Array],
+        x: jax.Array,
+        game: Any,
+        factored: Any = None,
+    ) -> dict[str, jax.Array]:
+        """The part's state ``w`` with ``w - σ J(w, x) = state``, for the given ``x``.
+
+        ``factored`` is :meth:`linear_factor` of the same ``σ``, or None.
+        """
+
+    @abc.abstractmethod
+    def stiffness(self, game: Any, graph: Any) -> float | None:
+        """An upper bound on the fastest rate of the linear part on the fixed ``graph``
+        (the spectral radius of ``J``), from concrete numbers with NumPy; None where
+        it is not known. :func:`~nashseek.choose_solver` weighs it."""
+
+    def explicit_rhs(
+        self,
+        factors: Any,
+        t: Any,
+        state: dict[str, jax.Array],
+        x_measured: jax.Array,
+        x: jax.Array,
+        game: Any,
+        graph: Any,
+    ) -> dict[str, jax.Array]:
+        """:meth:`rhs` less its stiff linear part: ``rhs(x_measured) - J(state, x)``.
+
+        ``graph`` is the graph the factors were built from (the IMEX solver runs
+        only on it). Override where the difference is cheaper to compute directly.
+        """
+        full = self.rhs(t, state, x_measured, game, graph)
+        linear = self.linear_rhs(factors, state, x, game)
+        return jax.tree_util.tree_map(jnp.subtract, full, linear)
+
+    def linear_factor(self, factors: Any, sigma: Any) -> Any:
+        """What solves with the same ``σ`` share (see :meth:`linear_solve`); None by default."""
+        return None
+
+
+class AbstractSampledGradientInformation(AdoptsOldParts, AbstractGradientInformation):
+    """A stateful gradient part with an exact sampled-data step (zero-order hold):
+    implement :meth:`sampled_step`. ``simulate(..., sample_period=)`` refuses a
+    stateful part without it."""
+
+    @abc.abstractmethod
+    def sampled_step(
+        self, state: dict[str, jax.Array], x: jax.Array, game: Any, graph: Any, dt: Any
+    ) -> dict[str, jax.Array]:
+        """The state after ``dt`` with every outside input held at the sample (see
+        :meth:`AbstractGradientInformation.sampled_step`)."""
+
+
+class AbstractStructuredVelocityEstimate(AdoptsOldParts, AbstractVelocityEstimate):
+    """A velocity estimate whose loop with full information decouples along ``H``'s
+    eigenvectors: implement :meth:`characteristic_polynomials`. The analysis then
+    computes a centralized law's spectrum from polynomial roots
+    (:meth:`SeekingLaw.structured_spectrum`)."""
+
+    @abc.abstractmethod
     def characteristic_polynomials(
         self, k1: float, mus: np.ndarray, n: int
     ) -> list[np.ndarray] | None:
-        """Polynomials whose roots are the closed loop's eigenvalues, or None.
+        """Polynomials whose roots are the closed loop's eigenvalues.
 
         With full information (``ξ = x``) and ``H = H(x*)`` with eigenvalues
         ``mus``, the linearised loop of ``u = -k1 (P(x) + ŵ)`` decouples along
@@ -261,7 +334,51 @@ class AbstractVelocityEstimate(AbstractPart):
         shape ``(M, d + 1)`` (highest degree first); the spectrum is the union
         of the roots of every row. ``n`` is the number of action coordinates.
         """
-        return None
+
+
+class AbstractSampledVelocityEstimate(AdoptsOldParts, AbstractVelocityEstimate):
+    """A stateful velocity estimate with an exact sampled-data step (zero-order hold):
+    implement :meth:`sampled_step`."""
+
+    @abc.abstractmethod
+    def sampled_step(
+        self, state: dict[str, jax.Array], x: jax.Array, v: jax.Array, u: jax.Array, dt: Any
+    ) -> dict[str, jax.Array]:
+        """The state after ``dt`` with ``x``, ``v`` and the applied ``u`` held (exact ZOH)."""
+
+
+def has_sampled_form(part: AbstractPart) -> bool:
+    """Whether ``part`` can run sampled-data control: it has no state, or it subclasses
+    :class:`AbstractSampledGradientInformation` / :class:`AbstractSampledVelocityEstimate`."""
+    sampled = (AbstractSampledGradientInformation, AbstractSampledVelocityEstimate)
+    return not part.state_names or isinstance(part, sampled)
+
+
+def _unknown_stiffness(self: Any, game: Any, graph: Any) -> None:
+    return None
+
+
+#: (ability, the method of the old API that marks it, defaults a part of the old API lacks)
+_GRADIENT_ABILITIES.extend(
+    [
+        (
+            AbstractLinearGradientInformation,
+            "linear_factors",
+            {
+                "explicit_rhs": AbstractLinearGradientInformation.explicit_rhs,
+                "linear_factor": AbstractLinearGradientInformation.linear_factor,
+                "stiffness": _unknown_stiffness,
+            },
+        ),
+        (AbstractSampledGradientInformation, "sampled_step", {}),
+    ]
+)
+_VELOCITY_ABILITIES.extend(
+    [
+        (AbstractStructuredVelocityEstimate, "characteristic_polynomials", {}),
+        (AbstractSampledVelocityEstimate, "sampled_step", {}),
+    ]
+)
 
 
 def _gain_repr(value: Any) -> str:
@@ -415,15 +532,15 @@ class SeekingLaw(eqx.Module):
     def has_structured_spectrum(self) -> bool:
         """Whether :meth:`structured_spectrum` applies (full information and an
         estimate with characteristic polynomials)."""
-        return self.gradient_info.uses_true_actions and (
-            self.velocity_estimate.characteristic_polynomials(1.0, np.zeros(1), 1) is not None
+        return self.gradient_info.uses_true_actions and isinstance(
+            self.velocity_estimate, AbstractStructuredVelocityEstimate
         )
 
     def structured_spectrum(self, mus: np.ndarray, n: int | None = None) -> np.ndarray | None:
         """Closed-loop eigenvalues from the eigenvalues ``mus`` of ``H(x*)``, or None.
 
         Available when the gradient part uses the true actions and the velocity
-        estimate provides :meth:`~AbstractVelocityEstimate.characteristic_polynomials`.
+        estimate is an :class:`AbstractStructuredVelocityEstimate`.
         """
         if not self.has_structured_spectrum:
             return None

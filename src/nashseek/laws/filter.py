@@ -26,7 +26,12 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._validation import check_gain
-from ._base import AbstractVelocityEstimate, SeekingLaw, replace_gain
+from ._base import (
+    AbstractSampledVelocityEstimate,
+    AbstractStructuredVelocityEstimate,
+    SeekingLaw,
+    replace_gain,
+)
 from ._spec import LawSpec, Theorem, register
 from .gradient import ConsensusEstimate, FullInformation, SelfEstimate
 
@@ -41,7 +46,7 @@ __all__ = [
 ]
 
 
-class HighPassFilter(AbstractVelocityEstimate):
+class HighPassFilter(AbstractStructuredVelocityEstimate, AbstractSampledVelocityEstimate):
     """The high-pass filter of eqs. (eq2)-(eq3); ``ŵ = y``.
 
     State: ``xhat`` (``x̂``). Recorded signal: ``y``.

@@ -3,6 +3,8 @@
 - :class:`FullInformation`: at the true action profile ``x`` (eqs. d2, eq1).
 - :class:`ConsensusEstimate`: at player ``i``'s estimate ``z_i`` of ``x``,
   produced by the leader-following consensus of eq. (dd3) / (Y2).
+- :class:`MeasuredSelfConsensus`: the same consensus, with player ``i``'s own
+  measured action in place of its estimate of it.
 """
 
 from __future__ import annotations
@@ -14,12 +16,17 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._validation import check_gain
+from .._validation import ChoosesVariant, check_gain
 from ..domain.topology import ConsensusFactors, GraphOperator
 from ..errors import InputError
-from ._base import AbstractGradientInformation, replace_gain
+from ._base import (
+    AbstractGradientInformation,
+    AbstractLinearGradientInformation,
+    AbstractSampledGradientInformation,
+    replace_gain,
+)
 
-__all__ = ["FullInformation", "ConsensusEstimate", "SelfEstimate"]
+__all__ = ["FullInformation", "ConsensusEstimate", "MeasuredSelfConsensus", "SelfEstimate"]
 
 
 class FullInformation(AbstractGradientInformation):
@@ -38,7 +45,9 @@ class FullInformation(AbstractGradientInformation):
 SelfEstimate = Literal["consensus", "measured"]
 
 
-class ConsensusEstimate(AbstractGradientInformation):
+class ConsensusEstimate(
+    AbstractLinearGradientInformation, AbstractSampledGradientInformation, metaclass=ChoosesVariant
+):
     """Leader-following consensus estimates ``z_i`` of the action profile.
 
     Player ``i`` keeps ``z_i ∈ R^n``, its estimate of ``x``, and evaluates its
@@ -63,29 +72,42 @@ class ConsensusEstimate(AbstractGradientInformation):
     self_estimate
         ``"consensus"`` (default, exactly eq. dd3 with ``a_ii = 0``): player
         ``i``'s estimate of its *own* action, ``z_ii``, is not anchored to
-        ``x_i`` and only follows its neighbours. ``"measured"``: player ``i``
-        uses its own measured ``x_i`` in place of ``z_ii`` when evaluating its
-        gradient (a common variant; the consensus dynamics are unchanged).
+        ``x_i`` and only follows its neighbours. ``"measured"`` builds the
+        variant :class:`MeasuredSelfConsensus` instead.
     """
 
     gain: jax.Array
     label: str = eqx.field(static=True, default="k")
-    self_estimate: str = eqx.field(static=True, default="consensus")
 
     requires_graph: ClassVar[bool] = True
+    anchors_own_estimate: ClassVar[bool] = False
     state_names: ClassVar[tuple[str, ...]] = ("z",)
     signal_names: ClassVar[tuple[str, ...]] = ("consensus_error",)
+    #: which estimate of its own action player ``i`` evaluates its gradient at (read-only)
+    self_estimate: ClassVar[str] = "consensus"
 
-    def __init__(self, gain: Any, *, label: str = "k", self_estimate: SelfEstimate = "consensus"):
-        if self_estimate not in ("consensus", "measured"):
+    @classmethod
+    def _variant(
+        cls, gain: Any, *, label: str = "k", self_estimate: SelfEstimate = "consensus"
+    ) -> tuple[type, tuple, dict]:
+        variants = {"consensus": ConsensusEstimate, "measured": MeasuredSelfConsensus}
+        if self_estimate not in variants:
             raise InputError(
                 f"self_estimate must be 'consensus' or 'measured', got {self_estimate!r}"
+            )
+        return variants[self_estimate], (gain,), {"label": label}
+
+    def __init__(self, gain: Any, *, label: str = "k", self_estimate: str | None = None):
+        if self_estimate is not None and self_estimate != self.self_estimate:
+            raise InputError(
+                f"{type(self).__name__} has self_estimate={self.self_estimate!r}, got "
+                f"self_estimate={self_estimate!r}; build ns.laws.ConsensusEstimate(..., "
+                "self_estimate=...) to choose the variant"
             )
         if not isinstance(label, str) or not label:
             raise InputError(f"label must be a non-empty string, got {label!r}")
         self.gain = check_gain(label, gain)
         self.label = label
-        self.self_estimate = self_estimate
 
     def gains(self):
         return {self.label: self.gain}
@@ -100,19 +122,15 @@ class ConsensusEstimate(AbstractGradientInformation):
         return {"z": jnp.broadcast_to(x_star, (game.n_players, game.n))}
 
     def points(self, z: jax.Array, x: jax.Array, game) -> jax.Array:
-        """The profiles ``ξ_i`` (rows) at which players evaluate gradients."""
-        if self.self_estimate == "consensus":
-            return z
-        own = jnp.asarray(game.owner)[None, :] == jnp.arange(game.n_players)[:, None]
-        return jnp.where(own, x[None, :], z)
+        """The profiles ``ξ_i`` (rows) at which players evaluate gradients: ``z_i``."""
+        return z
 
     def gradient(self, t, state, x, game):
         return game.player_gradients(self.points(state["z"], x, game))
 
     def reads_measurement_affinely(self, game):
-        # with self_estimate="consensus" the measured x enters only the linear
-        # anchor term of eq. (dd3); "measured" puts it inside the gradient
-        return self.self_estimate == "consensus" or bool(game.is_affine())
+        # the measured x enters only the linear anchor term of eq. (dd3)
+        return True
 
     def signals(self, t, state, x):
         # max_i ‖z_i - x‖: how far the worst-informed player's estimate is
@@ -131,6 +149,12 @@ class ConsensusEstimate(AbstractGradientInformation):
         decay = jnp.exp(-rate * dt)
         safe = jnp.where(rate > 0, rate, 1.0)
         return {"z": jnp.where(rate > 0, decay * z + (1.0 - decay) * drive / safe, z)}
+
+    def stiffness(self, game, graph):
+        # ρ = k λ_max(L ⊗ I + A_0) <= k (2 d_max + a_max), the fastest consensus mode
+        weights = np.asarray(graph.weights)
+        degree = np.asarray(graph.degree)
+        return float(self.gain) * (2.0 * float(degree.max()) + float(weights.max(initial=0.0)))
 
     def linear_factors(self, game, graph):
         # the whole consensus (dd3) is linear in (z, x): factor it once per fixed graph
@@ -168,3 +192,22 @@ class ConsensusEstimate(AbstractGradientInformation):
         z = state["z"]
         anchor = graph.anchor_weights(game.owner)  # a_{i, owner(c)}, shape (N, n)
         return {"z": -self.gain * (graph.laplacian_apply(z) + anchor * (z - x[None, :]))}
+
+
+class MeasuredSelfConsensus(ConsensusEstimate):
+    """The consensus of eq. (dd3), with player ``i``'s own measured ``x_i`` in place of
+    ``z_ii`` where it evaluates its gradient (a common variant; the consensus dynamics
+    are unchanged). ``ConsensusEstimate(..., self_estimate="measured")`` builds it.
+    """
+
+    anchors_own_estimate: ClassVar[bool] = True
+    self_estimate: ClassVar[str] = "measured"
+
+    def points(self, z, x, game):
+        """``ξ_i``: ``z_i`` with player ``i``'s own block replaced by its measured ``x_i``."""
+        own = jnp.asarray(game.owner)[None, :] == jnp.arange(game.n_players)[:, None]
+        return jnp.where(own, x[None, :], z)
+
+    def reads_measurement_affinely(self, game):
+        # the measured x_i enters player i's gradient: affine only for an affine game
+        return bool(game.is_affine())

@@ -11,14 +11,14 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from ._base import AbstractVelocityEstimate, SeekingLaw
+from ._base import AbstractStructuredVelocityEstimate, SeekingLaw
 from ._spec import LawSpec, register
 from .gradient import FullInformation
 
 __all__ = ["MeasuredVelocity", "velocity_feedback", "VELOCITY_FEEDBACK"]
 
 
-class MeasuredVelocity(AbstractVelocityEstimate):
+class MeasuredVelocity(AbstractStructuredVelocityEstimate):
     """``ŵ = v``: the law reads the (measured) velocity. No state."""
 
     uses_velocity: ClassVar[bool] = True

@@ -32,7 +32,12 @@ import jax.scipy.linalg
 import numpy as np
 
 from .._validation import check_gain
-from ._base import AbstractVelocityEstimate, SeekingLaw, replace_gain
+from ._base import (
+    AbstractSampledVelocityEstimate,
+    AbstractStructuredVelocityEstimate,
+    SeekingLaw,
+    replace_gain,
+)
 from ._spec import LawSpec, Theorem, register
 from .gradient import ConsensusEstimate, FullInformation, SelfEstimate
 
@@ -47,7 +52,7 @@ __all__ = [
 ]
 
 
-class Observer(AbstractVelocityEstimate):
+class Observer(AbstractStructuredVelocityEstimate, AbstractSampledVelocityEstimate):
     """The velocity observer of eq. (d3); ``ŵ = v̄``.
 
     State: ``xbar`` (``x̄``) and ``vbar`` (``v̄``), one per action coordinate.

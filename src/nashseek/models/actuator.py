@@ -14,9 +14,17 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from .._validation import check_choice, check_gain
+from .._validation import ChoosesVariant, check_choice, check_gain, check_scalar_leaves
 
-__all__ = ["AbstractActuator", "IdealActuator", "Saturation", "saturation"]
+__all__ = [
+    "AbstractActuator",
+    "IdealActuator",
+    "Saturation",
+    "ClipSaturation",
+    "TanhSaturation",
+    "saturation",
+    "SATURATION_KINDS",
+]
 
 
 class AbstractActuator(eqx.Module):
@@ -29,6 +37,16 @@ class AbstractActuator(eqx.Module):
     def __call__(self, t: Any, u: jax.Array) -> jax.Array:
         """The applied input, same shape as ``u``."""
 
+    def check(self) -> None:
+        """Raise :class:`~nashseek.errors.InputError` unless this model can run in one
+        closed loop (called by :func:`~nashseek.closed_loop`).
+
+        By default every numeric leaf (a bound, a gain) must be a single number: a
+        model's numbers are never applied per coordinate, and a batch of them is a
+        ``vmap`` over :func:`~nashseek.solve`. Override to check more.
+        """
+        check_scalar_leaves("actuator", self)
+
 
 class IdealActuator(AbstractActuator):
     """The identity: the plant receives exactly the commanded input."""
@@ -39,26 +57,49 @@ class IdealActuator(AbstractActuator):
         return u
 
 
-class Saturation(AbstractActuator):
+class Saturation(AbstractActuator, metaclass=ChoosesVariant):
     """Bounded inputs: each entry of ``u`` limited to ``[-bound, bound]``.
 
-    ``kind="clip"`` applies ``clip(u, -ū, ū)``; ``kind="tanh"`` the smooth
-    ``ū tanh(u/ū)``, which is close to ``u`` for ``|u| ≪ ū``. Build it with
-    :func:`nashseek.saturation`. The bound is a leaf (a new bound does not
-    recompile).
+    The variants are subclasses: :class:`ClipSaturation` applies
+    ``clip(u, -ū, ū)``, :class:`TanhSaturation` the smooth ``ū tanh(u/ū)``, which
+    is close to ``u`` for ``|u| ≪ ū``. ``Saturation(bound, kind="clip" | "tanh")``
+    (or :func:`nashseek.saturation`) builds the one ``kind`` names. The bound is a
+    leaf (a new bound does not recompile).
     """
 
     bound: jax.Array
-    kind: str = eqx.field(static=True, default="clip")
 
-    def __init__(self, bound: Any, kind: str = "clip"):
+    #: the variant's name (``"clip"`` or ``"tanh"``)
+    kind: ClassVar[str]
+
+    @classmethod
+    def _variant(cls, bound: Any, kind: str = "clip") -> tuple[type, tuple, dict]:
+        return SATURATION_KINDS[check_choice("kind", kind, tuple(SATURATION_KINDS))], (bound,), {}
+
+    def __init__(self, bound: Any):
         self.bound = check_gain("bound", bound)
-        self.kind = check_choice("kind", kind, ("clip", "tanh"))
+
+
+class ClipSaturation(Saturation):
+    """``clip(u, -bound, bound)`` (see :class:`Saturation`)."""
+
+    kind: ClassVar[str] = "clip"
 
     def __call__(self, t, u):
-        if self.kind == "clip":
-            return jnp.clip(u, -self.bound, self.bound)
+        return jnp.clip(u, -self.bound, self.bound)
+
+
+class TanhSaturation(Saturation):
+    """``bound · tanh(u / bound)`` (see :class:`Saturation`)."""
+
+    kind: ClassVar[str] = "tanh"
+
+    def __call__(self, t, u):
         return self.bound * jnp.tanh(u / self.bound)
+
+
+#: The saturation variants by ``kind``.
+SATURATION_KINDS: dict[str, type[Saturation]] = {"clip": ClipSaturation, "tanh": TanhSaturation}
 
 
 def saturation(bound: Any, kind: str = "clip") -> Saturation:

@@ -16,19 +16,27 @@ then a stochastic differential equation solved by diffrax.
 from __future__ import annotations
 
 import abc
-from typing import Any
+from typing import Any, ClassVar
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
-from .._validation import check_choice, check_gain, check_real, is_traced
+from .._validation import ChoosesVariant, check_choice, check_gain, check_real, is_traced
 from ..errors import InputError
 
-__all__ = ["AbstractMeasurement", "ExactMeasurement", "MeasurementNoise", "NOISE_KINDS"]
+__all__ = [
+    "AbstractMeasurement",
+    "ExactMeasurement",
+    "MeasurementNoise",
+    "WhiteNoise",
+    "ColouredNoise",
+    "NOISE_KINDS",
+]
 
-#: How :class:`MeasurementNoise` enters: ``"auto"`` picks white where the loop
-#: reads the measurement affinely and coloured elsewhere.
+#: How :class:`MeasurementNoise` enters: ``"auto"`` picks white where the loop reads the
+#: measurement affinely and coloured elsewhere.
 NOISE_KINDS = ("auto", "white", "coloured")
 
 
@@ -37,7 +45,8 @@ class AbstractMeasurement(eqx.Module):
 
     Implement :meth:`__call__`; a model with a state also implements
     :meth:`init` and :meth:`rhs`, and a stochastic one :meth:`brownian_dim`
-    with :meth:`offsets` and/or :meth:`state_diffusion`.
+    with :meth:`offsets` and/or :meth:`state_diffusion`. A model that depends on
+    the rest of the loop overrides :meth:`resolve`.
     """
 
     def init(self, x0: jax.Array, v0: jax.Array) -> dict[str, jax.Array]:
@@ -55,6 +64,13 @@ class AbstractMeasurement(eqx.Module):
     ) -> dict[str, jax.Array]:
         """Time derivative of the model's state (its drift, for a stochastic model)."""
         return {}
+
+    def resolve(self, game: Any, law: Any, actuator: Any) -> AbstractMeasurement:
+        """The model the closed loop of ``game``, ``law`` and ``actuator`` runs (called by
+        :func:`~nashseek.closed_loop`): this one, by default. A request that depends
+        on the loop (:class:`MeasurementNoise`, ``kind="auto"``) returns the model it
+        stands for, or raises :class:`~nashseek.errors.InputError` where it cannot run."""
+        return self
 
     # -- noise ---------------------------------------------------------------
     def brownian_dim(self, n: int) -> int:
@@ -83,16 +99,19 @@ class ExactMeasurement(AbstractMeasurement):
         return x, v
 
 
-class MeasurementNoise(AbstractMeasurement):
+class MeasurementNoise(AbstractMeasurement, metaclass=ChoosesVariant):
     """Additive noise on the measured positions and velocities.
 
     The law sees ``x + n_x`` and ``v + n_v``. Every law reads the position;
     only the full-state baseline (:func:`~nashseek.velocity_feedback`) reads
     the velocity, so ``sigma_v`` never reaches the velocity-free laws.
 
-    Two kinds, chosen by :func:`~nashseek.closed_loop` when ``kind="auto"``:
+    Two kinds, each a subclass; ``MeasurementNoise(..., kind="auto")`` (the
+    default) is a request that :func:`~nashseek.closed_loop` resolves to one of
+    them (:meth:`resolve`), and ``kind="white"`` or ``"coloured"`` builds that
+    subclass directly:
 
-    ``"white"``
+    :class:`WhiteNoise` (``"white"``)
         ``n_x = sigma_x ξ_x`` and ``n_v = sigma_v ξ_v`` with ``ξ`` unit white
         noise (``ξ dt = dW``). Defined only where the loop reads the
         measurement affinely (every velocity estimate, every law on a game
@@ -101,7 +120,7 @@ class MeasurementNoise(AbstractMeasurement):
         run is then an SDE with additive noise, ``dX = F(X) dt + G dW``,
         whose ``G`` is the loop's exact derivative with respect to the
         measurement.
-    ``"coloured"``
+    :class:`ColouredNoise` (``"coloured"``)
         ``n`` is an Ornstein–Uhlenbeck state, ``dn = -n/tau dt + (sigma/tau) dW``,
         started at zero: noise of stationary standard deviation
         ``sigma / sqrt(2 tau)`` and correlation time ``tau``, whose spectrum
@@ -124,27 +143,57 @@ class MeasurementNoise(AbstractMeasurement):
     sigma_x: jax.Array
     sigma_v: jax.Array
     tau: jax.Array
-    kind: str = eqx.field(static=True, default="auto")
 
-    def __init__(self, sigma_x: Any = 0.0, sigma_v: Any = 0.0, *, tau: Any = 0.01,
-                 kind: str = "auto"):  # fmt: skip
+    #: ``"auto"`` for the request, ``"white"`` or ``"coloured"`` for a resolved model
+    kind: ClassVar[str] = "auto"
+
+    @classmethod
+    def _variant(cls, sigma_x: Any = 0.0, sigma_v: Any = 0.0, *, tau: Any = 0.01,
+                 kind: str = "auto") -> tuple[type, tuple, dict]:  # fmt: skip
+        return _NOISES[check_choice("kind", kind, NOISE_KINDS)], (sigma_x, sigma_v), {"tau": tau}
+
+    def __init__(self, sigma_x: Any = 0.0, sigma_v: Any = 0.0, *, tau: Any = 0.01):
         self.sigma_x = _intensity("sigma_x", sigma_x)
         self.sigma_v = _intensity("sigma_v", sigma_v)
         self.tau = check_gain("tau", tau)
-        self.kind = check_choice("kind", kind, NOISE_KINDS)
 
     @property
     def noise_kind(self) -> str:
-        if self.kind == "auto":
-            raise InputError(
-                "this MeasurementNoise has kind='auto', which ns.closed_loop resolves for a "
-                "given game and law; use the noise model of the closed loop"
-            )
-        return self.kind
+        raise InputError(
+            "this MeasurementNoise has kind='auto', which ns.closed_loop resolves for a "
+            "given game and law; use the noise model of the closed loop"
+        )
+
+    def __call__(self, t, state, x, v):
+        raise InputError(
+            "a MeasurementNoise of kind='auto' is a request, not a model: ns.closed_loop "
+            "resolves it to ns.WhiteNoise or ns.ColouredNoise (or pass one of those)"
+        )
 
     def with_kind(self, kind: str) -> MeasurementNoise:
-        """The same noise, entering as ``kind``."""
+        """The same noise, entering as ``kind`` (``"auto"``, ``"white"``, ``"coloured"``)."""
         return MeasurementNoise(self.sigma_x, self.sigma_v, tau=self.tau, kind=kind)
+
+    def resolve(self, game, law, actuator):
+        """White noise where the loop reads the noisy signals affinely, else coloured.
+
+        The velocity is only ever read affinely (by the full-state baseline), so noise on
+        the velocity alone is white whatever the game; noise on the positions is white
+        only where the law's gradient information reads them affinely."""
+        why = self.why_not_white(game, law, actuator)
+        return self.with_kind("white" if why is None else "coloured")
+
+    def why_not_white(self, game: Any, law: Any, actuator: Any) -> str | None:
+        """Why white noise is not defined in the loop of ``game``, ``law`` and
+        ``actuator`` (a nonlinear function of the measurement), or None."""
+        if not actuator.is_linear:
+            return f"the actuator ({type(actuator).__name__}) is nonlinear"
+        if not _is_zero(self.sigma_x) and not law.gradient_info.reads_measurement_affinely(game):
+            return (
+                f"the {law.kind} law evaluates the game's gradient, which is not affine, "
+                "at the measured positions"
+            )
+        return None
 
     @property
     def is_zero(self) -> bool:
@@ -158,32 +207,80 @@ class MeasurementNoise(AbstractMeasurement):
         n = dw.shape[-1] // 2
         return self.sigma_x * dw[..., :n], self.sigma_v * dw[..., n:]
 
+
+class WhiteNoise(MeasurementNoise):
+    """White noise on the measured signals: an SDE with additive noise (see
+    :class:`MeasurementNoise`). ``tau`` is kept only for :meth:`with_kind`."""
+
+    kind: ClassVar[str] = "white"
+
+    @property
+    def noise_kind(self) -> str:
+        return "white"
+
+    def __call__(self, t, state, x, v):
+        return x, v
+
+    def offsets(self, dw):
+        return self._split(dw)
+
+    def state_diffusion(self, state, dw):
+        return {}
+
+    def resolve(self, game, law, actuator):
+        why = self.why_not_white(game, law, actuator)
+        if why is not None:
+            raise InputError(
+                f"noise kind='white' is not defined here: {why}, and a nonlinear function of "
+                "white noise is not defined. Use kind='coloured' (an Ornstein-Uhlenbeck state "
+                "with correlation time tau) or kind='auto'"
+            )
+        return self
+
+
+class ColouredNoise(MeasurementNoise):
+    """Ornstein-Uhlenbeck noise of correlation time ``tau``, a state of the loop (see
+    :class:`MeasurementNoise`)."""
+
+    kind: ClassVar[str] = "coloured"
+
+    @property
+    def noise_kind(self) -> str:
+        return "coloured"
+
     def init(self, x0, v0):
-        if self.kind != "coloured":
-            return {}
         return {"noise_x": jnp.zeros_like(x0), "noise_v": jnp.zeros_like(v0)}
 
     def __call__(self, t, state, x, v):
-        if self.kind != "coloured":
-            return x, v
         return x + state["noise_x"], v + state["noise_v"]
 
     def rhs(self, t, state, x, v):
-        if self.kind != "coloured":
-            return {}
         return {k: -s / self.tau for k, s in state.items()}
 
-    def offsets(self, dw):
-        return self._split(dw) if self.kind == "white" else None
-
     def state_diffusion(self, state, dw):
-        if self.kind != "coloured":
-            return {}
         dx, dv = self._split(dw)
         return {"noise_x": dx / self.tau, "noise_v": dv / self.tau}
+
+    def resolve(self, game, law, actuator):
+        return self
+
+
+_NOISES: dict[str, type[MeasurementNoise]] = {
+    "auto": MeasurementNoise,
+    "white": WhiteNoise,
+    "coloured": ColouredNoise,
+}
 
 
 def _intensity(name: str, value: Any) -> Any:
     if is_traced(value):
         return value
     return jnp.asarray(check_real(name, value, minimum=0.0))
+
+
+def _is_zero(value: Any) -> bool:
+    """Whether ``value`` is known, outside any trace, to be zero everywhere."""
+    try:
+        return bool(np.all(np.asarray(value) == 0))
+    except (jax.errors.ConcretizationTypeError, jax.errors.TracerArrayConversionError):
+        return False

@@ -26,7 +26,7 @@ import numpy as np
 
 from .._validation import check_int, check_real
 from ..domain.graph import Graph
-from ..domain.topology import AbstractTopology, GraphOperator
+from ..domain.topology import AbstractTopology, AnchorPattern, GraphOperator, check_owner
 from ..errors import GraphError, InputError
 
 __all__ = ["GraphSchedule", "SwitchingOperator"]
@@ -46,6 +46,8 @@ class SwitchingOperator(AbstractTopology):
     switch_times: jax.Array  # (K,)
     modes: jax.Array  # (K + 1,)
     n_players: int = eqx.field(static=True)
+    #: where the anchoring weights sit on the union edges (every graph's, with its weights)
+    anchor: AnchorPattern | None = None
 
     def at(self, t: Any) -> GraphOperator:
         k = jnp.searchsorted(self.switch_times, t, side="right")
@@ -54,6 +56,7 @@ class SwitchingOperator(AbstractTopology):
             receivers=self.receivers,
             weights=self.weights[self.modes[k]],
             n_players=self.n_players,
+            anchor=self.anchor,
         )
 
     def jump_times(self) -> jax.Array | None:
@@ -181,12 +184,17 @@ class GraphSchedule:
                 return False
         return True
 
-    def operator(self, horizon: float) -> SwitchingOperator:
-        """The JAX side up to ``horizon`` (see :class:`SwitchingOperator`)."""
+    def operator(self, horizon: float, *, owner: Any = None) -> SwitchingOperator:
+        """The JAX side up to ``horizon`` (see :class:`SwitchingOperator`); with ``owner``
+        (``game.owner``) it carries where the anchoring weights sit, as
+        :meth:`Graph.operator <nashseek.Graph.operator>` does."""
         times, modes = self.switches(horizon)
         union = cast(np.ndarray, sum(g.adjacency for g in self.graphs))  # (graphs: not empty)
         recv, send = np.nonzero(union)
         weights = np.stack([g.adjacency[recv, send] for g in self.graphs])
+        anchor = None
+        if owner is not None:
+            anchor = AnchorPattern.build(send, recv, check_owner(owner, self.n_players))
         return SwitchingOperator(
             senders=jnp.asarray(send, dtype=jnp.int32),
             receivers=jnp.asarray(recv, dtype=jnp.int32),
@@ -194,6 +202,7 @@ class GraphSchedule:
             switch_times=jnp.asarray(times, dtype=jnp.float64),
             modes=jnp.asarray(modes, dtype=jnp.int32),
             n_players=self.n_players,
+            anchor=anchor,
         )
 
     def __repr__(self) -> str:
