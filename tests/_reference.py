@@ -4,13 +4,19 @@ Everything here is derived by hand from the paper
 (``/work/shared/paper/velocity-free-ne-seeking.tex``) and written in plain
 NumPy. Nothing in this module calls nashseek's numerics, so it can serve as
 ground truth: pseudo-gradients, Jacobians and equilibria of the test games,
-and the right-hand sides of the four seeking laws.
+and the leader-following matrix by loops. The right-hand sides of the laws
+are the package's one NumPy reference,
+:class:`nashseek.experiments.reference.ReferenceLaw` (the benchmark's baseline
+too), which is written from the paper's equations and shares no numerics with
+the laws either.
 """
 
 from __future__ import annotations
 
 import jax.numpy as jnp
 import numpy as np
+
+import nashseek.experiments.reference as _package_reference
 
 # ---------------------------------------------------------------------------
 # The paper's example (Section V), typed from the tex:
@@ -142,135 +148,10 @@ def logcosh_H(x):
 
 
 # ---------------------------------------------------------------------------
-# Quadratic games given by their matrix (P = A x + c): player gradients at own points
+# Quadratic games given by their matrix (P = A x + c): player gradients at own points,
+# Z -> [A[r] @ Z[owner[r]] + c[r]]_r (the package's reference has the one copy)
 # ---------------------------------------------------------------------------
-def affine_player_gradients(A: np.ndarray, c: np.ndarray, owner: np.ndarray):
-    """Z -> [A[r] @ Z[owner[r]] + c[r]]_r, i.e. ∂f_i/∂x_i(z_i) for P = A x + c."""
-    A = np.asarray(A, dtype=float)
-    c = np.asarray(c, dtype=float)
-    owner = np.asarray(owner)
-    n = A.shape[0]
-    N = int(owner.max()) + 1
-
-    def grads(Z):
-        Z = np.broadcast_to(np.asarray(Z, dtype=float), (N, n))
-        return np.einsum("rj,rj->r", A, Z[owner]) + c
-
-    return grads
-
-
-# ---------------------------------------------------------------------------
-# The four laws of the paper (and the measured-velocity baseline), by hand.
-#   observer (d2)-(d3):  u = -k1 P(x) - k1 vbar
-#                        xbar' = -k2 (xbar - x) + vbar,  vbar' = -k3 (xbar - x) + u
-#   filter (eq1)-(eq3):  u = -k1 P(x) - k1 y,  y = -xhat + k2 x,  xhat' = -k2 xhat + k2^2 x
-#   distributed (dd2)-(dd3), (Y1)-(Y3): gradient of player i at its estimate z_i,
-#       z_ij' = -k (sum_k a_ik (z_ij - z_kj) + a_ij (z_ij - x_j)),   a_ii = 0,
-#   with the consensus gain k = k4 (observer) or k3 (filter); for vector actions
-#   "a_ij" for coordinate c is a_{i, owner(c)}.
-# ---------------------------------------------------------------------------
-LAW_STATES = {
-    "observer": ("xbar", "vbar"),
-    "filter": ("xhat",),
-    "distributed_observer": ("xbar", "vbar", "z"),
-    "distributed_filter": ("xhat", "z"),
-    "velocity_feedback": (),
-}
-
-
-class HandLaw:
-    """Hand-written closed loop of one law; flat state for scipy's solve_ivp.
-
-    ``xp`` is the array module of :meth:`rhs_dict` (NumPy, or jax.numpy for a
-    plain diffrax reference that shares no code with nashseek).
-    """
-
-    def __init__(
-        self,
-        kind,
-        gains,
-        player_gradients,
-        owner,
-        adjacency=None,
-        self_estimate="consensus",
-        xp=np,
-    ):
-        self.xp = xp
-        self.kind = kind
-        self.g = dict(gains)
-        self.player_gradients = player_gradients
-        self.owner = np.asarray(owner)
-        self.n = self.owner.size
-        self.N = int(self.owner.max()) + 1
-        self.distributed = kind.startswith("distributed")
-        self.self_estimate = self_estimate
-        if self.distributed:
-            self.adj = np.asarray(adjacency, dtype=float)
-            assert self.adj.shape == (self.N, self.N)
-            self.k_cons = self.g["k4"] if kind == "distributed_observer" else self.g["k3"]
-        self.names = ("x", "v") + LAW_STATES[kind]
-
-    def shape(self, name):
-        return (self.N, self.n) if name == "z" else (self.n,)
-
-    def pack(self, d):
-        return np.concatenate([np.asarray(d[k], dtype=float).reshape(-1) for k in self.names])
-
-    def unpack(self, y):
-        out, pos = {}, 0
-        for k in self.names:
-            shp = self.shape(k)
-            size = int(np.prod(shp))
-            out[k] = y[pos : pos + size].reshape(shp)
-            pos += size
-        return out
-
-    def initial(self, x0, **init):
-        d = {k: np.zeros(self.shape(k)) for k in self.names}
-        d["x"] = np.asarray(x0, dtype=float)
-        d.update({k: np.asarray(v, dtype=float) for k, v in init.items()})
-        return self.pack(d)
-
-    def rhs_dict(self, d):
-        g, xp = self.g, self.xp
-        x, v = d["x"], d["v"]
-        if self.distributed:
-            points = d["z"]
-            if self.self_estimate == "measured":
-                own = self.owner[None, :] == np.arange(self.N)[:, None]
-                points = xp.where(own, x[None, :], points)
-            grad = self.player_gradients(points)
-        else:
-            grad = self.player_gradients(xp.broadcast_to(x, (self.N, self.n)))
-        if "vbar" in d:
-            w_hat = d["vbar"]
-        elif "xhat" in d:
-            w_hat = -d["xhat"] + g["k2"] * x  # y (eq2)
-        else:
-            w_hat = v
-        u = -g["k1"] * grad - g["k1"] * w_hat
-        out = {"x": v, "v": u}
-        if "vbar" in d:
-            out["xbar"] = -g["k2"] * (d["xbar"] - x) + d["vbar"]
-            out["vbar"] = -g["k3"] * (d["xbar"] - x) + u
-        if "xhat" in d:
-            out["xhat"] = -g["k2"] * d["xhat"] + g["k2"] ** 2 * x
-        if self.distributed:
-            Z, A = d["z"], self.adj
-            # sum_k a_ik (z_ij - z_kj) = (sum_k a_ik) z_ij - sum_k a_ik z_kj
-            neighbours = A.sum(axis=1)[:, None] * Z - A @ Z
-            anchor = A[:, self.owner]  # a_{i, owner(j)}
-            out["z"] = -self.k_cons * (neighbours + anchor * (Z - x[None, :]))
-        return out
-
-    def rhs(self, t, y):
-        return self.pack(self.rhs_dict(self.unpack(y)))
-
-    def matrix(self):
-        """The closed-loop matrix, assuming the game is quadratic (rhs is affine)."""
-        size = sum(int(np.prod(self.shape(k))) for k in self.names)
-        f0 = self.rhs(0.0, np.zeros(size))
-        return np.column_stack([self.rhs(0.0, e) - f0 for e in np.eye(size)]), f0
+affine_player_gradients = _package_reference.affine_player_gradients
 
 
 def leader_follower_by_hand(adjacency, dims):

@@ -76,3 +76,33 @@ def test_a_full_size_runs_in_its_own_process():
     out = bench._in_child(bench._scale_child, 10, 1.0, 120.0)
     assert out["solver"] == "Tsit5" and out["wall_s"] > 0
     assert out["peak_memory_mb"] > 50  # a process that imported JAX
+
+
+def test_the_reference_is_composed_from_the_parts_types_and_names_a_part_it_lacks():
+    from nashseek.experiments.reference import ReferenceLaw, affine_player_gradients
+    from nashseek.laws import ConsensusEstimate, FullInformation, HighPassFilter
+
+    game = ns.games.connectivity_game_quadratic()
+    grads = affine_player_gradients(game.A, game.c, game.owner)
+    # the same equations for a custom composition of known parts as for the named law
+    custom = ns.SeekingLaw(4.0, ConsensusEstimate(200.0, label="k3"), HighPassFilter(40.0))
+    named = _cases.make_law("distributed_filter")
+    adjacency = _cases.graph("ring", 5).adjacency
+    a = ReferenceLaw(custom, grads, game.owner, adjacency)
+    b = ReferenceLaw(named, grads, game.owner, adjacency)
+    y = np.random.default_rng(0).normal(size=a.initial(np.zeros(10)).size)
+    np.testing.assert_array_equal(a.rhs(0.0, y), b.rhs(0.0, y))
+    assert a.states == ("xhat", "z")
+    rhs, _ = bench.baseline_field(custom, {}, game.A, game.c, adjacency, game.dims)
+    np.testing.assert_array_equal(rhs(0.0, y), a.rhs(0.0, y))
+
+    class Mine(FullInformation):
+        pass
+
+    law = ns.SeekingLaw(1.0, Mine(), HighPassFilter(2.0))
+    with pytest.raises(ns.errors.InputError, match="gradient-information part Mine"):
+        ReferenceLaw(law, grads, game.owner)
+    with pytest.raises(ns.errors.InputError, match="adjacency is needed"):
+        ReferenceLaw(named, grads, game.owner)
+    with pytest.raises(ns.errors.InputError, match="unknown state"):
+        a.initial(np.zeros(10), xbar=np.zeros(10))

@@ -14,6 +14,8 @@ import scipy.integrate
 
 import _reference as ref
 from nashseek import cli
+from nashseek.experiments.reference import ReferenceLaw
+from nashseek.laws import LAWS as REGISTRY
 
 pytestmark = pytest.mark.slow
 
@@ -119,7 +121,8 @@ def test_final_state_agrees_with_hand_integration(summary, law):
     A = np.zeros((5, 5))
     for i, j in summary["graph_edges"]:
         A[i, j] = A[j, i] = 1.0
-    hand = ref.HandLaw(law, run["gains"], ref.paper_player_gradients, ref.PAPER_OWNER, A)
+    built = REGISTRY[law](**run["gains"])
+    hand = ReferenceLaw(built, ref.paper_player_gradients, ref.PAPER_OWNER, A)
     sol = scipy.integrate.solve_ivp(
         hand.rhs,
         (0.0, run["t1"]),

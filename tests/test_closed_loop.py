@@ -10,6 +10,7 @@ import _cases
 import _reference as ref
 import nashseek as ns
 from nashseek import State
+from nashseek.experiments.reference import ReferenceLaw
 
 
 def to_state(d):
@@ -27,13 +28,12 @@ def from_state(s):
 
 def hand_law(game_name, kind, graph=None, self_estimate="consensus", gains=None):
     g = _cases.game(game_name)
-    return ref.HandLaw(
-        kind,
-        gains or _cases.GAINS[kind],
+    law = _cases.make_law(kind, None if graph is None else self_estimate, **(gains or {}))
+    return ReferenceLaw(
+        law,
         _cases.player_gradients(game_name),
         _cases.ref_owner(g.dims),
-        adjacency=None if graph is None else graph.adjacency,
-        self_estimate=self_estimate,
+        None if graph is None else graph.adjacency,
     )
 
 

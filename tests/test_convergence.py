@@ -13,7 +13,7 @@ import pytest
 import scipy.linalg
 
 import _cases
-import _reference as ref
+from nashseek.experiments.reference import ReferenceLaw
 
 CASES = []
 for _game in ("paper", "logcosh", "quad4", "quad132"):
@@ -37,13 +37,11 @@ def case_id(case):
 def hand_law(game_name, kind, graph_name, self_estimate):
     g = _cases.game(game_name)
     graph = None if graph_name is None else _cases.graph(graph_name, g.n_players)
-    return ref.HandLaw(
-        kind,
-        _cases.GAINS[kind],
+    return ReferenceLaw(
+        _cases.make_law(kind, self_estimate),
         _cases.player_gradients(game_name),
         _cases.ref_owner(g.dims),
-        adjacency=None if graph is None else graph.adjacency,
-        self_estimate=self_estimate or "consensus",
+        None if graph is None else graph.adjacency,
     )
 
 

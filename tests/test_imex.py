@@ -264,12 +264,12 @@ def test_solve_with_a_prebuilt_split_jits_and_vmaps_over_gains():
 
 
 def test_a_part_that_only_factors_its_dynamics_gets_the_generic_explicit_rest():
-    from nashseek.laws import AbstractGradientInformation
+    from nashseek.laws import AbstractLinearGradientInformation
     from nashseek.laws.filter import HighPassFilter
     from nashseek.laws.gradient import ConsensusEstimate, FullInformation
 
     class GenericRest(ConsensusEstimate):
-        explicit_rhs = AbstractGradientInformation.explicit_rhs  # rhs - J, computed
+        explicit_rhs = AbstractLinearGradientInformation.explicit_rhs  # rhs - J, computed
 
     game, graph = CASES["cournot"]()
     law = ns.SeekingLaw(1.0, GenericRest(60.0, label="k3"), HighPassFilter(6.0), name="generic")
@@ -278,9 +278,8 @@ def test_a_part_that_only_factors_its_dynamics_gets_the_generic_explicit_rest():
     imex = ns.simulate(game, law, x0, 3.0, solver="imex", **kw)
     plain = ns.simulate(game, law, x0, 3.0, solver="tsit5", **kw)
     np.testing.assert_allclose(imex.x, plain.x, rtol=0, atol=1e-8)
-    with pytest.raises(NotImplementedError, match="no stiff linear part"):
-        FullInformation().linear_rhs(None, {}, jnp.zeros(2), game)
-    with pytest.raises(NotImplementedError, match="no stiff linear part"):
-        FullInformation().linear_solve(None, 0.1, {}, jnp.zeros(2), game)
-    assert FullInformation().linear_factors(game, graph.operator()) is None
-    assert FullInformation().linear_factor(None, 0.1) is None
+    # a part without the ability has none of its methods, and no split
+    assert not isinstance(FullInformation(), AbstractLinearGradientInformation)
+    assert not hasattr(FullInformation(), "linear_rhs")
+    full = ns.SeekingLaw(1.0, FullInformation(), HighPassFilter(6.0), name="centralized")
+    assert ns.closed_loop(game, full, graph).linear_split() is None

@@ -1,7 +1,8 @@
 """Accuracy of ns.simulate against an independent high-accuracy integration.
 
 The right-hand sides are written by hand in NumPy from the paper's equations
-(d2)-(d3), (eq1)-(eq3), (dd2)-(dd3) and (Y1)-(Y3) with a_ii = 0 (``_reference.HandLaw``)
+(d2)-(d3), (eq1)-(eq3), (dd2)-(dd3) and (Y1)-(Y3) with a_ii = 0 (the package's
+``nashseek.experiments.reference.ReferenceLaw``)
 and integrated with scipy's DOP853 at rtol = atol = 1e-12.
 """
 
@@ -16,6 +17,7 @@ import _reference as ref
 import nashseek as ns
 from _cases import N_POINTS, T1
 from nashseek.experiments.paper import DEFAULT_GAINS
+from nashseek.experiments.reference import ReferenceLaw
 
 PAPER_LAWS = ("observer", "filter", "distributed_observer", "distributed_filter")
 
@@ -55,15 +57,14 @@ def test_simulate_matches_high_accuracy_reference(kind, paper_game, ring_adjacen
     law = _cases.CONSTRUCTORS[kind](**gains)
     graph = ns.Graph.from_adjacency(ring_adjacency) if kind.startswith("distributed") else None
     res = ns.simulate(paper_game, law, ref.PAPER_X0, T1, graph=graph, n_points=N_POINTS)
-    hand = ref.HandLaw(
-        kind, gains, ref.paper_player_gradients, ref.PAPER_OWNER, adjacency=ring_adjacency
-    )
+    hand = ReferenceLaw(law, ref.paper_player_gradients, ref.PAPER_OWNER, ring_adjacency)
     want = reference_solution(hand, hand.initial(ref.PAPER_X0), res.t)
     # the documented accuracy of the default tolerances (rtol 1e-8, atol 1e-10)
     np.testing.assert_allclose(res.x, stack(want, "x"), atol=1e-6, rtol=0)
     np.testing.assert_allclose(res.v, stack(want, "v"), atol=1e-5, rtol=0)
     # estimator states too (z is up to ~1, x̂ up to k2 |x| ~ 40: relative 1e-7)
-    for name in ref.LAW_STATES[kind]:
+    assert set(hand.states) == set(res.estimates) - {"y", "consensus_error"}
+    for name in hand.states:
         got = getattr(res, name)
         np.testing.assert_allclose(got, stack(want, name), atol=1e-5, rtol=1e-7, err_msg=name)
 
@@ -78,9 +79,7 @@ def test_nonquadratic_game_matches_reference_with_nonzero_v0():
         g, _cases.make_law("observer"), ref.PAPER_X0, T1, v0=v0, ts=ts, init={"xbar": xbar0}
     )
     np.testing.assert_array_equal(res.t, ts)
-    hand = ref.HandLaw(
-        "observer", _cases.GAINS["observer"], ref.logcosh_player_gradients, ref.PAPER_OWNER
-    )
+    hand = ReferenceLaw(_cases.make_law("observer"), ref.logcosh_player_gradients, ref.PAPER_OWNER)
     sol = scipy.integrate.solve_ivp(
         hand.rhs,
         (0.0, T1),
@@ -113,11 +112,8 @@ def test_changing_gains_changes_the_run(paper_game):
         paper_game, _cases.make_law("observer", k1=2.0), ref.PAPER_X0, T1, n_points=N_POINTS
     )
     assert np.max(np.abs(other.x[20] - base.x[20])) > 1e-2
-    hand = ref.HandLaw(
-        "observer",
-        {**_cases.GAINS["observer"], "k1": 2.0},
-        ref.paper_player_gradients,
-        ref.PAPER_OWNER,
+    hand = ReferenceLaw(
+        _cases.make_law("observer", k1=2.0), ref.paper_player_gradients, ref.PAPER_OWNER
     )
     want = reference_solution(hand, hand.initial(ref.PAPER_X0), other.t[:41])
     np.testing.assert_allclose(other.x[:41], stack(want, "x"), atol=1e-6, rtol=0)
@@ -134,9 +130,7 @@ def test_error_coordinates_integrate_the_same_dynamics(kind, paper_game, ring_ad
         paper_game, law, ref.PAPER_X0, T1, graph=graph, n_points=N_POINTS, coordinates="errors"
     )
     assert res.stats["coordinates"] == "errors"
-    hand = ref.HandLaw(
-        kind, gains, ref.paper_player_gradients, ref.PAPER_OWNER, adjacency=ring_adjacency
-    )
+    hand = ReferenceLaw(law, ref.paper_player_gradients, ref.PAPER_OWNER, ring_adjacency)
     ref_states = reference_solution(hand, hand.initial(ref.PAPER_X0), res.t)
     np.testing.assert_allclose(res.x, stack(ref_states, "x"), atol=1e-6)
     name = "xhat" if kind == "filter" else "z"

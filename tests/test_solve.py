@@ -14,6 +14,7 @@ import scipy.linalg
 import _cases
 import _reference as ref
 import nashseek as ns
+from nashseek.experiments.reference import ReferenceLaw
 
 
 def stack(trees):
@@ -189,21 +190,22 @@ def test_quadratic_games_of_one_shape_share_a_program():
 # ---------------------------------------------------------------------------
 # fidelity: ns.simulate equals a plain diffrax integration of the equations
 # ---------------------------------------------------------------------------
-def plain_field(kind, gains, adjacency):
-    """The paper's laws on its example, typed out (tests/_reference.py) in jax.numpy."""
-    hand = ref.HandLaw(
-        kind, gains, ref.paper_player_gradients_jax, ref.PAPER_OWNER, adjacency, xp=jnp
-    )
-    return lambda t, y, args: hand.rhs_dict(y)
+def plain_reference(kind):
+    """The paper's laws on its example, typed out (the package's NumPy reference, with
+    the hand-written gradients of tests/_reference.py) in jax.numpy."""
+    adjacency = _cases.graph("ring", 5).adjacency
+    return ReferenceLaw(
+        _cases.make_law(kind), ref.paper_player_gradients_jax, ref.PAPER_OWNER, adjacency,
+        xp=jnp,
+    )  # fmt: skip
 
 
 def _plain_solve(kind, ts, controller, dt0=None):
-    adjacency = _cases.graph("ring", 5).adjacency
-    y0 = {"x": jnp.asarray(ref.PAPER_X0), "v": jnp.zeros(10)}
-    for name in ref.LAW_STATES[kind]:
-        y0[name] = jnp.zeros((5, 10) if name == "z" else (10,))
+    hand = plain_reference(kind)
+    y0 = {name: jnp.zeros(hand.shape(name)) for name in hand.names}
+    y0["x"] = jnp.asarray(ref.PAPER_X0)
     return diffrax.diffeqsolve(
-        diffrax.ODETerm(plain_field(kind, _cases.GAINS[kind], adjacency)),
+        diffrax.ODETerm(lambda t, y, args: hand.rhs_dict(y)),
         diffrax.Tsit5(),
         0.0,
         float(ts[-1]),
@@ -229,7 +231,7 @@ def test_every_law_reproduces_the_plain_equations_step_for_step(kind):
     want = _plain_solve(kind, ts, diffrax.ConstantStepSize(), dt0=1e-3)
     np.testing.assert_allclose(sol.x, want["x"], rtol=0, atol=1e-12)
     np.testing.assert_allclose(sol.v, want["v"], rtol=0, atol=1e-12)
-    for name in ref.LAW_STATES[kind]:
+    for name in plain_reference(kind).states:
         np.testing.assert_allclose(sol.estimates[name], want[name], rtol=0, atol=1e-12)
     # the default models are exact: applied input = commanded input
     np.testing.assert_array_equal(sol.u_applied, sol.u)

@@ -42,6 +42,24 @@ def test_the_studies_cover_every_law_of_the_registry():
 
     assert sorted(studies.FIVE_LAWS) == sorted(LAWS)
     assert set(studies.DISTRIBUTED) == {k for k, spec in LAWS.items() if spec.requires_graph}
+    assert set(studies.VELOCITY_NOISE_LAWS) == {
+        k for k, spec in LAWS.items() if not spec.requires_graph
+    }
+
+
+def test_the_law_order_is_derived_from_the_registry(monkeypatch):
+    # the paper's order, read from each spec (graph, velocity feedback, theorem), not names
+    from nashseek.laws import LAWS, LawSpec
+
+    paper = ("velocity_feedback", "observer", "filter", "distributed_observer",
+             "distributed_filter")  # fmt: skip
+    assert studies.FIVE_LAWS[:5] == paper
+    for name, distributed in (("zz_new", False), ("aa_new_distributed", True)):
+        spec = LawSpec(name=name, title=name, equations="", build=LAWS["filter"].build,
+                       default_gains={"k1": 1.0}, requires_graph=distributed)  # fmt: skip
+        monkeypatch.setitem(LAWS, name, spec)
+    order = tuple(sorted(LAWS, key=studies._paper_order))
+    assert order == paper[:3] + ("zz_new",) + paper[3:] + ("aa_new_distributed",)
 
 
 def test_velocity_noise_study(tmp_path, capsys):

@@ -38,7 +38,6 @@ from typing import Any
 import networkx as nx
 import numpy as np
 import scipy.integrate
-import scipy.sparse
 
 from ..analysis import spectral_abscissa
 from ..core.closed_loop import closed_loop
@@ -47,9 +46,10 @@ from ..domain.graph import Graph
 from ..edge.batch import simulate_batch
 from ..edge.simulate import choose_solver, simulate
 from ..games import PAPER_X0, Cournot, connectivity_game_quadratic
-from ..laws import LAWS
+from ..laws import LAWS, SeekingLaw
 from . import paper
 from ._files import output_directory
+from .reference import ReferenceLaw, affine_player_gradients
 
 __all__ = ["BenchReport", "run", "save", "baseline_field", "SCALE_SIZES", "QUICK_SIZES"]
 
@@ -70,68 +70,27 @@ MAX_SCALE_WORK = 5e10
 # ---------------------------------------------------------------------------
 # the baseline: the laws on an affine game P(x) = A x + c, in NumPy
 # ---------------------------------------------------------------------------
-def baseline_field(kind: str, gains: dict[str, float], A, c, adjacency=None, dims=None):
+def baseline_field(kind, gains: dict[str, float], A, c, adjacency=None, dims=None):
     """``(rhs, y0_builder)`` of one law for ``solve_ivp``, vectorised NumPy.
 
-    The state is flat ``[x, v, (x̄, v̄ | x̂), (z)]``. The consensus term uses a
-    sparse adjacency, so a step costs ``O(|E| n)``, as in nashseek.
+    ``kind`` is a law's name (built with ``gains``) or a
+    :class:`~nashseek.SeekingLaw`; its equations are the package's NumPy reference
+    (:class:`~nashseek.experiments.reference.ReferenceLaw`). The state is flat
+    ``[x, v, (x̄, v̄ | x̂), (z)]``. The consensus term uses a sparse adjacency, so a
+    step costs ``O(|E| n)``, as in nashseek.
     """
     A = np.asarray(A, dtype=float)
-    c = np.asarray(c, dtype=float)
     n = A.shape[0]
-    dims = [1] * n if dims is None else list(dims)
-    N = len(dims)
-    owner = np.repeat(np.arange(N), dims)
-    distributed = LAWS[kind].requires_graph
-    observer = kind in ("observer", "distributed_observer")
-    k1, k2 = gains["k1"], gains.get("k2")
-    k_obs = gains.get("k3") if observer else None
-    kc = gains.get("k4") if kind == "distributed_observer" else gains.get("k3")
-    if distributed:
-        Adj = scipy.sparse.csr_matrix(np.asarray(adjacency, dtype=float))
-        deg = np.asarray(Adj.sum(axis=1)).ravel()
-        anchor = np.asarray(adjacency, dtype=float)[:, owner]  # a_{i, owner(c)}
-    sizes = [n, n] + ([n, n] if observer else [n]) + ([N * n] if distributed else [])
-
-    def rhs(t, y):
-        parts = np.split(y, np.cumsum(sizes)[:-1])
-        x, v = parts[0], parts[1]
-        if distributed:
-            Z = parts[-1].reshape(N, n)
-            grad = np.einsum("cj,cj->c", A, Z[owner]) + c  # row c at its owner's z
-        else:
-            grad = A @ x + c
-        if observer:
-            xbar, vbar = parts[2], parts[3]
-            w = vbar
-        elif kind == "velocity_feedback":
-            w = v
-        else:
-            xhat = parts[2]
-            w = -xhat + k2 * x
-        u = -k1 * (grad + w)
-        out = [v, u]
-        if observer:
-            out += [-k2 * (xbar - x) + vbar, -k_obs * (xbar - x) + u]
-        elif kind != "velocity_feedback":
-            out += [-k2 * xhat + k2**2 * x]
-        if distributed:
-            dz = -kc * (deg[:, None] * Z - Adj @ Z + anchor * (Z - x[None, :]))
-            out.append(dz.ravel())
-        return np.concatenate(out)
-
-    def initial(x0):
-        y0 = np.zeros(sum(sizes))
-        y0[:n] = x0
-        return y0
-
-    return rhs, initial
+    owner = np.repeat(np.arange(len(dims)), dims) if dims is not None else np.arange(n)
+    law = kind if isinstance(kind, SeekingLaw) else LAWS[kind](**gains)
+    ref = ReferenceLaw(law, affine_player_gradients(A, c, owner), owner, adjacency)
+    return ref.rhs, ref.initial
 
 
-def _baseline_solve(kind, gains, game, graph, x0, t1, ts):
+def _baseline_solve(law, game, graph, x0, t1, ts):
     rhs, initial = baseline_field(
-        kind, gains, np.asarray(game.A), np.asarray(game.c), graph.adjacency if graph else None,
-        game.dims,
+        law, law.gains(), np.asarray(game.A), np.asarray(game.c),
+        graph.adjacency if graph else None, game.dims,
     )  # fmt: skip
     return scipy.integrate.solve_ivp(
         rhs, (0.0, t1), initial(x0), t_eval=ts, rtol=RTOL, atol=ATOL, method="RK45"
@@ -169,9 +128,7 @@ def bench_paper(*, quick: bool, say: Callable[[str], None]) -> dict[str, Any]:
         first = time.perf_counter() - compile_start
         ours = _median_time(lambda law=law, g=g: simulate(game, law, x0, t1, graph=g, ts=ts), 5)
         base, check = _timed(
-            lambda name=name, law=law, g=g: _baseline_solve(
-                name, law.gains(), game, g, x0, t1, ts
-            ),
+            lambda law=law, g=g: _baseline_solve(law, game, g, x0, t1, ts),
             1 if quick else 3,
         )
         rows[name] = {
@@ -221,7 +178,7 @@ def bench_batch(*, quick: bool, say: Callable[[str], None]) -> dict[str, Any]:
     independent = _median_time(lambda: run("independent"), repeats)
     start = time.perf_counter()
     for b in range(subset):
-        _baseline_solve("observer", law.gains(), game, None, x0s[b], t1, ts)
+        _baseline_solve(law, game, None, x0s[b], t1, ts)
     base_each = (time.perf_counter() - start) / subset
     base = base_each * size
     say(
@@ -294,7 +251,7 @@ def _baseline_child(N: int, t1: float, queue) -> None:
     game, graph, law = _scale_problem(N)
     A = np.asarray(game.jacobian())
     c = np.asarray(game.c) - float(game.a)
-    rhs, initial = baseline_field("distributed_filter", law.gains(), A, c, graph.adjacency)
+    rhs, initial = baseline_field(law, law.gains(), A, c, graph.adjacency)
     start = time.perf_counter()
     sol = scipy.integrate.solve_ivp(
         rhs, (0.0, t1), initial(np.zeros(N)), rtol=SCALE_RTOL, atol=SCALE_ATOL

@@ -46,25 +46,22 @@ from ._files import output_directory
 
 __all__ = ["STUDIES", "Study", "StudyReport", "run", "save", "FIVE_LAWS"]
 
-#: The order of the paper's laws, the full-state baseline first.
-_PAPER_ORDER = ("velocity_feedback", "observer", "filter", "distributed_observer",
-                "distributed_filter")  # fmt: skip
 
-#: Every registered law (the five of the paper, and any law added in its own file):
-#: centralized before distributed, each group in the paper's order, new laws last.
-FIVE_LAWS = tuple(
-    sorted(
-        LAWS,
-        key=lambda name: (
-            LAWS[name].requires_graph,
-            _PAPER_ORDER.index(name) if name in _PAPER_ORDER else len(_PAPER_ORDER),
-        ),
-    )
-)
+def _paper_order(name: str) -> tuple:
+    """Centralized before distributed; in each, the full-state baseline first, then the
+    laws in the order of the paper's theorems (Theorems 1-4), laws without one last."""
+    spec = LAWS[name]
+    theorem = spec.theorem.name if spec.theorem is not None else None
+    return (spec.requires_graph, spec.velocity_free, theorem is None, theorem or "", name)
 
-#: The laws of the velocity-noise study: the baseline that reads the velocity, and the two
-#: centralized laws that never do.
-VELOCITY_NOISE_LAWS = ("velocity_feedback", "observer", "filter")
+
+#: Every registered law (the five of the paper, and any law added in its own file), in
+#: the paper's order (see :func:`_paper_order`).
+FIVE_LAWS = tuple(sorted(LAWS, key=_paper_order))
+
+#: The laws of the velocity-noise study: the centralized ones (the baseline that reads the
+#: velocity, and the laws that never do).
+VELOCITY_NOISE_LAWS = tuple(name for name in FIVE_LAWS if not LAWS[name].requires_graph)
 
 #: The distributed laws.
 DISTRIBUTED = tuple(name for name in FIVE_LAWS if LAWS[name].requires_graph)
@@ -215,7 +212,7 @@ def switching(*, quick: bool = False, progress: Progress = _quiet) -> StudyRepor
     shown = [dwells[0], dwells[len(dwells) // 2], dwells[-1]]
     for (law_name, dwell), d in traces.items():
         if dwell in shown:
-            style = "-" if law_name == "distributed_observer" else "--"
+            style = ("-", "--", ":", "-.")[laws.index(law_name) % 4]  # one style per law
             ax_t.semilogy(ts, np.maximum(d, 1e-300), style, lw=1.3,
                           label=f"{LAWS[law_name].title}, dwell {dwell:.2g}")  # fmt: skip
     ax_t.set_xlabel("time $t$")
