@@ -54,8 +54,10 @@ def test_saturation_kind_builds_its_subclass(kind, cls, want):
     assert type(ns.Saturation(1.0)) is ns.ClipSaturation  # the default kind
     with pytest.raises(InputError, match="kind must be one of 'clip', 'tanh'"):
         ns.Saturation(1.0, kind="soft")
-    with pytest.raises(TypeError):
-        cls(1.0, kind=kind)  # a variant has no kind to choose
+    assert type(cls(1.0, kind=kind)) is cls
+    other = "tanh" if kind == "clip" else "clip"
+    with pytest.raises(InputError, match=f"{cls.__name__} has kind='{kind}', got kind='{other}'"):
+        cls(1.0, kind=other)
 
 
 def test_the_actuator_checks_itself_for_one_loop():
@@ -98,7 +100,8 @@ def test_noise_kind_builds_its_subclass():
         assert (float(m.sigma_x), float(m.sigma_v), float(m.tau)) == (0.1, 0.2, 0.05)
     assert type(white.with_kind("coloured")) is ns.ColouredNoise
     assert type(coloured.with_kind("auto")) is ns.MeasurementNoise
-    with pytest.raises(TypeError):
+    assert type(ns.WhiteNoise(0.1, kind="white")) is ns.WhiteNoise
+    with pytest.raises(InputError, match="WhiteNoise has kind='white', got kind='coloured'"):
         ns.WhiteNoise(0.1, kind="coloured")
 
 

@@ -18,7 +18,7 @@ the analysis all use it.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, cast
 
 import equinox as eqx
 import jax
@@ -86,8 +86,9 @@ class ClosedLoop(eqx.Module):
         part = self.law.gradient_info
         if factors is None:
             gradient = part.rhs(t, s.gradient, xm, self.game, graph)
-        else:
-            gradient = part.explicit_rhs(factors, t, s.gradient, xm, s.x, self.game, graph)
+        else:  # (a LinearSplit's loop: the part is linear)
+            linear = cast(AbstractLinearGradientInformation, part)
+            gradient = linear.explicit_rhs(factors, t, s.gradient, xm, s.x, self.game, graph)
         return State(
             x=dx,
             v=dv,
@@ -297,17 +298,18 @@ class LinearSplit(AbstractLinearSplit):
     def mv(self, s: State) -> State:
         """``J s``."""
         zero = jax.tree_util.tree_map(jnp.zeros_like, s)
-        part = self.loop.law.gradient_info
+        part = cast(AbstractLinearGradientInformation, self.loop.law.gradient_info)
         gradient = part.linear_rhs(self.factors, s.gradient, s.x, self.loop.game)
         return zero._replace(gradient=gradient)
 
     def factor(self, sigma: Any) -> Any:
         """What every solve with the same ``σ`` shares."""
-        return self.loop.law.gradient_info.linear_factor(self.factors, sigma)
+        part = cast(AbstractLinearGradientInformation, self.loop.law.gradient_info)
+        return part.linear_factor(self.factors, sigma)
 
     def solve(self, sigma: Any, r: State, factored: Any = None) -> State:
         """``w`` with ``(I - σ J) w = r``; ``factored`` is :meth:`factor` of ``σ``, or None."""
-        part = self.loop.law.gradient_info
+        part = cast(AbstractLinearGradientInformation, self.loop.law.gradient_info)
         return r._replace(
             gradient=part.linear_solve(
                 self.factors, sigma, r.gradient, r.x, self.loop.game, factored

@@ -365,7 +365,7 @@ class IndexedGame(Game):
     instead of branching on it in Python.
     """
 
-    indexed_cost: Cost = eqx.field(static=True)  # type: ignore[assignment]
+    indexed_cost: Cost = eqx.field(static=True)  # type: ignore[misc]
 
     def __init__(self, cost: Cost, dims: Sequence[int], *, params: Any = None):
         if not callable(cost):

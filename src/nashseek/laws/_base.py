@@ -542,11 +542,14 @@ class SeekingLaw(eqx.Module):
         Available when the gradient part uses the true actions and the velocity
         estimate is an :class:`AbstractStructuredVelocityEstimate`.
         """
-        if not self.has_structured_spectrum:
+        estimate = self.velocity_estimate
+        if not self.has_structured_spectrum or not isinstance(
+            estimate, AbstractStructuredVelocityEstimate
+        ):
             return None
         mus = np.asarray(mus)
         with np.errstate(over="ignore", invalid="ignore"):  # overflow: PrecisionError below
-            polys = self.velocity_estimate.characteristic_polynomials(
+            polys = estimate.characteristic_polynomials(
                 float(self.k1), mus, len(mus) if n is None else n
             )
             if polys is None:

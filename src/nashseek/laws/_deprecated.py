@@ -10,6 +10,7 @@ import abc
 import sys
 import warnings
 from pathlib import Path
+from types import FrameType
 from typing import Any
 
 __all__ = ["adopt_old_api", "AdoptsOldParts"]
@@ -63,7 +64,8 @@ def _outside_stacklevel() -> int:
     frame outside nashseek's law bases, equinox and ``abc``: the class statement that
     defined the part."""
     here = Path(__file__).parent
-    frame, level = sys._getframe(1), 1
+    frame: FrameType | None = sys._getframe(1)
+    level = 1
     while frame is not None:
         name = frame.f_code.co_filename
         internal = Path(name).parent == here and Path(name).name in _INTERNAL

@@ -15,6 +15,7 @@ import jax
 import jax.numpy as jnp
 
 from .._validation import ChoosesVariant, check_choice, check_gain, check_scalar_leaves
+from ..errors import InputError
 
 __all__ = [
     "AbstractActuator",
@@ -76,7 +77,13 @@ class Saturation(AbstractActuator, metaclass=ChoosesVariant):
     def _variant(cls, bound: Any, kind: str = "clip") -> tuple[type, tuple, dict]:
         return SATURATION_KINDS[check_choice("kind", kind, tuple(SATURATION_KINDS))], (bound,), {}
 
-    def __init__(self, bound: Any):
+    def __init__(self, bound: Any, kind: str | None = None):
+        # (``Saturation(bound, kind)`` builds the subclass ``kind`` names before this)
+        if kind is not None and kind != self.kind:
+            raise InputError(
+                f"{type(self).__name__} has kind={self.kind!r}, got kind={kind!r}; "
+                "ns.Saturation(bound, kind=...) builds the kind it names"
+            )
         self.bound = check_gain("bound", bound)
 
 
@@ -108,4 +115,4 @@ def saturation(bound: Any, kind: str = "clip") -> Saturation:
     Use it as ``ns.simulate(..., actuator=ns.saturation(1.0))``; the result's
     ``u_applied`` is the bounded input, and the observer (d3) integrates it.
     """
-    return Saturation(bound, kind)
+    return SATURATION_KINDS[check_choice("kind", kind, tuple(SATURATION_KINDS))](bound)

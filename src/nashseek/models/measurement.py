@@ -152,7 +152,14 @@ class MeasurementNoise(AbstractMeasurement, metaclass=ChoosesVariant):
                  kind: str = "auto") -> tuple[type, tuple, dict]:  # fmt: skip
         return _NOISES[check_choice("kind", kind, NOISE_KINDS)], (sigma_x, sigma_v), {"tau": tau}
 
-    def __init__(self, sigma_x: Any = 0.0, sigma_v: Any = 0.0, *, tau: Any = 0.01):
+    def __init__(self, sigma_x: Any = 0.0, sigma_v: Any = 0.0, *, tau: Any = 0.01,
+                 kind: str | None = None):  # fmt: skip
+        # (``MeasurementNoise(..., kind=...)`` builds the subclass ``kind`` names before this)
+        if kind is not None and kind != self.kind:
+            raise InputError(
+                f"{type(self).__name__} has kind={self.kind!r}, got kind={kind!r}; "
+                "ns.MeasurementNoise(..., kind=...) builds the kind it names"
+            )
         self.sigma_x = _intensity("sigma_x", sigma_x)
         self.sigma_v = _intensity("sigma_v", sigma_v)
         self.tau = check_gain("tau", tau)
