@@ -266,7 +266,7 @@ def test_choose_solver_asks_the_part_for_its_stiffness():
         law = ns.SeekingLaw(1.0, part, HighPassFilter(6.0), name="custom")
         chosen, why = ns.choose_solver(ns.closed_loop(game, law, graph), 0.0, 10.0, "state")
         if want is None:
-            assert not isinstance(chosen, ns.IMEX) and "does not say how stiff" in why
+            assert not isinstance(chosen, ns.IMEX) and "gives no stiffness" in why
         else:
             assert isinstance(chosen, want) and "IMEX" in why
     plain = ns.SeekingLaw(1.0, ConsensusEstimate(0.1, label="k3"), HighPassFilter(6.0))
@@ -293,6 +293,8 @@ def test_sampled_data_control_refuses_a_stateful_part_without_a_sampled_form():
     law = ns.SeekingLaw(2.0, FullInformation(), _Hold(), name="hold")
     with pytest.raises(InputError, match=r"_Hold has a state \(held\) but no sampled-data form"):
         ns.simulate(QUARTIC, law, [1.0], 1.0, sample_period=0.1)
+    with pytest.raises(InputError, match="_Hold has a state"):
+        ns.analysis.max_sample_period(QUARTIC, law)
     assert ns.simulate(QUARTIC, law, [1.0], 1.0, n_points=3).x.shape == (3, 1)
 
 

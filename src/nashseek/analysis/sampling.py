@@ -31,6 +31,7 @@ from ..domain.game import AbstractGame
 from ..domain.graph import Graph
 from ..errors import InputError, NumericalError
 from ..laws import SeekingLaw
+from ..laws._base import check_sampled_form
 from .constants import as_quadratic
 
 __all__ = ["SamplePeriodBound", "max_sample_period", "period_spectral_radius"]
@@ -118,6 +119,7 @@ def max_sample_period(
         raise InputError(f"longest must exceed shortest = {shortest:g}, got {longest:g}")
     rtol = check_real("rtol", rtol, positive=True)
     loop = closed_loop(game, strategy, graph)
+    check_sampled_form(strategy)
     x_star = nash_equilibrium(game) if at is None else game.check_action("at", at)
     rest = loop.equilibrium_state(x_star)
     exact = as_quadratic(game) is not None

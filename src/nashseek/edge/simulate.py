@@ -25,7 +25,7 @@ from ..core.state import State
 from ..domain.game import AbstractGame
 from ..domain.graph import Graph
 from ..errors import InputError, SimulationDivergedError, SimulationError
-from ..laws._base import AbstractLinearGradientInformation, SeekingLaw, has_sampled_form
+from ..laws._base import AbstractLinearGradientInformation, SeekingLaw, check_sampled_form
 from ..models.actuator import AbstractActuator
 from ..models.measurement import AbstractMeasurement, MeasurementNoise
 from ..models.schedule import GraphSchedule
@@ -84,33 +84,24 @@ def choose_solver(loop: ClosedLoop, t0: float, t1: float, coordinates: str) -> t
     linear part on a fixed graph (the consensus of the distributed laws), the
     loop is a deterministic ODE in state coordinates, the network has at least
     :data:`AUTO_IMEX_PLAYERS` players, and an explicit solver would need more
-    than :data:`AUTO_IMEX_STEPS` steps: about ``ρ (t1 - t0) / 3.5`` with ``ρ``
-    the part's :meth:`~nashseek.laws.AbstractLinearGradientInformation.stiffness`
-    (for the consensus, ``k λ_max(L ⊗ I + A_0) <= k (2 d_max + a_max)``, its
-    fastest mode). Tsit5 otherwise.
+    than :data:`AUTO_IMEX_STEPS` steps: about ``ρ (t1 - t0) / 3.5`` with ``ρ`` the part's
+    ``stiffness`` (consensus: ``k λ_max(L ⊗ I + A_0) <= k (2 d_max + a_max)``). Else Tsit5.
     """
     part = loop.law.gradient_info
-    if (
-        not isinstance(part, AbstractLinearGradientInformation)
-        or imex_obstacle(loop, coordinates) is not None
+    if imex_obstacle(loop, coordinates) is not None or not isinstance(
+        part, AbstractLinearGradientInformation
     ):
         return diffrax.Tsit5(), "explicit (Tsit5): no stiff linear part to treat implicitly"
     rho = part.stiffness(loop.game, loop.graph)
     if rho is None:
-        return diffrax.Tsit5(), (
-            f"explicit (Tsit5): {type(part).__name__} does not say how stiff it is"
-        )
+        return diffrax.Tsit5(), f"explicit (Tsit5): {type(part).__name__} gives no stiffness"
     steps = rho * (t1 - t0) / 3.5
     players = loop.game.n_players
     if steps > AUTO_IMEX_STEPS and players >= AUTO_IMEX_PLAYERS:
-        return IMEX(), (
-            f"IMEX: the consensus term is stiff (fastest mode <= {rho:.3g}, about "
-            f"{steps:.2g} explicit steps) on {players} players"
-        )
-    return diffrax.Tsit5(), (
-        f"explicit (Tsit5): about {steps:.2g} explicit steps on {players} players "
-        f"(IMEX from {AUTO_IMEX_STEPS} steps on {AUTO_IMEX_PLAYERS} players)"
-    )
+        return IMEX(), (f"IMEX: the {type(part).__name__} part is stiff (fastest mode <= "
+                        f"{rho:.3g}, {steps:.2g} explicit steps), {players} players")  # fmt: skip
+    limits = f"{players} players; IMEX from {AUTO_IMEX_STEPS} steps on {AUTO_IMEX_PLAYERS} players"
+    return diffrax.Tsit5(), f"explicit (Tsit5): about {steps:.2g} explicit steps ({limits})"
 
 
 def check_imex(loop: ClosedLoop, solver: Any, coordinates: str) -> None:
@@ -443,14 +434,7 @@ def _pack(sol, ts_np, strategy, game, graph, stats) -> SimulationResult:
 
 def _simulate_sampled(loop, s0, game, strategy, graph, t0, t1, ts_np, sample_period, bound, save):
     sample_period = check_real("sample_period", sample_period, positive=True)
-    for part in (strategy.gradient_info, strategy.velocity_estimate):
-        if not has_sampled_form(part):
-            raise InputError(
-                f"sample_period: the {strategy.kind} law's {type(part).__name__} has a state "
-                f"({', '.join(part.state_names)}) but no sampled-data form; subclass "
-                "nashseek.laws.AbstractSampledGradientInformation (or "
-                "AbstractSampledVelocityEstimate) and implement sampled_step"
-            )
+    check_sampled_form(strategy)
     if jax.tree_util.tree_leaves(s0.measurement):
         raise InputError(
             "sample_period needs a memoryless measurement model: this one has a state "

@@ -347,38 +347,18 @@ class AbstractSampledVelocityEstimate(AdoptsOldParts, AbstractVelocityEstimate):
         """The state after ``dt`` with ``x``, ``v`` and the applied ``u`` held (exact ZOH)."""
 
 
-def has_sampled_form(part: AbstractPart) -> bool:
-    """Whether ``part`` can run sampled-data control: it has no state, or it subclasses
-    :class:`AbstractSampledGradientInformation` / :class:`AbstractSampledVelocityEstimate`."""
-    sampled = (AbstractSampledGradientInformation, AbstractSampledVelocityEstimate)
-    return not part.state_names or isinstance(part, sampled)
-
-
-def _unknown_stiffness(self: Any, game: Any, graph: Any) -> None:
-    return None
-
-
 #: (ability, the method of the old API that marks it, defaults a part of the old API lacks)
-_GRADIENT_ABILITIES.extend(
-    [
-        (
-            AbstractLinearGradientInformation,
-            "linear_factors",
-            {
-                "explicit_rhs": AbstractLinearGradientInformation.explicit_rhs,
-                "linear_factor": AbstractLinearGradientInformation.linear_factor,
-                "stiffness": _unknown_stiffness,
-            },
-        ),
-        (AbstractSampledGradientInformation, "sampled_step", {}),
-    ]
-)
-_VELOCITY_ABILITIES.extend(
-    [
-        (AbstractStructuredVelocityEstimate, "characteristic_polynomials", {}),
-        (AbstractSampledVelocityEstimate, "sampled_step", {}),
-    ]
-)
+_GRADIENT_ABILITIES.extend([
+    (AbstractLinearGradientInformation, "linear_factors", {
+        "explicit_rhs": AbstractLinearGradientInformation.explicit_rhs,
+        "linear_factor": AbstractLinearGradientInformation.linear_factor,
+        "stiffness": lambda self, game, graph: None}),  # (unknown: explicit steps)
+    (AbstractSampledGradientInformation, "sampled_step", {}),
+])  # fmt: skip
+_VELOCITY_ABILITIES.extend([
+    (AbstractStructuredVelocityEstimate, "characteristic_polynomials", {}),
+    (AbstractSampledVelocityEstimate, "sampled_step", {}),
+])  # fmt: skip
 
 
 def _gain_repr(value: Any) -> str:
@@ -559,6 +539,21 @@ class SeekingLaw(eqx.Module):
     def __repr__(self) -> str:
         g = ", ".join(f"{k}={_gain_repr(v)}" for k, v in self.gains().items())
         return f"SeekingLaw({self.kind}: {g})"
+
+
+def check_sampled_form(law: SeekingLaw) -> None:
+    """Raise :class:`~nashseek.errors.InputError` unless each part of ``law`` can run
+    sampled-data control: it has no state, or it subclasses
+    :class:`AbstractSampledGradientInformation` / :class:`AbstractSampledVelocityEstimate`."""
+    sampled = (AbstractSampledGradientInformation, AbstractSampledVelocityEstimate)
+    for part in (law.gradient_info, law.velocity_estimate):
+        if part.state_names and not isinstance(part, sampled):
+            raise InputError(
+                f"sample_period: the {law.kind} law's {type(part).__name__} has a state "
+                f"({', '.join(part.state_names)}) but no sampled-data form; subclass "
+                "nashseek.laws.AbstractSampledGradientInformation (or "
+                "AbstractSampledVelocityEstimate) and implement sampled_step"
+            )
 
 
 def _check_disjoint(gradient_info: AbstractPart, velocity_estimate: AbstractPart) -> None:
