@@ -83,7 +83,9 @@ def baseline_field(kind, gains: dict[str, float], A, c, adjacency=None, dims=Non
     n = A.shape[0]
     owner = np.repeat(np.arange(len(dims)), dims) if dims is not None else np.arange(n)
     law = kind if isinstance(kind, SeekingLaw) else LAWS[kind](**gains)
-    ref = ReferenceLaw(law, affine_player_gradients(A, c, owner), owner, adjacency)
+    c = np.asarray(c, dtype=float)
+    ref = ReferenceLaw(law, affine_player_gradients(A, c, owner), owner, adjacency,
+                       pseudo_gradient=lambda x: A @ x + c)  # fmt: skip
     return ref.rhs, ref.initial
 
 

@@ -69,8 +69,8 @@ class _Full:
     def __init__(self, part, ref):
         self.ref = ref
 
-    def points(self, d):
-        return self.ref.xp.broadcast_to(d["x"], (self.ref.N, self.ref.n))
+    def gradient(self, d):
+        return self.ref.pseudo_gradient(d["x"])
 
     def rhs(self, d, out):
         pass
@@ -87,17 +87,27 @@ class _Consensus:
         xp, A = ref.xp, ref.adjacency
         self.ref, self.k = ref, float(part.gain)
         self.degree = xp.asarray(A.sum(axis=1)[:, None])  # Σ_j a_ij
-        self.anchor = xp.asarray(A[:, ref.owner])  # a_{i, owner(c)}
+        self.anchor = xp.asarray(np.ascontiguousarray(A[:, ref.owner]))  # a_{i, owner(c)}
         # a step costs O(|E| n) with NumPy's sparse product, as in nashseek
         self.A = scipy.sparse.csr_matrix(A) if xp is np else xp.asarray(A)
+
+    def gradient(self, d):
+        return self.ref.player_gradients(self.points(d))
 
     def points(self, d):
         return d["z"]
 
     def rhs(self, d, out):
         Z, x = d["z"], d["x"]
-        neighbours = self.degree * Z - self.A @ Z  # Σ_j a_ij (z_i - z_j)
-        out["z"] = -self.k * (neighbours + self.anchor * (Z - x[None, :]))
+        # -k (Σ_j a_ij (z_i - z_j) + a_{i,owner(c)} (z_ic - x_c)), in as few NumPy temporaries
+        # as the formula allows (a large network's baseline is bound by memory traffic)
+        dz = self.degree * Z
+        dz -= self.A @ Z
+        anchored = Z - x[None, :]
+        anchored *= self.anchor
+        dz += anchored
+        dz *= -self.k
+        out["z"] = dz
 
 
 class _MeasuredSelf(_Consensus):
@@ -193,6 +203,9 @@ class ReferenceLaw:
         The ``(N, N)`` weighted adjacency, for a consensus part.
     xp
         The array module (NumPy by default).
+    pseudo_gradient
+        ``x ↦ P(x)``, where every player evaluates at ``x`` (full information); by
+        default ``player_gradients`` of ``x`` repeated for each player.
     """
 
     def __init__(
@@ -203,6 +216,7 @@ class ReferenceLaw:
         adjacency: Any = None,
         *,
         xp: Any = np,
+        pseudo_gradient: Callable[[Any], Any] | None = None,
     ):
         if not isinstance(law, SeekingLaw):
             raise InputError(f"law must be a nashseek SeekingLaw, got {type(law).__name__}")
@@ -218,6 +232,9 @@ class ReferenceLaw:
             )
         self.k1 = float(law.k1)
         self.player_gradients = player_gradients
+        self.pseudo_gradient = pseudo_gradient or (
+            lambda x: player_gradients(xp.broadcast_to(x, (self.N, self.n)))
+        )
         self.gradient = _reference_of(law.gradient_info, _GRADIENT, "gradient-information")(
             law.gradient_info, self
         )
@@ -226,7 +243,11 @@ class ReferenceLaw:
         )
         self.names = ("x", "v") + self.velocity.names + self.gradient.names
         self.sizes = [int(np.prod(self.shape(k))) for k in self.names]
-        self.splits = np.cumsum(self.sizes)[:-1]
+        ends = np.cumsum(self.sizes).tolist()
+        self._slices = [
+            (k, slice(e - size, e), self.shape(k))
+            for k, size, e in zip(self.names, self.sizes, ends, strict=True)
+        ]
 
     @property
     def states(self) -> tuple[str, ...]:
@@ -240,8 +261,7 @@ class ReferenceLaw:
         return np.concatenate([np.asarray(d[k], dtype=float).reshape(-1) for k in self.names])
 
     def unpack(self, y: Any) -> dict[str, Any]:
-        parts = np.split(y, self.splits)
-        return {k: p.reshape(self.shape(k)) for k, p in zip(self.names, parts, strict=True)}
+        return {k: y[where].reshape(shape) for k, where, shape in self._slices}
 
     def initial(self, x0: Any, **init: Any) -> np.ndarray:
         """The flat initial state: ``x0``, zeros elsewhere, any state named in ``init``."""
@@ -255,8 +275,7 @@ class ReferenceLaw:
 
     def rhs_dict(self, d: dict[str, Any]) -> dict[str, Any]:
         """The time derivative of the named states ``d``."""
-        grad = self.player_gradients(self.gradient.points(d))
-        u = -self.k1 * (grad + self.velocity.output(d))
+        u = -self.k1 * (self.gradient.gradient(d) + self.velocity.output(d))
         out = {"x": d["v"], "v": u}
         self.velocity.rhs(d, u, out)
         self.gradient.rhs(d, out)
