@@ -418,6 +418,11 @@ def test_the_anchor_pattern_gives_the_dense_anchor_weights_exactly(rng):
         assert op.anchor is not None and op.anchor.owner == tuple(owner)
         got = np.asarray(op.anchor_weights(owner))
         np.testing.assert_array_equal(got, A[:, owner])
+        D = jnp.asarray(rng.normal(size=(4, owner.size)))
+        np.testing.assert_array_equal(op.anchor_apply(owner, D), A[:, owner] * np.asarray(D))
+        np.testing.assert_array_equal(
+            graph.operator().anchor_apply(owner, D), A[:, owner] * np.asarray(D)
+        )
         # new weights on the same edges: the anchors follow them
         w = jnp.asarray(rng.uniform(0.5, 2.0, op.weights.shape))
         edges = dict(senders=op.senders, receivers=op.receivers, n_players=op.n_players)

@@ -157,6 +157,16 @@ class GraphOperator(AbstractTopology):
             return self.anchor.weights(self)
         return self.adjacency[:, jnp.asarray(owner)]
 
+    def anchor_apply(self, owner: np.ndarray, D: jax.Array) -> jax.Array:
+        """``a_{i, owner(c)} D[i, c]`` for ``D`` of shape ``(N, n)``: the anchor term of the
+        consensus. From the :attr:`anchor` pattern (where it was built for ``owner``) only
+        the ``O(|E| d)`` anchored entries are multiplied, and the others are zero."""
+        pattern = self.anchor
+        if pattern is None or pattern.owner != tuple(int(o) for o in owner):
+            return self.anchor_weights(owner) * D
+        products = self.weights[pattern.edges] * D[pattern.rows, pattern.cols]
+        return jnp.zeros_like(D).at[pattern.rows, pattern.cols].add(products)
+
     def with_anchor(self, owner: Any) -> GraphOperator:
         """This operator with the :class:`AnchorPattern` of ``owner`` (concrete edges)."""
         return eqx.tree_at(

@@ -190,8 +190,8 @@ class ConsensusEstimate(
 
     def rhs(self, t, state, x, game, graph):
         z = state["z"]
-        anchor = graph.anchor_weights(game.owner)  # a_{i, owner(c)}, shape (N, n)
-        return {"z": -self.gain * (graph.laplacian_apply(z) + anchor * (z - x[None, :]))}
+        anchored = graph.anchor_apply(game.owner, z - x[None, :])  # a_{i, owner(c)} (z_ic - x_c)
+        return {"z": -self.gain * (graph.laplacian_apply(z) + anchored)}
 
 
 class MeasuredSelfConsensus(ConsensusEstimate):
