@@ -31,6 +31,7 @@ from ..domain.game import AbstractGame
 from ..domain.graph import Graph
 from ..errors import InputError, NumericalError
 from ..laws import SeekingLaw
+from ..laws._base import check_sampled_form
 from ..models.schedule import GraphSchedule
 from .constants import as_quadratic
 
@@ -127,6 +128,7 @@ def max_sample_period(
             "(max_sample_period(..., graph=g) for g in schedule.graphs) or simulate the schedule"
         )
     loop = closed_loop(game, strategy, graph)
+    check_sampled_form(strategy)
     x_star = nash_equilibrium(game) if at is None else game.check_action("at", at)
     rest = loop.equilibrium_state(x_star)
     exact = as_quadratic(game) is not None

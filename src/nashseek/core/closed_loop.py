@@ -18,7 +18,7 @@ the analysis all use it.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, cast
 
 import jax
 import jax.numpy as jnp
@@ -29,9 +29,9 @@ from ..domain.game import AbstractGame
 from ..domain.graph import Graph
 from ..domain.topology import AbstractTopology, GraphOperator
 from ..errors import GraphError, InputError
-from ..laws._base import AbstractGradientInformation, SeekingLaw
-from ..models.actuator import AbstractActuator, IdealActuator, Saturation
-from ..models.measurement import AbstractMeasurement, ExactMeasurement, MeasurementNoise
+from ..laws._base import AbstractLinearGradientInformation, SeekingLaw
+from ..models.actuator import AbstractActuator, IdealActuator
+from ..models.measurement import AbstractMeasurement, ExactMeasurement
 from ..models.plant import DoubleIntegrator
 from ..models.schedule import GraphSchedule
 from .imex import AbstractLinearSplit
@@ -86,8 +86,9 @@ class ClosedLoop(AbstractLoop):
         part = self.law.gradient_info
         if factors is None:
             gradient = part.rhs(t, s.gradient, xm, self.game, graph)
-        else:
-            gradient = part.explicit_rhs(factors, t, s.gradient, xm, s.x, self.game, graph)
+        else:  # (a LinearSplit's loop: the part is linear)
+            linear = cast(AbstractLinearGradientInformation, part)
+            gradient = linear.explicit_rhs(factors, t, s.gradient, xm, s.x, self.game, graph)
         return State(
             x=dx,
             v=dv,
@@ -191,15 +192,17 @@ class ClosedLoop(AbstractLoop):
     def linear_split(self) -> LinearSplit | None:
         """The law's stiff linear part with its factored solve, or None.
 
-        Available where the gradient part offers one
-        (:meth:`~nashseek.laws.AbstractGradientInformation.linear_factors`) on a
-        fixed graph: the consensus of the distributed laws. Computed with NumPy
-        (call it outside ``jit``).
+        Available where the gradient part has one (an
+        :class:`~nashseek.laws.AbstractLinearGradientInformation`) on a fixed
+        graph: the consensus of the distributed laws. Computed with NumPy (call
+        it outside ``jit``).
         """
-        graph = self.graph if isinstance(self.graph, GraphOperator) else None
-        if graph is None:
+        part = self.law.gradient_info
+        if not isinstance(self.graph, GraphOperator) or not isinstance(
+            part, AbstractLinearGradientInformation
+        ):
             return None
-        factors = self.law.gradient_info.linear_factors(self.game, graph)
+        factors = part.linear_factors(self.game, self.graph)
         return None if factors is None else LinearSplit(self, factors)
 
     def imex_obstacle(self, coordinates: str) -> str | None:
@@ -314,17 +317,18 @@ class LinearSplit(AbstractLinearSplit):
     def mv(self, s: State) -> State:
         """``J s``."""
         zero = jax.tree_util.tree_map(jnp.zeros_like, s)
-        part = self.loop.law.gradient_info
+        part = cast(AbstractLinearGradientInformation, self.loop.law.gradient_info)
         gradient = part.linear_rhs(self.factors, s.gradient, s.x, self.loop.game)
         return zero._replace(gradient=gradient)
 
     def factor(self, sigma: Any) -> Any:
         """What every solve with the same ``σ`` shares."""
-        return self.loop.law.gradient_info.linear_factor(self.factors, sigma)
+        part = cast(AbstractLinearGradientInformation, self.loop.law.gradient_info)
+        return part.linear_factor(self.factors, sigma)
 
     def solve(self, sigma: Any, r: State, factored: Any = None) -> State:
         """``w`` with ``(I - σ J) w = r``; ``factored`` is :meth:`factor` of ``σ``, or None."""
-        part = self.loop.law.gradient_info
+        part = cast(AbstractLinearGradientInformation, self.loop.law.gradient_info)
         return r._replace(
             gradient=part.linear_solve(
                 self.factors, sigma, r.gradient, r.x, self.loop.game, factored
@@ -333,9 +337,8 @@ class LinearSplit(AbstractLinearSplit):
 
 
 def _has_split(loop: ClosedLoop) -> bool:
-    """Whether the gradient part overrides ``linear_factors`` (has a stiff linear part)."""
-    part = type(loop.law.gradient_info)
-    return part.linear_factors is not AbstractGradientInformation.linear_factors
+    """Whether the gradient part has a stiff linear part (the ability class says so)."""
+    return isinstance(loop.law.gradient_info, AbstractLinearGradientInformation)
 
 
 def _check_init(name: str, value: Any, expected: tuple[int, ...]) -> jax.Array:
@@ -366,40 +369,6 @@ def _model(name: str, value: Any, base: type, default: type) -> Any:
             f"{type(value).__name__}"
         )
     return value
-
-
-def _resolve_noise(noise, game, strategy, actuator) -> MeasurementNoise:
-    """White noise where the loop reads the noisy signals affinely, else coloured.
-
-    The velocity is only ever read affinely (by the full-state baseline), so noise on
-    the velocity alone is white whatever the game; noise on the positions is white
-    only where the law's gradient information reads them affinely."""
-    if not actuator.is_linear:
-        why = f"the actuator ({type(actuator).__name__}) is nonlinear"
-    elif not _is_zero(noise.sigma_x) and not strategy.gradient_info.reads_measurement_affinely(
-        game
-    ):
-        why = (
-            f"the {strategy.kind} law evaluates the game's gradient, which is not affine, "
-            "at the measured positions"
-        )
-    else:
-        return noise.with_kind("white")
-    if noise.kind == "white":
-        raise InputError(
-            f"noise kind='white' is not defined here: {why}, and a nonlinear function of "
-            "white noise is not defined. Use kind='coloured' (an Ornstein-Uhlenbeck state "
-            "with correlation time tau) or kind='auto'"
-        )
-    return noise.with_kind("coloured")
-
-
-def _is_zero(value: Any) -> bool:
-    """Whether ``value`` is known, outside any trace, to be zero everywhere."""
-    try:
-        return bool(np.all(np.asarray(value) == 0))
-    except (jax.errors.ConcretizationTypeError, jax.errors.TracerArrayConversionError):
-        return False
 
 
 def _check_schedule(schedule: GraphSchedule, n_players: int, horizon: Any) -> None:
@@ -442,12 +411,14 @@ def closed_loop(
         that switch over time; required by distributed laws.
     measurement
         What the law sees of ``(x, v)`` (an :class:`~nashseek.AbstractMeasurement`);
-        exact by default. A :class:`~nashseek.MeasurementNoise` of
-        ``kind="auto"`` becomes white where the loop reads the measurement
-        affinely and coloured elsewhere.
+        exact by default. The loop runs what its :meth:`~nashseek.AbstractMeasurement.resolve`
+        returns: a :class:`~nashseek.MeasurementNoise` of ``kind="auto"`` becomes
+        :class:`~nashseek.WhiteNoise` where the loop reads the measurement affinely and
+        :class:`~nashseek.ColouredNoise` elsewhere.
     actuator
         What the plant receives of the commanded input (an
-        :class:`~nashseek.AbstractActuator`); ideal by default.
+        :class:`~nashseek.AbstractActuator`); ideal by default. Its
+        :meth:`~nashseek.AbstractActuator.check` refuses what one loop cannot run.
     horizon
         The final time, needed to place the switches of a schedule.
     """
@@ -471,14 +442,8 @@ def closed_loop(
             )
     measurement = _model("measurement", measurement, AbstractMeasurement, ExactMeasurement)
     actuator = _model("actuator", actuator, AbstractActuator, IdealActuator)
-    if isinstance(actuator, Saturation) and np.shape(actuator.bound) != ():
-        raise InputError(
-            "actuator: the bound of ns.saturation must be a single number for a simulation "
-            f"or an analysis, got an array of shape {np.shape(actuator.bound)}; it is never "
-            "applied per coordinate. To run several bounds, vmap over ns.solve"
-        )
-    if isinstance(measurement, MeasurementNoise) and measurement.kind != "coloured":
-        measurement = _resolve_noise(measurement, game, strategy, actuator)
+    actuator.check()
+    measurement = measurement.resolve(game, strategy, actuator)
     op: AbstractTopology | None = None
     if strategy.requires_graph:
         if graph is None:
@@ -494,21 +459,20 @@ def closed_loop(
             raise GraphError(
                 f"graph must be a nashseek Graph or GraphSchedule, got {type(graph).__name__}"
             )
-        if (
-            game.n_players == 1
-            and getattr(strategy.gradient_info, "self_estimate", None) == "consensus"
-        ):
+        if game.n_players == 1 and not strategy.gradient_info.anchors_own_estimate:
             # with a_ii = 0, L ⊗ I + A_0 = 0 for one player: z never tracks x
             raise GraphError(
-                f"the {strategy.kind} law with self_estimate='consensus' needs at least two "
-                "players: with a single player a_11 = 0, so L ⊗ I + A_0 = 0 and the "
-                "estimate z never follows x; use self_estimate='measured'"
+                f"the {strategy.kind} law's {type(strategy.gradient_info).__name__} never "
+                "anchors a player's estimate of its own action (self_estimate='consensus'), "
+                "so it needs at least two players: with a single player a_11 = 0, so "
+                "L ⊗ I + A_0 = 0 and the estimate z never follows x; use "
+                "self_estimate='measured'"
             )
         if isinstance(graph, GraphSchedule):
             assert horizon is not None  # (_check_schedule refuses a schedule without one)
-            op = graph.operator(horizon)
+            op = graph.operator(horizon, owner=game.owner)
         else:
-            op = graph.operator()
+            op = graph.operator(owner=game.owner)
     elif graph is not None and not isinstance(graph, Graph | GraphSchedule):
         raise GraphError(f"graph must be a nashseek Graph, got {type(graph).__name__}")
     return ClosedLoop(

@@ -22,8 +22,8 @@ from ..core.options import Save, progress_meter
 from ..core.sampled import count_periods
 from ..core.solve import stiffness
 from ..core.state import State
-from ..domain.topology import GraphOperator
 from ..errors import InputError
+from ..laws._base import AbstractLinearGradientInformation, check_sampled_form
 from ..models.measurement import MeasurementNoise
 
 __all__ = [
@@ -277,28 +277,27 @@ def choose_solver(loop: ClosedLoop, t0: float, t1: float, coordinates: str) -> t
     linear part on a fixed graph (the consensus of the distributed laws), the
     loop is a deterministic ODE in state coordinates, the network has at least
     :data:`AUTO_IMEX_PLAYERS` players, and an explicit solver would need more
-    than :data:`AUTO_IMEX_STEPS` steps: about ``ρ (t1 - t0) / 3.5`` with
-    ``ρ = k λ_max(L ⊗ I + A_0) <= k (2 d_max + a_max)`` the fastest consensus
-    mode. Tsit5 otherwise.
+    than :data:`AUTO_IMEX_STEPS` steps: about ``ρ (t1 - t0) / 3.5`` with ``ρ`` the part's
+    ``stiffness`` (consensus: ``k λ_max(L ⊗ I + A_0) <= k (2 d_max + a_max)``). Else Tsit5.
+    The reason says which tolerance the IMEX steps depend on.
     """
-    gain = getattr(loop.law.gradient_info, "gain", None)
-    if gain is None or loop.imex_obstacle(coordinates) is not None:
+    part = loop.law.gradient_info
+    if loop.imex_obstacle(coordinates) is not None or not isinstance(
+        part, AbstractLinearGradientInformation
+    ):
         return diffrax.Tsit5(), "explicit (Tsit5): no stiff linear part to treat implicitly"
-    assert isinstance(loop.graph, GraphOperator)  # (no obstacle: a fixed graph)
-    weights = np.asarray(loop.graph.weights)
-    degree = np.asarray(loop.graph.degree)
-    rho = float(gain) * (2.0 * float(degree.max()) + float(weights.max(initial=0.0)))
+    rho = part.stiffness(loop.game, loop.graph)
+    if rho is None:
+        return diffrax.Tsit5(), f"explicit (Tsit5): {type(part).__name__} gives no stiffness"
     steps = rho * (t1 - t0) / 3.5
     players = loop.game.n_players
     if steps > AUTO_IMEX_STEPS and players >= AUTO_IMEX_PLAYERS:
-        return IMEX(), (
-            f"IMEX: the consensus term is stiff (fastest mode <= {rho:.3g}, about "
-            f"{steps:.2g} explicit steps) on {players} players"
-        )
-    return diffrax.Tsit5(), (
-        f"explicit (Tsit5): about {steps:.2g} explicit steps on {players} players "
-        f"(IMEX from {AUTO_IMEX_STEPS} steps on {AUTO_IMEX_PLAYERS} players)"
-    )
+        return IMEX(), (f"IMEX: the {type(part).__name__} part is stiff (fastest mode <= "
+                        f"{rho:.3g}, {steps:.2g} explicit steps), {players} players; its "
+                        "steps follow the accuracy asked for (rtol=1e-4 takes about a "
+                        "twentieth of the steps of the default 1e-8)")  # fmt: skip
+    limits = f"{players} players; IMEX from {AUTO_IMEX_STEPS} steps on {AUTO_IMEX_PLAYERS} players"
+    return diffrax.Tsit5(), f"explicit (Tsit5): about {steps:.2g} explicit steps ({limits})"
 
 
 def _check_switches(loop: ClosedLoop, graph: Any, max_steps: Any) -> None:
@@ -317,6 +316,7 @@ def _check_switches(loop: ClosedLoop, graph: Any, max_steps: Any) -> None:
 def _check_sampled(loop, s0, sample_period, t0, t1, max_steps) -> float:
     """The sample period, checked against the loop and the number of periods it runs."""
     period = check_real("sample_period", sample_period, positive=True)
+    check_sampled_form(loop.law)
     if jax.tree_util.tree_leaves(s0.measurement):
         raise InputError(
             "sample_period needs a memoryless measurement model: this one has a state "

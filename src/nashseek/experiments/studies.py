@@ -45,25 +45,22 @@ from .report import Report, save_report
 
 __all__ = ["STUDIES", "Study", "StudyReport", "run", "save", "FIVE_LAWS"]
 
-#: The order of the paper's laws, the full-state baseline first.
-_PAPER_ORDER = ("velocity_feedback", "observer", "filter", "distributed_observer",
-                "distributed_filter")  # fmt: skip
 
-#: Every registered law (the five of the paper, and any law added in its own file):
-#: centralized before distributed, each group in the paper's order, new laws last.
-FIVE_LAWS = tuple(
-    sorted(
-        LAWS,
-        key=lambda name: (
-            LAWS[name].requires_graph,
-            _PAPER_ORDER.index(name) if name in _PAPER_ORDER else len(_PAPER_ORDER),
-        ),
-    )
-)
+def _paper_order(name: str) -> tuple:
+    """Centralized before distributed; in each, the full-state baseline first, then the
+    laws in the order of the paper's theorems (Theorems 1-4), laws without one last."""
+    spec = LAWS[name]
+    theorem = spec.theorem.name if spec.theorem is not None else None
+    return (spec.requires_graph, spec.velocity_free, theorem is None, theorem or "", name)
 
-#: The laws of the velocity-noise study: the baseline that reads the velocity, and the two
-#: centralized laws that never do.
-VELOCITY_NOISE_LAWS = ("velocity_feedback", "observer", "filter")
+
+#: Every registered law (the five of the paper, and any law added in its own file), in
+#: the paper's order (see :func:`_paper_order`).
+FIVE_LAWS = tuple(sorted(LAWS, key=_paper_order))
+
+#: The laws of the velocity-noise study: the centralized ones (the baseline that reads the
+#: velocity, and the laws that never do).
+VELOCITY_NOISE_LAWS = tuple(name for name in FIVE_LAWS if not LAWS[name].requires_graph)
 
 #: The distributed laws.
 DISTRIBUTED = tuple(name for name in FIVE_LAWS if LAWS[name].requires_graph)
@@ -228,7 +225,7 @@ def switching(*, quick: bool = False, progress: Progress = _quiet) -> StudyRepor
         if dwell in shown:
             label = f"{LAWS[law_name].title}, dwell {dwell:.2g}"
             curves[label] = (ts, d)
-            styles[label] = {"ls": "-" if law_name == "distributed_observer" else "--", "lw": 1.3}
+            styles[label] = {"ls": ("-", "--", ":", "-.")[laws.index(law_name) % 4], "lw": 1.3}
     fig_t, _ = plot_distances(
         curves, new_axes(figsize=(6.4, 4.4))[1], styles=styles, legend={"fontsize": "x-small"},
         title="Switching between two disconnected halves of the ring",
