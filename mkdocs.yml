@@ -66,8 +66,10 @@ nav:
       - Tuning gains: tutorials/05_tuning.py
       - Noise, switching, saturation, sampling: tutorials/06_beyond.py
       - Batches and large networks: tutorials/07_batches.py
+      - A law of your own, everywhere: tutorials/08_your_own_law.py
   - Guides:
       - Architecture: architecture.md
+      - Extending: extending.md
       - Analysis: analysis.md
       - Robustness studies: studies.md
       - Experiments from files: experiments.md

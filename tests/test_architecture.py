@@ -54,3 +54,56 @@ def test_no_module_imports_form_a_cycle():
                     imports.add_edge(module, imported)
     cycles = [c for c in nx.simple_cycles(imports) if len(c) > 1]
     assert cycles == [], f"import cycles: {cycles[:3]}"
+
+
+SRC = ROOT / "src" / "nashseek"
+#: the limits of docs/architecture.md: no module over 600 lines, no function over 80
+MAX_MODULE_LINES, MAX_FUNCTION_LINES = 600, 80
+
+
+def _modules() -> list[Path]:
+    return sorted(p for p in SRC.rglob("*.py") if "__pycache__" not in p.parts)
+
+
+def test_no_module_or_function_is_too_long():
+    import ast
+
+    long = []
+    for path in _modules():
+        text = path.read_text()
+        rel = path.relative_to(SRC.parent)
+        if text.count("\n") > MAX_MODULE_LINES:
+            long.append(f"{rel}: {text.count(chr(10))} lines")
+        for node in ast.walk(ast.parse(text)):
+            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                first = node.body[0]
+                doc = (
+                    first.end_lineno - first.lineno + 1
+                    if isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant)
+                    and isinstance(first.value.value, str)
+                    else 0
+                )  # fmt: skip
+                size = node.end_lineno - node.lineno + 1 - doc
+                if size > MAX_FUNCTION_LINES:
+                    long.append(f"{rel}:{node.lineno} {node.name}: {size} lines")
+    assert long == [], "split these: " + "; ".join(long)
+
+
+def test_architecture_names_every_module():
+    text = (ROOT / "docs" / "architecture.md").read_text()
+    missing = []
+    for path in _modules():
+        rel = path.relative_to(SRC)
+        named = f"`{rel.as_posix()}`" in text or f"`nashseek/{rel.as_posix()}`" in text
+        if rel.name == "__init__.py" and len(rel.parts) > 1:  # a package: its folder
+            named = named or f"`{rel.parent.as_posix()}/`" in text
+        if not named:
+            missing.append(rel.as_posix())
+    assert missing == [], f"docs/architecture.md does not name {missing}"
+
+
+def test_one_integration_loop():
+    # diffeqsolve is called in one module: every path (batch, sampled, noise) goes through solve
+    callers = [p.relative_to(SRC).as_posix() for p in _modules()
+               if "diffeqsolve(" in p.read_text()]  # fmt: skip
+    assert callers == ["core/solve.py"]

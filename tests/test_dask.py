@@ -53,7 +53,7 @@ x0 = [-0.5, 0.5, -1.0, 0.0, 1.0, 0.0, 0.0, -1.0, -1.0, -1.5]
 samples = 11
 sample_period = 0.005
 [sweep]
-"law.gains.k1" = [2.0, 4.0, 6.0]
+"run.t1" = [0.4, 0.5, 0.6]
 """
 
 
@@ -109,7 +109,7 @@ def test_local_cluster_equals_the_in_process_sweep(tmp_path):
 
 @pytest.mark.slow
 def test_a_failed_chunk_is_retried_reported_and_the_rest_kept(tmp_path, address, monkeypatch):
-    # by address, one run per chunk (sampled data does not batch); run 1 always fails
+    # by address, one run per chunk (a sweep of the horizon does not batch); run 1 always fails
     path, exp = experiment(tmp_path, SEQUENTIAL, "faulty")
     assert not exp.batched
     log = tmp_path / "attempts.log"
@@ -120,12 +120,10 @@ def test_a_failed_chunk_is_retried_reported_and_the_rest_kept(tmp_path, address,
     bad = there.runs[1]
     assert not bad.ok and "after a retry" in bad.status and "fault injected" in bad.status
     (failed,) = [line for line in lines if "failed" in line]
-    assert "run 1: law.gains.k1 = 4.0" in failed  # named by its parameters
+    assert "run 1: run.t1 = 0.5" in failed  # named by its parameters
     runtime = there.summary()["runtime"]
     assert runtime["chunks"] == [[0], [1], [2]]
-    assert runtime["failed_chunks"] == [
-        {"chunk": 1, "runs": [1], "params": [{"law.gains.k1": 4.0}]}
-    ]
+    assert runtime["failed_chunks"] == [{"chunk": 1, "runs": [1], "params": [{"run.t1": 0.5}]}]
     monkeypatch.delenv(cluster.FAULT_ENV)
     assert_same(config.run(exp), there, skip={1})  # the others equal in-process, in order
 
@@ -158,6 +156,6 @@ def test_a_bad_address_is_one_line_and_exit_2(tmp_path):
 
 
 def test_without_a_scheduler_nothing_changes(tmp_path):
-    _, exp = experiment(tmp_path, SEQUENTIAL.replace("[2.0, 4.0, 6.0]", "[4.0]"), "plain")
+    _, exp = experiment(tmp_path, SEQUENTIAL.replace("[0.4, 0.5, 0.6]", "[0.5]"), "plain")
     result = config.run(exp)
     assert result.runtime is None and "runtime" not in result.summary()

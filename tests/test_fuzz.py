@@ -281,7 +281,8 @@ TARGETS = {
                 st.just({"k1": [[1.0]]}),
             ),  # fmt: skip
             "chunk_size": bad_int(1).filter(lambda v: v is not None),
-            "save": bad_choice(("trajectories", "final")),
+            # the one save vocabulary (None is the default)
+            "save": bad_choice(ns.core.options.SAVE_NAMES).filter(lambda v: v is not None),
             "stepping": bad_choice(("independent", "shared")),
             "rtol": bad_positive(),
             "seeds": st.one_of(st.text(min_size=1, max_size=2), st.just([-1, 2])),

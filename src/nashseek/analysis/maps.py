@@ -63,6 +63,24 @@ class StabilityMap:
         }
 
 
+def _check_ties(tied: Any, base: Mapping[str, float], x: str, y: str, kind: str) -> dict:
+    """``{gain: (mapped gain, positive factor)}``, each tie checked."""
+    tied = check_mapping("tied", tied, what="(gain, factor) ties")
+    for name, tie in tied.items():
+        try:
+            other, factor = tie
+            factor = check_real(f"tied[{name!r}] factor", factor, positive=True)
+        except (TypeError, ValueError, InputError):
+            other, factor = None, None
+        if name not in base or other not in (x, y) or name in (x, y) or factor is None:
+            raise InputError(
+                f"tied[{name!r}] must be (one of the mapped gains {x!r}, {y!r}, a positive "
+                f"factor) for a gain of {kind} that is not mapped, got {tie!r}"
+            )
+        tied[name] = (other, factor)
+    return tied
+
+
 def stability_map(
     game: AbstractGame,
     kind: str,
@@ -120,19 +138,7 @@ def stability_map(
             )
     if x == y:
         raise InputError("x and y must name two different gains")
-    tied = check_mapping("tied", tied, what="(gain, factor) ties")
-    for name, tie in tied.items():
-        try:
-            other, factor = tie
-            factor = check_real(f"tied[{name!r}] factor", factor, positive=True)
-        except (TypeError, ValueError, InputError):
-            other, factor = None, None
-        if name not in base or other not in (x, y) or name in (x, y) or factor is None:
-            raise InputError(
-                f"tied[{name!r}] must be (one of the mapped gains {x!r}, {y!r}, a positive "
-                f"factor) for a gain of {kind} that is not mapped, got {tie!r}"
-            )
-        tied[name] = (other, factor)
+    tied = _check_ties(tied, base, x, y, kind)
     x_range = spec.map_ranges[0] if x_range is None else x_range
     y_range = spec.map_ranges[1] if y_range is None else y_range
     x_range = check_range("x_range", x_range)

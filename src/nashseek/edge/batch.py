@@ -60,6 +60,14 @@ class _BatchLength:
         if self.size is None:
             self.size, self.source = length, f"{name} has {length}"
 
+    def require(self) -> int:
+        """``B``; at least one argument must set it."""
+        if self.size is None:
+            raise InputError(
+                "nothing to batch: give x0s of shape (B, n) or gains as arrays of shape (B,)"
+            )
+        return self.size
+
 
 def _batched_gains(law: SeekingLaw, gains: Any, length: _BatchLength) -> dict[str, np.ndarray]:
     gains = check_mapping("gains", gains, what="gain arrays")
@@ -250,11 +258,7 @@ def simulate_batch(
     batched = _batched_gains(law, gains, length)
     seeds_arr = _batched_seeds(seeds, length)
     X0, V0 = _initial_states(x0s, v0s, n, length)
-    if length.size is None:
-        raise InputError(
-            "nothing to batch: give x0s of shape (B, n) or gains as arrays of shape (B,)"
-        )
-    size = length.size
+    size = length.require()
     stepping = check_choice("stepping", stepping, ("independent", "shared"))
     run = prepare(
         game, law, X0[0], t1, graph=graph, v0=V0[0], ts=ts, init=init, t0=t0,
@@ -263,6 +267,41 @@ def simulate_batch(
         actuator=actuator, save=save, sample_period=sample_period, noise=noise,
         key=0, dt=dt, members=size, auto_imex=False,
     )  # fmt: skip
+    _check_batch_options(run, seeds, stepping, progress)
+    chunk_size = _chunk_size(run, size, chunk_size)
+    all_gains = {
+        k: np.broadcast_to(batched.get(k, v), (size,)).astype(float)
+        for k, v in law.gains().items()
+    }
+    seeds_all = _member_seeds(run, seeds_arr, size)
+    sol, wall, chunks = _solve_chunks(
+        run, all_gains, X0, V0, seeds_all, chunk_size, stepping, progress
+    )
+    stats = {
+        **run.stats((sol.num_steps, sol.num_accepted_steps, sol.num_rejected_steps), wall),
+        "stepping": stepping,
+        "chunk_size": chunk_size,
+        "chunks": chunks,
+        **({} if seeds_all is None else {"seeds": seeds_all.tolist()}),
+    }
+    for name in ("num_steps", "num_accepted_steps", "num_rejected_steps"):
+        stats.pop(name)  # (per member, in the result)
+    stats.update(_why_failed(run, sol, all_gains))
+    result = _failed_as_nan(pack(sol, run, graph, stats), all_gains, X0)
+    if not result.ok.all():
+        bad = ~result.ok
+        shown = dict(list(result.failures().items())[:5])
+        warnings.warn(
+            f"{int(bad.sum())} of {size} batch members did not reach t1 = {run.t1:g} (their "
+            f"numbers are NaN); e.g. {shown}. See SimulationResult.failures().",
+            NashseekWarning,
+            stacklevel=3,
+        )
+    return result
+
+
+def _check_batch_options(run: Run, seeds: Any, stepping: str, progress: Any) -> None:
+    """What a batch cannot run, refused before anything is compiled."""
     if isinstance(run.solver, IMEX):
         raise InputError(
             "solver='imex' runs single simulations (ns.simulate) of large networks; "
@@ -280,43 +319,15 @@ def simulate_batch(
         )
     if progress is not None and not isinstance(progress, bool):
         raise InputError(f"progress must be True, False or None, got {progress!r}")
-    chunk_size = _chunk_size(run, size, chunk_size)
-    all_gains = {
-        k: np.broadcast_to(batched.get(k, v), (size,)).astype(float)
-        for k, v in law.gains().items()
-    }
+
+
+def _member_seeds(run: Run, seeds: np.ndarray | None, size: int) -> np.ndarray | None:
+    """Every member's seed (int64): as given, or ``0, 1, ..., B-1``; None without noise."""
     if not run.noisy:
-        seeds_all = None
-    elif seeds_arr is None:
-        seeds_all = np.arange(size, dtype=np.int64)
-    else:
-        seeds_all = np.broadcast_to(seeds_arr, (size,))
-    sol, wall, chunks = _solve_chunks(
-        run, all_gains, X0, V0, seeds_all, chunk_size, stepping, progress
-    )
-    stats = {
-        **run.stats((sol.num_steps, sol.num_accepted_steps, sol.num_rejected_steps), wall),
-        "stepping": stepping,
-        "chunk_size": chunk_size,
-        "chunks": chunks,
-        **({} if seeds_all is None else {"seeds": seeds_all.tolist()}),
-    }
-    for name in ("num_steps", "num_accepted_steps", "num_rejected_steps"):
-        stats.pop(name)
-    reasons = _why_failed(run, sol, all_gains)
-    if reasons:
-        stats["failure_reasons"] = reasons
-    result = _failed_as_nan(pack(sol, run, graph, stats), all_gains, X0)
-    if not result.ok.all():
-        bad = ~result.ok
-        shown = dict(list(result.failures().items())[:5])
-        warnings.warn(
-            f"{int(bad.sum())} of {size} batch members did not reach t1 = {run.t1:g} (their "
-            f"numbers are NaN); e.g. {shown}. See SimulationResult.failures().",
-            NashseekWarning,
-            stacklevel=3,
-        )
-    return result
+        return None
+    if seeds is None:
+        return np.arange(size, dtype=np.int64)
+    return np.broadcast_to(seeds, (size,))
 
 
 def _initial_states(x0s: Any, v0s: Any, n: int | None, length: _BatchLength):
@@ -384,7 +395,7 @@ def _solve_chunks(run, all_gains, X0, V0, seeds_all, chunk_size, stepping, progr
 PROBED_FAILURES = 5
 
 
-def _why_failed(run: Run, sol: Any, gains: dict[str, np.ndarray]) -> dict[int, str]:
+def _why_failed(run: Run, sol: Any, gains: dict[str, np.ndarray]) -> dict[str, Any]:
     """For members that ran out of steps or failed: where the field is not finite (a NaN
     gradient names its player, as :func:`~nashseek.simulate` does) rather than stiffness."""
     outcome = np.asarray(sol.result)
@@ -396,7 +407,7 @@ def _why_failed(run: Run, sol: Any, gains: dict[str, np.ndarray]) -> dict[int, s
         bad = nonfinite_rhs(loop, float(sol.t_final[b]), state)
         if bad is not None:
             reasons[int(b)] = f"the right-hand side is not finite there: {bad}"
-    return reasons
+    return {"failure_reasons": reasons} if reasons else {}
 
 
 def _failed_as_nan(result: SimulationResult, gains: dict, X0: np.ndarray) -> SimulationResult:
