@@ -41,6 +41,7 @@ __all__ = [
     "check_times",
     "check_output_dir",
     "renamed",
+    "deprecated_method",
     "check_scalar_leaves",
     "ChoosesVariant",
 ]
@@ -284,6 +285,7 @@ def renamed(**old_to_new: str) -> Callable[[F], F]:
 
         @functools.wraps(fn)
         def wrapper(*args: Any, **kwargs: Any) -> Any:
+            used: list[tuple[str, str]] = []
             for old, new in old_to_new.items():
                 if old in kwargs:
                     if new in kwargs or new in positional[: len(args)]:
@@ -297,7 +299,16 @@ def renamed(**old_to_new: str) -> Callable[[F], F]:
                         stacklevel=2,
                     )
                     kwargs[new] = kwargs.pop(old)
-            return fn(*args, **kwargs)
+                    used.append((old, new))
+            try:
+                return fn(*args, **kwargs)
+            except InputError as err:
+                # a message about the new name names the old one the caller wrote too
+                named = [(o, n) for o, n in used if n in str(err) and o not in str(err)]
+                if not named:
+                    raise
+                given = ", ".join(f"given as {o}=, the old name of {n}=" for o, n in named)
+                raise InputError(f"{err} ({given})") from None
 
         return wrapper  # type: ignore[return-value]
 
@@ -337,3 +348,12 @@ class ChoosesVariant(type(eqx.Module)):  # type: ignore[misc]
         if variant is cls:
             return super().__call__(*args, **kwargs)
         return variant(*args, **kwargs)
+
+
+def deprecated_method(old: str, new: str) -> None:
+    """Warn that the method ``old`` is deprecated in favour of ``new`` (for one release)."""
+    warnings.warn(
+        f"{old} is deprecated: use {new} (the old name will be removed in nashseek 0.4)",
+        DeprecationWarning,
+        stacklevel=3,
+    )

@@ -46,7 +46,7 @@ import scipy.sparse.linalg as spla
 from jax.flatten_util import ravel_pytree
 from jaxtyping import Complex, Float
 
-from .._validation import check_choice, check_int, check_real
+from .._validation import check_choice, check_int, check_real, renamed
 from ..core.closed_loop import ClosedLoop, closed_loop
 from ..core.state import State
 from ..domain.equilibrium import nash_equilibrium
@@ -186,31 +186,33 @@ def block_eigenvalues(J: Float[np.ndarray, "d d"]) -> Complex[np.ndarray, " d"]:
     return np.concatenate(parts)
 
 
-def _rest_point(loop: ClosedLoop, at: Any) -> State:
-    if isinstance(at, State):
-        return at
-    if at is None:
+def _rest_point(loop: ClosedLoop, x_star: Any) -> State:
+    if isinstance(x_star, State):
+        return x_star
+    if x_star is None:
         x_star = nash_equilibrium(loop.game)
     else:
-        x_star = loop.game.check_action("at", at)
+        x_star = loop.game.check_action("x_star", x_star)
     return loop.equilibrium_state(x_star)
 
 
+@renamed(strategy="law", at="x_star")
 def linearize(
-    game: AbstractGame, strategy: SeekingLaw, graph: Graph | None = None, at: Any = None
+    game: AbstractGame, law: SeekingLaw, graph: Graph | None = None, x_star: Any = None
 ) -> Linearization:
     """Linearise the closed loop at its rest point.
 
     Parameters
     ----------
-    game, strategy, graph
+    game, law, graph
         As for :func:`nashseek.simulate`.
-    at
+    x_star
         The rest point: ``None`` (the Nash equilibrium, computed), an action
-        vector ``x*``, or a full :class:`~nashseek.laws.State`.
+        vector ``x*``, or a full :class:`~nashseek.State`. (Its old name ``at=``, and
+        ``strategy=`` for ``law``, work for one more release.)
     """
-    loop = closed_loop(game, strategy, graph)
-    rest = _rest_point(loop, at)
+    loop = closed_loop(game, law, graph)
+    rest = _rest_point(loop, x_star)
     return Linearization(loop=loop, at=rest, size=int(ravel_pytree(rest)[0].size))
 
 
@@ -235,12 +237,13 @@ def _has_structure(law: SeekingLaw) -> bool:
     return law.has_structured_spectrum
 
 
+@renamed(strategy="law", at="x_star")
 def eigenvalues(
     game: AbstractGame,
-    strategy: SeekingLaw,
+    law: SeekingLaw,
     graph: Graph | None = None,
     *,
-    at: Any = None,
+    x_star: Any = None,
     method: str = "auto",
     dense_limit: int = DENSE_LIMIT,
     k: int = 6,
@@ -250,34 +253,34 @@ def eigenvalues(
     All ``D`` eigenvalues for ``"structured"`` and ``"dense"``; the ``k``
     rightmost for ``"arnoldi"``. See the module docstring for the methods.
     """
-    return _spectrum(game, strategy, graph, at, method, dense_limit, k)[0]
+    return _spectrum(game, law, graph, x_star, method, dense_limit, k)[0]
 
 
-def _spectrum(game, strategy, graph, at, method, dense_limit, k):
+def _spectrum(game, law, graph, x_star, method, dense_limit, k):
     """``(eigenvalues, method used, what they came from)``: the eigenvalues of ``H``
     for the structured method, the error-coordinate Jacobian for the dense one."""
     method = check_choice("method", method, ("auto", "structured", "dense", "arnoldi"))
     dense_limit = check_int("dense_limit", dense_limit, minimum=1)
     k = check_int("k", k, minimum=1)
-    lin = linearize(game, strategy, graph, at)
+    lin = linearize(game, law, graph, x_star)
     if method == "auto":
-        if _has_structure(strategy):
+        if _has_structure(law):
             method = "structured"
         else:
             method = "dense" if lin.size <= dense_limit else "arnoldi"
     if method == "structured":
-        if not _has_structure(strategy):
+        if not _has_structure(law):
             raise InputError(
-                f"method='structured' covers the centralized laws only, not {strategy.kind}"
+                f"method='structured' covers the centralized laws only, not {law.kind}"
             )
         mus = np.linalg.eigvals(np.asarray(game.jacobian(jnp.asarray(lin.at.x))))
-        return structured_spectrum(strategy, mus, game.n), method, mus
+        return structured_spectrum(law, mus, game.n), method, mus
     if method == "dense":
         J = lin.matrix(coordinates="errors")
         if not np.all(np.isfinite(J)):
             raise PrecisionError(
                 "the closed-loop Jacobian has non-finite entries: the gains "
-                f"({', '.join(f'{k}={v:g}' for k, v in strategy.gains().items())}) overflow "
+                f"({', '.join(f'{k}={v:g}' for k, v in law.gains().items())}) overflow "
                 "double precision"
             )
         return block_eigenvalues(J), method, J
@@ -293,8 +296,9 @@ def _spectrum(game, strategy, graph, at, method, dense_limit, k):
     return np.asarray(vals), method, None
 
 
+@renamed(strategy="law", at="x_star")
 def spectral_abscissa(
-    game: AbstractGame, strategy: SeekingLaw, graph: Graph | None = None, **kwargs: Any
+    game: AbstractGame, law: SeekingLaw, graph: Graph | None = None, **kwargs: Any
 ) -> float:
     """``α = max Re λ(J)``: negative iff the rest point is exponentially stable.
 
@@ -310,12 +314,12 @@ def spectral_abscissa(
     PrecisionError
         If double precision cannot resolve ``α`` for these gains.
     """
-    vals, perturbed = _eigenvalues_with_rounding(game, strategy, graph, **kwargs)
+    vals, perturbed = _eigenvalues_with_rounding(game, law, graph, **kwargs)
     alpha = float(np.max(vals.real))
     if not np.isfinite(alpha):
         raise PrecisionError(
             f"the spectral abscissa is not finite ({alpha}): the gains "
-            f"({', '.join(f'{k}={v:g}' for k, v in strategy.gains().items())}) overflow "
+            f"({', '.join(f'{k}={v:g}' for k, v in law.gains().items())}) overflow "
             "double precision"
         )
     if perturbed is not None:
@@ -323,7 +327,7 @@ def spectral_abscissa(
         if moved > 0.25 * abs(alpha) or any(
             (np.max(p.real) >= 0) != (alpha >= 0) for p in perturbed
         ):
-            gains = ", ".join(f"{k}={v:g}" for k, v in strategy.gains().items())
+            gains = ", ".join(f"{k}={v:g}" for k, v in law.gains().items())
             raise PrecisionError(
                 f"the gains ({gains}) are beyond what double precision can resolve: the "
                 f"spectral abscissa is computed as {alpha:.4g}, but rounding at the level of "
@@ -335,18 +339,16 @@ def spectral_abscissa(
 
 
 def _eigenvalues_with_rounding(
-    game, strategy, graph=None, *, at=None, method="auto", dense_limit=DENSE_LIMIT, k=6
+    game, law, graph=None, *, x_star=None, method="auto", dense_limit=DENSE_LIMIT, k=6
 ):
     """The eigenvalues, and those of two rounding-level perturbations (or None)."""
-    vals, method, source = _spectrum(game, strategy, graph, at, method, dense_limit, k)
+    vals, method, source = _spectrum(game, law, graph, x_star, method, dense_limit, k)
     rng = np.random.default_rng(0)
     eps = 8 * np.finfo(float).eps
     if method == "structured":
         perturbed = []
         with np.errstate(over="ignore", invalid="ignore"):
-            polys = strategy.velocity_estimate.characteristic_polynomials(
-                float(strategy.k1), source, game.n
-            )
+            polys = law.velocity_estimate.characteristic_polynomials(float(law.k1), source, game.n)
             for _ in range(2):
                 noisy = [p * (1 + eps * rng.uniform(-1, 1, p.shape)) for p in polys]
                 perturbed.append(np.concatenate([polynomial_roots(p) for p in noisy]))
@@ -361,9 +363,10 @@ def _eigenvalues_with_rounding(
     return vals, None
 
 
+@renamed(strategy="law", at="x_star")
 def is_stable(
     game: AbstractGame,
-    strategy: SeekingLaw,
+    law: SeekingLaw,
     graph: Graph | None = None,
     *,
     tol: float = 1e-9,
@@ -371,17 +374,18 @@ def is_stable(
 ) -> bool:
     """Whether the rest point is (locally) exponentially stable: ``α < -tol``."""
     tol = check_real("tol", tol, minimum=0.0)
-    return spectral_abscissa(game, strategy, graph, **kwargs) < -tol
+    return spectral_abscissa(game, law, graph, **kwargs) < -tol
 
 
+@renamed(strategy="law", at="x_star")
 def convergence_rate(
-    game: AbstractGame, strategy: SeekingLaw, graph: Graph | None = None, **kwargs: Any
+    game: AbstractGame, law: SeekingLaw, graph: Graph | None = None, **kwargs: Any
 ) -> float:
     """The asymptotic exponential rate ``-α``: ``‖x(t) - x*‖ ~ e^{-rate·t}``.
 
     Negative when the rest point is unstable.
     """
-    return -spectral_abscissa(game, strategy, graph, **kwargs)
+    return -spectral_abscissa(game, law, graph, **kwargs)
 
 
 @dataclass(frozen=True)
@@ -395,9 +399,10 @@ class Stiffness:
     reason: str
 
 
+@renamed(strategy="law", at="x_star")
 def stiffness(
     game: AbstractGame,
-    strategy: SeekingLaw,
+    law: SeekingLaw,
     graph: Graph | None = None,
     *,
     t1: float,
@@ -412,7 +417,7 @@ def stiffness(
     """
     t1 = check_real("t1", t1, positive=True)
     max_explicit_steps = check_real("max_explicit_steps", max_explicit_steps, positive=True)
-    lam = eigenvalues(game, strategy, graph, **kwargs)
+    lam = eigenvalues(game, law, graph, **kwargs)
     rho = float(np.max(np.abs(lam)))
     steps = rho * t1 / 3.5
     if steps > max_explicit_steps:

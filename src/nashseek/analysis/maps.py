@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from .._validation import check_int, check_mapping, check_range, check_real
+from .._validation import check_int, check_mapping, check_range, check_real, renamed
 from ..domain.equilibrium import nash_equilibrium
 from ..domain.game import AbstractGame
 from ..domain.graph import Graph
@@ -81,9 +81,10 @@ def _check_ties(tied: Any, base: Mapping[str, float], x: str, y: str, kind: str)
     return tied
 
 
+@renamed(kind="law")
 def stability_map(
     game: AbstractGame,
-    kind: str,
+    law: Any,
     graph: Graph | None = None,
     *,
     x: str | None = None,
@@ -102,8 +103,9 @@ def stability_map(
 
     Parameters
     ----------
-    game, kind, graph
-        The game, law kind and (distributed laws) graph.
+    game, law, graph
+        The game, the law (a law's name, its :class:`~nashseek.LawSpec` or the law;
+        its old name ``kind=`` works for one more release) and (distributed laws) graph.
     x, y
         The two gains to vary (default: the law's ``map_axes``).
     x_range, y_range
@@ -125,7 +127,7 @@ def stability_map(
         constants of a game whose pseudo-gradient is not affine (for the
         certified region).
     """
-    spec = law_spec(kind)
+    spec = law_spec(law, name="law")
     kind = spec.name
     base = spec.gains(gains, name="gains")
     dx, dy = spec.map_axes

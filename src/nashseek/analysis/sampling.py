@@ -23,7 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.flatten_util import ravel_pytree
 
-from .._validation import check_real
+from .._validation import check_real, renamed
 from ..core.closed_loop import closed_loop
 from ..core.sampled import period_map
 from ..domain.equilibrium import nash_equilibrium
@@ -89,12 +89,13 @@ def period_spectral_radius(loop, at, dt: float) -> float:
     return float(np.max(np.abs(np.linalg.eigvals(M))))
 
 
+@renamed(strategy="law", at="x_star")
 def max_sample_period(
     game: AbstractGame,
-    strategy: SeekingLaw,
+    law: SeekingLaw,
     graph: Graph | None = None,
     *,
-    at: Any = None,
+    x_star: Any = None,
     shortest: float = 1e-4,
     longest: float = 10.0,
     rtol: float = 1e-6,
@@ -103,10 +104,11 @@ def max_sample_period(
 
     Parameters
     ----------
-    game, strategy, graph
+    game, law, graph
         As for :func:`nashseek.simulate` (a fixed graph).
-    at
-        The equilibrium ``x*`` (computed if not given).
+    x_star
+        The equilibrium ``x*`` (computed if not given; its old name ``at=`` works for
+        one more release).
     shortest, longest
         The scanned range of periods. If the loop is unstable already at
         ``shortest`` (the continuous loop is unstable), an error is raised; if
@@ -127,9 +129,9 @@ def max_sample_period(
             "GraphSchedule switches between several; analyse each of its graphs "
             "(max_sample_period(..., graph=g) for g in schedule.graphs) or simulate the schedule"
         )
-    loop = closed_loop(game, strategy, graph)
-    check_sampled_form(strategy)
-    x_star = nash_equilibrium(game) if at is None else game.check_action("at", at)
+    loop = closed_loop(game, law, graph)
+    check_sampled_form(law)
+    x_star = nash_equilibrium(game) if x_star is None else game.check_action("x_star", x_star)
     rest = loop.equilibrium_state(x_star)
     exact = as_quadratic(game) is not None
     grid = np.geomspace(shortest, longest, 60)

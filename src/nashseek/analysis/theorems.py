@@ -32,7 +32,8 @@ from typing import Any
 import numpy as np
 import scipy.sparse.linalg
 
-from .._validation import check_real
+from .._validation import check_real, renamed
+from .._validation import deprecated_method as _deprecated_method
 from ..domain.game import AbstractGame
 from ..domain.graph import Graph
 from ..errors import GraphError, InputError, PrecisionError
@@ -109,30 +110,34 @@ class TheoremGains:
     epsilons: dict[str, float]
     bounds: dict[str, float]
 
-    def strategy(self) -> SeekingLaw:
+    def law(self) -> SeekingLaw:
+        """The law with these gains."""
         return LAWS[self.kind](**self.gains)
+
+    def strategy(self) -> SeekingLaw:
+        """Deprecated: :meth:`law`."""
+        _deprecated_method("TheoremGains.strategy()", "law()")
+        return self.law()
 
 
 def _json_float(v: float) -> float | str:
     return v if math.isfinite(v) else ("inf" if v > 0 else "-inf")
 
 
-def _theorem_of(strategy: Any) -> tuple[LawSpec, Theorem]:
-    if not isinstance(strategy, SeekingLaw | LawSpec | str):
+def _theorem_of(law: Any) -> tuple[LawSpec, Theorem]:
+    if not isinstance(law, SeekingLaw | LawSpec | str):
+        raise InputError(f"law must be a seeking law or a law kind, got {type(law).__name__}")
+    if isinstance(law, SeekingLaw) and law.spec is None:
         raise InputError(
-            f"strategy must be a seeking law or a law kind, got {type(strategy).__name__}"
-        )
-    if isinstance(strategy, SeekingLaw) and strategy.spec is None:
-        raise InputError(
-            f"no theorem of the paper covers the custom law {strategy.kind!r}; the theorems "
+            f"no theorem of the paper covers the custom law {law.kind!r}; the theorems "
             f"cover {sorted(THEOREMS)} (Theorems 1-4)"
         )
-    if isinstance(strategy, str) and strategy not in LAWS:
+    if isinstance(law, str) and law not in LAWS:
         raise InputError(
-            f"no theorem of the paper covers the law kind {strategy!r}; the theorems cover "
+            f"no theorem of the paper covers the law kind {law!r}; the theorems cover "
             f"{sorted(THEOREMS)} (Theorems 1-4)"
         )
-    spec = law_spec(strategy, name="strategy")
+    spec = law_spec(law, name="law")
     if spec.theorem is None:
         raise InputError(
             f"no theorem of the paper covers the law kind {spec.name!r}; the theorems cover "
@@ -187,9 +192,10 @@ def graph_lambda(graph: Graph | None, game: AbstractGame, kind: str) -> float:
     return leader_follower_lambda(graph, game)
 
 
+@renamed(strategy="law")
 def theorem_conditions(
     game: AbstractGame,
-    strategy: SeekingLaw,
+    law: SeekingLaw,
     graph: Graph | None = None,
     *,
     constants: GameConstants | None = None,
@@ -205,7 +211,7 @@ def theorem_conditions(
     ----------
     game
         The game.
-    strategy
+    law
         The seeking law whose gains are checked.
     graph
         Communication graph (distributed laws).
@@ -222,19 +228,19 @@ def theorem_conditions(
         variant the theorem does not cover (``self_estimate="measured"``) it is
         False and ``reasons`` says why.
     """
-    spec, theorem = _theorem_of(strategy)
-    if not isinstance(strategy, SeekingLaw):
-        raise InputError("strategy must be a seeking law with gains, e.g. ns.observer_based(...)")
+    spec, theorem = _theorem_of(law)
+    if not isinstance(law, SeekingLaw):
+        raise InputError("law must be a seeking law with gains, e.g. ns.observer_based(...)")
     K = _constants(constants, game, box)
     lam = graph_lambda(graph, game, spec.name) if spec.requires_graph else None
-    gains = strategy.gains()
+    gains = law.gains()
     # float64 arithmetic: a bound beyond the range of doubles is inf (no gain
     # exceeds it), not an OverflowError
     with np.errstate(over="ignore", invalid="ignore"):
         bounds, reasons = theorem.bounds(K, lam, {k: np.float64(v) for k, v in gains.items()})
     bounds = {k: float(v) for k, v in bounds.items()}
     reasons = list(reasons)
-    if getattr(strategy.gradient_info, "self_estimate", "consensus") != "consensus":
+    if getattr(law.gradient_info, "self_estimate", "consensus") != "consensus":
         reasons.append(
             f"{theorem.name} covers the consensus law (dd3) with a_ii = 0 "
             "(self_estimate='consensus'); the self_estimate='measured' variant is not covered"
@@ -262,9 +268,10 @@ def theorem_conditions(
     )
 
 
+@renamed(kind="law")
 def theorem_gains(
     game: AbstractGame,
-    kind: str,
+    law: Any,
     graph: Graph | None = None,
     *,
     margin: float = 1.1,
@@ -272,7 +279,8 @@ def theorem_gains(
     constants: GameConstants | None = None,
     box: Any = None,
 ) -> TheoremGains:
-    """One gain set that satisfies the theorem for ``kind``, with its ``ε``.
+    """One gain set that satisfies the theorem for ``law`` (a law's name, its spec, or the
+    law; its old name ``kind=`` works for one more release), with its ``ε``.
 
     Each gain is ``margin`` times its binding bound (taken in the order the
     paper's tuning rules fix them: ``k1``, then ``k2``, then the consensus
@@ -296,7 +304,7 @@ def theorem_gains(
     GraphError
         If a distributed law's graph is missing or disconnected.
     """
-    spec, theorem = _theorem_of(kind)
+    spec, theorem = _theorem_of(law)
     margin = check_real("margin", margin)
     if not margin > 1:
         raise InputError(f"margin must be greater than 1, got {margin!r}")

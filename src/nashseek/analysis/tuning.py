@@ -9,7 +9,8 @@ from typing import Any
 import numpy as np
 import scipy.optimize
 
-from .._validation import check_int, check_mapping, check_range
+from .._validation import check_int, check_mapping, check_range, renamed
+from .._validation import deprecated_method as _deprecated_method
 from ..domain.equilibrium import nash_equilibrium
 from ..domain.game import AbstractGame
 from ..domain.graph import Graph
@@ -53,8 +54,14 @@ class TuneResult:
     def start_rate(self) -> float:
         return -self.start_abscissa
 
-    def strategy(self) -> SeekingLaw:
+    def law(self) -> SeekingLaw:
+        """The tuned law."""
         return law_spec(self.kind)(**self.gains)
+
+    def strategy(self) -> SeekingLaw:
+        """Deprecated: :meth:`law`."""
+        _deprecated_method("Tuning.strategy()", "law()")
+        return self.law()
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -70,9 +77,10 @@ class TuneResult:
         }
 
 
+@renamed(kind="law")
 def tune(
     game: AbstractGame,
-    kind: str,
+    law: Any,
     graph: Graph | None = None,
     *,
     bounds: Mapping[str, tuple[float, float]] | None = None,
@@ -93,9 +101,10 @@ def tune(
     ----------
     game
         The game.
-    kind
-        ``"observer"``, ``"filter"``, ``"distributed_observer"``,
-        ``"distributed_filter"`` or ``"velocity_feedback"``.
+    law
+        A named law (``"observer"``, ``"filter"``, ``"distributed_observer"``,
+        ``"distributed_filter"``, ``"velocity_feedback"``), its spec or the law itself
+        (its old name ``kind=`` works for one more release).
     graph
         Communication graph (distributed laws).
     bounds
@@ -111,7 +120,7 @@ def tune(
     x_star
         The Nash equilibrium, if already known.
     """
-    spec = law_spec(kind)
+    spec = law_spec(law, name="law")
     kind = spec.name
     start_g = spec.gains(start, name="start")
     names = sorted(start_g)

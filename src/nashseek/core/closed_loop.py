@@ -24,7 +24,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._validation import is_traced
+from .._validation import is_traced, renamed
 from ..domain.game import AbstractGame
 from ..domain.graph import Graph
 from ..domain.topology import AbstractTopology, GraphOperator
@@ -389,9 +389,10 @@ def _check_schedule(schedule: GraphSchedule, n_players: int, horizon: Any) -> No
         )
 
 
+@renamed(strategy="law")
 def closed_loop(
     game: AbstractGame,
-    strategy: SeekingLaw,
+    law: SeekingLaw,
     graph: Graph | GraphSchedule | None = None,
     *,
     measurement: AbstractMeasurement | None = None,
@@ -404,7 +405,7 @@ def closed_loop(
     ----------
     game
         The game (any :class:`~nashseek.AbstractGame`).
-    strategy
+    law
         The seeking law.
     graph
         The communication graph, or a :class:`~nashseek.GraphSchedule` of graphs
@@ -427,12 +428,12 @@ def closed_loop(
             "game must be a nashseek game (ns.Game, ns.QuadraticGame or a subclass of "
             f"ns.AbstractGame), got {type(game).__name__}"
         )
-    if not isinstance(strategy, SeekingLaw):
+    if not isinstance(law, SeekingLaw):
         raise InputError(
-            "strategy must be a seeking law such as ns.observer_based(k1=..., k2=..., k3=...), "
-            f"got {type(strategy).__name__}"
+            "law must be a seeking law such as ns.observer_based(k1=..., k2=..., k3=...) (the "
+            f"argument was named strategy before 0.3), got {type(law).__name__}"
         )
-    for name, value in strategy.gains().items():
+    for name, value in law.gains().items():
         shape = np.shape(value)
         if shape != ():
             raise InputError(
@@ -443,12 +444,12 @@ def closed_loop(
     measurement = _model("measurement", measurement, AbstractMeasurement, ExactMeasurement)
     actuator = _model("actuator", actuator, AbstractActuator, IdealActuator)
     actuator.check()
-    measurement = measurement.resolve(game, strategy, actuator)
+    measurement = measurement.resolve(game, law, actuator)
     op: AbstractTopology | None = None
-    if strategy.requires_graph:
+    if law.requires_graph:
         if graph is None:
             raise GraphError(
-                f"the {strategy.kind} law is distributed and needs a communication graph: "
+                f"the {law.kind} law is distributed and needs a communication graph: "
                 "pass graph=ns.Graph.from_edges(...)"
             )
         if isinstance(graph, GraphSchedule):
@@ -459,10 +460,10 @@ def closed_loop(
             raise GraphError(
                 f"graph must be a nashseek Graph or GraphSchedule, got {type(graph).__name__}"
             )
-        if game.n_players == 1 and not strategy.gradient_info.anchors_own_estimate:
+        if game.n_players == 1 and not law.gradient_info.anchors_own_estimate:
             # with a_ii = 0, L ⊗ I + A_0 = 0 for one player: z never tracks x
             raise GraphError(
-                f"the {strategy.kind} law's {type(strategy.gradient_info).__name__} never "
+                f"the {law.kind} law's {type(law.gradient_info).__name__} never "
                 "anchors a player's estimate of its own action (self_estimate='consensus'), "
                 "so it needs at least two players: with a single player a_11 = 0, so "
                 "L ⊗ I + A_0 = 0 and the estimate z never follows x; use "
@@ -477,7 +478,7 @@ def closed_loop(
         raise GraphError(f"graph must be a nashseek Graph, got {type(graph).__name__}")
     return ClosedLoop(
         game=game,
-        law=strategy,
+        law=law,
         graph=op,
         measurement=measurement,
         actuator=actuator,

@@ -223,7 +223,7 @@ def run(
         say(f"{kind}: theorem check and certified gains")
         check = theorem_conditions(game, default, G, constants=K)
         cert = theorem_gains(game, kind, G, constants=K)
-        cert_law = cert.strategy()
+        cert_law = cert.law()
         a_default = spectral_abscissa(game, default, G)
         a_cert = spectral_abscissa(game, cert_law, G)
         say(f"{kind}: tuning (seed {seed})")
@@ -245,7 +245,7 @@ def run(
         sims, solvers = {}, {}
         for label, law in (
             ("default", default),
-            ("tuned", tuned.strategy()),
+            ("tuned", tuned.law()),
             ("certified", cert_law),
         ):
             sims[label], solvers[label] = _simulate_gains(game, law, G, x0, t1, ts)
@@ -289,7 +289,7 @@ def _convergence(report: AnalysisReport):
     for ax, (kind, la) in zip(axes, report.laws.items(), strict=True):
         curves, styles = {}, {}
         for label, res in la.simulations.items():
-            gains = ", ".join(f"{k}={v:.3g}" for k, v in res.strategy.gains().items())
+            gains = ", ".join(f"{k}={v:.3g}" for k, v in res.law.gains().items())
             name = f"{label}: {gains}"
             curves[name] = (res.t, res.distance_to(report.x_star))
             styles[name] = {"ls": _STYLES[label], "lw": 1.6}

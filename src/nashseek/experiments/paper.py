@@ -109,7 +109,7 @@ class PaperExample(Report):
         runs = {}
         for name, res in self.results.items():
             runs[name] = {
-                "gains": res.strategy.gains(),
+                "gains": res.law.gains(),
                 "t1": float(res.t[-1]),
                 "final_x": res.final_x.tolist(),
                 "final_v": res.final_v.tolist(),
@@ -157,9 +157,9 @@ class PaperExample(Report):
         )
         lines = [head, "-" * len(head)]
         for name, res in self.results.items():
-            gains = ", ".join(f"{k}={v:g}" for k, v in res.strategy.gains().items())
+            gains = ", ".join(f"{k}={v:g}" for k, v in res.law.gains().items())
             lines.append(
-                f"{name:<22} {res.strategy.equations:<12} "
+                f"{name:<22} {res.law.equations:<12} "
                 f"{np.linalg.norm(res.final_x - self.x_star):>10.2e} "
                 f"{np.linalg.norm(res.final_x - paper):>13.2e} "
                 f"{np.linalg.norm(res.final_v):>10.2e}  {gains}"

@@ -216,4 +216,7 @@ def law_spec(kind: Any, *, name: str = "kind") -> LawSpec:
             f"{name} is a custom composition with no law description; pass one of the named "
             f"laws {sorted(LAWS)}"
         )
-    raise InputError(f"{name} must be one of {sorted(LAWS)}, got {kind!r}")
+    raise InputError(
+        f"{name} must be one of {sorted(LAWS)} (a named law or its name, the law's kind), "
+        f"got {kind!r}"
+    )

@@ -105,7 +105,7 @@ def plot_trajectories(
     ax.set_xlim(result.t[0], result.t[-1])
     ax.grid(True, alpha=0.3)
     if title is None:
-        title = result.strategy.title
+        title = result.law.title
     if title:
         ax.set_title(title)
     if legend is None:
@@ -143,7 +143,7 @@ def plot_distance(
 ) -> tuple[Figure, Axes]:
     """Semi-log plot of ``‖x(t) - x*‖`` for one run, or several keyed by label."""
     if isinstance(results, SimulationResult):
-        results = {label or results.strategy.kind: results}
+        results = {label or results.law.name: results}
     curves = {name: (res.t, res.distance_to(x_star)) for name, res in results.items()}
     return plot_distances(curves, ax, title=title)
 

@@ -141,7 +141,7 @@ def plot_plane(
         ax.add_collection(_link_lines(_segments(at, edges), gid="links"))
     _plane_axes(ax)
     if title is None:
-        title = result.strategy.title
+        title = result.law.title
     if title:
         ax.set_title(title)
     _plane_legend(ax, colors, star=star is not None, links=drawn)
@@ -237,7 +237,7 @@ def animate(
               for i, c in enumerate(colors)]  # fmt: skip
     _fixed_limits(ax, pos, star)
     _plane_axes(ax, adjustable="box")
-    title = result.strategy.title
+    title = result.law.title
     if title:
         ax.set_title(title)
     _plane_legend(ax, colors, star=star is not None, links=len(edges) > 0, end="now")
