@@ -84,10 +84,14 @@ def save_report(report: Report, out_dir: str | os.PathLike, *, dpi: int = 200) -
 def _write(report: Report, out: Path, dpi: int, written: list[Path]) -> None:
     """Every file of ``report`` into the directory ``out``; each path is added to ``written``."""
     for stem, fig in report.figures().items():
-        for ext in FIGURE_FORMATS:
+        for k, ext in enumerate(FIGURE_FORMATS):
             path = out / f"{stem}.{ext}"
             fig.savefig(path, dpi=dpi)
             written.append(path)
+            if k == 0:
+                # the layout is laid out once, by the first format; the others reuse it
+                # (constrained layout measures every text again at each save: half the time)
+                fig.set_layout_engine("none")
     for name, payload in report.data().items():
         path = out / name
         _write_file(path, payload)
