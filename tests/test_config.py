@@ -331,8 +331,9 @@ BAD = {
         edit('"nashseek.games:Cournot"', '"nashseek.games:PAPER_X0"'),
         "game.factory: 'nashseek.games:PAPER_X0' is not callable",
     ),
-    "not a game": (
-        edit('"nashseek.games:Cournot"', '"builtins:dict"'),
+    "not a game": (  # (builtins is trusted by the file: a factory runs as code)
+        edit('"nashseek.games:Cournot"', '"builtins:dict"')
+        + '\n[trust]\nfactories = ["builtins"]\n',
         "game.factory: builtins:dict returned a dict, not a nashseek game",
     ),
     "bad args": (edit("a = 20.0,", "e = 1.0, a = 20.0,"), "game.args"),

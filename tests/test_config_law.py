@@ -24,6 +24,7 @@ import pytest
 import nashseek as ns
 from nashseek import cli
 from nashseek.experiments import config
+from nashseek.experiments.config.trust import loaded_module
 
 LAW_MODULE = """
 from typing import ClassVar
@@ -100,6 +101,10 @@ def module(tmp_path, monkeypatch):
     (tmp_path / f"{name}.py").write_text(LAW_MODULE)
 
     def imported():
+        # the module nashseek loaded from its file (under a name of its own), else imported
+        loaded = loaded_module(tmp_path / f"{name}.py")
+        if loaded is not None:
+            return loaded
         monkeypatch.syspath_prepend(str(tmp_path))
         return importlib.import_module(name)
 
@@ -309,14 +314,15 @@ def test_a_dask_worker_finds_the_users_module(tmp_path, module, monkeypatch):
     path = write(tmp_path, f'factory = "{name}:make"', '\n[sweep]\n"law.gains.a" = [10.0, 20.0]\n')
     exp = config.load(path)
     plan = config.plan_for(exp)
-    sys.modules.pop(name)
+    sys.modules.pop(imported().__name__)  # (a fresh worker has not loaded it)
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
     monkeypatch.chdir(elsewhere)
     items = [(i, p.params, p.config.to_dict()) for i, p in enumerate(plan.points)]
     from nashseek.experiments.config import runner
 
-    rows = runner._run_on_worker(exp.to_dict(), items, str(plan.base_dir), plan.batched)
+    where = (str(plan.base_dir), plan.trust, "token")
+    rows = runner._run_on_worker(exp.to_dict(), items, where, plan.batched)
     user = imported()
     for (index, _, x, _, status), a in zip(rows, [10.0, 20.0], strict=True):
         assert status == "ok" and rows[index][0] == index

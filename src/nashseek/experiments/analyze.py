@@ -271,12 +271,14 @@ def run(
     return AnalysisReport(x_star=x_star, graph=graph, constants=constants, laws=laws, t1=t1)
 
 
-def save(report: AnalysisReport, out_dir: str | os.PathLike, *, dpi: int = 200) -> list[Path]:
+def save(
+    report: AnalysisReport, out_dir: str | os.PathLike, *, dpi: int = 200, force: bool = False
+) -> list[Path]:
     """Write ``analysis.json``, the stability maps and the convergence figure (all
     together or not at all: :func:`~nashseek.experiments.report.save_report`)."""
     if not isinstance(report, AnalysisReport):
         raise InputError(f"report must be an AnalysisReport, got {type(report).__name__}")
-    return save_report(report, out_dir, dpi=dpi)
+    return save_report(report, out_dir, dpi=dpi, force=force)
 
 
 #: The line style of each simulated gain set in the convergence figure.

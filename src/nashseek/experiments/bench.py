@@ -444,9 +444,11 @@ def run(
     )
 
 
-def save(report: BenchReport, out_dir: str | os.PathLike, *, dpi: int = 150) -> list[Path]:
+def save(
+    report: BenchReport, out_dir: str | os.PathLike, *, dpi: int = 150, force: bool = False
+) -> list[Path]:
     """Write ``bench.json`` and the scaling plot (PNG and PDF), all together or not at
     all (:func:`~nashseek.experiments.report.save_report`)."""
     if not isinstance(report, BenchReport):
         raise InputError(f"report must be a BenchReport, got {type(report).__name__}")
-    return save_report(report, out_dir, dpi=dpi)
+    return save_report(report, out_dir, dpi=dpi, force=force)

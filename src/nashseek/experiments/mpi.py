@@ -18,6 +18,7 @@ experiment (to rounding, 1e-12), for every ``R``.
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -28,6 +29,7 @@ from ..errors import InputError, NashseekError
 from ..runtime.mpi import FAULT_ENV, MPIJob, check_ranks, partition
 from ..runtime.mpi import run as run_ranks
 from . import config
+from ._files import check_out_dir
 
 __all__ = ["load_job", "run", "MPIRun", "partition", "FAULT_ENV"]
 
@@ -41,11 +43,13 @@ class MPIRun:
     diverged: bool
 
 
-def load_job(source: str, size: int, *, timeout: float = 30.0) -> tuple[MPIJob, Any]:
+def load_job(
+    source: str, size: int, *, timeout: float = 30.0, trust: Sequence[str] = ()
+) -> tuple[MPIJob, Any]:
     """Every check of an MPI run of the experiment file ``source`` on ``size`` ranks: the
-    file, ``sample_period``, no sweep, at most one rank per player. Returns the job and the
-    plan it came from."""
-    experiment = config.load(source)
+    file (its factories trusted as ``config.load(trust=)`` says), ``sample_period``, no
+    sweep, at most one rank per player. Returns the job and the plan it came from."""
+    experiment = config.load(source, trust=trust)
     if experiment.sweep:
         raise InputError(
             f"{source}: sweep: --runtime mpi runs one experiment, not a sweep; remove "
@@ -78,18 +82,28 @@ def load_job(source: str, size: int, *, timeout: float = 30.0) -> tuple[MPIJob, 
 
 
 def run(
-    source: str | os.PathLike, *, out: Path, timeout: float, dpi: int, on_start: Any = None
+    source: str | os.PathLike,
+    *,
+    out: Path,
+    timeout: float,
+    dpi: int,
+    on_start: Any = None,
+    trust: Sequence[str] = (),
+    force: bool = False,
 ) -> tuple[int, str | None, MPIRun | None]:
     """Run the experiment file on this MPI rank: ``(status, message, what rank 0 wrote)``.
 
-    ``on_start(job)`` is called on rank 0 once every rank has loaded the file. The message
-    is the one line to print (bad input, on the lowest rank that found it).
+    ``on_start(job)`` is called on rank 0 once every rank has loaded the file (each rank
+    calls the file's factories once). The message is the one line to print (bad input, on
+    the lowest rank that found it). ``trust`` is ``config.load``'s, ``force``
+    ``config.save``'s (which never writes into the directory of the file itself).
     """
     source = os.fspath(source)
     loaded: dict[str, Any] = {}
 
     def load(size: int) -> MPIJob:
-        job, plan = load_job(source, size, timeout=timeout)
+        check_out_dir(out, force=force, keep=[source])  # before any work (rank 0 writes)
+        job, plan = load_job(source, size, timeout=timeout, trust=trust)
         loaded.update(job=job, plan=plan)
         return job
 
@@ -100,10 +114,12 @@ def run(
     outcome = run_ranks(load, timeout=timeout, on_start=started)
     if outcome.status != 0 or outcome.result is None:
         return outcome.status, outcome.error, None
-    return 0, None, _save(loaded["plan"], loaded["job"], outcome.result, out, dpi)
+    saved = _save(loaded["plan"], loaded["job"], outcome.result, out, dpi, force=force,
+                  keep=[source])  # fmt: skip
+    return 0, None, saved
 
 
-def _save(plan: Any, job: MPIJob, mpi: Any, out: Path, dpi: int) -> MPIRun:
+def _save(plan: Any, job: MPIJob, mpi: Any, out: Path, dpi: int, **save_options: Any) -> MPIRun:
     """Rank 0: the run's record, the experiment's result and its files."""
     experiment = plan.experiment
     cfg = experiment.run
@@ -136,8 +152,9 @@ def _save(plan: Any, job: MPIJob, mpi: Any, out: Path, dpi: int) -> MPIRun:
             "player needs every action), so each period is an allgather of x: every rank "
             "sent its players' actions to every other rank"
         )
+    record.gains = {k: float(v) for k, v in plan.points[0].law.gains().items()}
     result = config.ExperimentResult(
         experiment, [record], x_star, mpi.runtime["wall_s"], "mpi", notes, False, mpi.runtime
     )
-    written = config.save(result, out, dpi=dpi)
+    written = config.save(result, out, dpi=dpi, **save_options)
     return MPIRun(result, written, mpi.diverged_at is not None)

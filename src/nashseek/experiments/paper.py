@@ -45,18 +45,20 @@ from ..plotting import (
     plot_positions,
     plot_velocities,
 )
-from .report import Report, save_report
+from .report import MAX_DPI, MIN_DPI, Report, save_report
 
 __all__ = [
     "DEFAULT_GAINS",
     "DEFAULT_T1",
     "LAW_NAMES",
+    "MAX_SAVED_TIMES",
     "PAPER_NASH_EQUILIBRIUM",
     "PaperExample",
     "default_graph",
     "default_laws",
     "run",
     "save",
+    "saved_times",
 ]
 
 #: The Nash equilibrium as printed in the paper (3 decimals, for comparison only).
@@ -75,6 +77,22 @@ DEFAULT_T1 = 10.0
 
 #: Sampling step of the recorded trajectories (and of the CSV rows).
 DEFAULT_DT = 0.01
+
+#: Most recorded times per law (``t1 / dt + 1``): 10^6 times, 80 MB of ``x`` and ``v`` per
+#: law, at most ``t1 = 10^4`` at the default ``dt``.
+MAX_SAVED_TIMES = 1_000_000
+
+
+def saved_times(t1: float, dt: float = DEFAULT_DT) -> np.ndarray:
+    """Every ``dt``, ending exactly at ``t1`` (at least the two end points); a horizon
+    that would save more than :data:`MAX_SAVED_TIMES` is refused, naming ``t1``."""
+    count = t1 / dt
+    if not count < MAX_SAVED_TIMES:  # (inf and overflow included)
+        raise InputError(
+            f"t1 = {t1:g} would record {count:.3g} times (one every dt = {dt:g}), more than "
+            f"{MAX_SAVED_TIMES}: use t1 <= {MAX_SAVED_TIMES * dt:g} (or a larger dt)"
+        )
+    return np.linspace(0.0, t1, max(2, int(np.ceil(count - 1e-9)) + 1))
 
 
 def default_graph() -> Graph:
@@ -206,9 +224,8 @@ def run(
     graph = default_graph() if graph is None else graph
     laws = default_laws(gains)
     x_star = nash_equilibrium(game)
+    ts = saved_times(t1, dt)
     x0 = np.asarray(PAPER_X0, dtype=float)
-    # every dt, ending exactly at t1 (at least the two end points)
-    ts = np.linspace(0.0, t1, max(2, int(np.ceil(t1 / dt - 1e-9)) + 1))
     results = {}
     for name, law in laws.items():
         res = simulate(game, law, x0, t1, graph=graph, ts=ts, **simulate_options)
@@ -224,7 +241,12 @@ ANIMATION_DPI = 100
 
 
 def save(
-    example: PaperExample, out_dir: str | os.PathLike, *, dpi: int = 200, animate: bool = False
+    example: PaperExample,
+    out_dir: str | os.PathLike,
+    *,
+    dpi: int = 200,
+    animate: bool = False,
+    force: bool = False,
 ) -> list[Path]:
     """Write figures (PNG and PDF), one CSV per law and ``summary.json``.
 
@@ -237,11 +259,11 @@ def save(
     """
     if not isinstance(example, PaperExample):
         raise InputError(f"example must be a PaperExample, got {type(example).__name__}")
-    dpi = check_int("dpi", dpi, minimum=1)
+    dpi = check_int("dpi", dpi, minimum=MIN_DPI, maximum=MAX_DPI)
     if not isinstance(animate, bool | np.bool_):
         raise InputError(f"animate must be True or False, got {animate!r}")
     report = _Animated(example, min(dpi, ANIMATION_DPI)) if animate else example
-    return save_report(report, out_dir, dpi=dpi)
+    return save_report(report, out_dir, dpi=dpi, force=force)
 
 
 class _Animated(Report):

@@ -16,7 +16,7 @@ from __future__ import annotations
 import abc
 import json
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -27,10 +27,16 @@ from ._files import output_directory
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-__all__ = ["FIGURE_FORMATS", "Report", "save_report"]
+__all__ = ["FIGURE_FORMATS", "MAX_DPI", "MIN_DPI", "Report", "save_report"]
 
 #: The formats every figure is written in.
 FIGURE_FORMATS = ("png", "pdf")
+
+#: The lowest resolution matplotlib can save the figures at: below it a small font is
+#: less than one pixel high and FreeType refuses it (``invalid ppem value`` at dpi 1-3).
+MIN_DPI = 10
+#: The highest: a figure of the default size is then about 8000 x 6000 pixels.
+MAX_DPI = 1200
 
 
 class Report(abc.ABC):
@@ -63,20 +69,30 @@ class Report(abc.ABC):
 Writer = Callable[[Path], Any]
 
 
-def save_report(report: Report, out_dir: str | os.PathLike, *, dpi: int = 200) -> list[Path]:
+def save_report(
+    report: Report,
+    out_dir: str | os.PathLike,
+    *,
+    dpi: int = 200,
+    force: bool = False,
+    keep: Iterable[str | os.PathLike] = (),
+) -> list[Path]:
     """Write ``report``'s figures (``STEM.png`` and ``STEM.pdf`` at ``dpi``) and data files.
 
     Every file is written into a temporary directory beside ``out_dir`` and moved
     into place only when all of them are written
     (:func:`~nashseek.experiments._files.output_directory`): an error leaves
-    ``out_dir`` as it was. Returns the paths written: the figures in the order of
-    :meth:`Report.figures`, then the data files in the order of :meth:`Report.data`.
+    ``out_dir`` as it was. ``out_dir`` must be new, empty or an earlier nashseek output
+    (whose files the new ones replace: its other files are removed), unless ``force``;
+    it must not hold a file of ``keep`` (the experiment file being run). Returns the
+    paths written: the figures in the order of :meth:`Report.figures`, then the data
+    files in the order of :meth:`Report.data`.
     """
     if not isinstance(report, Report):
         raise InputError(f"report must be an experiment report, got {type(report).__name__}")
-    dpi = check_int("dpi", dpi, minimum=1)
+    dpi = check_int("dpi", dpi, minimum=MIN_DPI, maximum=MAX_DPI)
     written: list[Path] = []
-    with output_directory(out_dir, written) as out:
+    with output_directory(out_dir, written, force=force, keep=keep) as out:
         _write(report, out, dpi, written)
     return written
 

@@ -365,9 +365,11 @@ def run(name: str, *, quick: bool = False, progress: Progress = _quiet) -> Study
     return STUDIES[name].compute(quick=quick, progress=progress)
 
 
-def save(report: StudyReport, out_dir: str | os.PathLike, *, dpi: int = 200) -> list[Path]:
+def save(
+    report: StudyReport, out_dir: str | os.PathLike, *, dpi: int = 200, force: bool = False
+) -> list[Path]:
     """Write the figures (PNG and PDF) and ``study.json``, all together or not at all
     (:func:`~nashseek.experiments.report.save_report`); returns the paths."""
     if not isinstance(report, StudyReport):
         raise InputError(f"report must be a StudyReport, got {type(report).__name__}")
-    return save_report(report, out_dir, dpi=dpi)
+    return save_report(report, out_dir, dpi=dpi, force=force)

@@ -162,7 +162,7 @@ class MeasurementNoise(AbstractMeasurement, metaclass=ChoosesVariant):
             )
         self.sigma_x = _intensity("sigma_x", sigma_x)
         self.sigma_v = _intensity("sigma_v", sigma_v)
-        self.tau = check_gain("tau", tau)
+        self.tau = _correlation_time(tau)
 
     @property
     def noise_kind(self) -> str:
@@ -277,6 +277,19 @@ _NOISES: dict[str, type[MeasurementNoise]] = {
     "white": WhiteNoise,
     "coloured": ColouredNoise,
 }
+
+
+def _correlation_time(value: Any) -> Any:
+    """``tau``: one positive number (a list of them is refused here, naming ``tau``)."""
+    if is_traced(value):
+        return value
+    tau = check_gain("tau", value)
+    if tau.ndim != 0:
+        raise InputError(
+            f"tau must be one positive number (the correlation time of every channel), got "
+            f"an array of shape {tuple(tau.shape)}"
+        )
+    return tau
 
 
 def _intensity(name: str, value: Any) -> Any:

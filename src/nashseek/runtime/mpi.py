@@ -173,16 +173,28 @@ def run(
     period_k = [-1]  # the period this rank is in (-1: starting)
     if rank == 0 and on_start is not None:
         on_start(replace(job, info={**job.info, "ranks": size}))
+    this: _Rank | None = None
     try:
-        result = _Rank(job, MPI, world, rank, size).run(start, period_k)
+        this = _Rank(job, MPI, world, rank, size)
+        result = this.run(start, period_k)
     except _Timeout as err:
         _abort(world, rank, f"{err} within --mpi-timeout {job.timeout:g} s (a rank failed or "
-               "stopped answering)")  # fmt: skip
+               f"stopped answering{_slow_hint(this, job)})")  # fmt: skip
     except Exception as err:  # a failure on this rank: name it, and stop every rank
         k = period_k[0]
         when = "while starting" if k < 0 else f"at period {k} (t = {k * job.period:.6g})"
         _abort(world, rank, f"failed {when}: {type(err).__name__}: {err}")
     return RankOutcome(rank, 0, None, result)
+
+
+def _slow_hint(this: _Rank | None, job: MPIJob) -> str:
+    """What to say of a timeout that healthy ranks could have caused: a period that takes
+    longer to compute than the timeout (measured on this rank, compilation excluded)."""
+    slowest = 0.0 if this is None else this.slowest
+    if slowest <= 0.0:
+        return "; or a period takes longer to compute than --mpi-timeout: raise it"
+    return (f"; or, if every rank is alive, a period takes longer to compute than the timeout: "
+            f"this rank's slowest took {slowest:.3g} s; raise --mpi-timeout above it")  # fmt: skip
 
 
 def _abort(world: Any, rank: int, message: str) -> None:
@@ -239,6 +251,7 @@ class _Rank:
         self.blocks = blocks
         self.send_sizes = layout.sizes(game, "send")
         self.recv_sizes = layout.sizes(game, "recv")
+        self.slowest = 0.0  # seconds of the slowest period computed (after the first)
 
     def pack(self, s: State) -> list[np.ndarray]:
         """What goes to each peer: the rows of the players it listens to, then their
@@ -327,7 +340,10 @@ class _Rank:
                             np.float64(period), bound, coords)  # fmt: skip
             if first_bad > n_periods and not bool(ok):
                 first_bad = k + 1
-            clocks[1] += time.perf_counter() - clock
+            spent = time.perf_counter() - clock
+            clocks[1] += spent
+            if k > 0:  # (the first compiles)
+                self.slowest = max(self.slowest, spent)
         period_k[0] = n_periods
         return self._collect(topo, X, V, first_bad, counts, clocks, time.perf_counter() - tick,
                              setup_s)  # fmt: skip

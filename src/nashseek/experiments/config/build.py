@@ -1,21 +1,18 @@
 """One run's objects, built from its configuration with every check done.
 
-The game and (optionally) the law come from factories, ``"module:callable"``
-imported with a directory at the front of ``sys.path`` (``path``, relative to the
-experiment file's directory, by default that directory itself); the graph from
-its kind; the closed loop is assembled as :func:`~nashseek.simulate` will, without
-solving anything. Every error is a :class:`~.messages.Bad` on its dotted key.
+The game and (optionally) the law come from factories, ``"module:callable"``, which
+run as code: nashseek's own, a module under the experiment file's directory
+(``path``, relative to it, by default that directory itself) or what the caller or the
+file trusts (:mod:`.trust`); the graph from its kind; the closed loop is assembled as
+:func:`~nashseek.simulate` will, without solving anything. Every error is a
+:class:`~.messages.Bad` on its dotted key.
 """
 
 from __future__ import annotations
 
-import contextlib
-import importlib
 import json
-import os
-import sys
-from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -31,8 +28,9 @@ from ...models.actuator import saturation
 from ...models.measurement import MeasurementNoise
 from .messages import Bad, options
 from .schema import Experiment, GameConfig, GraphConfig, LawConfig, RunConfig
+from .trust import Factory, Trust, call_factory
 
-__all__ = ["Point", "build_point", "factory_law"]
+__all__ = ["Context", "Point", "build_point", "factory_law"]
 
 Cache = dict[str, Any]
 
@@ -55,85 +53,21 @@ class Point:
 # -- factories -----------------------------------------------------------------
 
 
-@contextlib.contextmanager
-def _on_sys_path(directory: Path) -> Iterator[None]:
-    entry = str(directory)
-    sys.path.insert(0, entry)
-    try:
-        yield
-    finally:
-        with contextlib.suppress(ValueError):
-            sys.path.remove(entry)
+@dataclass
+class Context:
+    """What building a run needs beyond its configuration: the directory the factories'
+    ``path`` is relative to (the experiment file's), the trust of :mod:`.trust`, and the
+    cache of what was built (a factory is called once per distinct configuration)."""
+
+    base_dir: Path
+    trust: Trust = field(default_factory=Trust)
+    cache: Cache = field(default_factory=dict)
 
 
-def _found_in(module_name: str, directory: Path) -> bool:
-    """Whether the top-level package of ``module_name`` was imported from ``directory``."""
-    top = sys.modules.get(module_name.split(".")[0])
-    origin = getattr(top, "__file__", None)
-    if origin is None:
-        return False
-    origin = Path(origin).resolve()
-    here = directory.resolve()
-    return origin.parent == here or (origin.name == "__init__.py" and origin.parent.parent == here)
-
-
-def _import(factory: str, table: str, directory: Path, what: str) -> Callable[..., Any]:
-    """The callable ``factory`` names (``sys.path`` must hold ``directory``)."""
-    module_name, _, attr = factory.partition(":")
-    key = f"{table}.factory"
-    try:
-        obj: Any = importlib.import_module(module_name)
-    except ModuleNotFoundError as err:
-        raise Bad(
-            key,
-            f"cannot import {factory!r}: {err} (searched "
-            f"{os.fspath(directory)!r} and the installed packages)",
-        ) from None
-    except Exception as err:
-        raise Bad(
-            key, f"importing module {module_name!r} failed: {type(err).__name__}: {err}"
-        ) from None
-    for part in attr.split("."):
-        if not hasattr(obj, part):
-            raise Bad(
-                key,
-                f"{getattr(obj, '__name__', attr)!r} has no attribute {part!r} (from {factory!r})",
-            )
-        obj = getattr(obj, part)
-    if not callable(obj):
-        raise Bad(
-            key,
-            f"{factory!r} is not callable (it is a "
-            f"{type(obj).__name__}); name a function or class that returns {what}",
-        )
-    return obj
-
-
-def call_factory(
-    table: str, factory: str, args: dict[str, Any], path: str | None, base_dir: Path, what: str
-) -> tuple[Any, str | None]:
-    """What ``factory(**args)`` returns, and the directory its module came from (if it
-    was found there). ``table`` (``"game"``, ``"law"``) names the keys in errors;
-    ``what`` the object it must return, for the message of a value that is not callable."""
-    directory = base_dir if path is None else base_dir / path
-    module_name = factory.partition(":")[0]
-    with _on_sys_path(directory):
-        make = _import(factory, table, directory, what)
-        try:
-            obj = make(**args)
-        except (TypeError, ValueError) as err:
-            raise Bad(f"{table}.args", f"{factory}(**args) failed: {err}") from None
-        except Exception as err:
-            raise Bad(
-                f"{table}.factory", f"{factory}(**args) raised {type(err).__name__}: {err}"
-            ) from None
-    used = os.fspath(directory.resolve()) if _found_in(module_name, directory) else None
-    return obj, used
-
-
-def _build_game(config: GameConfig, base_dir: Path) -> tuple[AbstractGame, str | None]:
+def _build_game(config: GameConfig, ctx: Context) -> tuple[AbstractGame, str | None]:
     """The game from its factory, and the directory its module came from (if it was used)."""
-    game, used = call_factory("game", config.factory, config.args, config.path, base_dir, "a game")
+    call = Factory("game", config.factory, config.args, config.path)
+    game, used = call_factory(call, ctx.base_dir, ctx.trust, "a game")
     if not isinstance(game, AbstractGame):
         raise Bad(
             "game.factory",
@@ -143,18 +77,17 @@ def _build_game(config: GameConfig, base_dir: Path) -> tuple[AbstractGame, str |
     return game, used
 
 
-def factory_law(config: LawConfig, base_dir: Path, cache: Cache) -> tuple[SeekingLaw, str | None]:
+def factory_law(config: LawConfig, ctx: Context) -> tuple[SeekingLaw, str | None]:
     """The law from its factory (before ``gains``; built once per cache), and the directory
     its module came from."""
     key = ["law", config.model_dump(exclude={"gains"})]
-    return cached(cache, key, lambda: _factory_law(config, base_dir))
+    return cached(ctx.cache, key, lambda: _factory_law(config, ctx))
 
 
-def _factory_law(config: LawConfig, base_dir: Path) -> tuple[SeekingLaw, str | None]:
+def _factory_law(config: LawConfig, ctx: Context) -> tuple[SeekingLaw, str | None]:
     assert config.factory is not None  # (LawConfig has a factory where it has no name)
-    law, used = call_factory(
-        "law", config.factory, config.args or {}, config.path, base_dir, "a law"
-    )
+    call = Factory("law", config.factory, config.args or {}, config.path)
+    law, used = call_factory(call, ctx.base_dir, ctx.trust, "a law")
     if not isinstance(law, SeekingLaw):
         raise Bad(
             "law.factory",
@@ -181,10 +114,10 @@ def _unknown_gain(law: str, names: list[str], given: dict[str, Any]) -> None:
         )
 
 
-def _build_law(config: LawConfig, base_dir: Path, cache: Cache) -> tuple[SeekingLaw, str | None]:
+def _build_law(config: LawConfig, ctx: Context) -> tuple[SeekingLaw, str | None]:
     """The law with its gains, and the directory its factory's module came from."""
     if config.factory is not None:
-        law, used = factory_law(config, base_dir, cache)
+        law, used = factory_law(config, ctx)
         _unknown_gain(law.kind, sorted(law.gains()), config.gains)
         try:
             return (law.with_gains(**config.gains) if config.gains else law), used
@@ -310,15 +243,15 @@ def _run_key(text: str, point: Point) -> str:
 
 
 def build_point(
-    config: Experiment, params: dict[str, Any], base_dir: Path, cache: Cache
+    config: Experiment, params: dict[str, Any], ctx: Context
 ) -> tuple[Point, dict[str, str | None]]:
     """One run's objects, every check done; and the directories the game's and the law's
     factories came from (by table; None where not from ``base_dir`` or ``path``)."""
     game, game_dir = cached(
-        cache, ["game", config.game.model_dump()], lambda: _build_game(config.game, base_dir)
+        ctx.cache, ["game", config.game.model_dump()], lambda: _build_game(config.game, ctx)
     )
-    law, law_dir = _build_law(config.law, base_dir, cache)
-    graph = _graph_for(config, game, law, cache)
+    law, law_dir = _build_law(config.law, ctx)
+    graph = _graph_for(config, game, law, ctx.cache)
     run_cfg = config.run
     if run_cfg.x0 is None:
         raise Bad("run.x0", f"required key is missing (a list of {game.n} numbers or 'zeros')")

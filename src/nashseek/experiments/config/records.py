@@ -38,6 +38,8 @@ class RunRecord:
     x_star: np.ndarray | None
     tolerance: float
     result: SimulationResult | None = None
+    #: the gains of the run's law (every gain, by the law's names)
+    gains: dict[str, float] | None = None
 
     @property
     def ok(self) -> bool:
@@ -115,16 +117,38 @@ class ExperimentResult(Report):
             "jax": jax.__version__,
             "python": platform.python_version(),
             "created": self.created,
-            "config_sha256": hashlib.sha256(self.experiment.to_toml().encode()).hexdigest(),
+            "config_sha256": hashlib.sha256(self.config_text().encode()).hexdigest(),
         }
 
+    def config_text(self) -> str:
+        """``config.toml``: the resolved experiment; where the sweep changes the law (so
+        no one ``[law] gains`` holds every run's), a comment first gives each law's gains."""
+        text = self.experiment.to_toml()
+        sweep = self.experiment.sweep
+        law_keys = ("law.name", "law.factory", "law.path", "law.args")
+        if not any(k == s or k.startswith(s + ".") for k in sweep for s in law_keys):
+            return text
+        laws: dict[str, list[int]] = {}
+        for r in self.runs:
+            gains = ", ".join(f"{k} = {v:g}" for k, v in (r.gains or {}).items())
+            laws.setdefault(f"{r.params.get('law.name', self.experiment.law_kind)}: "
+                            f"{gains}", []).append(r.index)  # fmt: skip
+        lines = ["# The sweep changes the law; the gains of each run's law:"]
+        for law, runs in list(laws.items())[:20]:
+            shown = ", ".join(map(str, runs[:8])) + (", ..." if len(runs) > 8 else "")
+            lines.append(f"#   {law} (run{'s' if len(runs) > 1 else ''} {shown})")
+        if len(laws) > 20:
+            lines.append(f"#   ... and {len(laws) - 20} more (summary.json has every run's)")
+        return "\n".join(lines) + "\n\n" + text
+
     def summary(self) -> dict[str, Any]:
-        """The content of ``summary.json``."""
+        """The content of ``summary.json`` (each run's entry has the ``gains`` of its law)."""
         runs = []
         for r in self.runs:
             entry = {
                 "index": r.index,
                 "params": _jsonable(r.params),
+                "gains": r.gains,
                 "final_x": r.x[-1].tolist() if r.ok and r.x is not None else None,
                 "final_v": r.v[-1].tolist() if r.ok and r.v is not None else None,
                 "x_error": r.x_error,
@@ -171,7 +195,7 @@ class ExperimentResult(Report):
     def data(self) -> dict[str, Any]:
         """``config.toml`` (the resolved experiment), a CSV per run that is ok and
         ``summary.json``."""
-        files: dict[str, Any] = {"config.toml": self.experiment.to_toml()}
+        files: dict[str, Any] = {"config.toml": self.config_text()}
         for record in self.runs:
             if record.ok:
                 files[csv_name(record.index, len(self.runs))] = record.write_csv

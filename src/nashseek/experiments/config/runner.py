@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import time
+import uuid
 import warnings
 from collections.abc import Callable
 from pathlib import Path
@@ -15,10 +16,11 @@ from ...domain.equilibrium import nash_equilibrium
 from ...edge.batch import simulate_batch
 from ...edge.simulate import simulate
 from ...errors import InputError, NashseekError, NashseekWarning, NumericalError
-from .build import Point, build_point
+from .build import Context, Point, build_point
 from .plan import Plan, describe_run, plan_for
 from .records import ExperimentResult, RunRecord
 from .schema import Experiment
+from .trust import Trust
 
 __all__ = ["run"]
 
@@ -77,6 +79,8 @@ def run(
     else:
         records = _run_here(plan, ts, stars, say)
     wall = time.perf_counter() - start
+    for record, point in zip(records, plan.points, strict=True):
+        record.gains = {k: float(v) for k, v in point.law.gains().items()}
     varies_game = len(stars) > 1
     x_star = None if varies_game else next(iter(stars.values()))
     if varies_game:
@@ -113,14 +117,16 @@ def _run_on_cluster(plan: Plan, ts, stars, say: Progress, client, cluster) -> tu
     points = plan.points
     members = cluster.chunks(len(points), plan.batched, cluster.threads(client))
     resolved = plan.experiment.to_dict()
-    base_dir = os.fspath(plan.base_dir)
+    # where the factories are relative to, what they may run, and this run's token: a
+    # worker builds each distinct game and law once per run, not once per chunk
+    where = (os.fspath(plan.base_dir), plan.trust, uuid.uuid4().hex)
     cfg = plan.experiment.run
     records: list[Any] = [None] * len(points)
     failed_chunks: list[dict[str, Any]] = []
 
     def args_of(runs: list[int]) -> tuple[Any, ...]:
         items = [(i, points[i].params, points[i].config.to_dict()) for i in runs]
-        return resolved, items, base_dir, plan.batched
+        return resolved, items, where, plan.batched
 
     def on_done(k: int, done: int, rows: Any, error: str | None) -> None:
         runs = members[k]
@@ -152,17 +158,36 @@ def _run_on_cluster(plan: Plan, ts, stars, say: Progress, client, cluster) -> tu
     return records, runtime
 
 
-def _run_on_worker(resolved, items, base_dir, batched):
+#: On a worker: the building context of the latest runs (by token), so that the chunks of
+#: one run that a worker process gets call each distinct factory configuration once.
+_WORKER_CONTEXTS: dict[str, Context] = {}
+_WORKER_RUNS_KEPT = 4
+
+
+def _worker_context(base_dir: str, trust: Trust, token: str) -> Context:
+    ctx = _WORKER_CONTEXTS.get(token)
+    if ctx is None:
+        while len(_WORKER_CONTEXTS) >= _WORKER_RUNS_KEPT:
+            del _WORKER_CONTEXTS[next(iter(_WORKER_CONTEXTS))]
+        ctx = _WORKER_CONTEXTS[token] = Context(Path(base_dir), trust)
+    return ctx
+
+
+def _run_on_worker(resolved, items, where, batched):
     """On a Dask worker: rebuild a chunk's runs from their resolved configuration and
-    simulate them (one batch, or one by one); their trajectories, for the client."""
+    simulate them (one batch, or one by one); their trajectories, for the client.
+    ``where``: the directory the factories' paths are relative to, the trust they run
+    with and the run's token (each distinct factory call is made once per worker process
+    and run)."""
     experiment = Experiment.model_validate(resolved)
-    base = Path(base_dir)
-    cache: dict[str, Any] = {}
+    if isinstance(where, str):  # a bare directory (as older clients sent)
+        where = (where, Trust(), uuid.uuid4().hex)
+    ctx = _worker_context(*where)
     points = []
     for _, params, cfg in items:
-        point, _ = build_point(Experiment.model_validate(cfg), params, base, cache)
+        point, _ = build_point(Experiment.model_validate(cfg), params, ctx)
         points.append(point)
-    plan = Plan(experiment, points, batched, [], base)
+    plan = Plan(experiment, points, batched, [], ctx.base_dir)
     stars = {id(p.game): None for p in points}
     ts = np.linspace(0.0, experiment.run.t1, experiment.run.samples)
     with warnings.catch_warnings():

@@ -27,6 +27,7 @@ from .messages import bad_value, custom, options, show
 __all__ = [
     "BATCH_KEYS",
     "GRAPH_KINDS",
+    "MAX_SAMPLES",
     "Experiment",
     "GameConfig",
     "GraphConfig",
@@ -34,12 +35,16 @@ __all__ = [
     "NoiseConfig",
     "RunConfig",
     "SaturationConfig",
+    "TrustConfig",
 ]
 
 #: Keys whose sweep can run as one simulate_batch (gains are "law.gains.NAME").
 BATCH_KEYS = ("run.x0", "run.v0")
 
 GRAPH_KINDS = ("ring", "path", "star", "complete", "random_regular", "edges")
+
+#: Most saved times of a run (``run.samples``): each is a row of its CSV file.
+MAX_SAMPLES = 10_000_000
 
 Positive = Annotated[float, Field(gt=0)]
 NonNegative = Annotated[float, Field(ge=0)]
@@ -216,6 +221,16 @@ class RunConfig(_Table):
     def _vector(cls, value: Any) -> Any:
         return _numbers(value, "a list of numbers")
 
+    @field_validator("samples")
+    @classmethod
+    def _bounded(cls, value: int) -> int:
+        if value > MAX_SAMPLES:
+            raise custom(
+                f"expected at most {MAX_SAMPLES} saved times (each is a row of the run's CSV "
+                f"file and is held in memory), got {value}"
+            )
+        return value
+
     @model_validator(mode="before")
     @classmethod
     def _fill(cls, data: Any) -> Any:
@@ -247,8 +262,36 @@ class RunConfig(_Table):
         return self
 
 
+class TrustConfig(_Table):
+    """``[trust]``: the code beyond nashseek's and the file's own directory that its
+    factories may run (see :mod:`.trust`); written by the file's author, on purpose."""
+
+    factories: list[str] = Field(default_factory=list)
+    paths: list[str] = Field(default_factory=list)
+    any: bool = False
+
+    @field_validator("factories")
+    @classmethod
+    def _module_names(cls, value: list[str]) -> list[str]:
+        for k, name in enumerate(value):
+            if not all(p.isidentifier() for p in name.split(".")):
+                raise bad_value(
+                    str(k), f"expected a module name such as 'mypackage', got {name!r}"
+                )
+        return value
+
+    @field_validator("paths")
+    @classmethod
+    def _directories(cls, value: list[str]) -> list[str]:
+        for k, path in enumerate(value):
+            if not path:
+                raise bad_value(str(k), "expected a directory, got ''")
+        return value
+
+
 class Experiment(_Table):
-    """A whole experiment file: ``[game]``, ``[graph]``, ``[law]``, ``[run]``, ``[sweep]``.
+    """A whole experiment file: ``[game]``, ``[graph]``, ``[law]``, ``[run]``, ``[sweep]``,
+    ``[trust]``.
 
     What :func:`~nashseek.experiments.config.load` returns also carries the runs it
     built and checked (its plan), which :func:`~nashseek.experiments.config.run`
@@ -261,6 +304,7 @@ class Experiment(_Table):
     law: LawConfig
     run: RunConfig
     sweep: dict[str, list[Any]] = Field(default_factory=dict)
+    trust: TrustConfig | None = None
 
     #: the plan built for this experiment (see .plan.plan_for); not part of its value
     _plan: Any = PrivateAttr(default=None)
@@ -287,6 +331,8 @@ class Experiment(_Table):
             del data["game"]["args"]
         if not data["sweep"]:
             del data["sweep"]
+        if "trust" in data:  # only what it trusts
+            data["trust"] = {k: v for k, v in data["trust"].items() if v}
         return tomli_w.dumps(data)
 
     @property
