@@ -1,6 +1,5 @@
 site_name: nashseek
 site_description: Nash equilibrium seeking for games of second-order players without velocity measurement
-repo_url: https://github.com/nashseek/nashseek
 docs_dir: docs
 strict: true
 
@@ -27,8 +26,10 @@ markdown_extensions:
       base_path: ["."]
       check_paths: true
 
+# MathJax is vendored (docs/javascripts/mathjax/): the site's math renders offline.
 extra_javascript:
-  - https://cdn.jsdelivr.net/npm/mathjax@3/es5/tex-mml-chtml.js
+  - javascripts/mathjax-config.js
+  - javascripts/mathjax/tex-svg.js
 
 plugins:
   - search
@@ -37,6 +38,9 @@ plugins:
       execute: true
       allow_errors: false
       include_source: true
+      # the notebooks' own MathJax 2 from a CDN is not loaded: the site's vendored one
+      # (extra_javascript) typesets their math
+      custom_mathjax_url: "data:text/javascript,"
   - mkdocstrings:
       handlers:
         python:
@@ -55,6 +59,7 @@ plugins:
 
 not_in_nav: |
   figures/
+  javascripts/
 
 nav:
   - Home: index.md

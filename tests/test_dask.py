@@ -39,7 +39,8 @@ samples = 21
 "run.x0" = [[0.0, 0.0, 0.0, 0.0], [1.0, 2.0, 0.5, -1.0]]
 """
 
-# sampled data: one simulate per run, so one chunk per run
+# a swept run.samples: one simulate per run, so one chunk per run (a sampled-data gain sweep
+# alone runs as one batch since simulate_batch takes sample_period)
 SEQUENTIAL = """
 [game]
 factory = "nashseek.games:connectivity_game"
@@ -54,6 +55,7 @@ samples = 11
 sample_period = 0.005
 [sweep]
 "law.gains.k1" = [2.0, 4.0, 6.0]
+"run.samples" = [11]
 """
 
 

@@ -399,7 +399,7 @@ FLAGS = {
         st.text(alphabet="abc-", min_size=1, max_size=3).filter(lambda s: s != "--"),
     ),  # fmt: skip
     "--dpi": st.one_of(
-        st.integers(max_value=0).map(str),
+        st.integers(max_value=cli.MIN_DPI - 1).map(str),  # (matplotlib cannot save below)
         st.integers(min_value=cli.MAX_DPI + 1).map(str),
         st.sampled_from(["1.5", "x", ""]),
     ),
@@ -412,7 +412,8 @@ FLAGS = {
         st.sampled_from(["x", "2.5"]),
     ),
     "--scheduler-timeout": st.sampled_from(["0", "-1", "nan", "x"]),
-    "--mpi-timeout": st.sampled_from(["0", "-1", "inf", "x"]),
+    "--mpi-timeout": st.sampled_from(["0", "-1", "inf", "x", "0.5"]),
+    "--max-runs": st.one_of(st.integers(max_value=0).map(str), st.sampled_from(["x", "1.5"])),
     "--runtime": st.text(max_size=5).filter(lambda s: s not in ("process", "mpi")),
 }
 EXAMPLE = str(Path(__file__).resolve().parents[1] / "examples" / "paper.toml")
@@ -422,7 +423,10 @@ COMMANDS = {
     "analyze": ([], ["--t1", "--dpi", "--graph", "--out", "--seed", "--map-points"]),
     "bench": ([], ["--out"]),
     "study": (["sampling"], ["--out", "--dpi"]),
-    "run": ([EXAMPLE], ["--out", "--dpi", "--scheduler-timeout", "--mpi-timeout", "--runtime"]),
+    "run": (
+        [EXAMPLE],
+        ["--out", "--dpi", "--scheduler-timeout", "--mpi-timeout", "--runtime", "--max-runs"],
+    ),
 }
 CLI_CASES = [(command, flag) for command, (_, flags) in COMMANDS.items() for flag in flags]
 

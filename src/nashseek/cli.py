@@ -476,7 +476,7 @@ def _add_run(sub) -> None:
         "--trust-factory", action="append", default=[], metavar="NAME",
         help="also let the file's factories run code from NAME: an installed module and its "
         "submodules (e.g. mypackage, or os), a directory outside the file's (a value with a "
-        "'/'), or '*' for anything; repeatable",
+        "'/', relative to the current directory), or '*' for anything; repeatable",
     )  # fmt: skip
     run.add_argument("--max-runs", type=MAX_RUNS, default=config_plan.MAX_RUNS, metavar="N",
                      help="refuse a sweep of more than N runs before building any "

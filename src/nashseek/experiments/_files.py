@@ -17,6 +17,7 @@ import json
 import os
 import shutil
 import tempfile
+import time
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 
@@ -25,10 +26,21 @@ from .._validation import check_output_dir
 from ..errors import InputError
 from . import _interrupt
 
-__all__ = ["MARKER", "check_out_dir", "output_directory"]
+__all__ = ["MARKER", "WRITE_DELAY_ENV", "check_out_dir", "output_directory", "written_one"]
 
 #: The file that marks a directory as a nashseek output (JSON: the files it wrote).
 MARKER = ".nashseek-output"
+
+#: Test hook: ``NASHSEEK_TEST_WRITE_DELAY=SECONDS`` makes the writer sleep after each file
+#: it writes into the temporary directory (so a test can signal a process mid-write).
+WRITE_DELAY_ENV = "NASHSEEK_TEST_WRITE_DELAY"
+
+
+def written_one() -> None:
+    """Called after each file written into the temporary directory (the test hook)."""
+    delay = os.environ.get(WRITE_DELAY_ENV)
+    if delay:
+        time.sleep(float(delay))
 
 
 def _partial(out: Path, name: str) -> bool:

@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, Any
 
 from .._validation import check_int
 from ..errors import InputError
-from ._files import output_directory
+from ._files import output_directory, written_one
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -104,10 +104,12 @@ def _write(report: Report, out: Path, dpi: int, written: list[Path]) -> None:
             path = out / f"{stem}.{ext}"
             fig.savefig(path, dpi=dpi)
             written.append(path)
+            written_one()
     for name, payload in report.data().items():
         path = out / name
         _write_file(path, payload)
         written.append(path)
+        written_one()
 
 
 def _write_file(path: Path, payload: Any) -> None:

@@ -192,7 +192,7 @@ def _slow_hint(this: _Rank | None, job: MPIJob) -> str:
     longer to compute than the timeout (measured on this rank, compilation excluded)."""
     slowest = 0.0 if this is None else this.slowest
     if slowest <= 0.0:
-        return "; or a period takes longer to compute than --mpi-timeout: raise it"
+        return "; or a period takes longer to compute than the timeout: raise --mpi-timeout"
     return (f"; or, if every rank is alive, a period takes longer to compute than the timeout: "
             f"this rank's slowest took {slowest:.3g} s; raise --mpi-timeout above it")  # fmt: skip
 

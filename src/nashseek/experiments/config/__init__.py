@@ -30,11 +30,13 @@ The schema (every table and key; anything else is an error):
     (:class:`~nashseek.AbstractGame`); the built-in games live in
     :mod:`nashseek.games`, e.g. ``"nashseek.games:connectivity_game"``.
     ``args``: a table of keyword arguments for it (default none).
-    ``path``: a directory put at the front of ``sys.path`` while the factory
-    is imported and called, relative to the TOML file (default: the TOML
-    file's own directory), so ``factory = "my_game:make"`` finds ``my_game.py``
-    beside the file. The resolved configuration records it, as an absolute
-    path, when the module was found there.
+    ``path``: the directory the factory's module is loaded from, relative to
+    the TOML file (default: the TOML file's own directory), so
+    ``factory = "my_game:make"`` loads ``my_game.py`` beside the file (from its
+    file, under a name of its own: :mod:`.trust`). The resolved configuration
+    records it, as an absolute path, when the module was found there.
+    **A factory is code**: only nashseek's and those under the file's directory
+    run, unless ``[trust]`` or the caller (``--trust-factory``) trusts more.
 ``[graph]`` (needed exactly when the law is distributed: ``law.requires_graph``)
     ``kind``: ``"ring"``, ``"path"``, ``"star"``, ``"complete"``,
     ``"random_regular"`` (with ``degree`` and ``seed``, default 0; drawn by
@@ -72,7 +74,13 @@ The schema (every table and key; anything else is an error):
     gains, ``run.x0`` and ``run.v0`` vary the sweep runs as one
     :func:`~nashseek.simulate_batch` (sampled data and saturation included); otherwise
     as one :func:`~nashseek.simulate` per run. Either way member ``i`` equals
-    ``ns.simulate`` of run ``i``'s configuration.
+    ``ns.simulate`` of run ``i``'s configuration. A key cannot be swept with the
+    table that holds it, nor inside a table the file does not have; at most
+    :data:`~.plan.MAX_RUNS` runs unless ``load(max_runs=)`` allows more.
+``[trust]`` (optional)
+    ``factories``: installed modules (with their submodules) whose callables
+    may be factories; ``paths``: directories outside the file's that ``path``
+    may name (relative to the file); ``any = true``: anything (:mod:`.trust`).
 
 :func:`load` validates a file completely (types, names, the game, law and
 graph it builds, and every shape) and raises
@@ -87,7 +95,8 @@ nothing.
 The stages live in the modules of this package: :mod:`.schema` (the tables),
 :mod:`.messages` (the one-line errors), :mod:`.build` (one run's objects),
 :mod:`.plan` (reading a file and its sweep, built and checked), :mod:`.runner`
-(here or on Dask, as a batch or run by run), :mod:`.records` (the results, a
+(here or on Dask, as a batch or run by run), :mod:`.trust` (which factories may
+run, and how their modules load), :mod:`.records` (the results, a
 :class:`~nashseek.experiments.report.Report`) and :mod:`.output` (the files).
 """
 
@@ -106,6 +115,7 @@ from .schema import (
     NoiseConfig,
     RunConfig,
     SaturationConfig,
+    TrustConfig,
 )
 
 #: What the MPI runtime (and older code) calls :func:`prepare`.
@@ -125,6 +135,7 @@ __all__ = [
     "RunConfig",
     "RunRecord",
     "SaturationConfig",
+    "TrustConfig",
     "load",
     "loads",
     "plan_for",

@@ -345,7 +345,7 @@ def _resolved(experiment: Experiment, found, ctx: Context) -> Experiment:
 
 def _trust_of(experiment: Experiment, names: Iterable[str], base_dir: Path) -> Trust:
     """The caller's trust (``--trust-factory`` values) and the file's ``[trust]`` table."""
-    trust = Trust.of(names, base_dir)
+    trust = Trust.of(names)  # (the caller's directories: relative to the current one)
     table = experiment.trust
     if table is None:
         return trust

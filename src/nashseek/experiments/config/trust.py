@@ -60,15 +60,18 @@ class Trust:
     any: bool = False
 
     @classmethod
-    def of(cls, names: Iterable[str], base_dir: Path) -> Trust:
+    def of(cls, names: Iterable[str], base_dir: Path | None = None) -> Trust:
         """From ``--trust-factory`` values: module names, directories (a value with a
-        ``/``, relative to ``base_dir``) or ``"*"`` (anything)."""
+        ``/``, relative to ``base_dir``, by default the current directory) or ``"*"``
+        (anything)."""
         modules, paths, anything = set(), [], False
         for name in names:
             if name == ANY:
                 anything = True
             elif "/" in name or os.sep in name:
-                paths.append((base_dir / name).resolve())
+                paths.append(
+                    (Path.cwd() if base_dir is None else base_dir).joinpath(name).resolve()
+                )
             else:
                 modules.add(name)
         return cls(frozenset(modules), tuple(paths), anything)
