@@ -114,3 +114,27 @@ def test_the_readme_toml_example_is_the_file_it_names():
     (block,) = re.findall(r"```toml\n(.*?)```", text, flags=re.S)
     named = re.search(r"# nashseek run (\S+)", block).group(1)
     assert tomllib.loads(block) == tomllib.loads((ROOT / named).read_text())
+
+
+def test_the_sites_math_needs_no_network_and_it_links_no_missing_repository():
+    # issue 18: the docs' math was raw TeX offline (MathJax came from a CDN), and repo_url
+    # pointed at a GitHub project that does not exist
+    import yaml
+
+    config = yaml.safe_load((ROOT / "mkdocs.yml").read_text())
+    assert "repo_url" not in config
+    scripts = config["extra_javascript"]
+    assert not any(s.startswith(("http://", "https://", "//")) for s in scripts), scripts
+    for script in scripts:
+        assert (ROOT / "docs" / script).is_file(), script
+    assert "mathjax/tex-svg.js" in " ".join(scripts)
+    (jupyter,) = [p["mkdocs-jupyter"] for p in config["plugins"] if "mkdocs-jupyter" in p]
+    assert not jupyter["custom_mathjax_url"].startswith("http")  # no CDN MathJax 2 either
+
+
+def test_the_readme_says_at_which_tolerance_1000_firms_take_100_s():
+    # issue 18: the claim held at rtol = 1e-4 only
+    text = " ".join((ROOT / "README.md").read_text().split())
+    claim = text.index("1000 Cournot firms")
+    assert "rtol = 1e-4" in text[claim - 200 : claim + 400]
+    assert "default tolerances" in text[claim : claim + 600]

@@ -340,6 +340,45 @@ def test_a_signal_while_writing_leaves_nothing_partial(tmp_path, signum, status)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["exp", "results"]
 
 
+STUCK = """
+import os
+
+
+def make():
+    # (the C library's system() does not return to Python on a signal)
+    os.system("exec sleep 9 >/dev/null 2>&1 </dev/null")
+"""
+
+
+@pytest.mark.slow
+def test_a_signal_ends_a_process_stuck_outside_python_within_the_grace_time(tmp_path):
+    # R8: a signal while the main thread is in compiled code (a solve) is handled by the
+    # watchdog: one line, exit status 143, within GRACE_S seconds
+    (tmp_path / "exp").mkdir()
+    (tmp_path / "exp" / "stuck.py").write_text(STUCK)
+    path = write(tmp_path / "exp", experiment('factory = "stuck:make"'))
+    env = {**os.environ, "PYTHONPATH": os.fspath(ROOT / "src")}
+    err = tmp_path / "stderr.txt"
+    with open(err, "w") as fh:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "nashseek", "run", os.fspath(path), "--out",
+             os.fspath(tmp_path / "out")],
+            stdout=subprocess.DEVNULL, stderr=fh, env=env,
+        )  # fmt: skip
+    deadline = time.monotonic() + 60
+    while "sleep 9" not in subprocess.run(["ps", "-eo", "args"], capture_output=True,
+                                          text=True).stdout:  # fmt: skip
+        assert proc.poll() is None and time.monotonic() < deadline, err.read_text()
+        time.sleep(0.1)
+    start = time.monotonic()
+    proc.send_signal(signal.SIGTERM)
+    proc.wait(timeout=30)
+    assert time.monotonic() - start < 7  # the grace time (3 s), not the 9 s of the sleep
+    assert proc.returncode == 143
+    assert err.read_text().strip().splitlines() == ["nashseek: interrupted"]
+    assert not (tmp_path / "out").exists()
+
+
 # -- the sweep and the file -------------------------------------------------------------
 
 

@@ -1,7 +1,14 @@
 // MathJax 3 (vendored: javascripts/mathjax/tex-svg.js), configured before it loads.
 // The pages' math comes from pymdownx.arithmatex (generic mode: \( \) and \[ \] inside
-// elements of class "arithmatex"); the tutorials' from their notebook cells ($ and $$
-// inside the rendered Markdown of mkdocs-jupyter). Nothing else is typeset.
+// elements of class "arithmatex"); the tutorials' from their notebook cells ($ and $$ in
+// the Markdown that mkdocs-jupyter renders, whose elements are marked "notebook-math"
+// below). Nothing else is typeset.
+function markNotebookMath() {
+  document
+    .querySelectorAll(".jp-MarkdownOutput, .jp-MarkdownOutput *")
+    .forEach((el) => el.classList.add("notebook-math"));
+}
+
 window.MathJax = {
   tex: {
     inlineMath: [["\\(", "\\)"], ["$", "$"]],
@@ -11,7 +18,13 @@ window.MathJax = {
   },
   options: {
     ignoreHtmlClass: ".*|",
-    processHtmlClass: "arithmatex|jp-MarkdownOutput|jp-RenderedMarkdown",
+    processHtmlClass: "arithmatex|notebook-math",
+  },
+  startup: {
+    pageReady: () => {
+      markNotebookMath();
+      return MathJax.startup.defaultPageReady();
+    },
   },
 };
 
@@ -19,6 +32,7 @@ window.MathJax = {
 if (typeof document$ !== "undefined") {
   document$.subscribe(() => {
     if (window.MathJax && window.MathJax.typesetPromise) {
+      markNotebookMath();
       MathJax.startup.output.clearCache();
       MathJax.typesetClear();
       MathJax.texReset();

@@ -227,8 +227,10 @@ def _missing_table(table: str, key: str) -> str:
     """The message for a swept key inside a table that the file does not have."""
     owner, _, name = table.rpartition(".")
     where = f"[{owner}] {name}" if owner else f"[{name}]"
-    example = {"run.noise": "noise = { sigma_x = 0.05 }", "run.saturation": "saturation = "
-               "{ bound = 2.0 }"}.get(table, f"a [{table}] table")  # fmt: skip
+    examples = {"run.noise": "noise = { sigma_x = 0.05 } under [run]",
+                "run.saturation": "saturation = { bound = 2.0 } under [run]",
+                "graph": '[graph] kind = "ring"'}  # fmt: skip
+    example = examples.get(table, f"a [{table}] table")
     return (
         f"the file has no {where} table for the sweep to vary {key!r} in: add one "
         f"(e.g. {example}), or sweep {table!r} itself with whole tables"
