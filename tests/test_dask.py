@@ -126,7 +126,7 @@ def test_a_failed_chunk_is_retried_reported_and_the_rest_kept(tmp_path, address,
     runtime = there.summary()["runtime"]
     assert runtime["chunks"] == [[0], [1], [2]]
     assert runtime["failed_chunks"] == [
-        {"chunk": 1, "runs": [1], "params": [{"law.gains.k1": 4.0}]}
+        {"chunk": 1, "runs": [1], "params": [{"law.gains.k1": 4.0, "run.samples": 11}]}
     ]
     monkeypatch.delenv(cluster.FAULT_ENV)
     assert_same(config.run(exp), there, skip={1})  # the others equal in-process, in order
