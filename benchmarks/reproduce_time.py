@@ -30,6 +30,7 @@ def _run(args: list[str], env: dict[str, str]) -> float:
 with tempfile.TemporaryDirectory() as tmp:
     env = {**os.environ, "XDG_CACHE_HOME": os.path.join(tmp, "cache")}
     env.pop("JAX_COMPILATION_CACHE_DIR", None)
+
     def reproduce(k: int) -> list[str]:  # a new output directory each time
         return ["-m", "nashseek.cli", "reproduce", "--out", os.path.join(tmp, f"out{k}")]
 

@@ -320,23 +320,6 @@ def _cmd_games(args: argparse.Namespace) -> int:
     return 0
 
 
-def _add_common(p: argparse.ArgumentParser, out_default: str) -> None:
-    """Options shared by the commands that run the paper's example."""
-    p.add_argument(
-        "--out", type=OUT_DIR, default=out_default, help="output directory (default: %(default)s)"
-    )
-    p.add_argument(
-        "--t1", type=POSITIVE, default=10.0, help="simulation horizon (default: %(default)s)"
-    )
-    p.add_argument(
-        "--graph",
-        choices=GRAPHS,
-        default=None,
-        help="5-player communication graph for the distributed laws (default: ring)",
-    )
-    p.add_argument("--dpi", type=DPI, default=200, help="PNG resolution (default: %(default)s)")
-
-
 def _add_out(p: argparse.ArgumentParser, default: str | None, shown: str = "%(default)s") -> None:
     """``--out`` and ``--force``: every command writes one output directory."""
     p.add_argument("--out", type=OUT_DIR, default=default,

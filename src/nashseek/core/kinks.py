@@ -44,16 +44,16 @@ class KinkController(diffrax.AbstractAdaptiveStepSizeController):
     surface: Callable[[Any, Any], Any] = eqx.field(static=True)
     fraction: float = eqx.field(static=True, default=KINK_FRACTION)
 
-    @property
-    def rtol(self) -> Any:
+    @property  # type: ignore[misc]  # the wrapped controller's, not a field of its own
+    def rtol(self) -> Any:  # type: ignore[override]
         return self.controller.rtol
 
-    @property
-    def atol(self) -> Any:
+    @property  # type: ignore[misc]  # the wrapped controller's, not a field of its own
+    def atol(self) -> Any:  # type: ignore[override]
         return self.controller.atol
 
-    @property
-    def norm(self) -> Any:
+    @property  # type: ignore[misc]  # the wrapped controller's, not a field of its own
+    def norm(self) -> Any:  # type: ignore[override]
         return self.controller.norm
 
     def wrap(self, direction: Any) -> KinkController:

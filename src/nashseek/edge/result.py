@@ -95,7 +95,7 @@ class SimulationResult:
 
     def __post_init__(self) -> None:
         # a single result built from its trajectory: the summaries follow from it
-        fill = {}
+        fill: dict[str, Any] = {}
         if self.final_x is None and self.x is not None:
             fill["final_x"] = self.x[..., -1, :]
         if self.final_v is None and self.v is not None:
@@ -136,7 +136,7 @@ class SimulationResult:
         arrays = ("x", "v", "u", "u_applied", "w_hat", "final_x", "final_v", "x0")
         return replace(
             self,
-            **{name: take(getattr(self, name)) for name in arrays},
+            **{name: take(getattr(self, name)) for name in arrays},  # type: ignore[arg-type]
             estimates={k: a[b] for k, a in self.estimates.items()},
             outcome=int(self.outcome[b]),  # type: ignore[index]
             t_final=float(self.t_final[b]),  # type: ignore[index]
@@ -158,7 +158,7 @@ class SimulationResult:
     def failures(self) -> dict[int, str]:
         """``{index: what happened}`` for every failed member."""
         outcome = np.atleast_1d(self.outcome)
-        t_final = np.atleast_1d(self.t_final)
+        t_final = np.atleast_1d(np.asarray(self.t_final))
         reasons = self.stats.get("failure_reasons", {})
         out = {}
         for b in map(int, self.failed):
@@ -221,8 +221,7 @@ class SimulationResult:
 
     def velocity_norm(self) -> Float[np.ndarray, "*B T"]:
         """``‖v(t)‖`` at every recorded time."""
-        self._trajectory("velocity_norm")
-        return np.linalg.norm(self.v, axis=-1)
+        return np.linalg.norm(self.trajectory("v", what="velocity_norm"), axis=-1)
 
     def consensus_error(self) -> Float[np.ndarray, " T"]:
         """``‖z(t) - 1 ⊗ x(t)‖`` at every recorded time (distributed laws only).
@@ -234,12 +233,21 @@ class SimulationResult:
         x = self._trajectory("consensus_error")
         return np.linalg.norm((z - x[..., None, :]).reshape(*x.shape[:-1], -1), axis=-1)
 
-    def _trajectory(self, what: str) -> np.ndarray:
-        if self.x is None:
+    def trajectory(self, name: str = "x", *, what: str | None = None) -> np.ndarray:
+        """The recorded trajectory ``name`` (``"x"``, ``"v"``, ``"u"``, ...): ``([B,] T, n)``.
+
+        Raises :class:`~nashseek.InputError` naming ``what`` needs it when the run did not
+        save it.
+        """
+        data = getattr(self, name, None)
+        if data is None:
             raise InputError(
-                f"{what} needs trajectories: run with save='trajectories' (or ns.Save())"
+                f"{what or name} needs trajectories: run with save='trajectories' (or ns.Save())"
             )
-        return self.x
+        return data
+
+    def _trajectory(self, what: str) -> np.ndarray:
+        return self.trajectory("x", what=what)
 
     # -- exports -----------------------------------------------------------------
     def _single(self, what: str) -> None:

@@ -221,28 +221,28 @@ def simulate(
 
 def pack(sol: Solution, run: Run, graph: Any, stats: dict[str, Any]) -> SimulationResult:
     """The NumPy result of a solve (one run, or a batch with a member axis first)."""
-    sol = jax.tree_util.tree_map(np.asarray, sol)
+    host: Any = jax.tree_util.tree_map(np.asarray, sol)  # NumPy leaves
     trajectories = run.save.trajectories
     keep = (lambda a: a) if trajectories else (lambda a: None)  # noqa: E731
     law = run.loop.law
     return SimulationResult(
         t=run.ts,
-        x=keep(sol.x),
-        v=keep(sol.v),
-        u=keep(sol.u),
-        u_applied=keep(sol.u_applied),
-        w_hat=keep(sol.w_hat),
-        estimates=dict(sol.estimates) if trajectories else {},
+        x=keep(host.x),
+        v=keep(host.v),
+        u=keep(host.u),
+        u_applied=keep(host.u_applied),
+        w_hat=keep(host.w_hat),
+        estimates=dict(host.estimates) if trajectories else {},
         law=law,
         game=run.loop.game,
         graph=graph,
         stats=stats,
         # the saved state at ts[-1] where a trajectory is kept, else the state at t1
-        final_x=sol.x[..., -1, :] if trajectories else sol.final_state.x,
-        final_v=sol.v[..., -1, :] if trajectories else sol.final_state.v,
-        outcome=_item(sol.result),
-        t_final=_item(sol.t_final),
-        num_steps=_item(sol.num_steps),
+        final_x=host.x[..., -1, :] if trajectories else host.final_state.x,
+        final_v=host.v[..., -1, :] if trajectories else host.final_state.v,
+        outcome=_item(host.result),
+        t_final=_item(host.t_final),
+        num_steps=_item(host.num_steps),
         x0=np.asarray(run.state0.x),
     )
 

@@ -30,8 +30,9 @@ def enable() -> Path | None:
     """Turn the persistent compilation cache on (unless asked not to); its directory."""
     if os.environ.get("NASHSEEK_NO_CACHE", "").strip() not in ("", "0"):
         return None
-    if jax.config.jax_compilation_cache_dir:  # the user's own
-        return Path(jax.config.jax_compilation_cache_dir)
+    own = getattr(jax.config, "jax_compilation_cache_dir", None)
+    if own:  # the user's own
+        return Path(own)
     path = cache_dir()
     try:
         path.mkdir(parents=True, exist_ok=True)

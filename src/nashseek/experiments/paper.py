@@ -129,10 +129,10 @@ class PaperExample(Report):
             runs[name] = {
                 "gains": res.law.gains(),
                 "t1": float(res.t[-1]),
-                "final_x": res.final_x.tolist(),
-                "final_v": res.final_v.tolist(),
-                "x_error": float(np.linalg.norm(res.final_x - self.x_star)),
-                "v_norm": float(np.linalg.norm(res.final_v)),
+                "final_x": np.asarray(res.final_x).tolist(),
+                "final_v": np.asarray(res.final_v).tolist(),
+                "x_error": float(np.linalg.norm(np.asarray(res.final_x) - self.x_star)),
+                "v_norm": float(np.linalg.norm(np.asarray(res.final_v))),
             }
         return {
             "nash_equilibrium": self.x_star.tolist(),
@@ -178,9 +178,9 @@ class PaperExample(Report):
             gains = ", ".join(f"{k}={v:g}" for k, v in res.law.gains().items())
             lines.append(
                 f"{name:<22} {res.law.equations:<12} "
-                f"{np.linalg.norm(res.final_x - self.x_star):>10.2e} "
+                f"{np.linalg.norm(np.asarray(res.final_x) - self.x_star):>10.2e} "
                 f"{np.linalg.norm(res.final_x - paper):>13.2e} "
-                f"{np.linalg.norm(res.final_v):>10.2e}  {gains}"
+                f"{np.linalg.norm(np.asarray(res.final_v)):>10.2e}  {gains}"
             )
         lines.append("")
         lines.append("x* (computed): " + np.array2string(self.x_star, precision=6))

@@ -84,7 +84,9 @@ def plot_trajectories(
     game = result.game
     if reference is not None:
         reference = game.check_action("x_star" if which == "x" else "reference", reference)
-    data = result.x if which == "x" else result.v
+    if result.is_batch:
+        raise InputError("result holds a batch; plot one member, result[b]")
+    data = result.trajectory(which, what="plot_trajectories")
     fig, ax = new_axes(ax)
     colors = _player_colors(game.n_players)
     for i in range(game.n_players):

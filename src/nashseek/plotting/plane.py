@@ -40,7 +40,10 @@ def _plane_data(result: Any, x_star: Any, graph: Any, what: str):
             f"result: {what} needs every player to have a 2-D action; this game has dims {dims}"
         )
     N = game.n_players
-    pos = np.stack([result.x[:, game.block(i)] for i in range(N)], axis=1)
+    if result.is_batch:
+        raise InputError(f"result holds a batch; {what} draws one member, result[b]")
+    x = result.trajectory("x", what=what)
+    pos = np.stack([x[:, game.block(i)] for i in range(N)], axis=1)
     star = None
     if x_star is not None:
         x_star = game.check_action("x_star", x_star)

@@ -240,7 +240,7 @@ class _Rank:
         self.layout = layout = RankLayout.build(game, graph, self.parts, rank)
         self.loop = rank_loop(job.loop, layout, graph)
         self.state = self.loop.initial_state(job.state0.x, job.state0.v)
-        self.halo = self.loop.graph.halo if layout.rows else None
+        self.halo = self.loop.graph.halo if layout.rows else None  # type: ignore[union-attr]
         n = game.n
         blocks = [np.arange(n)[game.block(i)] for i in range(game.n_players)]
         self.rows = {i: k for k, i in enumerate(layout.own)}

@@ -160,7 +160,7 @@ class HaloGraph(AbstractTopology):
     halo: jax.Array  # the halo players' rows, shape (h, n)
     n_players: int = eqx.field(static=True)
 
-    def at(self, t: Any) -> HaloGraph:
+    def at(self, t: Any) -> HaloGraph:  # type: ignore[override]  # a rank's view, not a GraphOperator
         return self
 
     @property
@@ -301,7 +301,7 @@ def keep_own(state: State, start: State, coords: np.ndarray, n: int) -> State:
     )
 
 
-def own_part(state: State, coords: np.ndarray) -> Any:
+def own_part(state: State, coords: Any) -> Any:
     """What the rank is responsible for: its coordinates and its rows (for the health
     test of a period)."""
 
