@@ -22,7 +22,7 @@ KINDS = ("observer", "filter", "distributed_observer", "distributed_filter")
 @pytest.fixture(scope="module")
 def analyze_out(tmp_path_factory):
     out = tmp_path_factory.mktemp("analyze")
-    rc = main(["analyze", "--out", str(out), "--map-points", "6", "--dpi", "50"])
+    rc = main(["analyze", "--quick", "--out", str(out), "--map-points", "6", "--dpi", "50"])
     assert rc == 0
     return out
 

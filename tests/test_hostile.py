@@ -127,8 +127,14 @@ def test_cost_that_never_reads_its_own_action():
         ns.Game.from_indexed_cost(lambda i, x: (x[0] - i) ** 2, dims=[1, 1])
 
 
-def test_short_horizon_is_recorded_as_given():
-    example = ns.experiments.paper.run(t1=0.001)
+@pytest.fixture(scope="module")
+def short_example():
+    """The paper's example over a very short horizon (shared: it compiles four laws)."""
+    return ns.experiments.paper.run(t1=0.001)
+
+
+def test_short_horizon_is_recorded_as_given(short_example):
+    example = short_example
     for run in example.summary()["runs"].values():
         assert run["t1"] == 0.001
 
@@ -324,8 +330,8 @@ def test_cli_rejects_bad_flags_in_one_line(argv, flag, no_work, capsys):
     assert "Traceback" not in err
 
 
-def test_failed_save_leaves_no_half_written_set(tmp_path, monkeypatch):
-    example = ns.experiments.paper.run(t1=0.5)
+def test_failed_save_leaves_no_half_written_set(tmp_path, monkeypatch, short_example):
+    example = short_example
     report = ns.experiments.report
     real_write = report._write
 

@@ -167,8 +167,9 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
     print(f"nashseek {__version__}: analysis of the paper's example (Theorems 1-4)")
     with _progress(4 * len(paper.LAW_NAMES), "analyze") as say:
         report = analyze.run(
-            graph=graph, t1=args.t1, map_points=args.map_points, seed=args.seed, on_progress=say
-        )
+            graph=graph, t1=args.t1, map_points=args.map_points, seed=args.seed,
+            on_progress=say, quick=args.quick,
+        )  # fmt: skip
     written = analyze.save(report, out, dpi=args.dpi, force=args.force)
     print()
     print(report.table())
@@ -388,6 +389,9 @@ def _add_analyze(sub) -> None:
         help="grid points per axis of the stability maps (default: %(default)s)",
     )
     ana.add_argument("--seed", type=SEED, default=0, help="tuning seed (default: %(default)s)")
+    ana.add_argument("--quick", action="store_true",
+                     help="a smaller tuning search (a smoke run; tuned gains may be further "
+                     "from the best)")  # fmt: skip
     ana.set_defaults(func=_cmd_analyze)
 
 

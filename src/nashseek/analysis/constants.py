@@ -199,15 +199,21 @@ def game_constants(
         return jnp.stack(out)  # all to be minimised
 
     values = np.asarray(jax.jit(jax.vmap(objectives))(samples))  # (S, 2 + N)
-    grad_k = jax.jit(lambda x, k: jax.grad(lambda z: objectives(z)[k])(x), static_argnums=1)
-    val_k = jax.jit(lambda x, k: objectives(x)[k], static_argnums=1)
+    # one program for every constant: k is an argument, not a static choice
+    value_and_grad = jax.jit(jax.value_and_grad(lambda z, k: objectives(z)[k]))
+
+    def fun(z: np.ndarray, k: int) -> tuple[float, np.ndarray]:
+        value, grad = value_and_grad(z, k)
+        return float(value), np.asarray(grad)
+
     best = values.min(axis=0)
     for k in range(values.shape[1]):
         for idx in np.argsort(values[:, k])[:n_refine]:
             res = scipy.optimize.minimize(
-                lambda z, k=k: float(val_k(z, k)),
+                fun,
                 samples[idx],
-                jac=lambda z, k=k: np.asarray(grad_k(z, k)),
+                args=(k,),
+                jac=True,
                 method="L-BFGS-B",
                 bounds=list(zip(lo, hi, strict=True)),
             )

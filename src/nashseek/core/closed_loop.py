@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from typing import Any, cast
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -39,6 +40,14 @@ from .loop import AbstractLoop
 from .state import State, zeros_like_dict
 
 __all__ = ["ClosedLoop", "LinearSplit", "closed_loop"]
+
+
+@eqx.filter_jit
+def _traced_once(loop: ClosedLoop, t: Any, s: State) -> State:
+    """The field, behind a jit: a solver evaluates it at several stages of a step, and
+    each evaluation with the same shapes reuses the one trace (an inner jit is inlined
+    by XLA, so the compiled program computes the same)."""
+    return loop._field(t, s, None)
 
 
 class ClosedLoop(AbstractLoop):
@@ -65,7 +74,7 @@ class ClosedLoop(AbstractLoop):
         return self.law.command(t, s.gradient, s.velocity, xm, vm, self.game)
 
     def __call__(self, t: Any, s: State, args: Any = None) -> State:
-        return self._field(t, s, None)
+        return _traced_once(self, t, s)
 
     def _field(
         self,

@@ -390,6 +390,7 @@ def _solve(loop, state0, ts, times, solver, controller, meter, max_steps, coordi
 
     controller = _controller(loop, solver, controller, times, surface)
 
+    @eqx.filter_jit  # diffrax calls it in several places: trace it once
     def saved(t, y, args):
         state = back(unravel(y))
         out = record(loop, t, state, save)

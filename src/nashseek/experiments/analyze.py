@@ -50,10 +50,12 @@ from ..plotting import new_grid, plot_distances, plot_stability_map
 from . import paper
 from .report import Report, save_report
 
-__all__ = ["LawAnalysis", "AnalysisReport", "run", "save", "STIFF_TOLERANCES"]
+__all__ = ["LawAnalysis", "AnalysisReport", "run", "save", "STIFF_TOLERANCES", "QUICK_TUNING"]
 
 #: Tolerances used with the implicit solver for stiff (certified) gain sets.
 STIFF_TOLERANCES = {"rtol": 1e-5, "atol": 1e-7}
+#: The tuning budget of ``run(quick=True)`` (``nashseek analyze --quick``).
+QUICK_TUNING = {"maxiter": 6, "popsize": 5}
 
 
 @dataclass(frozen=True)
@@ -190,6 +192,63 @@ def _simulate_gains(game, law, graph, x0, t1, ts) -> tuple[SimulationResult, str
     return res, label
 
 
+def _analyse_law(
+    kind, game, graph, K, x_star, x0, t1, ts, map_points, seed, budget, say
+) -> LawAnalysis:
+    """Everything :func:`run` finds for one law."""
+    spec = LAWS[kind]
+    distributed = spec.requires_graph
+    G = graph if distributed else None
+    default = spec(**paper.DEFAULT_GAINS[kind])
+    say(f"{kind}: theorem check and certified gains")
+    check = theorem_conditions(game, default, G, constants=K)
+    cert = theorem_gains(game, kind, G, constants=K)
+    cert_law = cert.law()
+    a_default = spectral_abscissa(game, default, G)
+    a_cert = spectral_abscissa(game, cert_law, G)
+    say(f"{kind}: tuning (seed {seed})")
+    tuned = tune(game, kind, G, seed=seed, x_star=x_star, **budget)
+    say(f"{kind}: stability map ({map_points}x{map_points})")
+    smap = stability_map(
+        game,
+        kind,
+        G,
+        n=map_points,
+        constants=K,
+        x_star=x_star,
+        x_range=(0.1, 1e6),
+        y_range=(1.0, 1e14) if distributed else (0.1, 1e6),
+        tied=dict(spec.map_ties) or None,
+        points={"default": default.gains(), "tuned": tuned.gains, "certified": cert.gains},
+    )
+    say(f"{kind}: simulating default, tuned and certified gains")
+    sims, solvers = {}, {}
+    for label, law in (
+        ("default", default),
+        ("tuned", tuned.law()),
+        ("certified", cert_law),
+    ):
+        sims[label], solvers[label] = _simulate_gains(game, law, G, x0, t1, ts)
+    assert spec.theorem is not None  # (each of the paper's four laws has one)
+    return LawAnalysis(
+        kind=kind,
+        theorem=spec.theorem.name,
+        default_gains=default.gains(),
+        default_satisfies=check.satisfied,
+        default_reasons=check.reasons,
+        default_abscissa=a_default,
+        certified_gains=cert.gains,
+        certified_bounds=cert.bounds,
+        epsilons=cert.epsilons,
+        certified_abscissa=a_cert,
+        tuned_gains=tuned.gains,
+        tuned_abscissa=tuned.abscissa,
+        solvers=solvers,
+        simulations=sims,
+        stability_map=smap,
+    )
+
+
 def run(
     *,
     graph: Graph | None = None,
@@ -198,9 +257,18 @@ def run(
     seed: int = 0,
     kinds: tuple[str, ...] = paper.LAW_NAMES,
     on_progress: Callable[[str], None] | None = None,
+    quick: bool = False,
 ) -> AnalysisReport:
-    """Analyse the four laws on the paper's example (see the module docstring)."""
+    """Analyse the four laws on the paper's example (see the module docstring).
+
+    ``quick`` tunes with a smaller search (:data:`QUICK_TUNING` instead of
+    :func:`~nashseek.analysis.tune`'s defaults): a smoke run whose tuned gains are
+    still never worse than the defaults, but may be further from the best.
+    """
     t1 = check_real("t1", t1, positive=True)
+    if not isinstance(quick, bool):
+        raise InputError(f"quick must be True or False, got {quick!r}")
+    budget = QUICK_TUNING if quick else {}
     map_points = check_int("map_points", map_points, minimum=2)
     seed = check_int("seed", seed, minimum=0)
     unknown = [k for k in kinds if k not in paper.LAW_NAMES]
@@ -216,56 +284,8 @@ def run(
     ts = np.linspace(0.0, t1, 401)
     laws: dict[str, LawAnalysis] = {}
     for kind in kinds:
-        spec = LAWS[kind]
-        distributed = spec.requires_graph
-        G = graph if distributed else None
-        default = spec(**paper.DEFAULT_GAINS[kind])
-        say(f"{kind}: theorem check and certified gains")
-        check = theorem_conditions(game, default, G, constants=K)
-        cert = theorem_gains(game, kind, G, constants=K)
-        cert_law = cert.law()
-        a_default = spectral_abscissa(game, default, G)
-        a_cert = spectral_abscissa(game, cert_law, G)
-        say(f"{kind}: tuning (seed {seed})")
-        tuned = tune(game, kind, G, seed=seed, x_star=x_star)
-        say(f"{kind}: stability map ({map_points}x{map_points})")
-        smap = stability_map(
-            game,
-            kind,
-            G,
-            n=map_points,
-            constants=K,
-            x_star=x_star,
-            x_range=(0.1, 1e6),
-            y_range=(1.0, 1e14) if distributed else (0.1, 1e6),
-            tied=dict(spec.map_ties) or None,
-            points={"default": default.gains(), "tuned": tuned.gains, "certified": cert.gains},
-        )
-        say(f"{kind}: simulating default, tuned and certified gains")
-        sims, solvers = {}, {}
-        for label, law in (
-            ("default", default),
-            ("tuned", tuned.law()),
-            ("certified", cert_law),
-        ):
-            sims[label], solvers[label] = _simulate_gains(game, law, G, x0, t1, ts)
-        assert spec.theorem is not None  # (each of the paper's four laws has one)
-        laws[kind] = LawAnalysis(
-            kind=kind,
-            theorem=spec.theorem.name,
-            default_gains=default.gains(),
-            default_satisfies=check.satisfied,
-            default_reasons=check.reasons,
-            default_abscissa=a_default,
-            certified_gains=cert.gains,
-            certified_bounds=cert.bounds,
-            epsilons=cert.epsilons,
-            certified_abscissa=a_cert,
-            tuned_gains=tuned.gains,
-            tuned_abscissa=tuned.abscissa,
-            solvers=solvers,
-            simulations=sims,
-            stability_map=smap,
+        laws[kind] = _analyse_law(
+            kind, game, graph, K, x_star, x0, t1, ts, map_points, seed, budget, say
         )
     constants = {**K.to_dict(), "lambda_min": lam}
     return AnalysisReport(x_star=x_star, graph=graph, constants=constants, laws=laws, t1=t1)
