@@ -11,6 +11,7 @@ import pytest
 
 import _cases
 import nashseek as ns
+import nashseek.plotting  # noqa: F401
 from nashseek.errors import InputError, NashseekWarning, SimulationError
 
 PAPER = _cases.game("paper")
@@ -85,3 +86,24 @@ def test_seeds_without_noise_are_refused():
     law = _cases.make_law("observer")
     with pytest.raises(InputError, match="seeds are the members' Brownian paths"):
         ns.simulate_batch(PAPER, law, np.stack([X0, X0]), 1.0, seeds=[1, 2])
+
+
+def test_plots_of_unsaved_or_batched_trajectories_say_what_to_do():
+    game, law = _cases.game("paper"), _cases.make_law("observer")
+    x0 = _cases.x0("paper")
+    final = ns.simulate(game, law, x0, 0.5, save="final")
+    with pytest.raises(InputError, match="plot_trajectories needs trajectories"):
+        ns.plotting.plot_trajectories(final)
+    with pytest.raises(InputError, match="velocity_norm needs trajectories"):
+        final.velocity_norm()
+    batch = ns.simulate_batch(game, law, np.stack([x0, x0 + 0.1]), 0.5, n_points=5)
+    with pytest.raises(InputError, match="holds a batch; plot one member"):
+        ns.plotting.plot_trajectories(batch, "v")
+    np.testing.assert_array_equal(batch[1].trajectory("v"), batch.v[1])
+
+
+def test_analyze_quick_must_be_a_bool():
+    from nashseek.experiments import analyze
+
+    with pytest.raises(InputError, match="quick must be True or False"):
+        analyze.run(quick="yes")
