@@ -25,7 +25,7 @@ from . import __version__
 from ._validation import check_int, check_output_dir, check_real
 from .domain.graph import Graph
 from .errors import InputError, NashseekError
-from .experiments import _compile_cache, _interrupt, analyze, bench, config, paper, studies
+from .experiments import _interrupt, analyze, bench, config, paper, studies
 from .experiments._files import check_out_dir
 from .experiments.config import plan as config_plan
 from .experiments.report import MAX_DPI, MIN_DPI
@@ -560,7 +560,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     _check_launch(args)
-    _compile_cache.enable()  # compiled programs kept between runs (NASHSEEK_NO_CACHE=1: off)
     try:
         with _interrupt.handling():
             return args.func(args)
