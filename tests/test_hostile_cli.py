@@ -533,3 +533,32 @@ def test_the_help_says_an_experiment_file_is_code():
     text = " ".join(out.getvalue().split())
     assert "AN EXPERIMENT FILE IS CODE" in text and "--trust-factory NAME" in text
     assert "--force" in text and "--max-runs N" in text
+
+
+SWALLOWED = """
+import signal, sys, time
+from nashseek.experiments import _interrupt
+
+class Dying:
+    def __del__(self):  # a signal handled here raises where Python only prints
+        _interrupt._handler(signal.SIGINT, None)
+
+start = time.monotonic()
+try:
+    with _interrupt.handling():
+        Dying()
+        time.sleep(5)
+    print("not interrupted")
+except _interrupt.Interrupted as err:
+    print("interrupted", err.status, time.monotonic() - start < 2)
+"""
+
+
+def test_a_signal_raised_inside_a_callback_is_not_lost_or_printed():
+    # a signal whose handler ran inside a garbage-collection callback printed "Exception
+    # ignored in: <function _xla_gc_callback ...>" with a traceback, and was lost
+    env = {**os.environ, "PYTHONPATH": os.fspath(ROOT / "src")}
+    done = subprocess.run([sys.executable, "-c", SWALLOWED], capture_output=True, text=True,
+                          env=env, timeout=60)  # fmt: skip
+    assert done.stdout.split() == ["interrupted", "130", "True"], done
+    assert done.stderr == ""

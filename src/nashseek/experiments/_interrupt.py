@@ -25,6 +25,7 @@ import sys
 import threading
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 __all__ = ["GRACE_S", "Interrupted", "critical", "handling", "report", "temporary"]
 
@@ -32,6 +33,8 @@ __all__ = ["GRACE_S", "Interrupted", "critical", "handling", "report", "temporar
 GRACE_S = 3.0
 
 _SIGNALS = (signal.SIGINT, signal.SIGTERM)
+#: How long after a swallowed :class:`Interrupted` the signal is sent again (seconds).
+_AGAIN_S = 0.02
 
 
 class Interrupted(BaseException):
@@ -106,6 +109,29 @@ def _handler(signum: int, frame: object) -> None:
     raise Interrupted(signum)
 
 
+def _unraisable(previous: Any) -> Any:
+    """A ``sys.unraisablehook`` that lets no :class:`Interrupted` be lost.
+
+    The handler may run inside a callback whose exceptions Python only prints (a garbage
+    collection callback, a ``__del__``): there the raise is swallowed. The signal is then
+    sent again to the main thread from another one, so that it is raised in the main code
+    once the callback has returned, and nothing is printed.
+    """
+
+    def hook(info: Any) -> None:
+        if isinstance(info.exc_value, Interrupted):
+            _state.raised = False
+            # sent again from another thread, a moment later: after this hook has returned
+            main, signum = threading.main_thread().ident, info.exc_value.signum
+            again = threading.Timer(_AGAIN_S, signal.pthread_kill, args=(main, signum))
+            again.daemon = True
+            again.start()
+            return
+        previous(info)
+
+    return hook
+
+
 def _watch(read_fd: int, stop: threading.Event) -> None:
     """The watchdog: after a signal, end the process if the main thread has not."""
     while True:
@@ -145,12 +171,14 @@ def handling() -> Iterator[None]:
     _state.active, _state.raised, _state.reported, _state.pending = True, False, False, None
     for s in _SIGNALS:
         signal.signal(s, _handler)
+    old_hook, sys.unraisablehook = sys.unraisablehook, _unraisable(sys.unraisablehook)
     watchdog.start()
     try:
         yield
     finally:
         for s, handler in old.items():
             signal.signal(s, handler)
+        sys.unraisablehook = old_hook
         signal.set_wakeup_fd(old_fd)
         stop.set()
         with contextlib.suppress(OSError):
