@@ -25,7 +25,14 @@ import numpy as np
 
 from ..errors import InputError
 
-__all__ = ["AbstractTopology", "GraphOperator", "AnchorPattern", "ConsensusFactors", "check_owner"]
+__all__ = [
+    "AbstractTopology",
+    "GraphOperator",
+    "AnchorPattern",
+    "ConsensusFactors",
+    "check_owner",
+    "laplacian_over_edges",
+]
 
 
 def check_owner(owner: Any, n_players: int) -> np.ndarray:
@@ -105,6 +112,21 @@ class AnchorPattern(eqx.Module):
         return A.at[self.rows, self.cols].add(graph.weights[self.edges])
 
 
+def laplacian_over_edges(graph: Any, Z: jax.Array, rows: jax.Array) -> jax.Array:
+    """``D Z - Σ_e w_e rows[sender_e]`` summed at each receiver: ``L @ Z`` where ``rows`` is
+    ``Z``; a view that hears other rows (an MPI rank's halo) passes those rows instead.
+
+    ``graph`` has ``senders``, ``receivers``, ``weights``, ``degree`` and ``n_players``.
+    """
+    shape = (-1,) + (1,) * (Z.ndim - 1)
+    incoming = jax.ops.segment_sum(
+        graph.weights.reshape(shape) * rows[graph.senders],
+        graph.receivers,
+        num_segments=graph.n_players,
+    )
+    return graph.degree.reshape(shape) * Z - incoming
+
+
 class GraphOperator(AbstractTopology):
     """Edge-list form of a graph for use inside JAX vector fields.
 
@@ -138,13 +160,7 @@ class GraphOperator(AbstractTopology):
 
     def laplacian_apply(self, Z: jax.Array) -> jax.Array:
         """``L @ Z`` for ``Z`` of shape ``(N, ...)``, by a segment sum over edges."""
-        shape = (-1,) + (1,) * (Z.ndim - 1)
-        incoming = jax.ops.segment_sum(
-            self.weights.reshape(shape) * Z[self.senders],
-            self.receivers,
-            num_segments=self.n_players,
-        )
-        return self.degree.reshape(shape) * Z - incoming
+        return laplacian_over_edges(self, Z, Z)
 
     def anchor_weights(self, owner: np.ndarray) -> jax.Array:
         """``a_{i, owner(c)}``: player ``i``'s anchoring weight on coordinate ``c``.

@@ -39,7 +39,7 @@ from ..core.closed_loop import ClosedLoop
 from ..core.state import State
 from ..domain.game import AbstractGame
 from ..domain.graph import Graph
-from ..domain.topology import AbstractTopology
+from ..domain.topology import AbstractTopology, laplacian_over_edges
 from ..errors import InputError
 from ..models.plant import DoubleIntegrator
 
@@ -169,13 +169,7 @@ class HaloGraph(AbstractTopology):
 
     def laplacian_apply(self, Z: jax.Array) -> jax.Array:
         rows = jnp.concatenate([Z, self.halo.reshape((-1,) + Z.shape[1:])])
-        shape = (-1,) + (1,) * (Z.ndim - 1)
-        incoming = jax.ops.segment_sum(
-            self.weights.reshape(shape) * rows[self.senders],
-            self.receivers,
-            num_segments=self.n_players,
-        )
-        return self.degree.reshape(shape) * Z - incoming
+        return laplacian_over_edges(self, Z, rows)
 
     def anchor_weights(self, owner: Any) -> jax.Array:
         # built for the rank's players and the game's owners (the owner map a LocalGame
