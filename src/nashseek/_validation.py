@@ -357,3 +357,26 @@ def deprecated_method(old: str, new: str) -> None:
         DeprecationWarning,
         stacklevel=3,
     )
+
+
+#: The largest integer seed of a ``jax.random`` key.
+MAX_SEED = 2**63 - 1
+
+
+def as_key(name: str, key: Any) -> jax.Array:
+    """A ``jax.random`` key from a seed (an integer in ``[0, 2**63 - 1]``) or a key."""
+    if isinstance(key, jax.Array) and jax.dtypes.issubdtype(key.dtype, jax.dtypes.prng_key):
+        if key.shape != ():
+            raise InputError(f"{name} must be a single key, got keys of shape {key.shape}")
+        return key
+    if isinstance(key, jax.Array | np.ndarray) and key.dtype == np.uint32 and key.shape == (2,):
+        return jax.random.wrap_key_data(jax.numpy.asarray(key))  # a legacy jax.random.PRNGKey
+    if isinstance(key, int | np.integer) and not isinstance(key, bool):
+        seed = check_int(name, key, minimum=0)
+        if seed > MAX_SEED:
+            raise InputError(f"{name} must be an integer seed at most 2**63 - 1, got {seed}")
+        return jax.random.key(seed)
+    raise InputError(
+        f"{name} must be an integer seed >= 0 or a jax.random key (seeds up to 2**63 - 1: "
+        f"jax.random.key(seed), or the legacy jax.random.PRNGKey(seed)), got {key!r}"
+    )

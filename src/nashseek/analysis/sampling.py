@@ -17,15 +17,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-import equinox as eqx
-import jax
-import jax.numpy as jnp
 import numpy as np
-from jax.flatten_util import ravel_pytree
 
 from .._validation import check_real, renamed
 from ..core.closed_loop import closed_loop
-from ..core.sampled import period_map
+from ..core.sampled import period_spectral_radius, stable_period
 from ..domain.equilibrium import nash_equilibrium
 from ..domain.game import AbstractGame
 from ..domain.graph import Graph
@@ -69,24 +65,6 @@ class SamplePeriodBound:
             "spectral_radius": self.spectral_radius.tolist(),
             "note": self.note,
         }
-
-
-@eqx.filter_jit
-def _period_jacobian(loop, at, dt):
-    flat, unravel = ravel_pytree(at)
-
-    def step(y):
-        return ravel_pytree(period_map(loop, 0.0, unravel(y), dt))[0]
-
-    return jax.jacfwd(step)(flat)
-
-
-def period_spectral_radius(loop, at, dt: float) -> float:
-    """``ρ`` of the Jacobian of one sample-and-hold period of ``dt`` at ``at``."""
-    M = np.asarray(_period_jacobian(loop, at, jnp.asarray(dt, dtype=jnp.float64)))
-    if not np.all(np.isfinite(M)):
-        return np.inf
-    return float(np.max(np.abs(np.linalg.eigvals(M))))
 
 
 @renamed(strategy="law", at="x_star")
@@ -134,8 +112,7 @@ def max_sample_period(
     x_star = nash_equilibrium(game) if x_star is None else game.check_action("x_star", x_star)
     rest = loop.equilibrium_state(x_star)
     exact = as_quadratic(game) is not None
-    grid = np.geomspace(shortest, longest, 60)
-    rho = np.array([period_spectral_radius(loop, rest, T) for T in grid])
+    grid, rho, period = stable_period(loop, rest, shortest=shortest, longest=longest, rtol=rtol)
     how = "exact: the pseudo-gradient is affine" if exact else (
         "at the linearisation about the Nash equilibrium (local)")  # fmt: skip
     if rho[0] >= 1:
@@ -143,17 +120,9 @@ def max_sample_period(
             f"sampled-data control is unstable even at Ts = {shortest:g} (spectral radius "
             f"{rho[0]:.6g}): the continuous closed loop is not stable with these gains"
         )
-    unstable = np.flatnonzero(rho >= 1)
-    if unstable.size == 0:
+    if period is None:
         return SamplePeriodBound(
             longest, exact, grid, rho,
             f"stable for every period scanned up to {longest:g}; {how}",
         )  # fmt: skip
-    lo, hi = grid[unstable[0] - 1], grid[unstable[0]]
-    while hi - lo > rtol * hi:
-        mid = 0.5 * (lo + hi)
-        if period_spectral_radius(loop, rest, mid) < 1:
-            lo = mid
-        else:
-            hi = mid
-    return SamplePeriodBound(float(lo), exact, grid, rho, f"first crossing of ρ = 1; {how}")
+    return SamplePeriodBound(period, exact, grid, rho, f"first crossing of ρ = 1; {how}")

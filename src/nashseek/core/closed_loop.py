@@ -33,6 +33,7 @@ from ..errors import GraphError, InputError
 from ..laws._base import AbstractLinearGradientInformation, SeekingLaw
 from ..models.actuator import AbstractActuator, IdealActuator
 from ..models.measurement import AbstractMeasurement, ExactMeasurement
+from ..models.network import AbstractNetwork, PerfectNetwork
 from ..models.plant import DoubleIntegrator
 from ..models.schedule import GraphSchedule
 from .imex import AbstractLinearSplit
@@ -62,6 +63,7 @@ class ClosedLoop(AbstractLoop):
     measurement: AbstractMeasurement
     actuator: AbstractActuator
     plant: DoubleIntegrator
+    network: AbstractNetwork = PerfectNetwork()
 
     # -- the vector field ------------------------------------------------
     def measure(self, t: Any, s: State) -> tuple[jax.Array, jax.Array]:
@@ -105,6 +107,7 @@ class ClosedLoop(AbstractLoop):
             velocity=self.law.velocity_estimate.rhs(t, s.velocity, xm, vm, u_applied),
             measurement=self.measurement.rhs(t, s.measurement, s.x, s.v),
             hold=zeros_like_dict(s.hold),
+            network=zeros_like_dict(s.network),
         )
 
     # -- measurement noise -------------------------------------------------
@@ -136,6 +139,7 @@ class ClosedLoop(AbstractLoop):
         return out._replace(
             measurement=self.measurement.state_diffusion(s.measurement, dw),
             hold=zero.hold,
+            network=zero.network,
         )
 
     def reads_measurement_affinely(self) -> bool:
@@ -177,6 +181,8 @@ class ClosedLoop(AbstractLoop):
         """
         graph = None if self.graph is None else self.graph.at(t)
         xm, vm = self.measure(t, s)
+        # the network part says what each player holds of its neighbours at this sample
+        graph, network = self.network.exchange(t, xm, s.gradient, s.network, graph)
         u = self.law.command(t, s.gradient, s.velocity, xm, vm, self.game)
         u_applied = self.actuator(t, u)
         x, v = self.plant.step(s.x, s.v, u_applied, dt)
@@ -187,7 +193,13 @@ class ClosedLoop(AbstractLoop):
             velocity=self.law.velocity_estimate.sampled_step(s.velocity, xm, vm, u_applied, dt),
             measurement=s.measurement,
             hold={"u": u},
+            network=network,
         )
+
+    def record(self, s: State) -> jax.Array | None:
+        """What the sampled path keeps per period: the network part's record (the
+        players who broadcast at the sample), or None."""
+        return self.network.record(s.network)
 
     def jump_times(self) -> jax.Array | None:
         """Times at which the right-hand side jumps (the solver steps on them)."""
@@ -291,19 +303,22 @@ class ClosedLoop(AbstractLoop):
             velocity=vel_state,
             measurement=self.measurement.init(x0, v0),
             hold={},
+            network=self.network.init(x0, grad_state, self.graph),
         )
 
     def equilibrium_state(self, x_star: Any) -> State:
         """The rest point: ``x = x*``, ``v = 0`` and estimators at their rest values."""
         x_star = jnp.asarray(x_star, dtype=jnp.float64)
         v = jnp.zeros_like(x_star)
+        gradient = self.law.gradient_info.equilibrium(x_star, self.game)
         return State(
             x=x_star,
             v=v,
-            gradient=self.law.gradient_info.equilibrium(x_star, self.game),
+            gradient=gradient,
             velocity=self.law.velocity_estimate.equilibrium(x_star),
             measurement=self.measurement.init(x_star, v),
             hold={},
+            network=self.network.init(x_star, gradient, self.graph),
         )
 
 
@@ -407,6 +422,7 @@ def closed_loop(
     measurement: AbstractMeasurement | None = None,
     actuator: AbstractActuator | None = None,
     horizon: float | None = None,
+    network: AbstractNetwork | None = None,
 ) -> ClosedLoop:
     """Validate the parts and assemble their :class:`ClosedLoop`.
 
@@ -431,6 +447,10 @@ def closed_loop(
         :meth:`~nashseek.AbstractActuator.check` refuses what one loop cannot run.
     horizon
         The final time, needed to place the switches of a schedule.
+    network
+        What each player holds of its neighbours' broadcasts in sampled-data control (an
+        :class:`~nashseek.AbstractNetwork`, e.g. :class:`~nashseek.Communication`); the
+        perfect network by default.
     """
     if not isinstance(game, AbstractGame):
         raise InputError(
@@ -485,6 +505,12 @@ def closed_loop(
             op = graph.operator(owner=game.owner)
     elif graph is not None and not isinstance(graph, Graph | GraphSchedule):
         raise GraphError(f"graph must be a nashseek Graph, got {type(graph).__name__}")
+    network = _model("network", network, AbstractNetwork, PerfectNetwork)
+    if network.communicates and not isinstance(op, GraphOperator):
+        raise GraphError(
+            "network: communication is modelled on the links of one fixed graph, and the "
+            f"{law.kind} law " + ("is centralized" if op is None else "runs on a schedule")
+        )
     return ClosedLoop(
         game=game,
         law=law,
@@ -492,4 +518,5 @@ def closed_loop(
         measurement=measurement,
         actuator=actuator,
         plant=DoubleIntegrator(),
+        network=network,
     )

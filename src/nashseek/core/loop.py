@@ -56,6 +56,10 @@ class AbstractLoop(eqx.Module):
         """Times at which the right-hand side jumps (the solver steps on them)."""
         return None
 
+    def record(self, s: State) -> Any:
+        """What the sampled path keeps of each period's state (None: nothing)."""
+        return None
+
     def brownian_dim(self) -> int:
         """Entries of the Brownian motion driving the loop (0: an ODE)."""
         return 0

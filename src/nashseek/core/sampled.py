@@ -20,6 +20,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.flatten_util import ravel_pytree
 
 from .._validation import check_choice
 from ..errors import InputError
@@ -27,12 +28,67 @@ from .loop import AbstractLoop
 from .solution import HELD_SIGNALS, Solution, assemble, outcome
 from .state import State
 
-__all__ = ["solve_sampled", "period_map", "count_periods"]
+__all__ = [
+    "solve_sampled",
+    "period_map",
+    "count_periods",
+    "period_spectral_radius",
+    "stable_period",
+]
 
 
 def period_map(loop: AbstractLoop, t: Any, s: State, dt: Any) -> State:
     """One sample-and-hold period, with the held input dropped (state to state)."""
     return loop.sampled_step(t, s, dt)._replace(hold={})
+
+
+@eqx.filter_jit
+def _period_jacobian(loop, at, dt):
+    # the network part's counters (integers) are not states of the linear map
+    floats, ints = eqx.partition(at, eqx.is_inexact_array)
+    flat, unravel = ravel_pytree(floats)
+
+    def step(y):
+        moved = period_map(loop, 0.0, eqx.combine(unravel(y), ints), dt)
+        return ravel_pytree(eqx.filter(moved, eqx.is_inexact_array))[0]
+
+    return jax.jacfwd(step)(flat)
+
+
+def period_spectral_radius(loop: AbstractLoop, at: State, dt: float) -> float:
+    """``ρ`` of the Jacobian of one sample-and-hold period of ``dt`` at ``at`` (over every
+    real state, the network part's memory included)."""
+    M = np.asarray(_period_jacobian(loop, at, jnp.asarray(dt, dtype=jnp.float64)))
+    if not np.all(np.isfinite(M)):
+        return np.inf
+    return float(np.max(np.abs(np.linalg.eigvals(M))))
+
+
+def stable_period(
+    loop: AbstractLoop,
+    at: State,
+    *,
+    shortest: float = 1e-4,
+    longest: float = 10.0,
+    rtol: float = 1e-6,
+    points: int = 60,
+) -> tuple[np.ndarray, np.ndarray, float | None]:
+    """The scan of ``ρ`` over a geometric grid of periods from ``shortest`` to ``longest``
+    and the bisected first crossing of ``ρ = 1`` (None where every period is stable; see
+    :func:`~nashseek.analysis.max_sample_period`, which explains the result)."""
+    grid = np.geomspace(shortest, longest, points)
+    rho = np.array([period_spectral_radius(loop, at, T) for T in grid])
+    unstable = np.flatnonzero(rho >= 1)
+    if unstable.size == 0 or unstable[0] == 0:
+        return grid, rho, None if unstable.size == 0 else 0.0
+    lo, hi = grid[unstable[0] - 1], grid[unstable[0]]
+    while hi - lo > rtol * hi:
+        mid = 0.5 * (lo + hi)
+        if period_spectral_radius(loop, at, mid) < 1:
+            lo = mid
+        else:
+            hi = mid
+    return grid, rho, float(lo)
 
 
 def count_periods(t0: float, t1: float, sample_period: float) -> int:
@@ -44,17 +100,28 @@ def count_periods(t0: float, t1: float, sample_period: float) -> int:
 @eqx.filter_jit
 def _run(loop, state0, ts, t0, t1, period, n_periods, bound, save):
     # each saved time's last sample k_j; the state is advanced period by period and only
-    # what is saved at t_j is kept (memory: the saved outputs, never every period)
+    # what is saved at t_j is kept (memory: the saved outputs, never every period), but
+    # for the loop's own record of each period (the broadcasts of a network part)
     k = jnp.clip(jnp.floor((ts - t0) / period + 1e-9).astype(jnp.int64), 0, n_periods)
     tau = ts - (t0 + k * period)
     never = jnp.int64(n_periods + 1)
+    record0 = loop.record(state0)
+    book0 = (
+        None
+        if record0 is None
+        else jnp.zeros((n_periods + 1,) + jnp.shape(record0), dtype=jnp.asarray(record0).dtype)
+    )
+
+    def keep(book, k_now, s):
+        return None if book is None else book.at[k_now].set(loop.record(s))
 
     def advance(carry, target):
         def period_step(c):
-            k_now, s, first_bad = c
+            k_now, s, first_bad, book = c
             healthy = loop.alive(s, bound)
             first_bad = jnp.where((first_bad == never) & ~healthy, k_now, first_bad)
-            return k_now + 1, period_map(loop, t0 + k_now * period, s, period), first_bad
+            s = period_map(loop, t0 + k_now * period, s, period)
+            return k_now + 1, s, first_bad, keep(book, k_now, s)
 
         return jax.lax.while_loop(lambda c: c[0] < target, period_step, carry)
 
@@ -75,11 +142,19 @@ def _run(loop, state0, ts, t0, t1, period, n_periods, bound, save):
         return carry, out
 
     first_bad0 = jnp.full(jnp.shape(loop.alive(state0, bound)), never)
-    carry, outs = jax.lax.scan(saved, (jnp.int64(0), state0, first_bad0), (k, tau))
-    _, last, first_bad = advance(carry, jnp.int64(n_periods))
+    carry, outs = jax.lax.scan(saved, (jnp.int64(0), state0, first_bad0, book0), (k, tau))
+    _, last, first_bad, book = advance(carry, jnp.int64(n_periods))
     first_bad = jnp.where((first_bad == never) & ~loop.alive(last, bound), n_periods, first_bad)
     healthy = first_bad == never
-    final = loop.sampled_step(t0 + n_periods * period, last, t1 - (t0 + n_periods * period))
+    rest = t1 - (t0 + n_periods * period)
+    final = loop.sampled_step(t0 + n_periods * period, last, rest)
+    # a sample at t1 itself acts on nothing: it sends nothing and counts no broadcast
+    acts = rest > 1e-9 * period
+    final = final._replace(
+        network=jax.tree_util.tree_map(
+            lambda a, b: jnp.where(acts, a, b), final.network, last.network
+        )
+    )
     return assemble(
         loop,
         ts,
@@ -89,6 +164,7 @@ def _run(loop, state0, ts, t0, t1, period, n_periods, bound, save):
         jnp.where(healthy, t1, t0 + first_bad * period),
         (jnp.asarray(n_periods), jnp.asarray(n_periods), jnp.asarray(0)),
         None,
+        None if book is None else book.at[n_periods].set(jnp.where(acts, loop.record(final), 0)),
     )
 
 

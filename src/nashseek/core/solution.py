@@ -66,6 +66,10 @@ class Solution(eqx.Module):
         Solver statistics (sampled data: the periods).
     solver_result : diffrax.RESULTS
         diffrax's own result, for its message.
+    records : array or None
+        Sampled data: what the loop keeps of each period (:meth:`~nashseek.ClosedLoop.record`;
+        the players who broadcast at each sample, row ``k`` for the sample ``t0 + k Ts``),
+        or None.
 
     A batch of loops solved together (:class:`~nashseek.core.batched.BatchedLoop`) gives
     every field a leading member axis, as ``jax.vmap`` of :func:`~nashseek.solve` does.
@@ -85,6 +89,7 @@ class Solution(eqx.Module):
     num_accepted_steps: Int[Array, ""]
     num_rejected_steps: Int[Array, ""]
     solver_result: Any
+    records: Any = None
 
 
 def outcome(result: Any, alive: Any) -> Int[Array, ...]:
@@ -114,6 +119,7 @@ def assemble(
     t_final: Any,
     steps: tuple[Any, Any, Any],
     solver_result: Any,
+    records: Any = None,
 ) -> Solution:
     """The :class:`Solution` of what a path saved at ``ts``.
 
@@ -144,6 +150,7 @@ def assemble(
         num_accepted_steps=accepted,
         num_rejected_steps=rejected,
         solver_result=solver_result,
+        records=records,
     )
 
 

@@ -16,7 +16,9 @@ class State(NamedTuple):
     ``x`` and ``v`` are the plant (eq. d1); ``gradient`` and ``velocity``
     the law parts' own states by name; ``measurement`` the measurement
     model's state (empty for the exact measurement); ``hold`` an input held
-    between samples (empty in continuous time).
+    between samples (empty in continuous time); ``network`` the communication
+    part's memory between samples (what each player last broadcast and heard;
+    empty on a perfect network, and held constant in continuous time).
     """
 
     x: jax.Array
@@ -25,11 +27,12 @@ class State(NamedTuple):
     velocity: dict[str, jax.Array] = {}
     measurement: dict[str, jax.Array] = {}
     hold: dict[str, jax.Array] = {}
+    network: dict[str, Any] = {}
 
 
-def zeros_like_dict(d: dict[str, jax.Array]) -> dict[str, jax.Array]:
+def zeros_like_dict(d: dict[str, Any]) -> dict[str, Any]:
     """A dict of zeros with the same keys and shapes (derivative of a held value)."""
-    return {k: jnp.zeros_like(v) for k, v in d.items()}
+    return jax.tree_util.tree_map(jnp.zeros_like, d)
 
 
 def within_bound(tree: Any, bound: Any) -> jax.Array:

@@ -32,6 +32,7 @@ __all__ = [
     "ConsensusFactors",
     "check_owner",
     "laplacian_over_edges",
+    "incoming_sum",
 ]
 
 
@@ -112,6 +113,18 @@ class AnchorPattern(eqx.Module):
         return A.at[self.rows, self.cols].add(graph.weights[self.edges])
 
 
+def incoming_sum(graph: Any, per_edge: jax.Array) -> jax.Array:
+    """``Σ_e w_e per_edge[e]`` summed at each receiver: what every player hears from its
+    neighbours, weighted (``per_edge[e]`` is what ``receivers[e]`` holds of ``senders[e]``).
+
+    ``graph`` has ``receivers``, ``weights`` and ``n_players``.
+    """
+    shape = (-1,) + (1,) * (per_edge.ndim - 1)
+    return jax.ops.segment_sum(
+        graph.weights.reshape(shape) * per_edge, graph.receivers, num_segments=graph.n_players
+    )
+
+
 def laplacian_over_edges(graph: Any, Z: jax.Array, rows: jax.Array) -> jax.Array:
     """``D Z - Σ_e w_e rows[sender_e]`` summed at each receiver: ``L @ Z`` where ``rows`` is
     ``Z``; a view that hears other rows (an MPI rank's halo) passes those rows instead.
@@ -119,12 +132,7 @@ def laplacian_over_edges(graph: Any, Z: jax.Array, rows: jax.Array) -> jax.Array
     ``graph`` has ``senders``, ``receivers``, ``weights``, ``degree`` and ``n_players``.
     """
     shape = (-1,) + (1,) * (Z.ndim - 1)
-    incoming = jax.ops.segment_sum(
-        graph.weights.reshape(shape) * rows[graph.senders],
-        graph.receivers,
-        num_segments=graph.n_players,
-    )
-    return graph.degree.reshape(shape) * Z - incoming
+    return graph.degree.reshape(shape) * Z - incoming_sum(graph, rows[graph.senders])
 
 
 class GraphOperator(AbstractTopology):
@@ -161,6 +169,16 @@ class GraphOperator(AbstractTopology):
     def laplacian_apply(self, Z: jax.Array) -> jax.Array:
         """``L @ Z`` for ``Z`` of shape ``(N, ...)``, by a segment sum over edges."""
         return laplacian_over_edges(self, Z, Z)
+
+    def neighbour_sum(self, Z: jax.Array, name: str | None = None) -> jax.Array:
+        """``Σ_j a_ij Z_j``: the neighbours' rows, weighted (shape of ``Z``). ``name`` is
+        the part's state the rows are (a view of what is heard reads that state's)."""
+        return incoming_sum(self, Z[self.senders])
+
+    def heard_actions(self, owner: np.ndarray, x: jax.Array) -> jax.Array:
+        """``(N, n)``: entry ``(i, c)`` is what player ``i`` holds of ``x_c``; on a perfect
+        network every player holds the current ``x``."""
+        return jnp.broadcast_to(x, (self.n_players, x.shape[0]))
 
     def anchor_weights(self, owner: np.ndarray) -> jax.Array:
         """``a_{i, owner(c)}``: player ``i``'s anchoring weight on coordinate ``c``.

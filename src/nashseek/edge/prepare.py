@@ -15,7 +15,7 @@ import diffrax
 import jax
 import numpy as np
 
-from .._validation import check_choice, check_int, check_real, check_times
+from .._validation import MAX_SEED, as_key, check_choice, check_int, check_real, check_times
 from ..core.closed_loop import ClosedLoop, closed_loop
 from ..core.imex import IMEX
 from ..core.options import Save, progress_meter
@@ -25,6 +25,7 @@ from ..core.state import State
 from ..errors import InputError
 from ..laws._base import AbstractLinearGradientInformation, check_sampled_form
 from ..models.measurement import MeasurementNoise
+from .communication import check_period, network_part
 
 __all__ = [
     "Run",
@@ -70,7 +71,6 @@ AUTO_IMEX_PLAYERS = 20
 
 #: The largest seed: seeds are int64 end to end (``jax.random.key`` of the same seed,
 #: alone and in a batch).
-MAX_SEED = 2**63 - 1
 
 
 @dataclass(frozen=True, eq=False)
@@ -98,6 +98,7 @@ class Run:
     save: Save
     meter: Any
     init: dict[str, Any] | None = None
+    period_source: str | None = None
 
     @property
     def noisy(self) -> bool:
@@ -133,6 +134,7 @@ class Run:
             return {
                 "solver": "sampled-data (exact zero-order hold)",
                 "sample_period": self.sample_period,
+                **({} if self.period_source is None else {"period_source": self.period_source}),
                 "num_steps": num,
                 "num_accepted_steps": num,
                 "num_rejected_steps": 0,
@@ -179,6 +181,11 @@ def prepare(
     noise: Any = None,
     key: Any = 0,
     dt: Any = None,
+    trigger: Any = None,
+    delay: Any = None,
+    loss: Any = None,
+    quantum: Any = None,
+    network: Any = None,
     members: int = 1,
     auto_imex: bool = True,
 ) -> Run:
@@ -189,6 +196,10 @@ def prepare(
     automatic solver choice explicit (a batch does not run the IMEX solver).
     """
     t0, t1, ts_np = check_times(t0, t1, ts, n_points)
+    part = network_part(
+        law, graph, network=network, trigger=trigger, delay=delay, loss=loss,
+        quantum=quantum, key=key,
+    )  # fmt: skip
     loop = closed_loop(
         game,
         law,
@@ -196,7 +207,9 @@ def prepare(
         measurement=noise_measurement(noise, measurement),
         actuator=actuator,
         horizon=t1,
+        network=part,
     )
+    sample_period, period_source = check_period(loop, sample_period)
     s0 = loop.initial_state(x0, v0, init)
     noisy = loop.brownian_dim() > 0
     _check_switches(loop, graph, max_steps)
@@ -213,11 +226,12 @@ def prepare(
     if sample_period is not None:
         period = _check_sampled(loop, s0, sample_period, t0, t1, max_steps)
     key_arr, dt = noise_options(loop, s0, key, dt, t0, t1, max_steps, period)
-    estimate_size = sum(int(np.size(a)) for a in jax.tree_util.tree_leaves(s0)) - 2 * game.n
+    estimate_size = sum(int(np.size(a)) for a in jax.tree_util.tree_leaves(s0._replace(network={}))) - 2 * game.n
     resolved = Save.of(save).resolve(members * estimate_size * ts_np.size)
     return Run(
         loop, s0, ts_np, t0, t1, solver_obj, reason, rtol, atol, max_steps, divergence_bound,
         coordinates, dt, key_arr, period, resolved, meter, _init_arrays(s0, init),
+        period_source,
     )  # fmt: skip
 
 
@@ -391,25 +405,6 @@ def _fastest_mode(loop: ClosedLoop, rho: float) -> str:
             f"{float(tau):g}: its state relaxes at rate 1/tau; a longer tau allows longer steps)"
         )
     return f" (the step dt = 1/ρ follows the loop's fastest mode, ρ ≈ {rho:.3g})"
-
-
-def as_key(name: str, key: Any) -> jax.Array:
-    """A ``jax.random`` key from a seed (an integer in ``[0, 2**63 - 1]``) or a key."""
-    if isinstance(key, jax.Array) and jax.dtypes.issubdtype(key.dtype, jax.dtypes.prng_key):
-        if key.shape != ():
-            raise InputError(f"{name} must be a single key, got keys of shape {key.shape}")
-        return key
-    if isinstance(key, jax.Array | np.ndarray) and key.dtype == np.uint32 and key.shape == (2,):
-        return jax.random.wrap_key_data(jax.numpy.asarray(key))  # a legacy jax.random.PRNGKey
-    if isinstance(key, int | np.integer) and not isinstance(key, bool):
-        seed = check_int(name, key, minimum=0)
-        if seed > MAX_SEED:
-            raise InputError(f"{name} must be an integer seed at most 2**63 - 1, got {seed}")
-        return jax.random.key(seed)
-    raise InputError(
-        f"{name} must be an integer seed >= 0 or a jax.random key (seeds up to 2**63 - 1: "
-        f"jax.random.key(seed), or the legacy jax.random.PRNGKey(seed)), got {key!r}"
-    )
 
 
 def noise_stats(loop: ClosedLoop, dt: float | None) -> dict[str, Any]:

@@ -72,6 +72,13 @@ class SimulationResult:
         Initial actions.
     gains : dict of float or ndarray of shape (B,)
         Every gain of the law (per member for a batch).
+    broadcasts : ndarray of int, shape (N,), or None
+        Sampled runs of a distributed law: how many times each player broadcast
+        (every sample when periodic; what the trigger decided otherwise).
+        ``stats["messages"]`` counts the point-to-point messages (a broadcast times
+        the neighbours who hear it), ``stats["delivered"]`` those that arrived.
+    broadcast_times : list of ndarray, or None
+        Per player, the times of its broadcasts.
     """
 
     t: Float[np.ndarray, " T"]
@@ -92,6 +99,10 @@ class SimulationResult:
     num_steps: Int[np.ndarray, "*B"] | int | None = None
     x0: Float[np.ndarray, "*B n"] | None = None
     gains: dict[str, Any] = field(default_factory=dict)
+    #: sampled runs of a distributed law: how many times each player broadcast
+    broadcasts: Int[np.ndarray, " N"] | None = None
+    #: sampled runs of a distributed law: per player, the times of its broadcasts
+    broadcast_times: list[np.ndarray] | None = None
 
     def __post_init__(self) -> None:
         # a single result built from its trajectory: the summaries follow from it

@@ -7,6 +7,7 @@ exception and packs the arrays into a :class:`~nashseek.SimulationResult`.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Sequence
 from typing import Any
@@ -19,6 +20,7 @@ from jaxtyping import ArrayLike, Float
 from .._validation import renamed
 from ..core.closed_loop import ClosedLoop
 from ..core.options import Save
+from ..core.sampled import count_periods
 from ..core.solution import Outcome, Solution
 from ..core.solve import solve
 from ..core.state import State
@@ -28,6 +30,8 @@ from ..errors import InputError, SimulationDivergedError, SimulationError
 from ..laws._base import SeekingLaw
 from ..models.actuator import AbstractActuator
 from ..models.measurement import AbstractMeasurement, MeasurementNoise
+from ..models.network import AbstractNetwork, AbstractTrigger
+from .communication import communication_fields
 from ..models.schedule import GraphSchedule
 from .prepare import (
     DEFAULTS,
@@ -81,6 +85,11 @@ def simulate(
     noise: MeasurementNoise | None = None,
     key: Any = 0,
     dt: float | None = None,
+    trigger: AbstractTrigger | None = None,
+    delay: int | None = None,
+    loss: float | None = None,
+    quantum: float | None = None,
+    network: AbstractNetwork | None = None,
 ) -> SimulationResult:
     """Simulate players ``x' = v, v' = u`` (eq. d1) under a seeking law.
 
@@ -182,6 +191,27 @@ def simulate(
         ``solver`` an SDE solver of diffrax may be chosen (default ShARK,
         strong order 1.5 for additive noise). Elsewhere the initial step of the
         adaptive solver (chosen automatically by default).
+    trigger
+        Event-triggered broadcasting for a distributed law, e.g.
+        ``ns.EventTrigger(c0=0, c1=0.05, rate=0.4)``: player ``i`` sends its position
+        and estimate only when they moved at least the threshold from what it last
+        sent, checked at every sample; its neighbours use what they last received
+        (docs/communication.md). The run is sampled-data control with the check
+        period ``sample_period``, or the trigger's ``period``, or by default half of
+        :func:`~nashseek.analysis.max_sample_period` (affine games; 5 ms otherwise).
+    delay
+        Messages arrive this many sample periods late (sampled or triggered runs).
+    loss
+        Each message on each link is lost with this probability in ``[0, 1)``, drawn
+        from ``key``: the same key loses the same messages.
+    quantum
+        Broadcast values are rounded to multiples of this.
+    network
+        A network part of your own (an :class:`~nashseek.AbstractNetwork`), or an
+        :class:`~nashseek.Communication` built beforehand, instead of the four above.
+        The result then records ``broadcasts`` (per player), ``broadcast_times`` and
+        ``stats["messages"]`` (broadcasts times the neighbours who hear them); a
+        periodic sampled run of a distributed law records the same.
 
     Returns
     -------
@@ -203,7 +233,8 @@ def simulate(
         solver=solver, rtol=rtol, atol=atol, max_steps=max_steps,
         divergence_bound=divergence_bound, coordinates=coordinates, progress=progress,
         measurement=measurement, actuator=actuator, save=save, sample_period=sample_period,
-        noise=noise, key=key, dt=dt,
+        noise=noise, key=key, dt=dt, trigger=trigger, delay=delay, loss=loss,
+        quantum=quantum, network=network,
     )  # fmt: skip
     ts_run = run.ts if run.save.trajectories else np.asarray([run.t1])
     start = time.perf_counter()
@@ -216,7 +247,19 @@ def simulate(
     wall = time.perf_counter() - start
     raise_for_outcome(sol, run)
     steps = (sol.num_steps, sol.num_accepted_steps, sol.num_rejected_steps)
-    return pack(sol, run, graph, run.stats(steps, wall))
+    result = pack(sol, run, graph, run.stats(steps, wall))
+    if run.sample_period is not None:
+        n_samples = count_periods(run.t0, run.t1, run.sample_period)
+        n_samples += int(run.t1 - (run.t0 + n_samples * run.sample_period) > 1e-9 * run.sample_period)
+        fields = communication_fields(
+            run.loop, sol, graph, run.t0, run.sample_period, n_samples
+        )
+        if fields:
+            result.stats.update(fields["stats"])
+            result = dataclasses.replace(
+                result, broadcasts=fields["broadcasts"], broadcast_times=fields["broadcast_times"]
+            )
+    return result
 
 
 def pack(sol: Solution, run: Run, graph: Any, stats: dict[str, Any]) -> SimulationResult:

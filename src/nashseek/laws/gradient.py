@@ -140,12 +140,15 @@ class ConsensusEstimate(
         # player i's own estimate z_ic decays at rate r_ic = k (d_i + a_{i,owner(c)})
         # towards its held inputs, the neighbours' last broadcast estimates and
         # actions: b_ic = k (Σ_j a_ij z_jc + a_{i,owner(c)} x_c), so exactly
-        # z_ic(dt) = e^{-r dt} z_ic + (1 - e^{-r dt}) b_ic / r  (z stays where r = 0)
+        # z_ic(dt) = e^{-r dt} z_ic + (1 - e^{-r dt}) b_ic / r  (z stays where r = 0).
+        # The neighbours' rows and actions are what player i holds of them: their current
+        # values on a perfect network, the last that arrived through a network part
+        # (ns.Communication); its own z_i is always its current one
         z = state["z"]
         anchor = graph.anchor_weights(game.owner)
         rate = self.gain * (graph.degree[:, None] + anchor)
-        neighbours = graph.degree[:, None] * z - graph.laplacian_apply(z)  # Σ_j a_ij z_j
-        drive = self.gain * (neighbours + anchor * x[None, :])
+        neighbours = graph.neighbour_sum(z, "z")  # Σ_j a_ij z_j, as player i holds them
+        drive = self.gain * (neighbours + anchor * graph.heard_actions(game.owner, x))
         decay = jnp.exp(-rate * dt)
         safe = jnp.where(rate > 0, rate, 1.0)
         return {"z": jnp.where(rate > 0, decay * z + (1.0 - decay) * drive / safe, z)}

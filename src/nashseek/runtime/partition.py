@@ -39,7 +39,7 @@ from ..core.closed_loop import ClosedLoop
 from ..core.state import State
 from ..domain.game import AbstractGame
 from ..domain.graph import Graph
-from ..domain.topology import AbstractTopology, laplacian_over_edges
+from ..domain.topology import AbstractTopology, incoming_sum, laplacian_over_edges
 from ..errors import InputError
 from ..models.plant import DoubleIntegrator
 
@@ -170,6 +170,14 @@ class HaloGraph(AbstractTopology):
     def laplacian_apply(self, Z: jax.Array) -> jax.Array:
         rows = jnp.concatenate([Z, self.halo.reshape((-1,) + Z.shape[1:])])
         return laplacian_over_edges(self, Z, rows)
+
+    def neighbour_sum(self, Z: jax.Array, name: str | None = None) -> jax.Array:
+        rows = jnp.concatenate([Z, self.halo.reshape((-1,) + Z.shape[1:])])
+        return incoming_sum(self, rows[self.senders])
+
+    def heard_actions(self, owner: Any, x: jax.Array) -> jax.Array:
+        # the rank's x holds its neighbours' last broadcast actions
+        return jnp.broadcast_to(x, (self.n_players, x.shape[0]))
 
     def anchor_weights(self, owner: Any) -> jax.Array:
         # built for the rank's players and the game's owners (the owner map a LocalGame

@@ -1,0 +1,167 @@
+"""The communication options of a run: which network part, which check period, and what
+the result records of the broadcasts.
+
+``ns.simulate(..., trigger=, delay=, loss=, quantum=)`` builds an
+:class:`~nashseek.Communication` part; ``network=`` takes any
+:class:`~nashseek.AbstractNetwork` (a user's own included). Both run in sampled-data
+control: the check period is ``sample_period`` if given, else the trigger's ``period``,
+else :func:`default_period`.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from .._validation import check_real
+from ..core.closed_loop import ClosedLoop
+from ..core.sampled import stable_period
+from ..domain.equilibrium import nash_equilibrium
+from ..domain.graph import Graph
+from ..errors import InputError, NumericalError
+from ..models.network import AbstractNetwork, AbstractTrigger, Communication
+
+__all__ = ["network_part", "check_period", "default_period", "communication_fields"]
+
+#: The check period of a trigger on a game whose pseudo-gradient is not affine (where the
+#: largest stable sample period is known only locally): 5 ms.
+NONLINEAR_PERIOD = 0.005
+
+
+def network_part(
+    law: Any,
+    graph: Any,
+    *,
+    network: Any,
+    trigger: Any,
+    delay: Any,
+    loss: Any,
+    quantum: Any,
+    key: Any,
+) -> AbstractNetwork | None:
+    """The network part a run asks for (None: the perfect network)."""
+    asked = {
+        name: value
+        for name, value in (("trigger", trigger), ("delay", delay), ("loss", loss),
+                            ("quantum", quantum))  # fmt: skip
+        if value is not None
+    }
+    if network is not None:
+        if asked:
+            raise InputError(
+                f"give either network= or {', '.join(asked)}=, not both: "
+                "ns.Communication(trigger, delay=, loss=, quantum=) is what they build"
+            )
+        if not isinstance(network, AbstractNetwork):
+            raise InputError(
+                "network must be an instance of a subclass of ns.AbstractNetwork, e.g. "
+                f"ns.Communication(ns.EventTrigger()), got {type(network).__name__}"
+            )
+        part: AbstractNetwork = network
+    elif not asked:
+        return None
+    else:
+        if trigger is not None and not isinstance(trigger, AbstractTrigger):
+            raise InputError(
+                "trigger must be a trigger such as ns.EventTrigger(c0=..., c1=..., rate=...) "
+                f"or ns.Periodic(), got {type(trigger).__name__}"
+            )
+        part = Communication(
+            trigger, delay=0 if delay is None else delay, loss=0.0 if loss is None else loss,
+            quantum=quantum, key=key,
+        )  # fmt: skip
+    if not part.communicates:
+        return part
+    names = ", ".join(asked) or "network"
+    if not law.requires_graph:
+        raise InputError(
+            f"{names}: the {law.kind} law is centralized (every player knows every action), "
+            "so there are no broadcasts to trigger, delay, lose or round; use a distributed "
+            "law (distributed_observer, distributed_filter)"
+        )
+    if not isinstance(graph, Graph):
+        raise InputError(
+            f"{names}: communication runs on one fixed ns.Graph, got "
+            f"{type(graph).__name__}; a GraphSchedule's links change and are not modelled"
+        )
+    return part
+
+
+def default_period(loop: ClosedLoop) -> tuple[float, str]:
+    """The default check period of a trigger and how it was chosen.
+
+    Half of the largest stable sample period of periodic sampling
+    (:func:`~nashseek.analysis.max_sample_period`) for a game with an affine
+    pseudo-gradient, and :data:`NONLINEAR_PERIOD` otherwise.
+    """
+    game = loop.game
+    if not game.is_affine():
+        return NONLINEAR_PERIOD, f"{NONLINEAR_PERIOD:g} s (the game is not affine)"
+    plain = ClosedLoop(
+        game=game, law=loop.law, graph=loop.graph, measurement=loop.measurement,
+        actuator=loop.actuator, plant=loop.plant,
+    )  # fmt: skip
+    rest = plain.equilibrium_state(nash_equilibrium(game))
+    _, rho, bound = stable_period(plain, rest, rtol=1e-3)
+    if rho[0] >= 1 or bound == 0.0:
+        raise NumericalError(
+            "trigger: no stable sample period was found for these gains (the continuous "
+            "closed loop is not stable); check the gains or give sample_period="
+        )
+    longest = 10.0 if bound is None else bound
+    return 0.5 * longest, f"half of max_sample_period = {longest:.6g} s"
+
+
+def check_period(
+    loop: ClosedLoop, sample_period: Any
+) -> tuple[float | None, str | None]:
+    """The sample period of a run with a network part: ``sample_period``, the trigger's
+    period or the default (and where it came from)."""
+    part = loop.network
+    if not part.communicates:
+        return sample_period, None
+    trigger = getattr(part, "trigger", None)
+    own = None if trigger is None else trigger.period
+    if sample_period is not None:
+        period = check_real("sample_period", sample_period, positive=True)
+        if own is not None and abs(own - period) > 1e-12 * period:
+            raise InputError(
+                f"sample_period = {period:g} and trigger.period = {own:g} differ: the trigger "
+                "is checked at the samples, so give one of them"
+            )
+        return period, "sample_period"
+    if own is not None:
+        return own, "trigger.period"
+    return default_period(loop)
+
+
+def communication_fields(
+    loop: ClosedLoop, sol: Any, graph: Any, t0: float, period: float | None, n_samples: int
+) -> dict[str, Any]:
+    """``broadcasts``, ``broadcast_times`` and the message statistics of a sampled run of
+    a distributed law (empty for a continuous or centralized run)."""
+    if period is None or not isinstance(graph, Graph) or not loop.law.requires_graph:
+        return {}
+    degree = np.count_nonzero(graph.adjacency, axis=0)  # neighbours who hear each player
+    if sol.records is None:  # periodic: every player at every sample
+        n = graph.n_players
+        counts = np.full(n, n_samples, dtype=np.int64)
+        times = [t0 + period * np.arange(n_samples) for _ in range(n)]
+        delivered = int(counts @ degree)
+    else:
+        book = np.asarray(sol.records)[:n_samples].astype(bool)
+        totals = loop.network.counts(sol.final_state.network)
+        counts = np.asarray(totals["broadcasts"], dtype=np.int64)
+        times = [t0 + period * np.flatnonzero(book[:, i]) for i in range(book.shape[1])]
+        delivered = int(totals["delivered"])
+    return {
+        "broadcasts": counts,
+        "broadcast_times": times,
+        "stats": {
+            "broadcasts": int(counts.sum()),
+            "messages": int(counts @ degree),
+            "delivered": delivered,
+            "check_period": period,
+        },
+    }
