@@ -16,6 +16,7 @@ FIGURES = {
     "switching": ["switching_distance", "switching_final"],
     "saturation": ["saturation"],
     "sampling": ["sampling"],
+    "communication": ["communication"],  # (run in tests/test_study_communication.py)
 }
 
 

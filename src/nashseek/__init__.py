@@ -59,13 +59,13 @@ from .models.measurement import ColouredNoise as ColouredNoise  # noqa: E402
 from .models.measurement import ExactMeasurement as ExactMeasurement  # noqa: E402
 from .models.measurement import MeasurementNoise as MeasurementNoise  # noqa: E402
 from .models.measurement import WhiteNoise as WhiteNoise  # noqa: E402
-from .models.plant import DoubleIntegrator as DoubleIntegrator  # noqa: E402
 from .models.network import AbstractNetwork as AbstractNetwork  # noqa: E402
 from .models.network import AbstractTrigger as AbstractTrigger  # noqa: E402
 from .models.network import Communication as Communication  # noqa: E402
 from .models.network import EventTrigger as EventTrigger  # noqa: E402
 from .models.network import PerfectNetwork as PerfectNetwork  # noqa: E402
 from .models.network import Periodic as Periodic  # noqa: E402
+from .models.plant import DoubleIntegrator as DoubleIntegrator  # noqa: E402
 from .models.schedule import GraphSchedule as GraphSchedule  # noqa: E402
 
 __version__ = "0.2.0"

@@ -9,11 +9,14 @@
 - :func:`stability_map`: the spectral abscissa over two gains, with the
   certified region.
 - :func:`max_sample_period`: the longest stable period of sampled-data control.
+- :func:`max_delay`: the longest stable communication delay of sampled-data control.
 """
 
 from .constants import GameConstants as GameConstants
 from .constants import as_quadratic as as_quadratic
 from .constants import game_constants as game_constants
+from .delay import DelayBound as DelayBound
+from .delay import max_delay as max_delay
 from .linear import Linearization as Linearization
 from .linear import Stiffness as Stiffness
 from .linear import convergence_rate as convergence_rate

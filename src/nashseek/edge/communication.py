@@ -43,8 +43,12 @@ def network_part(
     """The network part a run asks for (None: the perfect network)."""
     asked = {
         name: value
-        for name, value in (("trigger", trigger), ("delay", delay), ("loss", loss),
-                            ("quantum", quantum))  # fmt: skip
+        for name, value in (
+            ("trigger", trigger),
+            ("delay", delay),
+            ("loss", loss),
+            ("quantum", quantum),
+        )  # fmt: skip
         if value is not None
     }
     if network is not None:
@@ -113,9 +117,7 @@ def default_period(loop: ClosedLoop) -> tuple[float, str]:
     return 0.5 * longest, f"half of max_sample_period = {longest:.6g} s"
 
 
-def check_period(
-    loop: ClosedLoop, sample_period: Any
-) -> tuple[float | None, str | None]:
+def check_period(loop: ClosedLoop, sample_period: Any) -> tuple[float | None, str | None]:
     """The sample period of a run with a network part: ``sample_period``, the trigger's
     period or the default (and where it came from)."""
     part = loop.network

@@ -226,7 +226,10 @@ def prepare(
     if sample_period is not None:
         period = _check_sampled(loop, s0, sample_period, t0, t1, max_steps)
     key_arr, dt = noise_options(loop, s0, key, dt, t0, t1, max_steps, period)
-    estimate_size = sum(int(np.size(a)) for a in jax.tree_util.tree_leaves(s0._replace(network={}))) - 2 * game.n
+    estimate_size = (
+        sum(int(np.size(a)) for a in jax.tree_util.tree_leaves(s0._replace(network={})))
+        - 2 * game.n
+    )
     resolved = Save.of(save).resolve(members * estimate_size * ts_np.size)
     return Run(
         loop, s0, ts_np, t0, t1, solver_obj, reason, rtol, atol, max_steps, divergence_bound,

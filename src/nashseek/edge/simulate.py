@@ -31,8 +31,8 @@ from ..laws._base import SeekingLaw
 from ..models.actuator import AbstractActuator
 from ..models.measurement import AbstractMeasurement, MeasurementNoise
 from ..models.network import AbstractNetwork, AbstractTrigger
-from .communication import communication_fields
 from ..models.schedule import GraphSchedule
+from .communication import communication_fields
 from .prepare import (
     DEFAULTS,
     SOLVERS,
@@ -250,10 +250,10 @@ def simulate(
     result = pack(sol, run, graph, run.stats(steps, wall))
     if run.sample_period is not None:
         n_samples = count_periods(run.t0, run.t1, run.sample_period)
-        n_samples += int(run.t1 - (run.t0 + n_samples * run.sample_period) > 1e-9 * run.sample_period)
-        fields = communication_fields(
-            run.loop, sol, graph, run.t0, run.sample_period, n_samples
+        n_samples += int(
+            run.t1 - (run.t0 + n_samples * run.sample_period) > 1e-9 * run.sample_period
         )
+        fields = communication_fields(run.loop, sol, graph, run.t0, run.sample_period, n_samples)
         if fields:
             result.stats.update(fields["stats"])
             result = dataclasses.replace(

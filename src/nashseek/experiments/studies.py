@@ -16,6 +16,9 @@ place; ``nashseek study NAME`` runs one.
 - ``saturation``: the time to reach ``‖x - x*‖ < 1e-3`` against the input bound.
 - ``sampling``: the longest stable sample period per law
   (:func:`~nashseek.analysis.max_sample_period`), and runs at 50% and 95% of it.
+- ``communication``: the distributed laws' broadcasts against their accuracy
+  (event-triggered and periodic), and their error against delay, loss and
+  quantisation (:mod:`.communication_study`).
 """
 
 from __future__ import annotations
@@ -41,6 +44,7 @@ from ..models.actuator import saturation
 from ..models.measurement import MeasurementNoise
 from ..models.schedule import GraphSchedule
 from ..plotting import new_axes, plot_distances, plot_sweep
+from . import communication_study
 from .report import Report, save_report
 
 __all__ = ["STUDIES", "Study", "StudyReport", "run", "save", "FIVE_LAWS"]
@@ -342,6 +346,14 @@ def sampling(*, quick: bool = False, progress: Progress = _quiet) -> StudyReport
     return StudyReport("sampling", data, {"sampling": fig}, table)
 
 
+# -- communication -------------------------------------------------------------------
+def communication(*, quick: bool = False, progress: Progress = _quiet) -> StudyReport:
+    """Broadcasts against accuracy, and the error against delay, loss and quantisation,
+    for the distributed laws (see :mod:`.communication_study`)."""
+    data, plots, text = communication_study.compute(quick=quick, progress=progress)
+    return StudyReport("communication", data, plots, text)
+
+
 #: Every study by its command-line name.
 STUDIES: dict[str, Study] = {
     s.name: s
@@ -353,6 +365,12 @@ STUDIES: dict[str, Study] = {
         Study("switching", "switching graphs, none connected on its own", DISTRIBUTED, switching),
         Study("saturation", "bounded inputs", FIVE_LAWS, saturation_study),
         Study("sampling", "sampled-data control", FIVE_LAWS, sampling),
+        Study(
+            "communication",
+            "triggered, delayed, lossy and quantised broadcasts",
+            communication_study.LAWS_OF_STUDY,
+            communication,
+        ),  # fmt: skip
     )
 }
 

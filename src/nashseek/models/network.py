@@ -312,7 +312,9 @@ class Communication(AbstractNetwork):
         new_heard = {
             "x": jnp.where(got[pattern.edges], arriving["x"][pattern.cols], heard["x"]),
             **{
-                name: jnp.where(_rows(got, heard[name]), arriving[name][graph.senders], heard[name])
+                name: jnp.where(
+                    _rows(got, heard[name]), arriving[name][graph.senders], heard[name]
+                )
                 for name in rows
             },
         }

@@ -64,7 +64,12 @@ The schema (every table and key; anything else is an error):
     default ``1e-4``); ``noise = {sigma_x, sigma_v, tau, kind, seed}``
     (:class:`~nashseek.MeasurementNoise` and the seed of its Brownian path;
     defaults 0, 0, 0.01, ``"auto"``, 0); ``saturation = {bound, kind}``
-    (:func:`~nashseek.saturation`, ``kind`` default ``"clip"``).
+    (:func:`~nashseek.saturation`, ``kind`` default ``"clip"``);
+    ``trigger = {c0, c1, rate, period}`` (:class:`~nashseek.EventTrigger`; ``{}``
+    its defaults), ``delay`` (an integer >= 0 of sample periods), ``loss`` (in
+    ``[0, 1)``) and ``quantum`` (> 0): the communication of a distributed law
+    (:func:`~nashseek.simulate`'s ``trigger=``, ``delay=``, ``loss=``, ``quantum=``),
+    in sampled-data control (not with ``noise``).
 ``[sweep]`` (optional)
     Dotted keys of the values above mapped to non-empty lists, e.g.
     ``"law.gains.k3" = [10, 40, 160]``, ``"law.args.order" = [1, 2]`` or

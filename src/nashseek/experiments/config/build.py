@@ -26,8 +26,9 @@ from ...errors import GraphError, InputError
 from ...laws import LAWS, SeekingLaw
 from ...models.actuator import saturation
 from ...models.measurement import MeasurementNoise
+from ...models.network import EventTrigger
 from .messages import Bad, options
-from .schema import Experiment, GameConfig, GraphConfig, LawConfig, RunConfig
+from .schema import COMMUNICATION_KEYS, Experiment, GameConfig, GraphConfig, LawConfig, RunConfig
 from .trust import Factory, Trust, call_factory
 
 __all__ = ["Context", "Point", "build_point", "factory_law"]
@@ -48,6 +49,16 @@ class Point:
     v0: np.ndarray
     noise: MeasurementNoise | None
     actuator: Any
+    #: the ``ns.EventTrigger`` of ``run.trigger`` (None where there is none)
+    trigger: EventTrigger | None = None
+
+    def communication(self) -> dict[str, Any]:
+        """The keyword arguments of :func:`~nashseek.simulate` that make the run
+        communicate (``trigger``, ``delay``, ``loss``, ``quantum``; those given)."""
+        cfg = self.config.run
+        given = {"trigger": self.trigger, "delay": cfg.delay, "loss": cfg.loss,
+                 "quantum": cfg.quantum}  # fmt: skip
+        return {k: v for k, v in given.items() if v is not None}
 
 
 # -- factories -----------------------------------------------------------------
@@ -215,6 +226,17 @@ def _signal_models(run_cfg: RunConfig) -> tuple[MeasurementNoise | None, Any]:
     return noise, actuator
 
 
+def _trigger(run_cfg: RunConfig) -> EventTrigger | None:
+    """The ``ns.EventTrigger`` of ``run.trigger`` (None where there is none)."""
+    cfg = run_cfg.trigger
+    if cfg is None:
+        return None
+    try:
+        return EventTrigger(cfg.c0, cfg.c1, cfg.rate, period=cfg.period)
+    except InputError as err:
+        raise Bad("run.trigger", str(err)) from None
+
+
 def _check_loop(point: Point) -> None:
     """Prepare the run as simulate will (:func:`~nashseek.edge.prepare.prepare`: every check
     and default in one place), without solving anything."""
@@ -224,7 +246,7 @@ def _check_loop(point: Point) -> None:
             point.game, point.law, point.x0, run_cfg.t1, graph=point.graph, v0=point.v0,
             n_points=run_cfg.samples, solver=run_cfg.solver, noise=point.noise,
             key=0 if run_cfg.noise is None else run_cfg.noise.seed, actuator=point.actuator,
-            sample_period=run_cfg.sample_period,
+            sample_period=run_cfg.sample_period, **point.communication(),
         )  # fmt: skip
     except GraphError as err:
         raise Bad("graph", str(err)) from None
@@ -234,7 +256,7 @@ def _check_loop(point: Point) -> None:
 
 def _run_key(text: str, point: Point) -> str:
     """The dotted key a message of :func:`prepare` is about (it names its argument)."""
-    for name in ("sample_period", "solver", "samples"):
+    for name in ("sample_period", "solver", "samples", *COMMUNICATION_KEYS):
         if text.startswith(name):
             return f"run.{name}"
     if point.noise is not None and "nois" in text:
@@ -258,6 +280,6 @@ def build_point(
     x0 = _vector("run.x0", run_cfg.x0, game)
     v0 = _vector("run.v0", run_cfg.v0, game)
     noise, actuator = _signal_models(run_cfg)
-    point = Point(params, config, game, law, graph, x0, v0, noise, actuator)
+    point = Point(params, config, game, law, graph, x0, v0, noise, actuator, _trigger(run_cfg))
     _check_loop(point)
     return point, {"game": game_dir, "law": law_dir}

@@ -229,6 +229,7 @@ def _missing_table(table: str, key: str) -> str:
     where = f"[{owner}] {name}" if owner else f"[{name}]"
     examples = {"run.noise": "noise = { sigma_x = 0.05 } under [run]",
                 "run.saturation": "saturation = { bound = 2.0 } under [run]",
+                "run.trigger": "trigger = {} under [run]",
                 "graph": '[graph] kind = "ring"'}  # fmt: skip
     example = examples.get(table, f"a [{table}] table")
     return (

@@ -157,6 +157,8 @@ class ExperimentResult(Report):
                 "status": r.status,
                 "csv": csv_name(r.index, len(self.runs)) if r.ok else None,
             }
+            if (comm := _communication(r)) is not None:
+                entry["communication"] = comm
             if self.varies_game:
                 entry["nash_equilibrium"] = None if r.x_star is None else r.x_star.tolist()
             runs.append(entry)
@@ -215,6 +217,24 @@ class ExperimentResult(Report):
         title = f"Distance to the Nash equilibrium ({self.experiment.law_kind} law)"
         fig, _ = plot_distances(curves, title=title, legend={"frameon": True})
         return {"distance": fig}
+
+
+def _communication(record: RunRecord) -> dict[str, Any] | None:
+    """What a sampled run of a distributed law sent (None where it has no count, or ran
+    elsewhere): ``broadcasts`` (total), ``per_player``, ``messages``, ``delivered`` and
+    the ``check_period``."""
+    result = record.result
+    counts = None if result is None else getattr(result, "broadcasts", None)
+    if result is None or counts is None or "broadcasts" not in result.stats:
+        return None
+    stats = result.stats
+    return {
+        "broadcasts": int(stats["broadcasts"]),
+        "per_player": [int(c) for c in np.asarray(counts)],
+        "messages": int(stats["messages"]),
+        "delivered": int(stats["delivered"]),
+        "check_period": float(stats["check_period"]),
+    }
 
 
 def _jsonable(value: Any) -> Any:

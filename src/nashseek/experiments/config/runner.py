@@ -209,6 +209,7 @@ def _simulate_options(point: Point) -> dict[str, Any]:
         "noise": point.noise,
         "key": 0 if cfg.noise is None else cfg.noise.seed,
         "actuator": point.actuator,
+        **point.communication(),
     }
 
 

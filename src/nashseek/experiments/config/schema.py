@@ -7,6 +7,7 @@ runs are built (:mod:`.plan`).
 
 from __future__ import annotations
 
+import inspect
 import math
 from typing import Annotated, Any, Literal
 
@@ -22,6 +23,7 @@ from pydantic import (
 
 from ...edge.simulate import SOLVERS
 from ...laws import LAWS
+from ...models.network import EventTrigger
 from .messages import bad_value, custom, options, show
 
 __all__ = [
@@ -34,7 +36,9 @@ __all__ = [
     "LawConfig",
     "NoiseConfig",
     "RunConfig",
+    "COMMUNICATION_KEYS",
     "SaturationConfig",
+    "TriggerConfig",
     "TrustConfig",
 ]
 
@@ -43,11 +47,15 @@ BATCH_KEYS = ("run.x0", "run.v0")
 
 GRAPH_KINDS = ("ring", "path", "star", "complete", "random_regular", "edges")
 
+#: The keys of ``[run]`` that make a run communicate (ns.simulate's trigger=, delay=, ...).
+COMMUNICATION_KEYS = ("trigger", "delay", "loss", "quantum")
+
 #: Most saved times of a run (``run.samples``): each is a row of its CSV file.
 MAX_SAMPLES = 10_000_000
 
 Positive = Annotated[float, Field(gt=0)]
 NonNegative = Annotated[float, Field(ge=0)]
+Probability = Annotated[float, Field(ge=0, lt=1)]
 
 
 def _numbers(value: Any, what: str) -> Any:
@@ -196,6 +204,21 @@ class NoiseConfig(_Table):
     seed: Annotated[int, Field(ge=0)] = 0
 
 
+def _trigger_default(name: str) -> Any:
+    """The default of ``ns.EventTrigger``'s argument ``name`` (``{}`` means its defaults)."""
+    return inspect.signature(EventTrigger.__init__).parameters[name].default
+
+
+class TriggerConfig(_Table):
+    """``run.trigger``: event-triggered broadcasting, an ``ns.EventTrigger`` (``{}``: its
+    defaults; ``period`` None: the run's check period)."""
+
+    c0: NonNegative = _trigger_default("c0")
+    c1: NonNegative = _trigger_default("c1")
+    rate: NonNegative = _trigger_default("rate")
+    period: Positive | None = _trigger_default("period")
+
+
 class SaturationConfig(_Table):
     """``run.saturation``: bounded inputs."""
 
@@ -215,6 +238,10 @@ class RunConfig(_Table):
     tolerance: Positive = 1e-4
     noise: NoiseConfig | None = None
     saturation: SaturationConfig | None = None
+    trigger: TriggerConfig | None = None
+    delay: Annotated[int, Field(ge=0)] | None = None
+    loss: Probability | None = None
+    quantum: Positive | None = None
 
     @field_validator("x0", "v0", mode="before")
     @classmethod
@@ -259,7 +286,17 @@ class RunConfig(_Table):
                 "cannot be combined with run.noise: white noise "
                 "has no value at a sampling instant",
             )
+        if self.noise is not None and (given := self.communication()):
+            raise bad_value(
+                given[0],
+                "cannot be combined with run.noise: communication runs in sampled-data "
+                "control, and white noise has no value at a sampling instant",
+            )
         return self
+
+    def communication(self) -> list[str]:
+        """The communication keys this run gives (``trigger``, ``delay``, ...)."""
+        return [k for k in COMMUNICATION_KEYS if getattr(self, k) is not None]
 
 
 class TrustConfig(_Table):
@@ -342,7 +379,7 @@ class Experiment(_Table):
     @property
     def batched(self) -> bool:
         """Whether the sweep runs as one :func:`~nashseek.simulate_batch`."""
-        if not self.sweep:
+        if not self.sweep or self.run.communication():  # (simulate_batch does not communicate)
             return False
         return all(k in BATCH_KEYS or k.startswith("law.gains.") for k in self.sweep)
 

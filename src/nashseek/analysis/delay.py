@@ -1,0 +1,141 @@
+"""The largest stable communication delay of sampled-data control.
+
+With ``ns.simulate(..., sample_period=Ts, delay=d)`` each player's broadcast reaches
+its neighbours ``d`` periods late. One period is then a map of the *augmented* state:
+the closed loop's state, what each player last sent, the ``d`` broadcasts in flight and
+what each receiver holds. :func:`max_delay` builds exactly that map, as the loop's own
+network part (:class:`~nashseek.Communication`) computes it, and takes its Jacobian at
+the Nash equilibrium: the loop is exponentially stable iff its spectral radius is below
+one. For games with an affine pseudo-gradient the map is affine, so this is exact;
+otherwise it holds for the linearisation at the equilibrium (locally).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .._validation import check_int, check_real
+from ..core.closed_loop import closed_loop
+from ..core.sampled import period_spectral_radius
+from ..domain.equilibrium import nash_equilibrium
+from ..domain.game import AbstractGame
+from ..domain.graph import Graph
+from ..errors import InputError, NumericalError
+from ..laws import SeekingLaw
+from ..laws._base import check_sampled_form
+from ..models.network import Communication
+from .constants import as_quadratic
+
+__all__ = ["DelayBound", "max_delay", "delayed_spectral_radius"]
+
+
+@dataclass(frozen=True)
+class DelayBound:
+    """The largest stable delay and how it was found.
+
+    Attributes
+    ----------
+    delay : int
+        ``d*``: every delay ``0..d*`` periods is stable (``ρ < 1``); ``d* + 1`` is not
+        (or ``d* = longest`` with a note).
+    exact : bool
+        True for an affine pseudo-gradient; False for the linearisation at ``x*``.
+    sample_period : float
+    spectral_radius : ndarray
+        ``ρ`` of the augmented period map for the delays ``0, 1, ...`` scanned.
+    note : str
+    """
+
+    delay: int
+    exact: bool
+    sample_period: float
+    spectral_radius: np.ndarray
+    note: str
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "delay": self.delay,
+            "exact": self.exact,
+            "sample_period": self.sample_period,
+            "spectral_radius": self.spectral_radius.tolist(),
+            "note": self.note,
+        }
+
+
+def delayed_spectral_radius(
+    game: AbstractGame, law: SeekingLaw, graph: Graph, delay: int, sample_period: float,
+    x_star: Any = None,
+) -> float:  # fmt: skip
+    """``ρ`` of one period of sampled-data control with messages ``delay`` periods late,
+    at the Nash equilibrium (every player broadcasting at every sample)."""
+    loop = closed_loop(game, law, graph, network=Communication(delay=delay))
+    x_star = nash_equilibrium(game) if x_star is None else x_star
+    rest = loop.equilibrium_state(x_star)
+    if delay > 0:  # in the steady regime every message in flight was sent
+        queue = dict(rest.network["queue"])
+        queue["sent"] = queue["sent"] | True
+        rest = rest._replace(network={**rest.network, "queue": queue, "k": rest.network["k"] + 1})
+    return period_spectral_radius(loop, rest, sample_period)
+
+
+def max_delay(
+    game: AbstractGame,
+    law: SeekingLaw,
+    graph: Graph,
+    *,
+    sample_period: float,
+    x_star: Any = None,
+    longest: int = 100,
+) -> DelayBound:
+    """The largest delay, in sample periods, for which sampled-data control stays stable.
+
+    Parameters
+    ----------
+    game, law, graph
+        As for :func:`nashseek.simulate`: a distributed law on a fixed graph.
+    sample_period
+        The sample period ``Ts`` (a delay of ``d`` periods is ``d Ts`` seconds).
+    x_star
+        The Nash equilibrium (computed if not given).
+    longest
+        The longest delay scanned.
+
+    Delays are scanned from 0 upwards; the answer is the last of the stable delays
+    before the first unstable one. Exact for affine games (the delayed sampled system
+    is one augmented linear map), linearised otherwise; :attr:`DelayBound.note` says
+    which.
+    """
+    period = check_real("sample_period", sample_period, positive=True)
+    longest = check_int("longest", longest, minimum=0)
+    if not law.requires_graph:
+        raise InputError(
+            f"law: max_delay is for the distributed laws, whose players hear their "
+            f"neighbours; the {law.kind} law is centralized"
+        )
+    if not isinstance(graph, Graph):
+        raise InputError(f"graph must be one fixed ns.Graph, got {type(graph).__name__}")
+    check_sampled_form(law)
+    x_star = nash_equilibrium(game) if x_star is None else game.check_action("x_star", x_star)
+    exact = as_quadratic(game) is not None
+    how = "exact: the pseudo-gradient is affine" if exact else (
+        "at the linearisation about the Nash equilibrium (local)")  # fmt: skip
+    rho: list[float] = []
+    for d in range(longest + 1):
+        rho.append(delayed_spectral_radius(game, law, graph, d, period, x_star))
+        if rho[-1] >= 1:
+            break
+    if rho[0] >= 1:
+        raise NumericalError(
+            f"sampled-data control is unstable already without delay at sample_period = "
+            f"{period:g} (spectral radius {rho[0]:.6g}); shorten the period (see "
+            "max_sample_period)"
+        )
+    radii = np.asarray(rho)
+    if radii[-1] < 1:
+        return DelayBound(longest, exact, period, radii,
+                          f"stable for every delay scanned up to {longest}; {how}")  # fmt: skip
+    return DelayBound(len(rho) - 2, exact, period, radii,
+                      f"delay {len(rho) - 1} is the first unstable one; {how}")  # fmt: skip

@@ -1,0 +1,315 @@
+"""Communication in sampled-data control: triggers, delays, losses and quantisation.
+
+The reference below is written from the rule as documented (docs/communication.md), in
+NumPy, for the distributed observer law (dd2)-(dd3) on scalar players: the observer
+advances by the matrix exponential of its augmented system, the consensus entry by
+entry, the plant exactly. Only the loss draws (the documented ``uniform(fold_in(key, k),
+(E,))``) are taken from JAX, as data.
+"""
+
+from __future__ import annotations
+
+import jax
+import numpy as np
+import pytest
+import scipy.linalg
+
+import nashseek as ns
+from nashseek.analysis.delay import delayed_spectral_radius
+from nashseek.errors import InputError
+
+A = np.array([[2.0, 0.5, 0.0], [0.3, 2.0, 0.4], [0.0, 0.5, 2.0]])
+C = np.array([1.0, -1.0, 0.5])
+GAINS = {"k1": 1.0, "k2": 3.0, "k3": 2.0, "k4": 10.0}
+X0 = np.array([1.0, -0.5, 0.8])
+H = 0.01
+EDGES = [(0, 1), (1, 2)]
+
+
+def _game():
+    return ns.QuadraticGame(A, C)
+
+
+def _graph():
+    return ns.Graph.from_edges(3, EDGES)
+
+
+def _law():
+    return ns.distributed_observer_based(**GAINS)
+
+
+class Reference:
+    """The triggered, delayed, lossy, quantised sampled loop, written out in NumPy."""
+
+    def __init__(self, c0=0.0, c1=0.0, rate=0.0, periodic=True, delay=0, loss=0.0,
+                 quantum=None, key=0):  # fmt: skip
+        self.c0, self.c1, self.rate, self.periodic = c0, c1, rate, periodic
+        self.delay, self.loss, self.quantum = delay, loss, quantum
+        self.key = jax.random.key(key)
+        adj = np.zeros((3, 3))
+        for i, j in EDGES:
+            adj[i, j] = adj[j, i] = 1.0
+        self.adj = adj
+        recv, send = np.nonzero(adj)  # the edges, receiver-major
+        self.recv, self.send = recv, send
+
+    def q(self, a):
+        return a if self.quantum is None else self.quantum * np.round(a / self.quantum)
+
+    def start(self, x0):
+        z0 = np.zeros((3, 3))
+        last = (self.q(x0.copy()), self.q(z0.copy()))
+        return {
+            "x": x0.copy(), "v": np.zeros(3), "xb": np.zeros(3), "vb": np.zeros(3),
+            "z": z0, "last_x": last[0], "last_z": last[1],
+            "queue": [(np.zeros(3, bool), last[0].copy(), last[1].copy())] * self.delay,
+            # what receiver recv[e] holds of sender send[e]: its action and its row
+            "heard_x": last[0][self.send].copy(), "heard_z": last[1][self.send].copy(),
+            "k": 0,
+        }  # fmt: skip
+
+    def step(self, s, t):
+        s = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in s.items()}
+        k1, k2, k3, k4 = GAINS["k1"], GAINS["k2"], GAINS["k3"], GAINS["k4"]
+        x = s["x"]
+        gap = np.maximum(np.abs(x - s["last_x"]), np.abs(s["z"] - s["last_z"]).max(axis=1))
+        if self.periodic:
+            fire = np.ones(3, bool)
+        else:
+            fire = gap >= self.c0 + self.c1 * np.exp(-self.rate * t)
+        if s["k"] == 0:
+            fire[:] = True
+        s["last_x"] = np.where(fire, self.q(x), s["last_x"])
+        s["last_z"] = np.where(fire[:, None], self.q(s["z"]), s["last_z"])
+        message = (fire.copy(), s["last_x"].copy(), s["last_z"].copy())
+        if self.delay:
+            arriving, s["queue"] = s["queue"][0], s["queue"][1:] + [message]
+        else:
+            arriving = message
+        draw = np.asarray(jax.random.uniform(jax.random.fold_in(self.key, s["k"]), (4,)))
+        for e, j in enumerate(self.send):
+            if arriving[0][j] and draw[e] >= self.loss:
+                s["heard_x"][e] = arriving[1][j]
+                s["heard_z"][e] = arriving[2][j]
+        # the law at the sample: u_i = -k1 (∂_i f_i(z_i) + v̄_i)
+        grad = np.array([A[i] @ s["z"][i] + C[i] for i in range(3)])
+        u = -k1 * (grad + s["vb"])
+        # consensus, entry by entry: rate k4 (d_i + a_ic), drive k4 (Σ_j a_ij ẑ_jc + a_ic x̂_c)
+        z_new = s["z"].copy()
+        for i in range(3):
+            for c in range(3):
+                into = [e for e in range(len(self.recv)) if self.recv[e] == i]
+                held = sum(s["heard_z"][e][c] for e in into)
+                anchor = sum(s["heard_x"][e] for e in into if self.send[e] == c)
+                r = k4 * (self.adj[i].sum() + self.adj[i, c])
+                b = k4 * (held + anchor)
+                z_new[i, c] = np.exp(-r * H) * s["z"][i, c] + (1 - np.exp(-r * H)) * b / r
+        # the observer, held input: the exponential of [[F, g], [0, 0]]
+        xb, vb = s["xb"].copy(), s["vb"].copy()
+        for i in range(3):
+            M = np.array([[-k2, 1.0, k2 * x[i]], [-k3, 0.0, k3 * x[i] + u[i]], [0, 0, 0]])
+            out = scipy.linalg.expm(M * H) @ np.array([s["xb"][i], s["vb"][i], 1.0])
+            xb[i], vb[i] = out[0], out[1]
+        s["x"], s["v"] = x + H * s["v"] + 0.5 * H**2 * u, s["v"] + H * u
+        s["xb"], s["vb"], s["z"] = xb, vb, z_new
+        s["k"] += 1
+        return s, fire
+
+    def run(self, periods):
+        s = self.start(X0)
+        xs, fires = [s["x"].copy()], []
+        for k in range(periods):
+            s, fire = self.step(s, k * H)
+            xs.append(s["x"].copy())
+            fires.append(fire)
+        return np.array(xs), np.array(fires)
+
+
+def _simulate(periods, **kw):
+    ts = H * np.arange(periods + 1)
+    return ns.simulate(_game(), _law(), X0, ts[-1], graph=_graph(), ts=ts, sample_period=H, **kw)
+
+
+@pytest.mark.parametrize(
+    "options",
+    [
+        {"trigger": (0.0, 0.02, 0.3)},
+        {"trigger": (0.001, 0.05, 0.5), "delay": 2},
+        {"trigger": (0.0, 0.02, 0.3), "loss": 0.3, "key": 7},
+        {"delay": 1, "loss": 0.2, "quantum": 1e-3, "key": 3},
+    ],
+    ids=["trigger", "trigger+delay", "trigger+loss", "periodic+delay+loss+quantum"],
+)
+def test_triggered_run_equals_the_numpy_reference(options):
+    periods = 300
+    options = dict(options)
+    trig = options.pop("trigger", None)
+    ref = Reference(*(trig or (0.0, 0.0, 0.0)), periodic=trig is None, **options).run(periods)
+    kw = dict(options)
+    if trig is not None:
+        kw["trigger"] = ns.EventTrigger(*trig)
+    res = _simulate(periods, **kw)
+    times = [np.flatnonzero(ref[1][:, i]) * H for i in range(3)]
+    for i in range(3):
+        np.testing.assert_allclose(res.broadcast_times[i], times[i], rtol=0, atol=1e-12)
+    assert res.broadcasts.tolist() == ref[1].sum(axis=0).tolist()
+    np.testing.assert_allclose(res.x, ref[0], rtol=0, atol=1e-10)
+    if trig is not None:
+        assert res.stats["broadcasts"] < 3 * periods  # the trigger saved some
+    degree = np.array([1, 2, 1])
+    assert res.stats["messages"] == int(res.broadcasts @ degree)
+
+
+def test_perfect_links_equal_the_plain_sampled_run_bit_for_bit():
+    plain = _simulate(200)
+    for kw in (
+        {"delay": 0, "loss": 0.0},
+        {"trigger": ns.Periodic()},
+        {"network": ns.Communication()},
+    ):
+        same = _simulate(200, **kw)
+        assert np.array_equal(same.x, plain.x) and np.array_equal(same.v, plain.v)
+        for name in plain.estimates:
+            assert np.array_equal(same.estimates[name], plain.estimates[name])
+        assert same.broadcasts.tolist() == plain.broadcasts.tolist() == [200] * 3
+        assert same.stats["messages"] == plain.stats["messages"] == 200 * 4
+
+
+def test_the_same_seed_loses_the_same_messages():
+    a = _simulate(200, loss=0.4, key=5)
+    b = _simulate(200, loss=0.4, key=5)
+    c = _simulate(200, loss=0.4, key=6)
+    assert np.array_equal(a.x, b.x) and a.stats["delivered"] == b.stats["delivered"]
+    assert not np.array_equal(a.x, c.x)
+    assert a.stats["delivered"] < a.stats["messages"]
+
+
+def _augmented_map(delay):
+    """The periodic, delayed reference as a matrix on its own state (affine: columns)."""
+    ref = Reference(periodic=True, delay=delay)
+    s0 = ref.start(np.zeros(3))
+    s0["k"] = 1
+    s0["queue"] = [(np.ones(3, bool), q[1], q[2]) for q in s0["queue"]]
+    names = ["x", "v", "xb", "vb", "z", "last_x", "last_z", "heard_x", "heard_z"]
+
+    def flat(s):
+        parts = [np.ravel(s[n]) for n in names]
+        parts += [np.concatenate([q[1], np.ravel(q[2])]) for q in s["queue"]]
+        return np.concatenate(parts)
+
+    def unflat(y):
+        s, at = dict(s0), 0
+        for n in names:
+            size = np.size(s0[n])
+            s[n] = y[at : at + size].reshape(np.shape(s0[n]))
+            at += size
+        queue = []
+        for _ in range(delay):
+            queue.append((np.ones(3, bool), y[at : at + 3], y[at + 3 : at + 12].reshape(3, 3)))
+            at += 12
+        s["queue"] = queue
+        return s
+
+    y0 = flat(s0)
+    x_star = np.linalg.solve(A, -C)
+    offset = flat(ref.step(unflat(np.zeros_like(y0)), 1.0)[0])
+    columns = [flat(ref.step(unflat(np.eye(y0.size)[j]), 1.0)[0]) - offset for j in range(y0.size)]
+    del x_star
+    return np.array(columns).T
+
+
+@pytest.mark.parametrize("delay", [0, 1, 3])
+def test_delayed_spectral_radius_is_that_of_the_augmented_map(delay):
+    M = _augmented_map(delay)
+    expected = np.max(np.abs(np.linalg.eigvals(M)))
+    got = delayed_spectral_radius(_game(), _law(), _graph(), delay, H)
+    assert got == pytest.approx(expected, rel=1e-9)
+
+
+def test_max_delay_is_confirmed_by_simulation_on_both_sides():
+    # stiffer gains, so that a few periods of delay matter
+    game, graph = _game(), _graph()
+    law = ns.distributed_observer_based(k1=2, k2=6, k3=8, k4=40)
+    period = 0.02
+    bound = ns.analysis.max_delay(game, law, graph, sample_period=period)
+    assert bound.exact and bound.delay >= 2
+    assert bound.spectral_radius[bound.delay] < 1 <= bound.spectral_radius[-1]
+    x_star = np.linalg.solve(A, -C)
+    ts = np.linspace(0.0, 200.0, 3)
+    for delay, grows in ((bound.delay, False), (bound.delay + 1, True)):
+        res = ns.simulate(game, law, X0, 200.0, graph=graph, ts=ts, sample_period=period,
+                          delay=delay)  # fmt: skip
+        middle, end = np.linalg.norm(res.x[1:] - x_star, axis=1)
+        assert bool(end > middle) is grows, (delay, middle, end)
+
+
+def test_quantisation_leaves_a_bounded_error_floor_that_vanishes_with_the_quantum():
+    x_star = np.linalg.solve(A, -C)
+    plain = _simulate(8000)
+    fine = _simulate(8000, quantum=1e-10)
+    np.testing.assert_allclose(fine.x, plain.x, atol=1e-7)
+    coarse = _simulate(8000, quantum=1e-2)
+    floor = np.linalg.norm(coarse.x[-800:] - x_star, axis=1).mean()
+    assert np.linalg.norm(plain.final_x - x_star) < 1e-2 * floor and floor < 0.5
+
+
+def test_periodic_sampled_runs_report_their_broadcasts():
+    res = _simulate(50)
+    assert res.broadcasts.tolist() == [50, 50, 50]
+    np.testing.assert_allclose(res.broadcast_times[1], H * np.arange(50))
+    cont = ns.simulate(_game(), _law(), X0, 0.5, graph=_graph())
+    assert cont.broadcasts is None and "messages" not in cont.stats
+
+
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        ({"delay": -1}, "delay must be"),
+        ({"delay": 1.5}, "delay must be"),
+        ({"loss": 1.0}, r"loss must be a probability in \[0, 1\)"),
+        ({"loss": -0.1}, "loss must be"),
+        ({"quantum": 0.0}, "quantum must be positive"),
+        ({"quantum": -1e-3}, "quantum must be positive"),
+        ({"trigger": "event"}, "trigger must be a trigger"),
+        ({"trigger": ns.EventTrigger(period=0.02)}, "sample_period = 0.01 and trigger.period"),
+        ({"network": ns.Communication(), "delay": 1}, "either network= or delay="),
+        ({"network": object()}, "network must be an instance"),
+    ],
+)
+def test_bad_communication_options_are_refused(kw, match):
+    with pytest.raises(InputError, match=match):
+        _simulate(10, **kw)
+
+
+def test_a_trigger_on_a_centralized_law_is_refused():
+    law = ns.observer_based(k1=1, k2=3, k3=2)
+    with pytest.raises(InputError, match="centralized"):
+        ns.simulate(_game(), law, X0, 1.0, trigger=ns.EventTrigger(), sample_period=H)
+
+
+def test_a_trigger_on_a_schedule_is_refused():
+    sched = ns.GraphSchedule([_graph(), ns.Graph.from_edges(3, [(0, 2), (1, 2)])], dwell=0.5)
+    with pytest.raises(InputError, match="fixed ns.Graph"):
+        ns.simulate(_game(), _law(), X0, 1.0, graph=sched, trigger=ns.EventTrigger())
+
+
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        ({"c0": 0.0, "c1": 0.0}, "both zero"),
+        ({"c1": -1.0}, "c1 must be >= 0"),
+        ({"rate": float("nan")}, "rate must be finite"),
+        ({"period": 0.0}, "trigger.period must be positive"),
+    ],
+)
+def test_bad_trigger_parameters_are_refused(kw, match):
+    with pytest.raises(InputError, match=match):
+        ns.EventTrigger(**kw)
+
+
+def test_the_default_check_period_is_half_the_largest_stable_sample_period():
+    game, law, graph = _game(), _law(), _graph()
+    res = ns.simulate(game, law, X0, 2.0, graph=graph, trigger=ns.EventTrigger())
+    bound = ns.analysis.max_sample_period(game, law, graph, rtol=1e-6).period
+    assert res.stats["check_period"] == pytest.approx(bound / 2, rel=2e-3)
+    assert "half of max_sample_period" in res.stats["period_source"]
