@@ -166,6 +166,9 @@ def test_the_mpi_runtime_checks_its_input_before_any_message(tmp_path):
         mpi.load_job(str(path), 6)
     job, _ = mpi.load_job(str(path), 5)
     assert job.n_periods == 200 and job.consensus
+    path.write_text(experiment_text("distributed_filter") + "loss = 0.1\n")
+    with pytest.raises(InputError, match="exp.toml: run.loss: --runtime mpi does not model"):
+        mpi.load_job(str(path), 2)
     path.write_text(experiment_text("observer", sweep='[sweep]\n"law.gains.k1" = [2.0, 4.0]\n'))
     with pytest.raises(InputError, match="not a sweep"):
         mpi.load_job(str(path), 2)

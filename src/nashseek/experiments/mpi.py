@@ -56,6 +56,13 @@ def load_job(
             "[sweep] (a sweep runs on a cluster with --scheduler)"
         )
     cfg = experiment.run
+    given = cfg.communication()
+    if given:
+        raise InputError(
+            f"{source}: run.{given[0]}: --runtime mpi does not model triggered, delayed, lost "
+            "or quantised messages yet (every rank exchanges every period); run this "
+            "experiment in one process (without --runtime mpi)"
+        )
     if cfg.sample_period is None:
         raise InputError(
             f"{source}: run.sample_period: required with --runtime mpi (it runs sampled-data "
