@@ -77,6 +77,7 @@ nav:
       - Extending: extending.md
       - Analysis: analysis.md
       - Robustness studies: studies.md
+      - Communication: communication.md
       - Experiments from files: experiments.md
       - Performance: performance.md
       - Beyond one machine: distributed.md

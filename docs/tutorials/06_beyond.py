@@ -82,3 +82,34 @@ for frac in (0.8, 1.25):
         print(f"{frac:.0%} of Ts*: |x(40) - x*| = {r.distance_to(x_star)[-1]:.2e}")
     except ns.errors.SimulationDivergedError as err:
         print(f"{frac:.0%} of Ts*: diverged at t = {err.time:.3g}")
+
+# %% [markdown]
+# ## Event-triggered broadcasts, delays and lost messages
+#
+# In the distributed laws each player broadcasts its position and estimate to its neighbours.
+# With `trigger=`, it broadcasts only when they have moved by a threshold since its last
+# broadcast, checked at every sample; the neighbours use what they last received. `delay`,
+# `loss` and `quantum` make the links late, lossy and coarse (see the Communication guide).
+
+# %%
+law = ns.distributed_observer_based(k1=4.0, k2=10.0, k3=21.0, k4=200.0)
+Ts = ns.analysis.max_sample_period(game, law, ring, rtol=1e-3).period / 2
+periodic = ns.simulate(game, law, x0, 15.0, graph=ring, sample_period=Ts)
+triggered = ns.simulate(game, law, x0, 15.0, graph=ring, sample_period=Ts,
+                        trigger=ns.EventTrigger(c1=0.05, rate=0.4))
+for name, r in (("periodic", periodic), ("triggered", triggered)):
+    print(f"{name:9s}: {r.stats['broadcasts']:6d} broadcasts, "
+          f"|x(15) - x*| = {r.distance_to(x_star)[-1]:.2e}")
+lossy = ns.simulate(game, law, x0, 15.0, graph=ring, sample_period=Ts, loss=0.3, key=1)
+print(f"30% loss : {lossy.stats['delivered']} of {lossy.stats['messages']} messages arrived, "
+      f"|x(15) - x*| = {lossy.distance_to(x_star)[-1]:.2e}")
+
+# %% [markdown]
+# `max_delay` gives the largest delay, in sample periods, that the loop tolerates (exact for
+# affine games). At this period the fast consensus tolerates none; a shorter period tolerates a
+# few periods of delay.
+
+# %%
+for period in (Ts, Ts / 8):
+    d = ns.analysis.max_delay(game, law, ring, sample_period=period)
+    print(f"Ts = {period * 1e3:.2f} ms: max_delay = {d.delay} periods ({d.note})")
