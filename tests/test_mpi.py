@@ -166,9 +166,6 @@ def test_the_mpi_runtime_checks_its_input_before_any_message(tmp_path):
         mpi.load_job(str(path), 6)
     job, _ = mpi.load_job(str(path), 5)
     assert job.n_periods == 200 and job.consensus
-    path.write_text(experiment_text("distributed_filter") + "loss = 0.1\n")
-    with pytest.raises(InputError, match="exp.toml: run.loss: --runtime mpi does not model"):
-        mpi.load_job(str(path), 2)
     path.write_text(experiment_text("observer", sweep='[sweep]\n"law.gains.k1" = [2.0, 4.0]\n'))
     with pytest.raises(InputError, match="not a sweep"):
         mpi.load_job(str(path), 2)
@@ -262,6 +259,51 @@ def test_mpi_equals_the_single_process_run(single, law, ranks, tmp_path):
         assert runtime["exchange"] == "allgather"
         assert "allgather" in " ".join(summary["notes"])
     assert (out / "config.toml").exists()
+
+
+@pytest.fixture(scope="module")
+def triggered(tmp_path_factory) -> tuple[Path, Path]:
+    """An experiment with event-triggered broadcasts over lossy links, and its
+    single-process output."""
+    root = tmp_path_factory.mktemp("mpi-triggered")
+    path = root / "triggered.toml"
+    path.write_text(
+        experiment_text("distributed_observer") + "trigger = { c1 = 0.02, rate = 0.5 }\n"
+        "loss = 0.2\n"
+    )
+    result = config.run(config.load(path))
+    assert result.runs[0].ok
+    out = root / "single"
+    config.save(result, out, dpi=10)
+    return path, out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("ranks", [1, 2, 5])
+def test_mpi_sends_only_what_is_triggered_and_equals_the_single_process(
+    triggered, ranks, tmp_path
+):
+    path, reference = triggered
+    out = tmp_path / "out"
+    proc = launch(ranks, path, "--out", str(out))
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    head, want = read_csv(reference / "run-000.csv")
+    head2, got = read_csv(out / "run-000.csv")
+    assert head == head2
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+    runtime = json.loads((out / "summary.json").read_text())["runtime"]
+    ref = json.loads((reference / "summary.json").read_text())["runs"][0]["communication"]
+    # the same broadcasts, and the same messages lost (the same seed) in both runtimes
+    assert runtime["broadcasts"] == ref["broadcasts"]
+    assert runtime["delivered"] == ref["delivered"] < ref["messages"]
+    per_period, full = traffic_per_period(
+        runtime["partition"], ns.Graph.ring(5).edges, [2] * 5, True
+    )
+    assert runtime["messages"] + runtime["empty_messages"] == 200 * per_period
+    if ranks > 1:  # fewer bytes than every player sending every period
+        assert 0 < runtime["bytes"] < 200 * full
+    else:
+        assert runtime["messages"] == runtime["bytes"] == 0
 
 
 def test_the_traffic_formula_gives_the_documented_example():

@@ -56,13 +56,6 @@ def load_job(
             "[sweep] (a sweep runs on a cluster with --scheduler)"
         )
     cfg = experiment.run
-    given = cfg.communication()
-    if given:
-        raise InputError(
-            f"{source}: run.{given[0]}: --runtime mpi does not model triggered, delayed, lost "
-            "or quantised messages yet (every rank exchanges every period); run this "
-            "experiment in one process (without --runtime mpi)"
-        )
     if cfg.sample_period is None:
         raise InputError(
             f"{source}: run.sample_period: required with --runtime mpi (it runs sampled-data "
@@ -73,6 +66,7 @@ def load_job(
     prepared = prepare(
         point.game, point.law, point.x0, cfg.t1, graph=point.graph, v0=point.v0,
         n_points=cfg.samples, actuator=point.actuator, sample_period=cfg.sample_period,
+        **point.communication(),
     )  # fmt: skip
     job = MPIJob(
         loop=prepared.loop,

@@ -29,7 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._validation import as_key, check_int, check_real
-from ..domain.topology import AbstractTopology, GraphOperator, incoming_sum
+from ..domain.topology import AbstractTopology, AnchorPattern, GraphOperator, incoming_sum
 from ..errors import InputError
 
 __all__ = [
@@ -253,47 +253,96 @@ class Communication(AbstractNetwork):
     def _round(self, a: jax.Array) -> jax.Array:
         return a if self.quantum is None else self.quantum * jnp.round(a / self.quantum)
 
-    def init(self, x0, rows, graph):
-        n_players = graph.n_players
-        pattern = _pattern(graph)
+    def init(self, x0, rows, graph, sender_rows=None):
+        """The state at the start. ``sender_rows`` are the rows of every sender of
+        ``graph`` (default ``rows``: every player sends; a rank's view adds its halo's)."""
+        pattern = anchor_pattern(graph)
         last = {"x": self._round(x0), **{k: self._round(v) for k, v in rows.items()}}
+        everyone = {
+            k: self._round(v) for k, v in (rows if sender_rows is None else sender_rows).items()
+        }
+        n_senders = next(iter(everyone.values())).shape[0] if everyone else graph.n_players
         state: dict[str, Any] = {
             "k": jnp.asarray(0, dtype=jnp.int64),
-            "sent": jnp.zeros(n_players, dtype=jnp.int32),
-            "broadcasts": jnp.zeros(n_players, dtype=jnp.int64),
+            "sent": jnp.zeros(graph.n_players, dtype=jnp.int32),
+            "broadcasts": jnp.zeros(graph.n_players, dtype=jnp.int64),
             "delivered": jnp.asarray(0, dtype=jnp.int64),
             "last": last,
             "heard": {
                 "x": last["x"][pattern.cols],
-                **{k: v[graph.senders] for k, v in last.items() if k != "x"},
+                **{k: v[graph.senders] for k, v in everyone.items()},
             },
         }
         if self.delay > 0:
-            message = {"sent": jnp.zeros(n_players, dtype=bool), **last}
+            message = {"sent": jnp.zeros(n_senders, dtype=bool), "x": last["x"], **everyone}
             state["queue"] = jax.tree_util.tree_map(
                 lambda a: jnp.broadcast_to(a, (self.delay,) + a.shape), message
             )
         return state
 
     def exchange(self, t, x, rows, state, graph):
-        n_players = graph.n_players
-        pattern = _pattern(graph)
-        owner = jnp.asarray(pattern.owner)
+        pattern = anchor_pattern(graph)
+        message, state = self.broadcast(t, x, rows, state, pattern.owner, graph.n_players)
+        return self.deliver(message, state, graph)
+
+    def broadcast(
+        self,
+        t: Any,
+        x: jax.Array,
+        rows: dict[str, jax.Array],
+        state: dict[str, Any],
+        owner: Any,
+        n_players: int,
+    ) -> tuple[dict[str, jax.Array], dict[str, Any]]:
+        """The senders' half of a sample: who broadcasts and what (step 1).
+
+        ``owner[c]`` is the row (player) of coordinate ``c``; coordinates of rows at or
+        beyond ``n_players`` (other ranks' players) are not this part's. Returns the
+        message (``sent`` flags and the last broadcast ``x`` and rows) and the state with
+        the senders' memory updated.
+        """
+        owner = jnp.asarray(owner)
         last = state["last"]
         gap = jax.ops.segment_max(jnp.abs(x - last["x"]), owner, num_segments=n_players)
         for name, r in rows.items():
             row_gap = jnp.abs(r - last[name]).reshape(n_players, -1).max(axis=1)
             gap = jnp.maximum(gap, row_gap)
         fire = self.trigger.fires(t, gap) | (state["k"] == 0)
+        mine = (owner >= 0) & (owner < n_players)
+        at = jnp.where(mine, owner, 0)
         last = {
-            "x": jnp.where(fire[owner], self._round(x), last["x"]),
+            "x": jnp.where(mine & fire[at], self._round(x), last["x"]),
             **{
                 name: jnp.where(_rows(fire, r), self._round(r), last[name])
                 for name, r in rows.items()
             },
         }
-        message = {"sent": fire, **last}
-        out = {}
+        state = {
+            **state,
+            "sent": fire.astype(jnp.int32),
+            "broadcasts": state["broadcasts"] + fire,
+            "last": last,
+        }
+        return {"sent": fire, **last}, state
+
+    def deliver(
+        self,
+        message: dict[str, jax.Array],
+        state: dict[str, Any],
+        graph: Any,
+        edge_ids: jax.Array | None = None,
+        n_edges: int | None = None,
+    ) -> tuple[HeardGraph, dict[str, Any]]:
+        """The links' half of a sample: the messages of ``delay`` samples ago arrive, each
+        lost with probability ``loss``, and every receiver keeps what arrived (steps 2-4).
+
+        ``message`` has one entry per sender of ``graph`` (its ``senders`` index it);
+        ``edge_ids`` are the graph's edges' indices among the ``n_edges`` of the whole
+        graph (a rank's view passes its own), for the loss draws.
+        """
+        pattern = anchor_pattern(graph)
+        rows = [name for name in state["heard"] if name != "x"]
+        out = dict(state)
         if self.delay > 0:
             queue = state["queue"]
             arriving = jax.tree_util.tree_map(lambda q: q[0], queue)
@@ -302,11 +351,14 @@ class Communication(AbstractNetwork):
             )
         else:
             arriving = message
+        n_all = graph.senders.shape[0] if n_edges is None else n_edges
         draw = jax.random.uniform(
             jax.random.fold_in(jax.random.wrap_key_data(self.key_data), state["k"]),
-            graph.senders.shape,
+            (n_all,),
             dtype=jnp.float64,
         )
+        if edge_ids is not None:
+            draw = draw[edge_ids]
         got = arriving["sent"][graph.senders] & (draw >= self.loss)
         heard = state["heard"]
         new_heard = {
@@ -318,14 +370,7 @@ class Communication(AbstractNetwork):
                 for name in rows
             },
         }
-        out.update(
-            k=state["k"] + 1,
-            sent=fire.astype(jnp.int32),
-            broadcasts=state["broadcasts"] + fire,
-            delivered=state["delivered"] + jnp.sum(got),
-            last=last,
-            heard=new_heard,
-        )
+        out.update(k=state["k"] + 1, delivered=state["delivered"] + jnp.sum(got), heard=new_heard)
         return HeardGraph(graph, {n: new_heard[n] for n in rows}, new_heard["x"]), out
 
     def record(self, state):
@@ -340,9 +385,11 @@ def _rows(flags: jax.Array, like: jax.Array) -> jax.Array:
     return flags.reshape(flags.shape + (1,) * (like.ndim - 1))
 
 
-def _pattern(graph: Any) -> Any:
-    pattern = getattr(graph, "anchor", None)
-    if pattern is None or not hasattr(pattern, "cols"):
+def anchor_pattern(graph: Any) -> AnchorPattern:
+    """The :class:`~nashseek.domain.topology.AnchorPattern` of a graph operator or of a
+    rank's view (its ``pattern``)."""
+    pattern = getattr(graph, "pattern", None) or getattr(graph, "anchor", None)
+    if not isinstance(pattern, AnchorPattern):
         raise InputError(
             "network: the graph operator has no anchor pattern; build the loop with "
             "ns.closed_loop (it builds the operator for the game's owners)"
@@ -389,8 +436,7 @@ class HeardGraph(AbstractTopology):
     def heard_actions(self, owner: np.ndarray, x: jax.Array) -> jax.Array:
         """``(N, n)``: entry ``(i, c)`` is what player ``i`` holds of coordinate ``c``
         where ``owner(c)`` is its neighbour (``x_c`` elsewhere, where it has no weight)."""
-        pattern = self.graph.anchor
-        assert pattern is not None
+        pattern = anchor_pattern(self.graph)
         base = jnp.broadcast_to(x, (self.n_players, x.shape[0]))
         return base.at[pattern.rows, pattern.cols].set(self.actions)
 

@@ -36,7 +36,7 @@ from ..core.sampled import count_periods
 from ..core.state import State, within_bound
 from ..domain.graph import Graph
 from ..errors import InputError, NashseekError
-from .partition import RankLayout, keep_own, own_part, partition, rank_loop
+from .partition import RankCommunication, RankLayout, keep_own, own_part, partition, rank_loop
 
 __all__ = ["MPIJob", "MPIResult", "RankOutcome", "run", "partition", "FAULT_ENV", "STARTUP_S"]
 
@@ -206,13 +206,33 @@ def _abort(world: Any, rank: int, message: str) -> None:
 # -- one rank ----------------------------------------------------------------------------
 
 
+def _heard(loop, s, halo, heard, heard_at):
+    """The rank's loop and state with what arrived put in: the halo's rows and actions, or
+    (with a network part) the halo's messages of this period."""
+    if isinstance(halo, dict):
+        return eqx.tree_at(lambda lp: lp.network.halo, loop, halo), s
+    if halo is not None:
+        loop = eqx.tree_at(lambda lp: lp.graph.halo, loop, halo)
+    return loop, s._replace(x=s.x.at[heard_at].set(heard))
+
+
+@eqx.filter_jit
+def _decide(loop, s, t):
+    """Which of the rank's players broadcast at the sample ``t``, and what (the network
+    part's own rule, as the period map applies it)."""
+    xm, _ = loop.measure(t, s)
+    view = loop.graph
+    message, _ = loop.network.part.broadcast(
+        t, xm, s.gradient, s.network, view.pattern.owner, view.n_players
+    )
+    return message
+
+
 @eqx.filter_jit
 def _period(loop, s, start, halo, heard, heard_at, t, dt, bound, coords):
     """One period of this rank: the neighbours' rows and actions put in, the loop's own
     period map, every other coordinate held; and whether the rank's part is healthy."""
-    if halo is not None:
-        loop = eqx.tree_at(lambda lp: lp.graph.halo, loop, halo)
-    s = s._replace(x=s.x.at[heard_at].set(heard))
+    loop, s = _heard(loop, s, halo, heard, heard_at)
     moved = loop.sampled_step(t, s, dt)._replace(hold={})
     moved = keep_own(moved, start, coords, loop.game.n)
     return moved, within_bound(own_part(moved, coords), bound)
@@ -221,9 +241,7 @@ def _period(loop, s, start, halo, heard, heard_at, t, dt, bound, coords):
 @eqx.filter_jit
 def _between(loop, s, halo, heard, heard_at, t, tau, coords):
     """The rank's plant at ``t + tau`` within the period (what is saved there)."""
-    if halo is not None:
-        loop = eqx.tree_at(lambda lp: lp.graph.halo, loop, halo)
-    s = s._replace(x=s.x.at[heard_at].set(heard))
+    loop, s = _heard(loop, s, halo, heard, heard_at)
     moved = loop.sampled_step(t, s, tau)
     mine = np.asarray(coords, dtype=int)
     return moved.x[mine], moved.v[mine]
@@ -252,6 +270,13 @@ class _Rank:
         self.send_sizes = layout.sizes(game, "send")
         self.recv_sizes = layout.sizes(game, "recv")
         self.slowest = 0.0  # seconds of the slowest period computed (after the first)
+        # a network part: only what is triggered is sent (flags, then the broadcasts)
+        self.net = isinstance(self.loop.network, RankCommunication)
+        if self.net:
+            self.halo = self.loop.network.halo  # type: ignore[attr-defined]
+            self.row_name = next(iter(self.state.gradient))
+            self.recv_sizes = [len(layout.recv_players[q]) + size
+                               for q, size in zip(layout.peers, self.recv_sizes, strict=True)]  # fmt: skip
 
     def pack(self, s: State) -> list[np.ndarray]:
         """What goes to each peer: the rows of the players it listens to, then their
@@ -277,6 +302,58 @@ class _Rank:
         halo = np.concatenate(rows) if layout.rows and rows else self.halo
         heard = np.concatenate(actions) if actions else np.zeros(0)
         return (None if halo is None else jnp.asarray(halo)), heard
+
+    def pack_fired(self, message: dict[str, Any]) -> list[np.ndarray]:
+        """What goes to each peer with a network part: nothing where none of the players
+        it listens to broadcast; else one flag per such player, then the row and action of
+        each that did."""
+        sent, x = np.asarray(message["sent"]), np.asarray(message["x"])
+        rows, out = np.asarray(message[self.row_name]), []
+        for q in self.layout.peers:
+            players = self.layout.send_players[q]
+            flags = np.array([sent[self.rows[i]] for i in players], dtype=float)
+            pieces = [flags] + [np.concatenate([rows[self.rows[i]], x[self.blocks[i]]])
+                                for i in players if sent[self.rows[i]]]  # fmt: skip
+            out.append(np.concatenate(pieces) if flags.any() else np.zeros(0))
+        return out
+
+    def unpack_fired(self, buffers: list[np.ndarray]) -> dict[str, Any]:
+        """The halo's messages of this period (a buffer still NaN at 0: nothing came)."""
+        n, layout = self.job.loop.game.n, self.layout
+        h = len(layout.halo)
+        sent, x, rows = np.zeros(h, dtype=bool), np.zeros(n), np.zeros((h, n))
+        at = 0
+        for q, buf in zip(layout.peers, buffers, strict=True):
+            players = layout.recv_players[q]
+            if not np.isnan(buf[0]):
+                pos = len(players)
+                for k, j in enumerate(players):
+                    if buf[k] > 0.5:
+                        sent[at + k] = True
+                        rows[at + k] = buf[pos : pos + n]
+                        block = self.blocks[j]
+                        x[block] = buf[pos + n : pos + n + block.size]
+                        pos += n + block.size
+            at += len(players)
+        return {"sent": jnp.asarray(sent), "x": jnp.asarray(x), self.row_name: jnp.asarray(rows)}
+
+    def exchange_fired(self, topo: Any, s: State, k: int, counts: list[int]) -> dict[str, Any]:
+        """Send this period's broadcasts of the rank's players to the peers that hear them,
+        and receive theirs (non-blocking, polled)."""
+        MPI, layout = self.MPI, self.layout
+        message = _decide(self.loop, s, np.float64(k * self.job.period))
+        buffers = [np.full(size, np.nan) for size in self.recv_sizes]
+        pending = [
+            (topo.Irecv([buf, MPI.DOUBLE], source=q, tag=_TAG_PERIOD), q, "recv")
+            for q, buf in zip(layout.peers, buffers, strict=True)
+        ]
+        for q, out in zip(layout.peers, self.pack_fired(message), strict=True):
+            pending.append((topo.Isend([out, MPI.DOUBLE], dest=q, tag=_TAG_PERIOD), q, "send"))
+            counts[0 if out.size else 2] += 1
+            counts[1] += out.nbytes
+        allowed = self.job.timeout + (STARTUP_S if k == 0 else 0.0)
+        _wait(pending, time.monotonic() + allowed, f"period {k} (t = {k * self.job.period:.6g})")
+        return self.unpack_fired(buffers)
 
     def exchange(self, topo: Any, s: State, k: int, counts: list[int]) -> tuple[Any, np.ndarray]:
         """Send this rank's part to its peers and receive theirs (non-blocking, polled)."""
@@ -312,7 +389,7 @@ class _Rank:
         halo, heard = self.halo, np.asarray(s.x)[self.heard_at]
         first_bad = 0 if not bool(within_bound(own_part(s, coords), bound)) else n_periods + 1
         fault = _fault(self.rank)
-        counts = [0, 0]
+        counts = [0, 0, 0, 0, 0]  # messages, bytes, empty messages, broadcasts, delivered
         clocks = [0.0, 0.0]  # seconds exchanging, computing
         setup_s = time.perf_counter() - start
         tick = time.perf_counter()
@@ -326,7 +403,10 @@ class _Rank:
                 time.sleep(10 * job.timeout + 3600)  # this rank stops answering
             clock = time.perf_counter()
             if layout.peers and not (last and job.consensus):  # the last sample: only u
-                halo, heard = self.exchange(topo, s, k, counts)
+                if self.net:
+                    halo = self.exchange_fired(topo, s, k, counts)
+                else:
+                    halo, heard = self.exchange(topo, s, k, counts)
             clocks[0] += time.perf_counter() - clock
             clock = time.perf_counter()
             t = np.float64(k * period)  # an array: one compiled program for every t
@@ -345,6 +425,9 @@ class _Rank:
             if k > 0:  # (the first compiles)
                 self.slowest = max(self.slowest, spent)
         period_k[0] = n_periods
+        if self.net:
+            counts[3] = int(np.asarray(s.network["broadcasts"]).sum())
+            counts[4] = int(s.network["delivered"])
         return self._collect(topo, X, V, first_bad, counts, clocks, time.perf_counter() - tick,
                              setup_s)  # fmt: skip
 
@@ -363,7 +446,7 @@ class _Rank:
             req = world.Isend([mine, MPI.DOUBLE], dest=0, tag=_TAG_RESULT)
             _wait([(req, 0, "send")], deadline, "the results")
         totals = np.array([*counts, round(1e6 * clocks[0]), round(1e6 * clocks[1])], np.int64)
-        total = np.zeros(4, dtype=np.int64)
+        total = np.zeros(totals.size, dtype=np.int64)
         req = world.Ireduce([totals, MPI.INT64_T], [total, MPI.INT64_T], op=MPI.SUM, root=0)
         try:
             _wait([(req, 0, "recv")], deadline, "the count of messages")
@@ -405,8 +488,18 @@ class _Rank:
             "timeout_s": job.timeout,
             # mean over the ranks of the time spent exchanging (posting and waiting) and
             # computing (the compiled period map and its result)
-            "exchange_s_per_rank": float(total[2]) / 1e6 / size,
-            "compute_s_per_rank": float(total[3]) / 1e6 / size,
+            "exchange_s_per_rank": float(total[5]) / 1e6 / size,
+            "compute_s_per_rank": float(total[6]) / 1e6 / size,
+            **(
+                {
+                    # messages with no broadcast in them (they keep the ranks in step)
+                    "empty_messages": int(total[2]),
+                    "broadcasts": int(total[3]),
+                    "delivered": int(total[4]),
+                }
+                if self.net
+                else {}
+            ),
         }
 
 

@@ -39,11 +39,12 @@ from ..core.closed_loop import ClosedLoop
 from ..core.state import State
 from ..domain.game import AbstractGame
 from ..domain.graph import Graph
-from ..domain.topology import AbstractTopology, incoming_sum, laplacian_over_edges
+from ..domain.topology import AbstractTopology, AnchorPattern, incoming_sum, laplacian_over_edges
 from ..errors import InputError
+from ..models.network import AbstractNetwork, Communication
 from ..models.plant import DoubleIntegrator
 
-__all__ = ["partition", "LocalGame", "HaloGraph", "RankLayout", "rank_loop"]
+__all__ = ["partition", "LocalGame", "HaloGraph", "RankCommunication", "RankLayout", "rank_loop"]
 
 
 # -- the partition ---------------------------------------------------------------------------
@@ -159,6 +160,12 @@ class HaloGraph(AbstractTopology):
     anchor: jax.Array  # a_{i, owner(c)} for the rank's players i, shape (m, n)
     halo: jax.Array  # the halo players' rows, shape (h, n)
     n_players: int = eqx.field(static=True)
+    # for a network part: where the anchors sit (senders indexed as above; coordinates of
+    # players the rank does not hear are owned by a sender with no edge), and the edges'
+    # indices among the whole graph's n_edges
+    pattern: AnchorPattern | None = None
+    edge_ids: jax.Array | None = None
+    n_edges: int = eqx.field(static=True, default=0)
 
     def at(self, t: Any) -> HaloGraph:  # type: ignore[override]  # a rank's view, not a GraphOperator
         return self
@@ -253,19 +260,74 @@ class RankLayout:
         index = {i: k for k, i in enumerate(self.own)}
         index.update({j: len(self.own) + k for k, j in enumerate(self.halo)})
         recv_e, send_e = np.nonzero(A[own])  # row-major, as Graph.operator orders them
+        everywhere = {(int(r), int(c)): e for e, (r, c) in enumerate(zip(*np.nonzero(A), strict=True))}
+        senders = np.asarray([index[int(j)] for j in send_e], dtype=np.int64)
+        nobody = len(self.own) + len(self.halo)  # the owner of coordinates not heard of
+        owners = np.asarray([index.get(int(o), nobody) for o in game.owner])
         return HaloGraph(
-            senders=jnp.asarray([index[int(j)] for j in send_e], dtype=jnp.int32),
+            senders=jnp.asarray(senders, dtype=jnp.int32),
             receivers=jnp.asarray(recv_e, dtype=jnp.int32),
             weights=jnp.asarray(A[own[recv_e], send_e]),
             anchor=jnp.asarray(A[own][:, np.asarray(game.owner)]),
             halo=jnp.zeros((len(self.halo), game.n)),
             n_players=len(self.own),
+            pattern=AnchorPattern.build(senders, recv_e, owners),
+            edge_ids=jnp.asarray(
+                [everywhere[(int(own[r]), int(j))] for r, j in zip(recv_e, send_e, strict=True)],
+                dtype=jnp.int32,
+            ),
+            n_edges=len(everywhere),
         )
+
+
+class RankCommunication(AbstractNetwork):
+    """A :class:`~nashseek.Communication` part as a rank runs it: its own players decide and
+    send (:meth:`~nashseek.Communication.broadcast`), the halo's messages of this period
+    are a leaf (``halo``: ``sent`` flags, ``x`` and rows, replaced each period with what
+    arrived), and the links into its players deliver them
+    (:meth:`~nashseek.Communication.deliver`, with the whole graph's loss draws)."""
+
+    part: Communication
+    halo: dict[str, jax.Array]
+    mine: jax.Array  # which action coordinates are the rank's own
+
+    def __init__(self, part: Communication, halo_rows: dict[str, jax.Array], mine: Any):
+        self.part = part
+        h = next(iter(halo_rows.values())).shape[0] if halo_rows else 0
+        self.halo = {"sent": jnp.zeros(h, dtype=bool), "x": jnp.zeros(len(mine)), **halo_rows}
+        self.mine = jnp.asarray(mine, dtype=bool)
+        self.communicates = True
+
+    def init(self, x0, rows, graph):
+        everyone = {k: jnp.concatenate([v, self.halo[k]]) for k, v in rows.items()}
+        return self.part.init(x0, rows, graph, everyone)
+
+    def merged(self, message: dict[str, jax.Array]) -> dict[str, jax.Array]:
+        """This period's messages of every sender of the rank's view (own, then halo)."""
+        return {
+            "sent": jnp.concatenate([message["sent"], self.halo["sent"]]),
+            "x": jnp.where(self.mine, message["x"], self.halo["x"]),
+            **{k: jnp.concatenate([v, self.halo[k]]) for k, v in message.items()
+               if k not in ("sent", "x")},
+        }  # fmt: skip
+
+    def exchange(self, t, x, rows, state, graph):
+        message, state = self.part.broadcast(
+            t, x, rows, state, graph.pattern.owner, graph.n_players
+        )
+        return self.part.deliver(self.merged(message), state, graph, graph.edge_ids, graph.n_edges)
+
+    def record(self, state):
+        return self.part.record(state)
+
+    def counts(self, state):
+        return self.part.counts(state)
 
 
 def rank_loop(loop: ClosedLoop, layout: RankLayout, graph: Graph | None) -> ClosedLoop:
     """The rank's view of ``loop`` (the whole closed loop): the same law, measurement and
-    actuator on its :class:`LocalGame` and :class:`HaloGraph`."""
+    actuator on its :class:`LocalGame` and :class:`HaloGraph` (and, where the loop has a
+    :class:`~nashseek.Communication` part, its :class:`RankCommunication`)."""
     game = loop.game
     gradient = loop.law.gradient_info
     if layout.rows and len(gradient.state_names) != 1:
@@ -274,6 +336,18 @@ def rank_loop(loop: ClosedLoop, layout: RankLayout, graph: Graph | None) -> Clos
             f"law; the {type(gradient).__name__} part keeps {list(gradient.state_names)}"
         )
     view = None if graph is None or not layout.rows else layout.halo_graph(graph, game)
+    network: AbstractNetwork = loop.network
+    if network.communicates:
+        if not isinstance(network, Communication) or view is None:
+            raise InputError(
+                f"network: --runtime mpi runs the built-in ns.Communication part on a "
+                f"distributed law, got {type(network).__name__}"
+            )
+        halo = np.asarray(layout.halo, dtype=int)
+        rows0 = loop.initial_state(np.zeros(game.n)).gradient
+        mine = np.zeros(game.n, dtype=bool)
+        mine[layout.coords] = True
+        network = RankCommunication(network, {k: v[halo] for k, v in rows0.items()}, mine)
     return ClosedLoop(
         game=LocalGame(game, layout.own),
         law=loop.law,
@@ -281,6 +355,7 @@ def rank_loop(loop: ClosedLoop, layout: RankLayout, graph: Graph | None) -> Clos
         measurement=loop.measurement,
         actuator=loop.actuator,
         plant=DoubleIntegrator(),
+        network=network,
     )
 
 
