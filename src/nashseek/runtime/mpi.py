@@ -275,8 +275,8 @@ class _Rank:
         if self.net:
             self.halo = self.loop.network.halo  # type: ignore[attr-defined]
             self.row_name = next(iter(self.state.gradient))
-            self.recv_sizes = [len(layout.recv_players[q]) + size
-                               for q, size in zip(layout.peers, self.recv_sizes, strict=True)]  # fmt: skip
+            flags = [len(layout.recv_players[q]) for q in layout.peers]
+            self.recv_sizes = [f + size for f, size in zip(flags, self.recv_sizes, strict=True)]
 
     def pack(self, s: State) -> list[np.ndarray]:
         """What goes to each peer: the rows of the players it listens to, then their

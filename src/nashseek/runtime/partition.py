@@ -260,7 +260,8 @@ class RankLayout:
         index = {i: k for k, i in enumerate(self.own)}
         index.update({j: len(self.own) + k for k, j in enumerate(self.halo)})
         recv_e, send_e = np.nonzero(A[own])  # row-major, as Graph.operator orders them
-        everywhere = {(int(r), int(c)): e for e, (r, c) in enumerate(zip(*np.nonzero(A), strict=True))}
+        pairs = zip(*np.nonzero(A), strict=True)
+        everywhere = {(int(r), int(c)): e for e, (r, c) in enumerate(pairs)}
         senders = np.asarray([index[int(j)] for j in send_e], dtype=np.int64)
         nobody = len(self.own) + len(self.halo)  # the owner of coordinates not heard of
         owners = np.asarray([index.get(int(o), nobody) for o in game.owner])
