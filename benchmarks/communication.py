@@ -1,8 +1,9 @@
 """Broadcasts against accuracy on the paper's example: periodic sampling and event triggers.
 
-The ring, the default gains, ``t1 = 30``; the check period is half of
-``max_sample_period`` for each distributed law, and the periodic baseline samples at the same
-period. Each row: the rule, ``‖x(30) - x*‖``, the first time the distance stays below
+The ring, the default gains, ``t1 = 30``, each distributed law as the paper writes it
+(``self_estimate="consensus"``) and with the player's own measured action in its gradient
+(``self_estimate="measured"``); the check period is half of ``max_sample_period`` of each,
+and the periodic baseline samples at the same period. Each row: the rule, ``‖x(30) - x*‖``, the first time the distance stays below
 ``1e-4``, the broadcasts and their fraction of the baseline's. Prints one JSON line per row.
 Usage::
 
@@ -22,8 +23,11 @@ graph = default_graph()
 x_star = np.asarray(ns.nash_equilibrium(game))
 rules = [tuple(map(float, a.split(","))) for a in sys.argv[1:]] or [(0.05, 0.4), (0.1, 0.3)]
 
-for name in ("distributed_observer", "distributed_filter"):
-    law = default_laws()[name]
+LAWS = {"distributed_observer": ns.distributed_observer_based,
+        "distributed_filter": ns.distributed_filter_based}  # fmt: skip
+
+for name, variant in [(n, v) for n in LAWS for v in ("consensus", "measured")]:
+    law = LAWS[name](**default_laws()[name].gains(), self_estimate=variant)
     period = ns.analysis.max_sample_period(game, law, graph, rtol=1e-4).period / 2
     runs = {"periodic": {}} | {f"EventTrigger(c1={c1:g}, rate={r:g})": {
         "trigger": ns.EventTrigger(c1=c1, rate=r)} for c1, r in rules}  # fmt: skip
@@ -37,7 +41,7 @@ for name in ("distributed_observer", "distributed_filter"):
             res.t[0 if not above.size else above[-1] + 1])  # fmt: skip
         base = base or res.stats["broadcasts"]
         print(json.dumps({
-            "law": name, "rule": rule, "check_period": period,
+            "law": name, "self_estimate": variant, "rule": rule, "check_period": period,
             "final_error": float(dist[-1]), "below_1e-4_from": settled,
             "broadcasts": res.stats["broadcasts"], "messages": res.stats["messages"],
             "fraction_of_periodic": res.stats["broadcasts"] / base,

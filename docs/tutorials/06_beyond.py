@@ -100,6 +100,13 @@ triggered = ns.simulate(game, law, x0, 15.0, graph=ring, sample_period=Ts,
 for name, r in (("periodic", periodic), ("triggered", triggered)):
     print(f"{name:9s}: {r.stats['broadcasts']:6d} broadcasts, "
           f"|x(15) - x*| = {r.distance_to(x_star)[-1]:.2e}")
+# the same law with each player's own measured action in its gradient: its own feedback no
+# longer passes through the network, and the trigger saves far more (docs/communication.md)
+own = ns.distributed_observer_based(k1=4.0, k2=10.0, k3=21.0, k4=200.0, self_estimate="measured")
+mine = ns.simulate(game, own, x0, 15.0, graph=ring, sample_period=Ts,
+                   trigger=ns.EventTrigger(c1=0.05, rate=0.4))
+print(f"measured : {mine.stats['broadcasts']:6d} broadcasts, "
+      f"|x(15) - x*| = {mine.distance_to(x_star)[-1]:.2e}")
 lossy = ns.simulate(game, law, x0, 15.0, graph=ring, sample_period=Ts, loss=0.3, key=1)
 print(f"30% loss : {lossy.stats['delivered']} of {lossy.stats['messages']} messages arrived, "
       f"|x(15) - x*| = {lossy.distance_to(x_star)[-1]:.2e}")

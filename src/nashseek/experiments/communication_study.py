@@ -10,7 +10,10 @@ their ``nashseek reproduce`` gains), in sampled-data control:
 - delay: the final error against the delay in periods, at half the largest period,
   with the analytic largest stable delay (``ns.analysis.max_delay``, where available);
 - loss: the final error against the probability a message is lost, over seeds;
-- quantisation: the time-averaged error over the last 10% against the quantum.
+- quantisation: the time-averaged error over the last 10% against the quantum;
+
+each for the laws as the paper writes them and (not in quick mode) with each player's own
+measured action in its gradient (``self_estimate="measured"``).
 
 A run that diverges is recorded as such (``null`` in ``study.json``). :func:`compute`
 returns the numbers, the figures and the table; :mod:`.studies` registers it.
@@ -29,6 +32,7 @@ from ..domain.equilibrium import nash_equilibrium
 from ..edge.simulate import simulate
 from ..errors import SimulationDivergedError, SimulationError
 from ..games import PAPER_X0, connectivity_game
+from ..laws import distributed_filter_based, distributed_observer_based
 from ..models.network import EventTrigger
 from ..plotting import new_grid, plot_sweep
 from .paper import default_graph, default_laws
@@ -220,13 +224,31 @@ def _table(results: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+#: How the study names a law with the player's own measured action in its gradient.
+MEASURED = " (measured self-estimate)"
+
+
+def _variants(names: Any, quick: bool) -> list[str]:
+    """The paper's laws, and (not in quick mode) each with ``self_estimate="measured"``:
+    under a trigger the two differ most (docs/communication.md)."""
+    return list(names) + ([] if quick else [n + MEASURED for n in names])
+
+
+def _law(name: str) -> Any:
+    base = default_laws()[name.removesuffix(MEASURED)]
+    if not name.endswith(MEASURED):
+        return base
+    builders = {"distributed_observer": distributed_observer_based,
+                "distributed_filter": distributed_filter_based}  # fmt: skip
+    return builders[name.removesuffix(MEASURED)](**base.gains(), self_estimate="measured")
+
+
 def compute(*, quick: bool = False, progress: Progress = lambda msg: None):
     """The study's numbers (``study.json``), its figures by stem and its table."""
     g = grid(quick)
-    laws = default_laws()
     results = {}
-    for name in g["laws"]:
-        runs = _Runs(laws[name], g["t1"], g["n_points"])
+    for name in _variants(g["laws"], quick):
+        runs = _Runs(_law(name), g["t1"], g["n_points"])
         results[name] = _study_law(runs, g, quick)
         bound = results[name]["delay"]["max_delay"]["delay"]
         progress(f"{name}: Ts* = {results[name]['max_sample_period']:.4g}, max_delay = {bound}")

@@ -91,6 +91,11 @@ class EventTrigger(AbstractTrigger):
     convergence (see docs/communication.md). Every player broadcasts at the first
     check. Checks are every ``period`` (default: the run's sample period, itself by
     default half of :func:`~nashseek.analysis.max_sample_period`).
+
+    A law whose players evaluate their gradient at their own *measured* action
+    (``self_estimate="measured"``) needs far fewer broadcasts under a trigger than the
+    paper's (dd2), where a player's own action comes back to it through the network
+    (docs/communication.md measures both).
     """
 
     c0: jax.Array
