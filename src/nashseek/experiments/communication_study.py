@@ -238,8 +238,10 @@ def _law(name: str) -> Any:
     base = default_laws()[name.removesuffix(MEASURED)]
     if not name.endswith(MEASURED):
         return base
-    builders = {"distributed_observer": distributed_observer_based,
-                "distributed_filter": distributed_filter_based}  # fmt: skip
+    builders: dict[str, Callable[..., Any]] = {
+        "distributed_observer": distributed_observer_based,
+        "distributed_filter": distributed_filter_based,
+    }
     return builders[name.removesuffix(MEASURED)](**base.gains(), self_estimate="measured")
 
 
