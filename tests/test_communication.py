@@ -288,7 +288,7 @@ def test_a_trigger_on_a_centralized_law_is_refused():
 
 
 def test_a_trigger_on_a_schedule_is_refused():
-    sched = ns.GraphSchedule([_graph(), ns.Graph.from_edges(3, [(0, 2), (1, 2)])], dwell=0.5)
+    sched = ns.GraphSchedule.periodic([_graph(), ns.Graph.from_edges(3, [(0, 2), (1, 2)])], 0.5)
     with pytest.raises(InputError, match="fixed ns.Graph"):
         ns.simulate(_game(), _law(), X0, 1.0, graph=sched, trigger=ns.EventTrigger())
 

@@ -13,6 +13,7 @@ import json
 import time
 from pathlib import Path
 
+import jax
 import numpy as np
 import pytest
 
@@ -75,6 +76,15 @@ def assert_same(a: config.ExperimentResult, b: config.ExperimentResult, skip=())
         np.testing.assert_allclose(rb.t, ra.t, rtol=0, atol=1e-12)
         np.testing.assert_allclose(rb.x, ra.x, rtol=0, atol=1e-12)
         np.testing.assert_allclose(rb.v, ra.v, rtol=0, atol=1e-12)
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _fresh_compiler_caches():
+    """Start this module with JAX's caches emptied: a worker that ran many files before
+    holds thousands of compiled programs, and twice a compile here crashed under that
+    load (a segmentation fault, then an abort, inside XLA's compile, never alone)."""
+    jax.clear_caches()
+    yield
 
 
 @pytest.fixture(scope="module")

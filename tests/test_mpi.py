@@ -285,7 +285,8 @@ def test_mpi_sends_only_what_is_triggered_and_equals_the_single_process(
 ):
     path, reference = triggered
     out = tmp_path / "out"
-    proc = launch(ranks, path, "--out", str(out))
+    # two compiled programs per period (the decision, then the period), on 2 cores
+    proc = launch(ranks, path, "--out", str(out), timeout=300.0)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     head, want = read_csv(reference / "run-000.csv")
     head2, got = read_csv(out / "run-000.csv")
