@@ -92,6 +92,11 @@ def max_delay(
 ) -> DelayBound:
     """The largest delay, in sample periods, for which sampled-data control stays stable.
 
+    Delays are scanned from 0 upwards; the answer is the last of the stable delays
+    before the first unstable one. Exact for affine games (the delayed sampled system
+    is one augmented linear map), linearised otherwise; :attr:`DelayBound.note` says
+    which.
+
     Parameters
     ----------
     game, law, graph
@@ -103,10 +108,10 @@ def max_delay(
     longest
         The longest delay scanned.
 
-    Delays are scanned from 0 upwards; the answer is the last of the stable delays
-    before the first unstable one. Exact for affine games (the delayed sampled system
-    is one augmented linear map), linearised otherwise; :attr:`DelayBound.note` says
-    which.
+    Returns
+    -------
+    DelayBound
+        The delay, the spectral radii scanned and how exact they are.
     """
     period = check_real("sample_period", sample_period, positive=True)
     longest = check_int("longest", longest, minimum=0)
