@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import equinox as eqx
 import numpy as np
 
 from .._validation import check_real
@@ -20,7 +21,7 @@ from ..core.sampled import stable_period
 from ..domain.equilibrium import nash_equilibrium
 from ..domain.graph import Graph
 from ..errors import InputError, NumericalError
-from ..models.network import AbstractNetwork, AbstractTrigger, Communication
+from ..models.network import AbstractNetwork, Communication, PerfectNetwork
 
 __all__ = ["network_part", "check_period", "default_period", "communication_fields"]
 
@@ -65,12 +66,7 @@ def network_part(
         part: AbstractNetwork = network
     elif not asked:
         return None
-    else:
-        if trigger is not None and not isinstance(trigger, AbstractTrigger):
-            raise InputError(
-                "trigger must be a trigger such as ns.EventTrigger(c0=..., c1=..., rate=...) "
-                f"or ns.Periodic(), got {type(trigger).__name__}"
-            )
+    else:  # (Communication checks each value and names it)
         part = Communication(
             trigger, delay=0 if delay is None else delay, loss=0.0 if loss is None else loss,
             quantum=quantum, key=key,
@@ -102,10 +98,7 @@ def default_period(loop: ClosedLoop) -> tuple[float, str]:
     game = loop.game
     if not game.is_affine():
         return NONLINEAR_PERIOD, f"{NONLINEAR_PERIOD:g} s (the game is not affine)"
-    plain = ClosedLoop(
-        game=game, law=loop.law, graph=loop.graph, measurement=loop.measurement,
-        actuator=loop.actuator, plant=loop.plant,
-    )  # fmt: skip
+    plain = eqx.tree_at(lambda lp: lp.network, loop, PerfectNetwork())  # periodic sampling
     rest = plain.equilibrium_state(nash_equilibrium(game))
     _, rho, bound = stable_period(plain, rest, rtol=1e-3)
     if rho[0] >= 1 or bound == 0.0:

@@ -245,16 +245,6 @@ class Communication(AbstractNetwork):
         self.key_data = jax.random.key_data(as_key("key", key))
         self.communicates = True
 
-    @property
-    def perfect(self) -> bool:
-        """Whether every message is sent, exact, on time and never lost."""
-        return (
-            isinstance(self.trigger, Periodic)
-            and self.delay == 0
-            and float(self.loss) == 0.0
-            and self.quantum is None
-        )
-
     def _round(self, a: jax.Array) -> jax.Array:
         return a if self.quantum is None else self.quantum * jnp.round(a / self.quantum)
 
