@@ -27,6 +27,7 @@ from .core.solve import Outcome as Outcome  # noqa: E402
 from .core.solve import Solution as Solution  # noqa: E402
 from .core.solve import solve as solve  # noqa: E402
 from .core.state import State as State  # noqa: E402
+from .domain.cluster import ClusterGame as ClusterGame  # noqa: E402
 from .domain.equilibrium import nash_equilibrium as nash_equilibrium  # noqa: E402
 from .domain.game import AbstractGame as AbstractGame  # noqa: E402
 from .domain.game import Game as Game  # noqa: E402
@@ -43,6 +44,10 @@ from .edge.simulate import choose_solver as choose_solver  # noqa: E402
 from .edge.simulate import simulate as simulate  # noqa: E402
 from .laws import LawSpec as LawSpec  # noqa: E402
 from .laws import SeekingLaw as SeekingLaw  # noqa: E402
+from .laws import distributed_cluster_filter_based as distributed_cluster_filter_based  # noqa: E402
+from .laws import (  # noqa: E402
+    distributed_cluster_observer_based as distributed_cluster_observer_based,
+)
 from .laws import distributed_filter_based as distributed_filter_based  # noqa: E402
 from .laws import distributed_observer_based as distributed_observer_based  # noqa: E402
 from .laws import filter_based as filter_based  # noqa: E402

@@ -6,6 +6,8 @@
   for tests and benchmarks.
 - :class:`Cournot`: a Cournot oligopoly with a closed-form equilibrium, for
   large networks (the scale benchmark).
+- :func:`cournot_firms`: an N-cluster game, a Cournot market whose firms each
+  own several plants (a :class:`~nashseek.ClusterGame`).
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from ._validation import as_real_array, as_vector, check_int, check_real
+from .domain.cluster import ClusterGame
 from .domain.game import AbstractGame, Game, QuadraticGame, check_dims
 from .errors import InputError
 
@@ -26,6 +29,7 @@ __all__ = [
     "connectivity_game",
     "connectivity_game_quadratic",
     "Cournot",
+    "cournot_firms",
     "random_quadratic_game",
     "PAPER_X0",
     "BUILTIN",
@@ -226,6 +230,69 @@ class Cournot(AbstractGame):
         return (a - c - b * Q) * w
 
 
+def cournot_firms(
+    plants: Sequence[int] = (2, 3, 2),
+    *,
+    a: float = 20.0,
+    b: float = 1.0,
+    c: Any = None,
+    d: Any = None,
+    seed: int = 0,
+) -> ClusterGame:
+    """A Cournot market whose firms each own several plants: an N-cluster game.
+
+    Firm ``f`` owns ``plants[f]`` plants (the players, numbered firm by firm); plant
+    ``p`` produces ``q_p`` at cost ``c_p q_p + d_p q_p²`` and sells at the price
+    ``a - b Q``, ``Q = Σ q``. Its own cost is ``f_p(q) = c_p q_p + d_p q_p² - q_p (a - b Q)``
+    (the plants' Nash game is :class:`Cournot`), and firm ``f`` minimises the total
+    ``F_f = Σ_{p∈f} f_p``, its negative profit, over its plants' outputs. The firm's
+    stationarity ``c_p + 2 d_p q_p - a + b Q + b Q_f = 0`` (``Q_f`` its total output)
+    gives the cluster equilibrium in closed form: with ``W_f = Σ_{p∈f} 1/(2 d_p)``,
+    ``C_f = Σ_{p∈f} c_p/(2 d_p)``, ``S_1 = Σ_f W_f/(1 + b W_f)`` and
+    ``S_2 = Σ_f C_f/(1 + b W_f)``,
+
+    .. math::
+
+        Q = \\frac{a S_1 - S_2}{1 + b S_1}, \\quad
+        Q_f = \\frac{(a - b Q) W_f - C_f}{1 + b W_f}, \\quad
+        q_p = \\frac{a - c_p - b Q - b Q_f}{2 d_p}.
+
+    The game is quadratic, so :func:`~nashseek.nash_equilibrium` solves it exactly
+    (a linear solve, :meth:`~nashseek.ClusterGame.closed_form_equilibrium`).
+
+    Parameters
+    ----------
+    plants
+        The number of plants of each firm.
+    a, b
+        Demand intercept and slope (``b > 0``).
+    c, d
+        The plants' linear and quadratic cost coefficients (one per plant, ``d > 0``);
+        by default drawn from ``U(1, 3)`` and ``U(0.3, 0.6)`` with ``seed``.
+    seed
+        Seed of the default ``c`` and ``d``.
+    """
+    if isinstance(plants, int | str) or not isinstance(plants, Sequence | np.ndarray):
+        raise InputError(
+            f"plants must be a sequence of plant counts, one per firm, got {plants!r}"
+        )
+    counts = [check_int(f"plants[{f}]", k, minimum=1) for f, k in enumerate(plants)]
+    if not counts:
+        raise InputError("plants must list at least one firm")
+    n = sum(counts)
+    rng = np.random.default_rng(check_int("seed", seed, minimum=0))
+    c_default, d_default = rng.uniform(1.0, 3.0, n), rng.uniform(0.3, 0.6, n)
+    c = c_default if c is None else as_vector("c", c, n, what=f" (one per plant, {n} plants)")
+    d = d_default if d is None else as_vector("d", d, n, what=f" (one per plant, {n} plants)")
+    if not np.all(d > 0):
+        raise InputError("d must be positive: each plant's cost must be strictly convex")
+    a = check_real("a", a)
+    b = check_real("b", b, positive=True)
+    A = b * np.ones((n, n)) + np.diag(b + 2 * d)
+    firms = np.split(np.arange(n), np.cumsum(counts)[:-1])
+    return ClusterGame(QuadraticGame(A, c - a), [f.tolist() for f in firms])
+
+
 #: The built-in games by name (``nashseek games`` lists them; a TOML experiment names one as
 #: ``factory = "nashseek.games:NAME"``).
 BUILTIN = {
@@ -235,6 +302,7 @@ BUILTIN = {
         connectivity_game_quadratic,
         Cournot,
         Cournot.random,
+        cournot_firms,
         random_quadratic_game,
     )
 }

@@ -31,6 +31,7 @@ from ..domain.graph import Graph
 from ..domain.topology import AbstractTopology, GraphOperator
 from ..errors import GraphError, InputError
 from ..laws._base import AbstractLinearGradientInformation, SeekingLaw
+from ..laws._binding import AbstractBindingGradientInformation
 from ..models.actuator import AbstractActuator, IdealActuator
 from ..models.measurement import AbstractMeasurement, ExactMeasurement
 from ..models.network import AbstractNetwork, PerfectNetwork
@@ -505,6 +506,9 @@ def closed_loop(
             op = graph.operator(owner=game.owner)
     elif graph is not None and not isinstance(graph, Graph | GraphSchedule):
         raise GraphError(f"graph must be a nashseek Graph, got {type(graph).__name__}")
+    if isinstance(law.gradient_info, AbstractBindingGradientInformation):
+        bound = law.gradient_info.bind(game, graph)
+        law = eqx.tree_at(lambda lw: lw.gradient_info, law, bound)
     network = _model("network", network, AbstractNetwork, PerfectNetwork)
     if network.communicates and not isinstance(op, GraphOperator):
         raise GraphError(

@@ -10,7 +10,10 @@ returns,
 - that the point is a root and not only a place where ``P`` is small because
   it is flat: the Newton step ``H⁻¹ P`` must be small too;
 - the second-order condition: each player's own Hessian block ``H_ii`` is
-  positive definite (semidefinite passes with a warning).
+  positive definite (semidefinite passes with a warning). The blocks are those of
+  the game's :meth:`~nashseek.AbstractGame.decision_makers`: for a
+  :class:`~nashseek.ClusterGame`, the Hessian of each cluster's total cost with
+  respect to all its members' actions.
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ from jaxtyping import Float
 
 from .._validation import check_int, check_real
 from ..errors import EquilibriumNotFoundError, InputError, NashseekWarning
+from .cluster import ClusterGame
 from .game import AbstractGame, Game
 
 __all__ = ["nash_equilibrium", "check_equilibrium"]
@@ -177,8 +181,10 @@ def check_equilibrium(game: AbstractGame, x: Any, *, rtol: float = 1e-9) -> None
     """Raise unless ``x`` can be a Nash equilibrium of ``game``.
 
     Checks that ``P(x)``, ``H(x)`` and (for games given by costs) each cost
-    are finite, and the second-order condition: each player's own Hessian
-    block ``H_ii`` (symmetrised) is positive definite. An eigenvalue within
+    are finite, and the second-order condition: each decision-maker's Hessian
+    block (symmetrised) is positive definite: ``H_ii`` for player ``i``, or the
+    block of a cluster's coordinates (:meth:`~nashseek.AbstractGame.decision_makers`).
+    An eigenvalue within
     ``rtol · max(1, ‖H‖)`` of zero makes it only semidefinite: that passes
     with a :class:`~nashseek.errors.NashseekWarning`.
     """
@@ -190,7 +196,7 @@ def check_equilibrium(game: AbstractGame, x: Any, *, rtol: float = 1e-9) -> None
         raise EquilibriumNotFoundError(
             f"the pseudo-gradient or its Jacobian is not finite at x = {shown}"
         )
-    if isinstance(game, Game):
+    if isinstance(game, Game | ClusterGame):
         values = np.asarray([float(v) for v in _costs(game, x)])
         bad = np.flatnonzero(~np.isfinite(values))
         if bad.size:
@@ -200,14 +206,13 @@ def check_equilibrium(game: AbstractGame, x: Any, *, rtol: float = 1e-9) -> None
             )
     scale = rtol * max(1.0, float(np.linalg.norm(H, 2)))
     weak = []
-    for i in range(game.n_players):
-        b = game.block(i)
-        block = H[b, b]
+    for who, coords in game.decision_makers():
+        block = H[np.ix_(coords, coords)]
         eig = np.linalg.eigvalsh((block + block.T) / 2)
         if eig[0] > scale:
             continue
         if eig[0] >= -scale:
-            weak.append(i)
+            weak.append(who)
             continue
         if eig[-1] < -scale:
             kind = "a maximum"
@@ -216,16 +221,16 @@ def check_equilibrium(game: AbstractGame, x: Any, *, rtol: float = 1e-9) -> None
         else:
             kind = "a saddle"
         raise EquilibriumNotFoundError(
-            f"x = {shown} is a root of P but not a Nash equilibrium: player {i}'s cost has "
+            f"x = {shown} is a root of P but not a Nash equilibrium: {who}'s cost has "
             f"{kind} in its own action there (eigenvalues of its Hessian block "
-            f"{np.array2string(eig, precision=4)}), so player {i} would move away. The game "
+            f"{np.array2string(eig, precision=4)}), so {who} would move away. The game "
             "is not strongly monotone there; try another x0 or check the costs' signs."
         )
     if weak:
         warnings.warn(
-            f"at x = {shown} the second-order condition holds only weakly for player(s) "
-            f"{weak}: their own Hessian block is singular (semidefinite), so the equilibrium "
-            "may not be strict",
+            f"at x = {shown} the second-order condition holds only weakly for "
+            f"{', '.join(weak)}: their own Hessian block is singular (semidefinite), so the "
+            "equilibrium may not be strict",
             NashseekWarning,
             stacklevel=3,
         )

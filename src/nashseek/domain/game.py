@@ -184,6 +184,16 @@ class AbstractGame(eqx.Module):
                 return False
         return True
 
+    def decision_makers(self) -> tuple[tuple[str, np.ndarray], ...]:
+        """Who decides which coordinates: ``(name, coordinates)`` per decision-maker.
+
+        :func:`~nashseek.domain.equilibrium.check_equilibrium` checks the second-order
+        condition on each one's Hessian block. Every player decides its own block by
+        default; a :class:`~nashseek.ClusterGame` names its clusters.
+        """
+        idx = np.arange(self.n)
+        return tuple((f"player {i}", idx[self.block(i)]) for i in range(self.n_players))
+
     def closed_form_equilibrium(self) -> Float[np.ndarray, " n"] | None:
         """The Nash equilibrium in closed form, if the game knows it (else None).
 

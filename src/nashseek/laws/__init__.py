@@ -16,11 +16,15 @@ from ._base import AbstractSampledVelocityEstimate as AbstractSampledVelocityEst
 from ._base import AbstractStructuredVelocityEstimate as AbstractStructuredVelocityEstimate
 from ._base import AbstractVelocityEstimate as AbstractVelocityEstimate
 from ._base import SeekingLaw as SeekingLaw
+from ._binding import AbstractBindingGradientInformation as AbstractBindingGradientInformation
 from ._spec import LAWS as LAWS
 from ._spec import Constants as Constants
 from ._spec import LawSpec as LawSpec
 from ._spec import Theorem as Theorem
 from ._spec import law_spec as law_spec
+from .cluster import ClusterConsensus as ClusterConsensus
+from .cluster import distributed_cluster_filter_based as distributed_cluster_filter_based
+from .cluster import distributed_cluster_observer_based as distributed_cluster_observer_based
 from .filter import DISTRIBUTED_FILTER as DISTRIBUTED_FILTER
 from .filter import FILTER as FILTER
 from .filter import HighPassFilter as HighPassFilter
