@@ -72,6 +72,7 @@ nav:
       - Noise, switching, saturation, sampling: tutorials/06_beyond.py
       - Batches and large networks: tutorials/07_batches.py
       - A law of your own, everywhere: tutorials/08_your_own_law.py
+      - N-cluster games: tutorials/09_cluster_games.py
   - Guides:
       - Architecture: architecture.md
       - Extending: extending.md

@@ -370,3 +370,10 @@ def test_quadratic_shortcut_agrees_with_differentiating_the_costs():
     np.testing.assert_allclose(fast.jacobian(), jac(slow, x), atol=1e-12)
     with pytest.raises(InputError, match="x must be given"):
         slow.jacobian()
+
+
+def test_docstring_examples():
+    import doctest
+
+    failures, _ = doctest.testmod(ns.domain.cluster, verbose=False)
+    assert failures == 0

@@ -414,6 +414,14 @@ def _check_schedule(schedule: GraphSchedule, n_players: int, horizon: Any) -> No
         )
 
 
+def _bound(law: SeekingLaw, game: AbstractGame, graph: Any) -> SeekingLaw:
+    """``law`` with a binding gradient part bound to the loop's concrete game and graph."""
+    part = law.gradient_info
+    if not isinstance(part, AbstractBindingGradientInformation):
+        return law
+    return eqx.tree_at(lambda lw: lw.gradient_info, law, part.bind(game, graph))
+
+
 @renamed(strategy="law")
 def closed_loop(
     game: AbstractGame,
@@ -506,9 +514,7 @@ def closed_loop(
             op = graph.operator(owner=game.owner)
     elif graph is not None and not isinstance(graph, Graph | GraphSchedule):
         raise GraphError(f"graph must be a nashseek Graph, got {type(graph).__name__}")
-    if isinstance(law.gradient_info, AbstractBindingGradientInformation):
-        bound = law.gradient_info.bind(game, graph)
-        law = eqx.tree_at(lambda lw: lw.gradient_info, law, bound)
+    law = _bound(law, game, graph)
     network = _model("network", network, AbstractNetwork, PerfectNetwork)
     if network.communicates and not isinstance(op, GraphOperator):
         raise GraphError(
