@@ -90,7 +90,10 @@ class ConsensusEstimate(
     def _variant(
         cls, gain: Any, *, label: str = "k", self_estimate: SelfEstimate = "consensus"
     ) -> tuple[type, tuple, dict]:
-        variants = {"consensus": ConsensusEstimate, "measured": MeasuredSelfConsensus}
+        variants: dict[str, type] = {
+            "consensus": ConsensusEstimate,
+            "measured": MeasuredSelfConsensus,
+        }
         if self_estimate not in variants:
             raise InputError(
                 f"self_estimate must be 'consensus' or 'measured', got {self_estimate!r}"
