@@ -17,6 +17,8 @@ FIGURES = {
     "saturation": ["saturation"],
     "sampling": ["sampling"],
     "communication": ["communication"],  # (run in tests/test_study_communication.py)
+    # (run in tests/test_study_model_free.py)
+    "model-free": ["model_free_distance", "model_free_amplitude", "model_free_noise"],
 }
 
 

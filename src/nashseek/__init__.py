@@ -37,6 +37,7 @@ from .domain.graph import Graph as Graph  # noqa: E402
 from .domain.topology import AbstractTopology as AbstractTopology  # noqa: E402
 from .domain.topology import ConsensusFactors as ConsensusFactors  # noqa: E402
 from .domain.topology import GraphOperator as GraphOperator  # noqa: E402
+from .domain.values import ValueGame as ValueGame  # noqa: E402
 from .edge.batch import BatchResult as BatchResult  # noqa: E402
 from .edge.batch import simulate_batch as simulate_batch  # noqa: E402
 from .edge.result import SimulationResult as SimulationResult  # noqa: E402
@@ -50,6 +51,7 @@ from .laws import (  # noqa: E402
 )
 from .laws import distributed_filter_based as distributed_filter_based  # noqa: E402
 from .laws import distributed_observer_based as distributed_observer_based  # noqa: E402
+from .laws import extremum_seeking as extremum_seeking  # noqa: E402
 from .laws import filter_based as filter_based  # noqa: E402
 from .laws import observer_based as observer_based  # noqa: E402
 from .laws import velocity_feedback as velocity_feedback  # noqa: E402

@@ -10,6 +10,8 @@
   certified region.
 - :func:`max_sample_period`: the longest stable period of sampled-data control.
 - :func:`max_delay`: the longest stable communication delay of sampled-data control.
+- :func:`averaged_extremum_seeking`: the averaged system of extremum seeking, its rate and
+  the predicted residual.
 """
 
 from .constants import GameConstants as GameConstants
@@ -17,6 +19,8 @@ from .constants import as_quadratic as as_quadratic
 from .constants import game_constants as game_constants
 from .delay import DelayBound as DelayBound
 from .delay import max_delay as max_delay
+from .extremum import AveragedExtremumSeeking as AveragedExtremumSeeking
+from .extremum import averaged_extremum_seeking as averaged_extremum_seeking
 from .linear import Linearization as Linearization
 from .linear import Stiffness as Stiffness
 from .linear import convergence_rate as convergence_rate

@@ -29,6 +29,7 @@ import scipy.optimize
 
 from .._validation import check_int
 from ..domain.game import AbstractGame, QuadraticGame
+from ..domain.values import require_gradients
 from ..errors import InputError
 
 __all__ = ["GameConstants", "game_constants", "as_quadratic"]
@@ -108,6 +109,7 @@ def as_quadratic(game: AbstractGame, *, seed: int = 0, n_checks: int = 3) -> Qua
     """
     if isinstance(game, QuadraticGame):
         return game
+    require_gradients(game, "as_quadratic")
     if not game.is_affine(seed=seed, n_checks=n_checks):
         return None
     H = np.asarray(game.jacobian(np.zeros(game.n)))
@@ -167,6 +169,7 @@ def game_constants(
     """
     if not isinstance(game, AbstractGame):
         raise InputError(f"game must be a nashseek game, got {type(game).__name__}")
+    require_gradients(game, "game_constants")
     n_samples = check_int("n_samples", n_samples, minimum=1)
     n_refine = check_int("n_refine", n_refine, minimum=0)
     seed = check_int("seed", seed, minimum=0)

@@ -29,6 +29,7 @@ from .._validation import is_traced, renamed
 from ..domain.game import AbstractGame
 from ..domain.graph import Graph
 from ..domain.topology import AbstractTopology, GraphOperator
+from ..domain.values import require_gradients
 from ..errors import GraphError, InputError
 from ..laws._base import AbstractLinearGradientInformation, SeekingLaw
 from ..laws._binding import AbstractBindingGradientInformation
@@ -422,6 +423,23 @@ def _bound(law: SeekingLaw, game: AbstractGame, graph: Any) -> SeekingLaw:
     return eqx.tree_at(lambda lw: lw.gradient_info, law, part.bind(game, graph))
 
 
+def _check_game_and_law(game: Any, law: Any) -> None:
+    """A nashseek game and a seeking law, and a game with gradients where the law reads
+    them (a game given by values only runs the model-free laws alone)."""
+    if not isinstance(game, AbstractGame):
+        raise InputError(
+            "game must be a nashseek game (ns.Game, ns.QuadraticGame or a subclass of "
+            f"ns.AbstractGame), got {type(game).__name__}"
+        )
+    if not isinstance(law, SeekingLaw):
+        raise InputError(
+            "law must be a seeking law such as ns.observer_based(k1=..., k2=..., k3=...) (the "
+            f"argument was named strategy before 0.3), got {type(law).__name__}"
+        )
+    if law.gradient_info.uses_gradients:
+        require_gradients(game, f"the {law.kind} law ({type(law.gradient_info).__name__})")
+
+
 @renamed(strategy="law")
 def closed_loop(
     game: AbstractGame,
@@ -461,16 +479,7 @@ def closed_loop(
         :class:`~nashseek.AbstractNetwork`, e.g. :class:`~nashseek.Communication`); the
         perfect network by default.
     """
-    if not isinstance(game, AbstractGame):
-        raise InputError(
-            "game must be a nashseek game (ns.Game, ns.QuadraticGame or a subclass of "
-            f"ns.AbstractGame), got {type(game).__name__}"
-        )
-    if not isinstance(law, SeekingLaw):
-        raise InputError(
-            "law must be a seeking law such as ns.observer_based(k1=..., k2=..., k3=...) (the "
-            f"argument was named strategy before 0.3), got {type(law).__name__}"
-        )
+    _check_game_and_law(game, law)
     for name, value in law.gains().items():
         shape = np.shape(value)
         if shape != ():

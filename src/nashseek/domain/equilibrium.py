@@ -30,6 +30,7 @@ from .._validation import check_int, check_real
 from ..errors import EquilibriumNotFoundError, InputError, NashseekWarning
 from .cluster import ClusterGame
 from .game import AbstractGame, Game
+from .values import require_gradients
 
 __all__ = ["nash_equilibrium", "check_equilibrium"]
 
@@ -80,6 +81,7 @@ def nash_equilibrium(
     """
     if not isinstance(game, AbstractGame):
         raise InputError(f"game must be a nashseek game, got {type(game).__name__}")
+    require_gradients(game, "nash_equilibrium")
     x = np.zeros(game.n) if x0 is None else game.check_action("x0", x0)
     tol = check_real("tol", tol, positive=True)
     xtol = check_real("xtol", xtol, positive=True)

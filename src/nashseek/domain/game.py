@@ -36,6 +36,10 @@ __all__ = ["AbstractGame", "Game", "IndexedGame", "QuadraticGame", "check_dims"]
 
 Cost = Callable[..., jax.Array]
 
+#: the class :meth:`Game.from_values` builds: :class:`~nashseek.domain.values.ValueGame`,
+#: which builds on this module and puts itself here when it is imported
+_VALUE_GAME: list[type] = []
+
 
 def check_dims(dims: Any, n_players: int | None) -> tuple[int, ...]:
     """Validate ``dims`` (one positive action size per player)."""
@@ -75,6 +79,10 @@ class AbstractGame(eqx.Module):
     """
 
     dims: eqx.AbstractVar[tuple[int, ...]]
+
+    #: whether the game knows its gradients (False for a game given by cost values only,
+    #: :class:`~nashseek.domain.values.ValueGame`: only model-free laws run on it)
+    has_gradients: ClassVar[bool] = True
 
     @abc.abstractmethod
     def player_gradients(self, points: Float[Array, "N n"]) -> Float[Array, " n"]:
@@ -290,6 +298,20 @@ class Game(AbstractGame):
         (``weights[i]``) instead of branching on it in Python.
         """
         return IndexedGame(cost, dims, params=params)
+
+    @classmethod
+    def from_values(
+        cls, costs: Sequence[Callable[..., Any]], dims: Sequence[int] | None = None, **kwargs: Any
+    ) -> Any:
+        """A game known only by the values of its costs: a
+        :class:`~nashseek.domain.values.ValueGame`.
+
+        Each cost is any Python callable from a NumPy action vector to a float (a
+        simulator, a lookup, a measurement), evaluated through :func:`jax.pure_callback`
+        and checked once at a test point (``test_point=``). Only model-free laws
+        (:func:`~nashseek.extremum_seeking`) run on it: there is no gradient.
+        """
+        return _VALUE_GAME[0](costs, dims, **kwargs)
 
     # -- costs -------------------------------------------------------------
     def cost(self, i: Any, x: jax.Array) -> jax.Array:

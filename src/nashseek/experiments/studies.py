@@ -44,7 +44,7 @@ from ..models.actuator import saturation
 from ..models.measurement import MeasurementNoise
 from ..models.schedule import GraphSchedule
 from ..plotting import new_axes, plot_distances, plot_sweep
-from . import communication_study
+from . import communication_study, model_free_study
 from .report import Report, save_report
 
 __all__ = ["STUDIES", "Study", "StudyReport", "run", "save", "FIVE_LAWS"]
@@ -354,6 +354,14 @@ def communication(*, quick: bool = False, progress: Progress = _quiet) -> StudyR
     return StudyReport("communication", data, plots, text)
 
 
+# -- model-free ---------------------------------------------------------------------
+def model_free(*, quick: bool = False, progress: Progress = _quiet) -> StudyReport:
+    """Extremum seeking from measured costs against the model-based laws, the residual
+    against the dither amplitude and against noise (see :mod:`.model_free_study`)."""
+    data, plots, text = model_free_study.compute(quick=quick, progress=progress)
+    return StudyReport("model-free", data, plots, text)
+
+
 #: Every study by its command-line name.
 STUDIES: dict[str, Study] = {
     s.name: s
@@ -371,6 +379,12 @@ STUDIES: dict[str, Study] = {
             communication_study.LAWS_OF_STUDY,
             communication,
         ),  # fmt: skip
+        Study(
+            "model-free",
+            "extremum seeking from measured costs",
+            model_free_study.LAWS_OF_STUDY,
+            model_free,
+        ),
     )
 }
 

@@ -25,6 +25,12 @@ from ._spec import law_spec as law_spec
 from .cluster import ClusterConsensus as ClusterConsensus
 from .cluster import distributed_cluster_filter_based as distributed_cluster_filter_based
 from .cluster import distributed_cluster_observer_based as distributed_cluster_observer_based
+from .extremum import EXTREMUM_SEEKING as EXTREMUM_SEEKING
+from .extremum import EXTREMUM_SEEKING_FILTER as EXTREMUM_SEEKING_FILTER
+from .extremum import AveragedDemodulation as AveragedDemodulation
+from .extremum import CostNoise as CostNoise
+from .extremum import ExtremumSeekingEstimate as ExtremumSeekingEstimate
+from .extremum import extremum_seeking as extremum_seeking
 from .filter import DISTRIBUTED_FILTER as DISTRIBUTED_FILTER
 from .filter import FILTER as FILTER
 from .filter import HighPassFilter as HighPassFilter

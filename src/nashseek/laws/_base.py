@@ -101,6 +101,8 @@ class AbstractGradientInformation(AbstractPart):
     #: (False for the consensus of eq. dd3, where ``a_ii = 0``: it then needs a
     #: neighbour, and so at least two players)
     anchors_own_estimate: ClassVar[bool] = True
+    #: whether the part reads the game's gradients (False: a model-free part, values only)
+    uses_gradients: ClassVar[bool] = True
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)

@@ -1,0 +1,222 @@
+"""Games known only by the values of their costs.
+
+A player in the field often measures the value of its own cost (a signal strength, a
+price, the output of a simulator) without any formula for its gradient. A
+:class:`ValueGame` holds one plain Python callable per player, ``f_i(x) -> float`` on a
+NumPy action vector, and evaluates them through :func:`jax.pure_callback`, so that they
+run inside a compiled simulation. Build it with :meth:`nashseek.Game.from_values`.
+
+Such a game has no gradient: :attr:`ValueGame.has_gradients` is False, and everything
+that needs ``∂f_i/∂x_i`` (the gradient-based laws, :func:`~nashseek.nash_equilibrium`,
+the analysis) refuses it at its boundary with :func:`require_gradients`. The model-free
+law :func:`~nashseek.extremum_seeking` runs on it, and on any game with ``costs``,
+through :func:`cost_values`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any, ClassVar
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from .._validation import is_traced
+from ..errors import InputError
+from .game import _VALUE_GAME, AbstractGame, QuadraticGame, check_dims
+
+__all__ = ["ValueGame", "cost_values", "require_gradients", "MODEL_FREE_LAWS"]
+
+#: What runs on a game given by values only (named in every refusal).
+MODEL_FREE_LAWS = "ns.extremum_seeking(...)"
+
+
+def require_gradients(game: Any, what: str) -> None:
+    """Raise :class:`~nashseek.errors.InputError` if ``game`` has no gradients.
+
+    ``what`` names the caller, e.g. ``"nash_equilibrium"`` or ``"the observer law"``.
+    """
+    if getattr(game, "has_gradients", True):
+        return
+    raise InputError(
+        f"{what} needs the players' gradients ∂f_i/∂x_i, but this game is given by the "
+        "values of its costs only (ns.Game.from_values): no gradient is known and none can "
+        "be differentiated through a Python callable. Run a model-free law on it, which "
+        f"uses only measured cost values: {MODEL_FREE_LAWS}"
+    )
+
+
+def cost_values(game: Any, x: Any) -> Float[Array, " N"]:
+    """``[f_1(x), ..., f_N(x)]``: every player's cost at the action profile ``x``.
+
+    A :class:`ValueGame` evaluates all of them in one host callback; any other game
+    through its ``costs`` (:class:`~nashseek.Game`, :class:`~nashseek.QuadraticGame`).
+    """
+    if isinstance(game, ValueGame):
+        return game.cost_values(x)
+    if isinstance(game, QuadraticGame):
+        return _quadratic_values(game, jnp.asarray(x))
+    try:
+        costs = game.costs
+    except AttributeError:
+        raise InputError(
+            f"a model-free law needs the values of the players' costs, but "
+            f"{type(game).__name__} has no 'costs'; give the game a 'costs' property (one "
+            "callable f_i(x) per player) or build it with ns.Game.from_values"
+        ) from None
+    x = jnp.asarray(x)
+    return jnp.stack([jnp.asarray(f(x), dtype=x.dtype).reshape(()) for f in costs])
+
+
+def _quadratic_values(game: QuadraticGame, x: jax.Array) -> jax.Array:
+    """The costs of :attr:`QuadraticGame.costs`, written so that they trace (the check
+    that each diagonal block of ``A`` is symmetric runs where ``A`` is concrete)."""
+    if not is_traced(game.A):
+        game.costs  # noqa: B018 (raises where no cost has this pseudo-gradient)
+    out = []
+    for i in range(game.n_players):
+        b = game.block(i)
+        xi, Aii = x[b], game.A[b, b]
+        out.append(0.5 * xi @ Aii @ xi + xi @ (game.A[b] @ x - Aii @ xi + game.c[b]))
+    return jnp.stack(out)
+
+
+def _evaluate(costs: tuple[Callable[..., Any], ...], x: np.ndarray) -> np.ndarray:
+    """The host side of the callback: each cost on its own copy of the point."""
+    x = np.asarray(x, dtype=np.float64)
+    if x.ndim == 1:
+        return np.array([float(f(x.copy())) for f in costs], dtype=np.float64)
+    flat = x.reshape(-1, x.shape[-1])  # (a batch, from vmap with vmap_method="expand_dims")
+    out = np.array([[float(f(p.copy())) for f in costs] for p in flat], dtype=np.float64)
+    return out.reshape(*x.shape[:-1], len(costs))
+
+
+class ValueGame(AbstractGame):
+    """A game whose costs are only known by their values (see the module notes).
+
+    Build it with :meth:`nashseek.Game.from_values`. Each cost is validated once, at a
+    test point; it must return one finite number. The costs are Python callables on a
+    NumPy array of shape ``(n,)`` (a copy: a cost may not keep or change it).
+
+    Parameters
+    ----------
+    costs
+        ``N`` callables ``f_i(x) -> float``; ``x`` is the flat action vector.
+    dims
+        Action size of each player; ``None`` means every player has a scalar action.
+    test_point
+        Where each cost is tried once at construction; by default a fixed point
+        (normal numbers drawn with seed 0, scaled by 0.5). Give one inside the costs'
+        domain if they are not defined everywhere.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import nashseek as ns
+    >>> game = ns.Game.from_values([lambda x: float((x[0] - 1) ** 2 + x[0] * x[1]),
+    ...                             lambda x: float((x[1] + 1) ** 2)], dims=[1, 1])
+    >>> [float(v) for v in game.cost_values(np.array([0.0, 0.0]))]
+    [1.0, 1.0]
+    """
+
+    dims: tuple[int, ...] = eqx.field(static=True)
+    cost_functions: tuple[Callable[..., Any], ...] = eqx.field(static=True)
+
+    has_gradients: ClassVar[bool] = False
+
+    def __init__(
+        self,
+        costs: Sequence[Callable[..., Any]],
+        dims: Sequence[int] | None = None,
+        *,
+        test_point: Any = None,
+    ):
+        if callable(costs):
+            raise InputError("costs must be a sequence of callables, one per player")
+        try:
+            costs = tuple(costs)
+        except TypeError:
+            raise InputError(
+                f"costs must be a sequence of callables, got {type(costs).__name__}"
+            ) from None
+        if not costs:
+            raise InputError("costs must contain at least one callable")
+        for i, f in enumerate(costs):
+            if not callable(f):
+                raise InputError(
+                    f"cost of player {i} (costs[{i}]) must be callable, got {type(f).__name__}"
+                )
+        self.dims = check_dims(dims, len(costs))
+        self.cost_functions = costs
+        if test_point is None:
+            point = 0.5 * np.random.default_rng(0).normal(size=self.n)
+        else:
+            point = self.check_action("test_point", test_point)
+        for i in range(len(costs)):
+            _check_value(i, costs[i], point)
+
+    def cost_values(self, x: Any) -> Float[Array, " N"]:
+        """Every player's cost at ``x`` (shape ``(N,)``), in one host callback."""
+        x = jnp.asarray(x, dtype=jnp.float64)
+        shape = jax.ShapeDtypeStruct((*x.shape[:-1], self.n_players), jnp.float64)
+        costs = self.cost_functions
+        return jax.pure_callback(
+            lambda p: _evaluate(costs, p), shape, x, vmap_method="expand_dims"
+        )
+
+    @property
+    def costs(self) -> tuple[Callable[[jax.Array], jax.Array], ...]:
+        """One callable ``f_i(x)`` per player, each a host callback of its own."""
+        return tuple((lambda x, _i=i: self._one_cost(_i, x)) for i in range(self.n_players))
+
+    def _one_cost(self, i: int, x: Any) -> jax.Array:
+        x = jnp.asarray(x, dtype=jnp.float64)
+        f = self.cost_functions[i]
+        shape = jax.ShapeDtypeStruct(x.shape[:-1], jnp.float64)
+        return jax.pure_callback(
+            lambda p: _evaluate((f,), p)[..., 0], shape, x, vmap_method="expand_dims"
+        )
+
+    def player_gradients(self, points: Float[Array, "N n"]) -> Float[Array, " n"]:
+        require_gradients(self, "player_gradients")
+        raise AssertionError  # (unreachable: a ValueGame has no gradients)
+
+    def is_affine(self, *, seed: int = 0, n_checks: int = 3) -> bool:
+        """False: nothing is known of a value game's structure."""
+        return False
+
+
+def _check_value(i: int, f: Callable[..., Any], point: np.ndarray) -> None:
+    """Evaluate player ``i``'s cost once at ``point``; it must give one finite number."""
+    where = f"at the test point x = {np.array2string(point, precision=3)}"
+    try:
+        out = f(point.copy())
+    except Exception as err:  # user code: say whose cost failed, and keep the cause
+        raise InputError(
+            f"cost of player {i} (costs[{i}]) raised {type(err).__name__}: {err} {where}; "
+            "pass test_point= inside the costs' domain if they are not defined there"
+        ) from err
+    shape = np.shape(out)
+    if shape != ():
+        raise InputError(
+            f"cost of player {i} (costs[{i}]) returned shape {shape} {where}; each cost "
+            "must return a single number (sum or index the output)"
+        )
+    try:
+        value = float(out)
+    except (TypeError, ValueError) as err:
+        raise InputError(
+            f"cost of player {i} (costs[{i}]) returned a {type(out).__name__} {where}, "
+            "not a number"
+        ) from err
+    if not np.isfinite(value):
+        raise InputError(
+            f"cost of player {i} (costs[{i}]) returned {value} {where}; each cost must "
+            "return a finite number"
+        )
+
+
+_VALUE_GAME.append(ValueGame)  # (what Game.from_values builds)
