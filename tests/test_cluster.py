@@ -5,6 +5,7 @@ distributed with gradient tracking), their linearisation, and the errors."""
 from __future__ import annotations
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -166,10 +167,55 @@ def test_fails_per_player_but_passes_per_cluster():
     np.testing.assert_allclose(got, expected, atol=1e-10)
 
 
-def test_weak_cluster_condition_warns():
+def test_singular_cluster_game_is_refused():
     inner = ns.QuadraticGame([[1.0, 0.5], [0.5, 1.0]], [1.0, 1.0])  # F's Hessian [[1,1],[1,1]]
-    with pytest.raises(EquilibriumNotFoundError, match="singular"):
+    with pytest.raises(EquilibriumNotFoundError, match="no unique equilibrium.*singular"):
         ns.nash_equilibrium(ns.ClusterGame(inner, [[0, 1]]))
+
+
+def test_weak_cluster_condition_warns():
+    # cluster 0's Hessian [[1, 1], [1, 1]] is only semidefinite; player 2 makes the root unique
+    A = [[1.0, 0.5, 1.0], [0.5, 1.0, -1.0], [0.0, 1.0, 1.0]]
+    game = ns.ClusterGame(ns.QuadraticGame(A, [1.0, 0.0, -1.0]), [[0, 1], [2]])
+    with pytest.warns(ns.errors.NashseekWarning, match="only weakly for cluster 0:"):
+        x = ns.nash_equilibrium(game)
+    M = np.array([[1.0, 1.0, 1.0], [1.0, 1.0, -1.0], [0.0, 1.0, 1.0]])
+    np.testing.assert_allclose(x, np.linalg.solve(M, [-1.0, 0.0, 1.0]), atol=1e-12)
+
+
+class _CostsOnly(ns.AbstractGame):
+    """A game of one's own that gives its costs (and its own gradients)."""
+
+    w: jax.Array
+    dims: tuple[int, ...] = eqx.field(static=True)
+
+    def __init__(self, w):
+        self.w = jnp.asarray(w)
+        self.dims = (1, 1, 1)
+
+    @property
+    def costs(self):
+        return tuple(
+            (lambda x, i=i: self.w[i] * (x[i] - i) ** 2 + 0.1 * x[0] * x[1] * x[2])
+            for i in range(3)
+        )
+
+    def player_gradients(self, points):
+        return jnp.stack([jax.grad(self.costs[i])(points[i])[i] for i in range(3)])
+
+
+def test_a_game_of_ones_own_with_costs():
+    game = ns.ClusterGame(_CostsOnly(jnp.array([1.0, 2.0, 3.0])), [[0, 2], [1]])
+    x = np.array([0.3, -0.2, 0.5])
+    # ∂(f_0 + f_2)/∂x_0 = 2 x0 + 0.2 x1 x2; ∂f_1/∂x_1 = 4 (x1 - 1) + 0.1 x0 x2;
+    # ∂(f_0 + f_2)/∂x_2 = 6 (x2 - 2) + 0.2 x0 x1
+    expected = [2 * x[0] + 0.2 * x[1] * x[2], 4 * (x[1] - 1) + 0.1 * x[0] * x[2],
+                6 * (x[2] - 2) + 0.2 * x[0] * x[1]]  # fmt: skip
+    np.testing.assert_allclose(game.pseudo_gradient(x), expected, atol=1e-12)
+    assert not game.is_affine()
+    assert game.closed_form_equilibrium() is None
+    P = np.asarray(game.pseudo_gradient(ns.nash_equilibrium(game)))
+    assert np.max(np.abs(P)) < 1e-10
 
 
 # -- seeking on a cluster game ------------------------------------------------------
@@ -331,6 +377,19 @@ def test_games_a_cluster_game_cannot_wrap():
         ns.ClusterGame(squares, [[0, 1]]).as_quadratic()
 
 
+def test_cournot_firms_input_errors():
+    with pytest.raises(InputError, match="plants must be a sequence"):
+        ns.games.cournot_firms(3)
+    with pytest.raises(InputError, match="at least one firm"):
+        ns.games.cournot_firms([])
+    with pytest.raises(InputError, match=r"plants\[1\] must be an integer >= 1"):
+        ns.games.cournot_firms([2, 0])
+    with pytest.raises(InputError, match="d must be positive"):
+        ns.games.cournot_firms([1, 1], d=[0.5, -0.1])
+    with pytest.raises(InputError, match="c must"):
+        ns.games.cournot_firms([1, 1], c=[1.0, 2.0, 3.0])
+
+
 def test_disconnected_cluster_subgraph_is_refused(small_cluster_game):
     game, _ = small_cluster_game
     law = ns.distributed_cluster_filter_based(k1=4, k2=40, k3=200, k4=50)
@@ -377,3 +436,46 @@ def test_docstring_examples():
 
     failures, _ = doctest.testmod(ns.domain.cluster, verbose=False)
     assert failures == 0
+
+
+def test_distributed_linearisation_against_hand_written_field():
+    # two scalar players in one cluster, linked; the equations of ClusterConsensus and the
+    # observer written out by hand for this case, in numpy
+    A, c = np.array([[2.0, 0.5], [-0.3, 1.5]]), np.array([1.0, -1.0])
+    game = ns.ClusterGame(ns.QuadraticGame(A, c), [[0, 1]])
+    k1, k2, k3, k4, k5 = 3.0, 7.0, 11.0, 13.0, 5.0
+    law = ns.distributed_cluster_observer_based(k1=k1, k2=k2, k3=k3, k4=k4, k5=k5)
+    graph = ns.Graph.path(2)
+
+    def field(s):
+        x, v, z, zeta, xbar, vbar = s[0:2], s[2:4], s[4:8].reshape(2, 2), s[8:10], s[10:12], s[12:]
+        # ∇f_0 = [A00 z0 + A01 z1 + c0, A01 z0], ∇f_1 = [A10 z1, A11 z1 + A10 z0 + c1]
+        g0 = np.array([A[0, 0] * z[0, 0] + A[0, 1] * z[0, 1] + c[0], A[0, 1] * z[0, 0]])
+        g1 = np.array([A[1, 0] * z[1, 1], A[1, 1] * z[1, 1] + A[1, 0] * z[1, 0] + c[1]])
+        y0, y1 = 2 * g0 + zeta, 2 * g1 - zeta  # the tree edge: child 1, parent 0
+        u = -k1 * (np.array([y0[0], y1[1]]) + vbar)
+        dz = -k4 * np.array([
+            [z[0, 0] - z[1, 0], (z[0, 1] - z[1, 1]) + (z[0, 1] - x[1])],
+            [(z[1, 0] - z[0, 0]) + (z[1, 0] - x[0]), z[1, 1] - z[0, 1]],
+        ])  # fmt: skip
+        dzeta = k5 * (y1 - y0)
+        dxbar = -k2 * (xbar - x) + vbar
+        dvbar = -k3 * (xbar - x) + u
+        return np.concatenate([v, u, dz.ravel(), dzeta, dxbar, dvbar])
+
+    size = 14
+    J = np.column_stack([field(e) - field(np.zeros(size)) for e in np.eye(size)])
+    lin = ns.analysis.linearize(game, law, graph)
+    names = ["x[0]", "x[1]", "v[0]", "v[1]", "z[0,0]", "z[0,1]", "z[1,0]", "z[1,1]"]
+    names += ["zeta[0]", "zeta[1]", "xbar[0]", "xbar[1]", "vbar[0]", "vbar[1]"]
+    idx = [lin.labels.index(name) for name in names]
+    np.testing.assert_allclose(lin.matrix()[np.ix_(idx, idx)], J, atol=1e-12)
+    # and the rest point is the cluster equilibrium, where the field vanishes
+    x_star = ns.nash_equilibrium(game)
+    rest = np.concatenate([x_star, np.zeros(2), np.tile(x_star, 2)])
+    zeta_star = np.asarray(lin.at.gradient["zeta"])
+    rest = np.concatenate([rest, zeta_star, x_star, np.zeros(2)])
+    np.testing.assert_allclose(field(rest), 0.0, atol=1e-12)
+    alpha = ns.analysis.spectral_abscissa(game, law, graph)
+    assert alpha == pytest.approx(np.max(np.linalg.eigvals(J).real), abs=1e-9)
+    assert alpha < 0
