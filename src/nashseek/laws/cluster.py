@@ -15,6 +15,9 @@ Hu, Lewis and Xie (IEEE TAC 2019), it runs two estimators
 Player ``i`` feeds block ``i`` of its tracked gradient to the velocity-free law
 in place of ``∂f_i/∂x_i`` (the observer of eq. d3 or the filter of eqs. eq2-eq3):
 :func:`distributed_cluster_observer_based` and :func:`distributed_cluster_filter_based`.
+They register no :class:`~nashseek.laws.LawSpec`: the registered laws are those the
+paper's example and studies run (on games without clusters), and no theorem of the paper
+covers these.
 """
 
 from __future__ import annotations
