@@ -367,6 +367,9 @@ def test_games_a_cluster_game_cannot_wrap():
         ns.ClusterGame(ns.games.Cournot(10.0, 1.0, [1.0, 2.0], [0.5, 0.5]), [[0, 1]])
     with pytest.raises(InputError, match="not symmetric"):
         ns.ClusterGame(ns.QuadraticGame([[2.0, 1.0], [0.0, 2.0]], [0.0, 0.0], [2]), [[0]])
+    measured = ns.Game.from_values([lambda x: float(x[0] ** 2), lambda x: float(x[1] ** 2)])
+    with pytest.raises(InputError, match="ValueGame gives only their values"):
+        ns.ClusterGame(measured, [[0, 1]])
     game = ns.ClusterGame(ns.QuadraticGame(np.eye(2), np.ones(2)), [[0, 1]])
     with pytest.raises(InputError, match="already a ClusterGame"):
         ns.ClusterGame(game, [[0, 1]])
