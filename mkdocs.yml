@@ -79,6 +79,7 @@ nav:
       - Analysis: analysis.md
       - Robustness studies: studies.md
       - Communication: communication.md
+      - Model-free seeking: model_free.md
       - Experiments from files: experiments.md
       - Performance: performance.md
       - Beyond one machine: distributed.md

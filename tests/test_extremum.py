@@ -269,3 +269,12 @@ def test_halving_the_amplitude_halves_the_residual_as_predicted():
         assert tail_mean(r, x_star, fraction=1.0) < 0.1 * predicted[-1]
     np.testing.assert_allclose(measured, predicted, rtol=0.02)
     assert measured[0] / measured[1] == pytest.approx(2.0, rel=0.02)
+
+
+def test_docstring_examples():
+    import doctest
+
+    import nashseek.domain.values
+
+    failures, tried = doctest.testmod(nashseek.domain.values, verbose=False)
+    assert failures == 0 and tried > 0

@@ -40,6 +40,10 @@ LAWS_OF_STUDY = ("extremum_seeking", "observer", "filter")
 
 Progress = Callable[[str], None]
 
+#: the step budget of one run: a dither near 100 rad/s and the noise's tones up to 200 rad/s
+#: take about 1.5e5 to 5e5 steps over 300 s, past the default 2e5
+MAX_STEPS = 1_000_000
+
 
 def grid(quick: bool) -> dict[str, Any]:
     """The horizon and the swept values (quick: shorter and coarser)."""
@@ -61,7 +65,7 @@ def _residual(game, x_star, t1: float, **law_options: Any) -> dict[str, Any]:
     """Time-averaged ``‖x + D - x*‖`` and ``‖x - x*‖`` over the last 10% of one run."""
     law = extremum_seeking(**law_options)
     try:
-        res = simulate(game, law, PAPER_X0, t1, ts=_tail(t1))
+        res = simulate(game, law, PAPER_X0, t1, ts=_tail(t1), max_steps=MAX_STEPS)
     except SimulationError as err:
         return {"dithered": None, "nominal": None, "outcome": f"failed: {err}"}
     return {
@@ -74,7 +78,7 @@ def _residual(game, x_star, t1: float, **law_options: Any) -> dict[str, Any]:
 def _distance(game, x_star, g) -> tuple[dict[str, Any], Any]:
     """The distance to ``x*`` over time, extremum seeking against the model-based laws."""
     ts = np.linspace(0.0, g["t1"], g["n_points"])
-    es = simulate(game, extremum_seeking(), PAPER_X0, g["t1"], ts=ts)
+    es = simulate(game, extremum_seeking(), PAPER_X0, g["t1"], ts=ts, max_steps=MAX_STEPS)
     curves = {
         "extremum seeking, x + D(t)": (ts, np.linalg.norm(es.dithered - x_star, axis=1)),
         "extremum seeking, dither-free x": (ts, es.distance_to(x_star)),
