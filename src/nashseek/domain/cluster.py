@@ -33,6 +33,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float, Int
 
+from .._validation import is_traced
 from ..errors import EquilibriumNotFoundError, InputError
 from .game import AbstractGame, Game, QuadraticGame
 
@@ -166,7 +167,7 @@ class ClusterGame(AbstractGame):
                 f"{type(game).__name__} has none: a cluster sums its members' costs. Write the "
                 "game as ns.Game(costs, dims) or ns.QuadraticGame(A, c, dims)"
             )
-        if isinstance(game, QuadraticGame):
+        if isinstance(game, QuadraticGame) and not is_traced(game.A):
             game.costs  # noqa: B018 (refuses non-symmetric diagonal blocks: no costs)
         self.game = game
         self.clusters = check_clusters(clusters, game.n_players)

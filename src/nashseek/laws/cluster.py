@@ -121,6 +121,9 @@ class ClusterConsensus(AbstractBindingGradientInformation):
         The tracking gain ``k_y``.
     label, tracking_label
         The gains' names in :meth:`~nashseek.laws.SeekingLaw.gains`.
+    trees
+        The spanning trees, one per cluster, as ``(child, parent)`` edges: set by
+        :meth:`bind` when the loop is built; leave it None.
     """
 
     consensus: ConsensusEstimate
@@ -211,6 +214,7 @@ class ClusterConsensus(AbstractBindingGradientInformation):
 
     def equilibrium(self, x_star, game):
         # z = 1 ⊗ x*; ζ solves B ζ = φ - 1 mean(φ) on each tree (least squares, exact)
+        self._layout(game)  # (refuses an unbound part)
         z = self.consensus.equilibrium(x_star, game)["z"]
         sizes = np.array([len(game.members(c)) for c in game.cluster_index], dtype=float)
         phi = sizes[:, None] * game.cluster_partials(z)
@@ -226,7 +230,6 @@ class ClusterConsensus(AbstractBindingGradientInformation):
             block = phi[np.ix_(members, cols)]
             pinv = jnp.asarray(np.linalg.pinv(B))
             parts.append((pinv @ (block - jnp.mean(block, axis=0))).reshape(-1))
-        self._layout(game)  # (refuses an unbound part)
         zeta = jnp.concatenate(parts) if parts else jnp.zeros(0, dtype=z.dtype)
         return {"z": z, "zeta": zeta}
 
