@@ -215,6 +215,30 @@ def test_the_papers_example_ends_within_1e_2():
     assert np.linalg.norm(r.dithered[-1] - x_star) < 1e-2
 
 
+def test_in_a_cluster_game_each_player_measures_its_clusters_total():
+    # the cluster equilibrium, in closed form: each cluster's rows of P replaced by the
+    # partials of its total cost (A_ij + A_ji summed over its members' pairs)
+    game = three_player_game()
+    A, c = np.asarray(game.A), np.asarray(game.c)
+    clusters = ns.ClusterGame(ns.QuadraticGame(A, c), [[0, 1], [2, 3]])
+    M = A.copy()
+    for block in ([0, 1], [2, 3]):
+        for i in block:
+            for j in block:
+                if i != j:
+                    M[i, j] = A[i, j] + A[j, i]
+    x_star = np.linalg.solve(M, -c)
+    assert np.linalg.norm(x_star - np.linalg.solve(A, -c)) > 0.05  # (not the plain one)
+    J = cost_values(clusters, np.ones(4))
+    totals = [float(sum(f(jnp.ones(4)) for f in ns.QuadraticGame(A, c).costs[k : k + 2]))
+              for k in (0, 2)]  # fmt: skip
+    np.testing.assert_allclose(J, np.repeat(totals, 2), rtol=1e-13)
+    r = ns.simulate(clusters, ns.extremum_seeking(), np.ones(4), 150.0,
+                    ts=np.linspace(135.0, 150.0, 301))  # fmt: skip
+    assert tail_mean(r, x_star, "dithered", fraction=1.0) < 3e-2
+
+
+@pytest.mark.slow
 def test_a_value_game_runs_the_same_loop_as_its_jax_game():
     value_game = ns.Game.from_values(numpy_costs(A2, C2, [1, 1]), [1, 1])
     law = ns.extremum_seeking()

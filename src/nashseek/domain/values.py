@@ -26,6 +26,7 @@ from jaxtyping import Array, Float
 
 from .._validation import is_traced
 from ..errors import InputError
+from .cluster import ClusterGame
 from .game import _VALUE_GAME, AbstractGame, QuadraticGame, check_dims
 
 __all__ = ["ValueGame", "cost_values", "require_gradients", "MODEL_FREE_LAWS"]
@@ -53,8 +54,13 @@ def cost_values(game: Any, x: Any) -> Float[Array, " N"]:
     """``[f_1(x), ..., f_N(x)]``: every player's cost at the action profile ``x``.
 
     A :class:`ValueGame` evaluates all of them in one host callback; any other game
-    through its ``costs`` (:class:`~nashseek.Game`, :class:`~nashseek.QuadraticGame`).
+    through its ``costs`` (:class:`~nashseek.Game`, :class:`~nashseek.QuadraticGame`). In a
+    :class:`~nashseek.ClusterGame` each player measures what it minimises, its cluster's
+    total ``F_{c(i)}(x)``.
     """
+    if isinstance(game, ClusterGame):
+        totals = jnp.stack([F(jnp.asarray(x)) for F in game.cluster_costs])
+        return totals[jnp.asarray(game.cluster_index)]
     if isinstance(game, ValueGame):
         return game.cost_values(x)
     if isinstance(game, QuadraticGame):
