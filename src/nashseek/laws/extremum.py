@@ -77,9 +77,11 @@ The residual
 ------------
 For quadratic costs the averaged equilibrium is ``x*`` exactly, so what remains is the
 dither itself and the ripple that averaging leaves (``O(1/δ)``, independent of ``a`` to
-first order). The dithered profile's time-averaged distance to ``x*`` is therefore
-``a ρ + r₀``, with ``ρ`` the time average of ``‖(sin ω_c t)_c‖`` (about ``√(n/2)``, its RMS
-exactly) and ``r₀`` the ripple: halving ``a`` halves it, to within ``r₀``. The dither-free
+first order). The dithered profile's time-averaged distance to ``x*`` is therefore ``a ρ``,
+with ``ρ`` the time average of ``‖(sin ω_c t)_c‖`` (about ``√(n/2)``, its RMS exactly), plus
+the ripple ``r₀``. The two add about in quadrature, ``√((a ρ)² + r₀²)``, since the ripple
+oscillates at other frequencies than the dither. Halving ``a`` halves it once ``a ρ`` is
+well above ``r₀``. The dither-free
 ``x`` keeps only ``r₀`` (and, for costs of higher degree, an ``O(a²)`` offset). Noise of
 RMS ``σ`` on the measured cost reaches ``ĝ`` multiplied by ``2/a``, so its effect on ``x``
 grows like ``σ/a``: with noise, ``a`` trades the dither's ``a ρ`` against it.
