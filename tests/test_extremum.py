@@ -185,6 +185,7 @@ def test_cost_noise_has_the_rms_it_is_given():
 
 
 # -- convergence -----------------------------------------------------------------------
+@pytest.mark.slow
 @pytest.mark.parametrize("which", ["two players", "vector actions"])
 def test_default_gains_end_within_the_target_at_the_averaged_rate(which):
     game = ns.QuadraticGame(A2, C2) if which == "two players" else three_player_game()
