@@ -7,6 +7,10 @@ import matplotlib
 
 matplotlib.use("Agg")
 
+import gc  # noqa: E402
+import os  # noqa: E402
+
+import jax  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 from hypothesis import HealthCheck, settings  # noqa: E402
@@ -32,6 +36,28 @@ settings.register_profile(
     database=None,
 )
 settings.load_profile("nashseek")
+
+#: Each program XLA compiles for the CPU maps a few hundred memory regions (about 230 for a
+#: simulation), and the process keeps them while JAX caches the program. A test worker that
+#: compiles thousands of programs reaches the kernel's limit (vm.max_map_count, 65530 by
+#: default), and the next compile then dies of a segmentation fault inside XLA (seen in full
+#: runs on 2 workers, where each worker runs half the suite in one process).
+MAX_MAPS = 20_000
+_MAPS = "/proc/self/maps"
+
+
+def _memory_maps() -> int:
+    with open(_MAPS, "rb") as fh:
+        return sum(1 for _ in fh)
+
+
+@pytest.fixture(autouse=True)
+def _bounded_memory_maps():
+    """After a test, empty JAX's caches if this process holds many memory maps."""
+    yield
+    if os.path.exists(_MAPS) and _memory_maps() > MAX_MAPS:
+        jax.clear_caches()
+        gc.collect()
 
 
 @pytest.fixture(scope="session")
