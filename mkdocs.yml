@@ -73,6 +73,7 @@ nav:
       - Batches and large networks: tutorials/07_batches.py
       - A law of your own, everywhere: tutorials/08_your_own_law.py
       - N-cluster games: tutorials/09_cluster_games.py
+      - Model-free seeking: tutorials/10_model_free.py
   - Guides:
       - Architecture: architecture.md
       - Extending: extending.md
