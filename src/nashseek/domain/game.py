@@ -32,7 +32,7 @@ from jaxtyping import Array, ArrayLike, Float, Int
 from .._validation import as_matrix, as_vector, is_traced
 from ..errors import EquilibriumNotFoundError, InputError
 
-__all__ = ["AbstractGame", "Game", "IndexedGame", "QuadraticGame", "check_dims"]
+__all__ = ["AbstractGame", "Game", "IndexedGame", "QuadraticGame", "check_dims", "check_costs"]
 
 Cost = Callable[..., jax.Array]
 
@@ -67,6 +67,28 @@ def check_dims(dims: Any, n_players: int | None) -> tuple[int, ...]:
             "give one action size per player"
         )
     return out
+
+
+def check_costs(costs: Any, *, hint: str = "") -> tuple[Callable[..., Any], ...]:
+    """Validate a sequence of cost callables, one per player (``hint`` follows the message
+    for a single callable)."""
+    if callable(costs):
+        raise InputError(f"costs must be a sequence of callables, one per player{hint}")
+    try:
+        costs = tuple(costs)
+    except TypeError:
+        raise InputError(
+            f"costs must be a sequence of callables, got {type(costs).__name__}"
+        ) from None
+    if not costs:
+        raise InputError("costs must contain at least one callable")
+    for i, f in enumerate(costs):
+        if not callable(f):
+            raise InputError(
+                f"the cost of player {i} given as costs[{i}] must be callable, got "
+                f"{type(f).__name__}"
+            )
+    return costs
 
 
 class AbstractGame(eqx.Module):
@@ -262,22 +284,9 @@ class Game(AbstractGame):
         *,
         params: Any = None,
     ):
-        if callable(costs):
-            raise InputError(
-                "costs must be a sequence of callables, one per player; "
-                "for a single cost indexed by player use Game.from_indexed_cost"
-            )
-        try:
-            costs = tuple(costs)
-        except TypeError:
-            raise InputError(
-                f"costs must be a sequence of callables, got {type(costs).__name__}"
-            ) from None
-        if not costs:
-            raise InputError("costs must contain at least one callable")
-        for i, f in enumerate(costs):
-            if not callable(f):
-                raise InputError(f"costs[{i}] must be callable, got {type(f).__name__}")
+        costs = check_costs(
+            costs, hint="; for a single cost indexed by player use Game.from_indexed_cost"
+        )
         self.dims = check_dims(dims, len(costs))
         self.params = _as_params(params)
         self.cost_functions = costs

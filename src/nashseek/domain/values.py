@@ -27,7 +27,7 @@ from jaxtyping import Array, Float
 from .._validation import is_traced
 from ..errors import InputError
 from .cluster import ClusterGame
-from .game import _VALUE_GAME, AbstractGame, QuadraticGame, check_dims
+from .game import _VALUE_GAME, AbstractGame, QuadraticGame, check_costs, check_dims
 
 __all__ = ["ValueGame", "cost_values", "require_gradients", "MODEL_FREE_LAWS"]
 
@@ -140,21 +140,7 @@ class ValueGame(AbstractGame):
         *,
         test_point: Any = None,
     ):
-        if callable(costs):
-            raise InputError("costs must be a sequence of callables, one per player")
-        try:
-            costs = tuple(costs)
-        except TypeError:
-            raise InputError(
-                f"costs must be a sequence of callables, got {type(costs).__name__}"
-            ) from None
-        if not costs:
-            raise InputError("costs must contain at least one callable")
-        for i, f in enumerate(costs):
-            if not callable(f):
-                raise InputError(
-                    f"cost of player {i} (costs[{i}]) must be callable, got {type(f).__name__}"
-                )
+        costs = check_costs(costs)
         self.dims = check_dims(dims, len(costs))
         self.cost_functions = costs
         if test_point is None:
