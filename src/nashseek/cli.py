@@ -309,16 +309,25 @@ def _cmd_games(args: argparse.Namespace) -> int:
 
     print('Built-in games (use them in a TOML experiment as factory = "nashseek.games:NAME"):')
     print()
-    for name, factory in games.BUILTIN.items():
-        summary = (inspect.getdoc(factory) or "").split("\n\n")[0].replace("\n", " ")
-        sig = inspect.signature(factory)
-        plain = sig.replace(
-            parameters=[p.replace(annotation=p.empty) for p in sig.parameters.values()],
-            return_annotation=sig.empty,
-        )
-        print(f"  {name}{plain}")
-        print(f"      {summary.replace('``', '').replace(':func:', '')}")
+    for title, table in (("", games.BUILTIN), (_CONSTRAINED_NOTE, games.CONSTRAINED)):
+        if title:
+            print(f"\n{title}\n")
+        for name, factory in table.items():
+            summary = (inspect.getdoc(factory) or "").split("\n\n")[0].replace("\n", " ")
+            sig = inspect.signature(factory)
+            plain = sig.replace(
+                parameters=[p.replace(annotation=p.empty) for p in sig.parameters.values()],
+                return_annotation=sig.empty,
+            )
+            print(f"  {name}{plain}")
+            print(f"      {summary.replace('``', '').replace(':func:', '')}")
     return 0
+
+
+_CONSTRAINED_NOTE = (
+    "Games with shared constraints A x <= b (each returns (game, constraints), for "
+    "ns.generalized_nash_equilibrium(game, constraints)):"
+)
 
 
 def _add_out(p: argparse.ArgumentParser, default: str | None, shown: str = "%(default)s") -> None:

@@ -12,6 +12,7 @@ __all__ = [
     "NashseekError",
     "InputError",
     "GraphError",
+    "InfeasibleConstraintsError",
     "NumericalError",
     "EquilibriumNotFoundError",
     "SimulationError",
@@ -34,6 +35,10 @@ class InputError(NashseekError, ValueError):
 
 class GraphError(InputError):
     """A communication graph does not meet what the law or analysis requires."""
+
+
+class InfeasibleConstraintsError(InputError):
+    """Shared constraints ``A x ≤ b`` that no action profile satisfies."""
 
 
 class NumericalError(NashseekError, RuntimeError):

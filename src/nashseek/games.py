@@ -8,6 +8,9 @@
   large networks (the scale benchmark).
 - :func:`cournot_firms`: an N-cluster game, a Cournot market whose firms each
   own several plants (a :class:`~nashseek.ClusterGame`).
+- :func:`cournot_capacity` and :func:`sensor_network_disk`: games with shared constraints
+  ``A x ≤ b``; they return a :class:`ConstrainedProblem` ``(game, constraints)`` for
+  :func:`~nashseek.generalized_nash_equilibrium` (listed in :data:`CONSTRAINED`).
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ from jaxtyping import Array, ArrayLike, Float
 
 from ._validation import as_real_array, as_vector, check_int, check_real
 from .domain.cluster import ClusterGame
+from .domain.constraints import ConstrainedProblem, LinearConstraints
 from .domain.game import AbstractGame, Game, QuadraticGame, check_dims
 from .errors import InputError
 
@@ -31,8 +35,12 @@ __all__ = [
     "Cournot",
     "cournot_firms",
     "random_quadratic_game",
+    "cournot_capacity",
+    "sensor_network_disk",
+    "ConstrainedProblem",
     "PAPER_X0",
     "BUILTIN",
+    "CONSTRAINED",
 ]
 
 #: The initial actions of the paper's example (Section V).
@@ -293,6 +301,87 @@ def cournot_firms(
     return ClusterGame(QuadraticGame(A, c - a), [f.tolist() for f in firms])
 
 
+def cournot_capacity(
+    n_firms: int = 4,
+    *,
+    capacity: float = 6.0,
+    joint: float | None = 2.6,
+    seed: int = 0,
+) -> ConstrainedProblem:
+    """A Cournot market whose firms share a production capacity: ``Σ q_i ≤ capacity``.
+
+    The game is :meth:`Cournot.random` (``n_firms``, ``seed``); the constraints are the
+    shared capacity and, unless ``joint`` is None, a cap ``q_0 + q_1 ≤ joint`` on the first
+    two firms' joint output (say, one pipeline that they share). With the defaults the
+    unconstrained equilibrium produces ``Q = 6.70`` in all and ``3.01`` by the first two
+    firms, so both constraints are active at the variational GNE (multipliers 1.84 and 0.195,
+    the shadow prices of capacity and pipeline).
+
+    Parameters
+    ----------
+    n_firms
+        The number of firms (at least 2 with ``joint``).
+    capacity
+        The shared capacity ``C`` of ``Σ q_i ≤ C``.
+    joint
+        The cap on ``q_0 + q_1``, or None for the capacity alone.
+    seed
+        The seed of :meth:`Cournot.random`'s cost coefficients.
+
+    Returns
+    -------
+    ConstrainedProblem
+        ``(game, constraints)``.
+    """
+    n_firms = check_int("n_firms", n_firms, minimum=1 if joint is None else 2)
+    capacity = check_real("capacity", capacity)
+    game = Cournot.random(n_firms, seed=seed)
+    rows, rhs = [np.ones(n_firms)], [capacity]
+    if joint is not None:
+        rows.append(np.r_[1.0, 1.0, np.zeros(n_firms - 2)])
+        rhs.append(check_real("joint", joint))
+    return ConstrainedProblem(game, LinearConstraints(np.array(rows), np.array(rhs)))
+
+
+def sensor_network_disk(
+    radius: float = 0.2, *, centre: Sequence[float] = (0.0, 0.0), sides: int = 4
+) -> ConstrainedProblem:
+    """The paper's connectivity game with the team's centroid kept inside a disk.
+
+    The disk of ``radius`` around ``centre`` is linearised by the regular polygon of
+    ``sides`` sides inscribed in it, one half-plane per side:
+    ``n_kᵀ (x̄ - centre) ≤ radius cos(π/sides)`` with the outward normals
+    ``n_k = (cos 2πk/sides, sin 2πk/sides)`` and the centroid ``x̄ = (1/5) Σ_i x_i``
+    (row ``k`` of ``A`` is ``n_kᵀ/5`` on every sensor's block). The unconstrained
+    equilibrium's centroid is ``(-0.319, -0.317)``; with the defaults (a square of
+    half-width 0.141) the GNE sits in its corner ``(-0.141, -0.141)``: the two sides facing
+    the equilibrium, ``k = 2, 3``, are active.
+
+    Parameters
+    ----------
+    radius
+        The disk's radius (positive).
+    centre
+        The disk's centre in the plane.
+    sides
+        The number of sides of the polygon (at least 3).
+
+    Returns
+    -------
+    ConstrainedProblem
+        ``(connectivity_game(), constraints)``.
+    """
+    radius = check_real("radius", radius, positive=True)
+    centre = as_vector("centre", centre, 2, what=" (a point in the plane)")
+    sides = check_int("sides", sides, minimum=3)
+    angles = 2 * np.pi * np.arange(sides) / sides
+    normals = np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    game = connectivity_game()
+    A = np.tile(normals, (1, game.n_players)) / game.n_players
+    b = radius * np.cos(np.pi / sides) + normals @ centre
+    return ConstrainedProblem(game, LinearConstraints(A, b))
+
+
 #: The built-in games by name (``nashseek games`` lists them; a TOML experiment names one as
 #: ``factory = "nashseek.games:NAME"``).
 BUILTIN = {
@@ -306,3 +395,7 @@ BUILTIN = {
         random_quadratic_game,
     )
 }
+
+#: The built-in games with shared constraints by name: each returns a
+#: :class:`ConstrainedProblem` ``(game, constraints)`` (``nashseek games`` lists them too)
+CONSTRAINED = {f.__qualname__: f for f in (cournot_capacity, sensor_network_disk)}
