@@ -28,12 +28,12 @@ from .core.solve import Solution as Solution  # noqa: E402
 from .core.solve import solve as solve  # noqa: E402
 from .core.state import State as State  # noqa: E402
 from .domain.cluster import ClusterGame as ClusterGame  # noqa: E402
-from .domain.equilibrium import nash_equilibrium as nash_equilibrium  # noqa: E402
 from .domain.constraints import GNE as GNE  # noqa: E402
 from .domain.constraints import LinearConstraints as LinearConstraints  # noqa: E402
 from .domain.constraints import (  # noqa: E402
     generalized_nash_equilibrium as generalized_nash_equilibrium,
 )
+from .domain.equilibrium import nash_equilibrium as nash_equilibrium  # noqa: E402
 from .domain.game import AbstractGame as AbstractGame  # noqa: E402
 from .domain.game import Game as Game  # noqa: E402
 from .domain.game import IndexedGame as IndexedGame  # noqa: E402
