@@ -81,6 +81,7 @@ nav:
       - Robustness studies: studies.md
       - Communication: communication.md
       - Model-free seeking: model_free.md
+      - Shared constraints: constraints.md
       - Experiments from files: experiments.md
       - Performance: performance.md
       - Beyond one machine: distributed.md

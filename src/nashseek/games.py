@@ -372,13 +372,13 @@ def sensor_network_disk(
         ``(connectivity_game(), constraints)``.
     """
     radius = check_real("radius", radius, positive=True)
-    centre = as_vector("centre", centre, 2, what=" (a point in the plane)")
+    point = as_vector("centre", centre, 2, what=" (a point in the plane)")
     sides = check_int("sides", sides, minimum=3)
     angles = 2 * np.pi * np.arange(sides) / sides
     normals = np.stack([np.cos(angles), np.sin(angles)], axis=1)
     game = connectivity_game()
     A = np.tile(normals, (1, game.n_players)) / game.n_players
-    b = radius * np.cos(np.pi / sides) + normals @ centre
+    b = radius * np.cos(np.pi / sides) + normals @ point
     return ConstrainedProblem(game, LinearConstraints(A, b))
 
 
