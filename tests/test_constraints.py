@@ -186,6 +186,13 @@ def test_non_monotone_game_is_refused():
         ns.generalized_nash_equilibrium(weak, con, [0.0, 0.0])
 
 
+def test_non_finite_jacobian_at_the_start_is_refused():
+    game = ns.Game([lambda x: 0.5 * x[0] ** 2 + jnp.sqrt(x[0] + 1.0), lambda x: x[1] ** 2])
+    con = ns.LinearConstraints([[1.0, 1.0]], [1.0])
+    with pytest.raises(InputError, match="Jacobian H is not finite at x0"):
+        ns.generalized_nash_equilibrium(game, con, [-2.0, 0.0])
+
+
 def test_value_game_is_refused():
     game = ns.Game.from_values([lambda x: float(x[0] ** 2), lambda x: float(x[1] ** 2)])
     con = ns.LinearConstraints([[1.0, 1.0]], [1.0])
