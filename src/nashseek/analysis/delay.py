@@ -25,7 +25,7 @@ from ..domain.game import AbstractGame
 from ..domain.graph import Graph
 from ..errors import InputError, NumericalError
 from ..laws import SeekingLaw
-from ..laws._base import check_sampled_form
+from ..laws._law import check_sampled_form
 from ..models.network import Communication
 from .constants import as_quadratic
 

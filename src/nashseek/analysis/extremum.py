@@ -22,7 +22,7 @@ from ..domain.equilibrium import nash_equilibrium
 from ..domain.game import AbstractGame
 from ..domain.values import require_gradients
 from ..errors import InputError
-from ..laws._base import SeekingLaw
+from ..laws._law import SeekingLaw
 from ..laws.extremum import AveragedDemodulation, ExtremumSeekingEstimate
 from .linear import eigenvalues
 

@@ -49,7 +49,6 @@ from jaxtyping import Complex, Float
 from .._validation import check_choice, check_int, check_real, renamed
 from ..core.closed_loop import ClosedLoop, closed_loop
 from ..core.state import State
-from ..domain.equilibrium import nash_equilibrium
 from ..domain.game import AbstractGame
 from ..domain.graph import Graph
 from ..errors import InputError, NumericalError, PrecisionError
@@ -70,6 +69,7 @@ __all__ = [
     "block_eigenvalues",
     "structured_spectrum",
     "state_labels",
+    "free_entries",
 ]
 
 #: Largest state dimension for which ``method="auto"`` uses a dense eigen-solve.
@@ -98,11 +98,36 @@ class Linearization:
         The rest point (state coordinates).
     size : int
         Number of scalar states ``D``.
+    free : numpy.ndarray or None
+        Which flat entries are coordinates of the local dynamics (see
+        :meth:`ClosedLoop.frozen`); None: all of them.
     """
 
     loop: ClosedLoop
     at: State
     size: int
+    free: np.ndarray | None = None
+
+    @property
+    def n_free(self) -> int:
+        """Number of coordinates of the local dynamics (``size`` less the frozen entries)."""
+        return self.size if self.free is None else int(np.count_nonzero(self.free))
+
+    def reduced_matrix(self, *, coordinates: str = "errors") -> Float[np.ndarray, "f f"]:
+        """The Jacobian on the coordinates of the local dynamics: :meth:`matrix` less the
+        rows and columns of frozen entries (a velocity a first-order plant does not have, a
+        multiplier resting on ``λ = 0``), whose rows vanish, so that its eigenvalues are
+        those of the loop's local dynamics exactly."""
+        J = self.matrix(coordinates=coordinates)
+        return J if self.free is None else J[np.ix_(self.free, self.free)]
+
+    def reduced_matvec(self, dv: Any, *, coordinates: str = "errors") -> Float[np.ndarray, " f"]:
+        """:meth:`reduced_matrix` ``@ dv`` by a Jacobian-vector product."""
+        if self.free is None:
+            return self.matvec(dv, coordinates=coordinates)
+        full = np.zeros(self.size)
+        full[self.free] = dv
+        return self.matvec(full, coordinates=coordinates)[self.free]
 
     @property
     def labels(self) -> list[str]:
@@ -187,13 +212,15 @@ def block_eigenvalues(J: Float[np.ndarray, "d d"]) -> Complex[np.ndarray, " d"]:
 
 
 def _rest_point(loop: ClosedLoop, x_star: Any) -> State:
-    if isinstance(x_star, State):
-        return x_star
-    if x_star is None:
-        x_star = nash_equilibrium(loop.game)
-    else:
-        x_star = loop.game.check_action("x_star", x_star)
-    return loop.equilibrium_state(x_star)
+    return x_star if isinstance(x_star, State) else loop.rest_state(x_star)
+
+
+def free_entries(loop: ClosedLoop, rest: State) -> np.ndarray | None:
+    """The flat mask of the coordinates of the local dynamics at ``rest`` (None: all)."""
+    frozen = np.concatenate(
+        [np.ravel(m) for m in jax.tree_util.tree_leaves(loop.frozen(rest))] or [np.zeros(0)]
+    ).astype(bool)
+    return None if not frozen.any() else ~frozen
 
 
 @renamed(strategy="law", at="x_star")
@@ -213,7 +240,8 @@ def linearize(
     """
     loop = closed_loop(game, law, graph)
     rest = _rest_point(loop, x_star)
-    return Linearization(loop=loop, at=rest, size=int(ravel_pytree(rest)[0].size))
+    size = int(ravel_pytree(rest)[0].size)
+    return Linearization(loop=loop, at=rest, size=size, free=free_entries(loop, rest))
 
 
 def structured_spectrum(
@@ -267,7 +295,7 @@ def _spectrum(game, law, graph, x_star, method, dense_limit, k):
         if _has_structure(law):
             method = "structured"
         else:
-            method = "dense" if lin.size <= dense_limit else "arnoldi"
+            method = "dense" if lin.n_free <= dense_limit else "arnoldi"
     if method == "structured":
         if not _has_structure(law):
             raise InputError(
@@ -276,7 +304,7 @@ def _spectrum(game, law, graph, x_star, method, dense_limit, k):
         mus = np.linalg.eigvals(np.asarray(game.jacobian(jnp.asarray(lin.at.x))))
         return structured_spectrum(law, mus, game.n), method, mus
     if method == "dense":
-        J = lin.matrix(coordinates="errors")
+        J = lin.reduced_matrix(coordinates="errors")
         if not np.all(np.isfinite(J)):
             raise PrecisionError(
                 "the closed-loop Jacobian has non-finite entries: the gains "
@@ -284,10 +312,11 @@ def _spectrum(game, law, graph, x_star, method, dense_limit, k):
                 "double precision"
             )
         return block_eigenvalues(J), method, J
-    op = spla.LinearOperator((lin.size, lin.size), matvec=lin.matvec, dtype=np.float64)
-    k = min(k, lin.size - 2)
+    size = lin.n_free
+    op = spla.LinearOperator((size, size), matvec=lin.reduced_matvec, dtype=np.float64)
+    k = min(k, size - 2)
     try:
-        vals = spla.eigs(op, k=k, which="LR", return_eigenvectors=False, maxiter=20 * lin.size)
+        vals = spla.eigs(op, k=k, which="LR", return_eigenvectors=False, maxiter=20 * size)
     except spla.ArpackNoConvergence as err:
         raise NumericalError(
             "ARPACK did not converge to the rightmost eigenvalues; try method='dense' "
@@ -457,10 +486,13 @@ def abscissa_function(
         return alpha_structured
     loop0 = closed_loop(game, law, graph)
     x_star = jnp.asarray(x_star)
+    free = free_entries(loop0, loop0.equilibrium_state(x_star))
 
     def alpha(g: dict[str, float]) -> float:
         loop = eqx.tree_at(lambda lp: lp.law, loop0, law.with_gains(**g))
         J = np.asarray(_jac_impl(loop, loop.equilibrium_state(x_star), True))
+        if free is not None:
+            J = J[np.ix_(free, free)]
         if not np.all(np.isfinite(J)):
             return np.inf
         return float(np.max(block_eigenvalues(J).real))

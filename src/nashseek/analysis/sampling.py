@@ -22,12 +22,11 @@ import numpy as np
 from .._validation import check_real, renamed
 from ..core.closed_loop import closed_loop
 from ..core.sampled import period_spectral_radius, stable_period
-from ..domain.equilibrium import nash_equilibrium
 from ..domain.game import AbstractGame
 from ..domain.graph import Graph
 from ..errors import InputError, NumericalError
 from ..laws import SeekingLaw
-from ..laws._base import check_sampled_form
+from ..laws._law import check_sampled_form
 from ..models.schedule import GraphSchedule
 from .constants import as_quadratic
 
@@ -109,8 +108,7 @@ def max_sample_period(
         )
     loop = closed_loop(game, law, graph)
     check_sampled_form(law)
-    x_star = nash_equilibrium(game) if x_star is None else game.check_action("x_star", x_star)
-    rest = loop.equilibrium_state(x_star)
+    rest = loop.rest_state(x_star)
     exact = as_quadratic(game) is not None
     grid, rho, period = stable_period(loop, rest, shortest=shortest, longest=longest, rtol=rtol)
     how = "exact: the pseudo-gradient is affine" if exact else (

@@ -26,13 +26,15 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._validation import is_traced, renamed
+from ..domain.equilibrium import nash_equilibrium
 from ..domain.game import AbstractGame
 from ..domain.graph import Graph
 from ..domain.topology import AbstractTopology, GraphOperator
 from ..domain.values import require_gradients
 from ..errors import GraphError, InputError
-from ..laws._base import AbstractLinearGradientInformation, SeekingLaw
+from ..laws._base import AbstractLinearGradientInformation
 from ..laws._binding import AbstractBindingGradientInformation
+from ..laws._law import SeekingLaw
 from ..models.actuator import AbstractActuator, IdealActuator
 from ..models.measurement import AbstractMeasurement, ExactMeasurement
 from ..models.network import AbstractNetwork, PerfectNetwork
@@ -307,6 +309,38 @@ class ClosedLoop(AbstractLoop):
             hold={},
             network=self.network.init(x0, grad_state, self.graph),
         )
+
+    def rest_actions(self) -> np.ndarray:
+        """The actions at the loop's rest point: what the gradient part says
+        (:meth:`~nashseek.laws.AbstractGradientInformation.rest_actions`, e.g. the
+        generalized Nash equilibrium of a constrained law), else the Nash equilibrium."""
+        x = self.law.gradient_info.rest_actions(self.game)
+        return nash_equilibrium(self.game) if x is None else np.asarray(x, dtype=float)
+
+    def rest_state(self, x_star: Any = None) -> State:
+        """The rest point: at ``x_star`` (checked) or, when None, at :meth:`rest_actions`."""
+        if x_star is None:
+            x_star = self.rest_actions()
+        else:
+            x_star = self.game.check_action("x_star", x_star)
+        return self.equilibrium_state(x_star)
+
+    def frozen(self, rest: State) -> State:
+        """Boolean masks, shaped like ``rest``, of the entries that are no coordinate of the
+        local dynamics at the rest point: a velocity the plant does not have, a multiplier
+        resting on ``λ = 0`` of a slack constraint. They do not move under small
+        perturbations, so the analysis removes them (their rows of the Jacobian vanish and
+        the remaining spectrum is exact)."""
+        masks = jax.tree_util.tree_map(lambda a: np.zeros(np.shape(a), dtype=bool), rest)
+        part = self.law.gradient_info.frozen(rest.gradient, rest.x, self.game)
+        gradient = {
+            name: np.asarray(part[name], dtype=bool).reshape(np.shape(value))
+            if name in part
+            else masks.gradient[name]
+            for name, value in rest.gradient.items()
+        }
+        v = np.asarray(self.plant.frozen_velocity(rest.x, rest.v), dtype=bool)
+        return masks._replace(v=v.reshape(np.shape(rest.v)), gradient=gradient)
 
     def equilibrium_state(self, x_star: Any) -> State:
         """The rest point: ``x = x*``, ``v = 0`` and estimators at their rest values."""

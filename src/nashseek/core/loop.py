@@ -14,6 +14,7 @@ from typing import Any
 
 import equinox as eqx
 import jax
+import numpy as np
 from jax.flatten_util import ravel_pytree
 
 from .state import State, within_bound
@@ -59,6 +60,11 @@ class AbstractLoop(eqx.Module):
     def record(self, s: State) -> Any:
         """What the sampled path keeps of each period's state (None: nothing)."""
         return None
+
+    def frozen(self, rest: State) -> Any:
+        """Boolean masks shaped like ``rest`` of the entries that are no coordinates of the
+        local dynamics there (none by default; see :meth:`ClosedLoop.frozen`)."""
+        return jax.tree_util.tree_map(lambda a: np.zeros(np.shape(a), dtype=bool), rest)
 
     def brownian_dim(self) -> int:
         """Entries of the Brownian motion driving the loop (0: an ODE)."""

@@ -59,6 +59,16 @@ def period_spectral_radius(loop: AbstractLoop, at: State, dt: float) -> float:
     """``ρ`` of the Jacobian of one sample-and-hold period of ``dt`` at ``at`` (over every
     real state, the network part's memory included)."""
     M = np.asarray(_period_jacobian(loop, at, jnp.asarray(dt, dtype=jnp.float64)))
+    frozen = [
+        np.ravel(mask)
+        for leaf, mask in zip(
+            jax.tree_util.tree_leaves(at), jax.tree_util.tree_leaves(loop.frozen(at)), strict=True
+        )
+        if eqx.is_inexact_array(leaf)
+    ]
+    if frozen and np.concatenate(frozen).any():  # (entries that are no states: see frozen)
+        free = ~np.concatenate(frozen).astype(bool)
+        M = M[np.ix_(free, free)]
     if not np.all(np.isfinite(M)):
         return np.inf
     return float(np.max(np.abs(np.linalg.eigvals(M))))

@@ -31,7 +31,7 @@ from ..core.solution import Outcome
 from ..core.solve import solve
 from ..domain.game import AbstractGame
 from ..errors import InputError, NashseekWarning
-from ..laws._base import SeekingLaw
+from ..laws._law import SeekingLaw
 from .prepare import DEFAULTS, MAX_SEED, Run, prepare
 from .result import BatchResult, SimulationResult
 from .simulate import nonfinite_rhs, pack

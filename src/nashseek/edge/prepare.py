@@ -23,7 +23,8 @@ from ..core.sampled import count_periods
 from ..core.solve import stiffness
 from ..core.state import State
 from ..errors import InputError
-from ..laws._base import AbstractLinearGradientInformation, check_sampled_form
+from ..laws._base import AbstractLinearGradientInformation
+from ..laws._law import check_sampled_form
 from ..models.measurement import MeasurementNoise
 from .communication import check_period, network_part
 

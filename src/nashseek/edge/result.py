@@ -24,7 +24,7 @@ from ..core.solution import Outcome
 from ..domain.game import AbstractGame
 from ..domain.graph import Graph
 from ..errors import InputError
-from ..laws._base import SeekingLaw
+from ..laws._law import SeekingLaw
 from ..models.schedule import GraphSchedule
 
 __all__ = ["SimulationResult", "BatchResult"]

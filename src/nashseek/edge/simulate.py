@@ -27,7 +27,7 @@ from ..core.state import State
 from ..domain.game import AbstractGame
 from ..domain.graph import Graph
 from ..errors import InputError, SimulationDivergedError, SimulationError
-from ..laws._base import SeekingLaw
+from ..laws._law import SeekingLaw
 from ..models.actuator import AbstractActuator
 from ..models.measurement import AbstractMeasurement, MeasurementNoise
 from ..models.network import AbstractNetwork, AbstractTrigger

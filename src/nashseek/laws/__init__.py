@@ -15,8 +15,8 @@ from ._base import AbstractSampledGradientInformation as AbstractSampledGradient
 from ._base import AbstractSampledVelocityEstimate as AbstractSampledVelocityEstimate
 from ._base import AbstractStructuredVelocityEstimate as AbstractStructuredVelocityEstimate
 from ._base import AbstractVelocityEstimate as AbstractVelocityEstimate
-from ._base import SeekingLaw as SeekingLaw
 from ._binding import AbstractBindingGradientInformation as AbstractBindingGradientInformation
+from ._law import SeekingLaw as SeekingLaw
 from ._spec import LAWS as LAWS
 from ._spec import Constants as Constants
 from ._spec import LawSpec as LawSpec

@@ -41,10 +41,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._validation import check_gain
-from ..errors import InputError
 from ._deprecated import AdoptsOldParts, adopt_old_api
-from ._roots import polynomial_roots
-from ._spec import LawSpec
 
 __all__ = [
     "AbstractPart",
@@ -54,7 +51,6 @@ __all__ = [
     "AbstractVelocityEstimate",
     "AbstractStructuredVelocityEstimate",
     "AbstractSampledVelocityEstimate",
-    "SeekingLaw",
     "Gains",
 ]
 
@@ -152,6 +148,26 @@ class AbstractGradientInformation(AbstractPart):
                 f"{type(self).__name__} has no sampled-data form: subclass "
                 "nashseek.laws.AbstractSampledGradientInformation and implement sampled_step"
             )
+        return {}
+
+    def rest_actions(self, game: Any) -> Any:
+        """The actions at which the closed loop rests, or None: the Nash equilibrium.
+
+        A part that moves the rest point (the shared constraints of
+        :func:`~nashseek.with_constraints` rest at the generalized Nash equilibrium)
+        returns it, computed with NumPy outside ``jit``; the analysis linearises there.
+        """
+        return None
+
+    def frozen(self, state: dict[str, Any], x: Any, game: Any) -> dict[str, np.ndarray]:
+        """Which entries of the part's state at the rest point ``(state, x)`` do not move
+        under small perturbations, by name (boolean arrays; absent names: none).
+
+        A multiplier at rest on ``λ = 0`` of an inactive constraint stays there while the
+        constraint is slack, so it is no coordinate of the local dynamics. The analysis
+        removes frozen entries before computing eigenvalues (see
+        :meth:`~nashseek.ClosedLoop.frozen`); the rest of the spectrum is exact.
+        """
         return {}
 
     def to_errors(self, state: dict[str, jax.Array], x: jax.Array) -> dict[str, jax.Array]:
@@ -361,235 +377,6 @@ _VELOCITY_ABILITIES.extend([
     (AbstractStructuredVelocityEstimate, "characteristic_polynomials", {}),
     (AbstractSampledVelocityEstimate, "sampled_step", {}),
 ])  # fmt: skip
-
-
-def _gain_repr(value: Any) -> str:
-    try:
-        arr = np.asarray(value)
-    except Exception:  # traced values have no concrete value to show
-        return "<traced>"
-    if arr.ndim == 0:
-        return f"{float(arr):g}"
-    return f"<batch {arr.shape}>"
-
-
-class SeekingLaw(eqx.Module):
-    """A seeking law ``u = -k1 (∂_i f_i(ξ_i) + ŵ_i)`` built from its two parts.
-
-    Use the constructors :func:`~nashseek.observer_based`,
-    :func:`~nashseek.filter_based`, :func:`~nashseek.distributed_observer_based`,
-    :func:`~nashseek.distributed_filter_based` and
-    :func:`~nashseek.velocity_feedback`, or compose your own from parts.
-
-    Parameters
-    ----------
-    k1
-        The gradient and damping gain.
-    gradient_info
-        An :class:`AbstractGradientInformation`.
-    velocity_estimate
-        An :class:`AbstractVelocityEstimate`.
-    spec
-        The :class:`~nashseek.laws.LawSpec` of a named law (set by its
-        constructor); None for a custom composition.
-    name
-        Display name of a custom composition (``kind``).
-
-    Raises
-    ------
-    InputError
-        If a part has the wrong type, or the two parts (or ``k1``) share a gain
-        name or a state name.
-    """
-
-    k1: jax.Array
-    gradient_info: AbstractGradientInformation
-    velocity_estimate: AbstractVelocityEstimate
-    spec: LawSpec | None = eqx.field(static=True, default=None)
-    name: str = eqx.field(static=True, default="custom")
-
-    def __init__(
-        self,
-        k1: Any,
-        gradient_info: AbstractGradientInformation,
-        velocity_estimate: AbstractVelocityEstimate,
-        *,
-        spec: LawSpec | None = None,
-        name: str = "custom",
-    ):
-        if not isinstance(gradient_info, AbstractGradientInformation):
-            raise InputError(
-                "gradient_info must be a gradient-information part "
-                "(a subclass of nashseek.laws.AbstractGradientInformation), got "
-                f"{type(gradient_info).__name__}"
-            )
-        if not isinstance(velocity_estimate, AbstractVelocityEstimate):
-            raise InputError(
-                "velocity_estimate must be a velocity-estimate part "
-                "(a subclass of nashseek.laws.AbstractVelocityEstimate), got "
-                f"{type(velocity_estimate).__name__}"
-            )
-        if spec is not None and not isinstance(spec, LawSpec):
-            raise InputError(f"spec must be a LawSpec or None, got {type(spec).__name__}")
-        _check_disjoint(gradient_info, velocity_estimate)
-        self.k1 = check_gain("k1", k1)
-        self.gradient_info = gradient_info
-        self.velocity_estimate = velocity_estimate
-        self.spec = spec
-        self.name = spec.name if spec is not None else str(name)
-
-    # -- identity ----------------------------------------------------------
-    @property
-    def kind(self) -> str:
-        """The law's name (``"observer"``, ...), or ``name`` for a custom law."""
-        return self.name
-
-    @property
-    def equations(self) -> str:
-        """The paper's equation labels, e.g. ``"(d2)-(d3)"``."""
-        return self.spec.equations if self.spec is not None else ""
-
-    @property
-    def title(self) -> str:
-        return self.spec.title if self.spec is not None else self.name
-
-    @property
-    def requires_graph(self) -> bool:
-        return self.gradient_info.requires_graph
-
-    @property
-    def is_velocity_free(self) -> bool:
-        """True unless the law feeds back the measured velocity."""
-        return not self.velocity_estimate.uses_velocity
-
-    @property
-    def state_names(self) -> tuple[str, ...]:
-        return self.gradient_info.state_names + self.velocity_estimate.state_names
-
-    # -- the control law ---------------------------------------------------
-    def command(
-        self,
-        t: Any,
-        gradient_state: dict[str, jax.Array],
-        velocity_state: dict[str, jax.Array],
-        x: jax.Array,
-        v: jax.Array,
-        game: Any,
-    ) -> jax.Array:
-        """``u = -k1 (∂_i f_i(ξ_i) + ŵ_i)`` (eqs. d2, eq1, dd2, Y1) from measured ``x, v``."""
-        grad = self.gradient_info.gradient(t, gradient_state, x, game)
-        w_hat = self.velocity_estimate.output(t, velocity_state, x, v)
-        return -self.k1 * (grad + w_hat)
-
-    # -- gains -------------------------------------------------------------
-    def gains(self) -> dict[str, Any]:
-        """All gains, keyed by the paper's names (``k1``, ``k2``, ...)."""
-        out = {"k1": self.k1, **self.velocity_estimate.gains(), **self.gradient_info.gains()}
-        return {k: _to_float(v) for k, v in sorted(out.items())}
-
-    def with_gains(self, **gains: Any) -> SeekingLaw:
-        """A copy with some gains replaced, e.g. ``law.with_gains(k1=2.0)``.
-
-        Unknown gain names raise :class:`~nashseek.errors.InputError`.
-        """
-        known = set(self.gains())
-        unknown = set(gains) - known
-        if unknown:
-            raise InputError(
-                f"unknown gain(s) {sorted(unknown)} for the {self.kind} law; "
-                f"its gains are {sorted(known)}"
-            )
-        new = self
-        if "k1" in gains:
-            new = eqx.tree_at(lambda law: law.k1, new, check_gain("k1", gains["k1"]))
-        new = eqx.tree_at(
-            lambda law: law.velocity_estimate, new, self.velocity_estimate.with_gains(gains)
-        )
-        return eqx.tree_at(
-            lambda law: law.gradient_info, new, self.gradient_info.with_gains(gains)
-        )
-
-    # -- analysis ----------------------------------------------------------
-    @property
-    def has_structured_spectrum(self) -> bool:
-        """Whether :meth:`structured_spectrum` applies (full information and an
-        estimate with characteristic polynomials)."""
-        return self.gradient_info.uses_true_actions and isinstance(
-            self.velocity_estimate, AbstractStructuredVelocityEstimate
-        )
-
-    def structured_spectrum(self, mus: np.ndarray, n: int | None = None) -> np.ndarray | None:
-        """Closed-loop eigenvalues from the eigenvalues ``mus`` of ``H(x*)``, or None.
-
-        Available when the gradient part uses the true actions and the velocity
-        estimate is an :class:`AbstractStructuredVelocityEstimate`.
-        """
-        estimate = self.velocity_estimate
-        if not self.has_structured_spectrum or not isinstance(
-            estimate, AbstractStructuredVelocityEstimate
-        ):
-            return None
-        mus = np.asarray(mus)
-        with np.errstate(over="ignore", invalid="ignore"):  # overflow: PrecisionError below
-            polys = estimate.characteristic_polynomials(
-                float(self.k1), mus, len(mus) if n is None else n
-            )
-            if polys is None:
-                return None
-            return np.concatenate([polynomial_roots(p) for p in polys])
-
-    def __repr__(self) -> str:
-        g = ", ".join(f"{k}={_gain_repr(v)}" for k, v in self.gains().items())
-        return f"SeekingLaw({self.kind}: {g})"
-
-
-def check_sampled_form(law: SeekingLaw) -> None:
-    """Raise :class:`~nashseek.errors.InputError` unless each part of ``law`` can run
-    sampled-data control: it has no state, or it subclasses
-    :class:`AbstractSampledGradientInformation` / :class:`AbstractSampledVelocityEstimate`."""
-    sampled = (AbstractSampledGradientInformation, AbstractSampledVelocityEstimate)
-    for part in (law.gradient_info, law.velocity_estimate):
-        if part.state_names and not isinstance(part, sampled):
-            raise InputError(
-                f"sample_period: the {law.kind} law's {type(part).__name__} has a state "
-                f"({', '.join(part.state_names)}) but no sampled-data form; subclass "
-                "nashseek.laws.AbstractSampledGradientInformation (or "
-                "AbstractSampledVelocityEstimate) and implement sampled_step"
-            )
-
-
-def _check_disjoint(gradient_info: AbstractPart, velocity_estimate: AbstractPart) -> None:
-    """Reject parts whose gain names or state names collide."""
-    g_name, v_name = type(gradient_info).__name__, type(velocity_estimate).__name__
-    for what, a, b in (
-        ("gain", set(gradient_info.gains()), set(velocity_estimate.gains())),
-        (
-            "state",
-            set(gradient_info.state_names + gradient_info.signal_names),
-            set(velocity_estimate.state_names + velocity_estimate.signal_names),
-        ),
-    ):
-        shared = a & b
-        if what == "gain":
-            for part, names in ((g_name, a), (v_name, b)):
-                if "k1" in names:
-                    raise InputError(
-                        f"the {part} part has a gain named 'k1', which is the law's own "
-                        "gradient gain: give the part's gain another name"
-                    )
-        if shared:
-            raise InputError(
-                f"the {g_name} and {v_name} parts both have a {what} named "
-                f"{sorted(shared)}: gain and state names must be unique within a law "
-                "(rename one, e.g. ConsensusEstimate(..., label='k4'))"
-            )
-
-
-def _to_float(v: Any) -> Any:
-    try:
-        return float(v)
-    except (TypeError, jax.errors.ConcretizationTypeError):
-        return v
 
 
 def replace_gain(part: eqx.Module, field: str, name: str, gains: Gains) -> eqx.Module:

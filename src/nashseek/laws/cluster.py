@@ -33,8 +33,9 @@ from .._validation import check_gain
 from ..domain.cluster import ClusterGame
 from ..domain.graph import Graph
 from ..errors import GraphError, InputError
-from ._base import SeekingLaw, replace_gain
+from ._base import replace_gain
 from ._binding import AbstractBindingGradientInformation
+from ._law import SeekingLaw
 from .filter import HighPassFilter
 from .gradient import ConsensusEstimate
 from .observer import Observer

@@ -99,7 +99,8 @@ import numpy as np
 from .._validation import check_gain, check_int, check_real
 from ..domain.values import cost_values
 from ..errors import InputError
-from ._base import AbstractGradientInformation, SeekingLaw, replace_gain
+from ._base import AbstractGradientInformation, replace_gain
+from ._law import SeekingLaw
 from ._spec import LawSpec
 from .filter import HighPassFilter
 from .observer import Observer

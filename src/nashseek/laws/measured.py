@@ -11,7 +11,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from ._base import AbstractStructuredVelocityEstimate, SeekingLaw
+from ._base import AbstractStructuredVelocityEstimate
+from ._law import SeekingLaw
 from ._spec import LawSpec, register
 from .gradient import FullInformation
 

@@ -35,9 +35,9 @@ from .._validation import check_gain
 from ._base import (
     AbstractSampledVelocityEstimate,
     AbstractStructuredVelocityEstimate,
-    SeekingLaw,
     replace_gain,
 )
+from ._law import SeekingLaw
 from ._spec import LawSpec, Theorem, register
 from .gradient import ConsensusEstimate, FullInformation, SelfEstimate
 

@@ -6,6 +6,7 @@ from typing import Any
 
 import equinox as eqx
 import jax
+import numpy as np
 
 __all__ = ["DoubleIntegrator"]
 
@@ -23,3 +24,7 @@ class DoubleIntegrator(eqx.Module):
     def step(self, x: jax.Array, v: jax.Array, u: jax.Array, dt: Any):
         """Exact state after ``dt`` with ``u`` held constant (zero-order hold)."""
         return x + dt * v + 0.5 * dt**2 * u, v + dt * u
+
+    def frozen_velocity(self, x: Any, v: Any) -> np.ndarray:
+        """Which entries of ``v`` are no state of the plant (none: every player has a velocity)."""
+        return np.zeros(np.shape(v), dtype=bool)
