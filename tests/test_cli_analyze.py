@@ -7,6 +7,8 @@ the theorems' inequalities as printed.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import math
 
@@ -15,6 +17,7 @@ import pytest
 
 import _reference as ref
 from nashseek.cli import main
+from nashseek.experiments.analyze import QUICK_CERTIFIED_RUNS
 
 KINDS = ("observer", "filter", "distributed_observer", "distributed_filter")
 
@@ -22,8 +25,11 @@ KINDS = ("observer", "filter", "distributed_observer", "distributed_filter")
 @pytest.fixture(scope="module")
 def analyze_out(tmp_path_factory):
     out = tmp_path_factory.mktemp("analyze")
-    rc = main(["analyze", "--quick", "--out", str(out), "--map-points", "6", "--dpi", "50"])
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed):
+        rc = main(["analyze", "--quick", "--out", str(out), "--map-points", "6", "--dpi", "50"])
     assert rc == 0
+    (out / "printed.txt").write_text(printed.getvalue())
     return out
 
 
@@ -164,8 +170,30 @@ def test_law_report(report, paper_constants, kind):
     assert la["tuned"]["rate"] > d["rate"] > 0
     assert la["certified"]["spectral_abscissa"] < 0
     # every simulation converged: over t1 = 10 at rates >= 1.4, ‖x - x*‖ falls
-    # below 1e-6 (observed <= 5e-9 for the defaults, ~1e-10 for the others)
-    for label in ("default", "tuned", "certified"):
+    # below 1e-6 (observed <= 5e-9 for the defaults, ~1e-10 for the others). --quick
+    # simulates the certified gains of the stiffest law only (QUICK_CERTIFIED_RUNS);
+    # the others say which solver they would use, and that they were skipped
+    simulated = ("default", "tuned", "certified") if kind in QUICK_CERTIFIED_RUNS else (
+        "default", "tuned")  # fmt: skip
+    for label in simulated:
         sim = la["simulations"][label]
         assert sim["final_x_error"] < 1e-6, (label, sim)
+    if kind not in QUICK_CERTIFIED_RUNS:
+        assert set(la["simulations"]["certified"]) == {"solver", "skipped"}
     assert "kvaerno5" in la["simulations"]["certified"]["solver"].lower()
+
+
+def test_quick_still_simulates_the_stiffest_certified_gains():
+    assert QUICK_CERTIFIED_RUNS == ("distributed_filter",)  # consensus gains near 1e13
+
+
+@pytest.mark.slow
+def test_the_table_says_which_certified_runs_were_skipped(analyze_out):
+    lines = (analyze_out / "printed.txt").read_text().splitlines()
+    for kind in KINDS:
+        (line,) = [x for x in lines if x.startswith(f"  {kind}: certified run")]
+        if kind in QUICK_CERTIFIED_RUNS:
+            assert line.startswith(f"  {kind}: certified run used stiff:"), line
+        else:
+            assert "certified run skipped (--quick simulates" in line, line
+        assert "Kvaerno5" in line, line

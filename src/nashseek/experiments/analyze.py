@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -50,12 +50,24 @@ from ..plotting import new_grid, plot_distances, plot_stability_map
 from . import paper
 from .report import Report, save_report
 
-__all__ = ["LawAnalysis", "AnalysisReport", "run", "save", "STIFF_TOLERANCES", "QUICK_TUNING"]
+__all__ = [
+    "LawAnalysis",
+    "AnalysisReport",
+    "run",
+    "save",
+    "STIFF_TOLERANCES",
+    "QUICK_TUNING",
+    "QUICK_CERTIFIED_RUNS",
+]
 
 #: Tolerances used with the implicit solver for stiff (certified) gain sets.
 STIFF_TOLERANCES = {"rtol": 1e-5, "atol": 1e-7}
 #: The tuning budget of ``run(quick=True)`` (``nashseek analyze --quick``).
 QUICK_TUNING = {"maxiter": 6, "popsize": 5}
+#: The laws whose certified gains ``run(quick=True)`` simulates: the stiffest one (consensus
+#: gains near 1e13). Each certified run compiles an implicit solver (about 15 s); the other
+#: laws' certified runs are reported with the solver they would use, and "skipped".
+QUICK_CERTIFIED_RUNS = ("distributed_filter",)
 
 
 @dataclass(frozen=True)
@@ -77,6 +89,8 @@ class LawAnalysis:
     solvers: dict[str, str]
     simulations: dict[str, SimulationResult]
     stability_map: StabilityMap
+    #: why a gain set in ``solvers`` has no simulation (``run(quick=True)``), by label
+    skipped: dict[str, str] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -141,7 +155,13 @@ class AnalysisReport(Report):
             "(exact: the game is quadratic)"
         )
         for name, la in self.laws.items():
-            lines.append(f"  {name}: certified run used {la.solvers['certified']}")
+            if "certified" in la.skipped:
+                lines.append(
+                    f"  {name}: certified run skipped ({la.skipped['certified']}); it would use "
+                    f"{la.solvers['certified']}"
+                )
+            else:
+                lines.append(f"  {name}: certified run used {la.solvers['certified']}")
         return "\n".join(lines)
 
 
@@ -177,23 +197,33 @@ def _law_dict(la: LawAnalysis, x_star: np.ndarray) -> dict[str, Any]:
                 "solver_steps": res.stats["num_steps"],
             }
             for label, res in la.simulations.items()
+        }
+        | {
+            label: {"solver": la.solvers[label], "skipped": why}
+            for label, why in la.skipped.items()
         },
     }
 
 
-def _simulate_gains(game, law, graph, x0, t1, ts) -> tuple[SimulationResult, str]:
+def _solver_for(game, law, graph, t1) -> tuple[dict[str, Any], str]:
+    """The options of :func:`simulate` for one gain set, and the label that says why."""
     st = stiffness(game, law, graph, t1=t1)
     options: dict[str, Any] = {"solver": st.solver}
     label = st.reason
     if st.solver != "tsit5":
         options.update(STIFF_TOLERANCES)
         label += f" at rtol={STIFF_TOLERANCES['rtol']:g}, atol={STIFF_TOLERANCES['atol']:g}"
+    return options, label
+
+
+def _simulate_gains(game, law, graph, x0, t1, ts) -> tuple[SimulationResult, str]:
+    options, label = _solver_for(game, law, graph, t1)
     res = simulate(game, law, x0, t1, graph=graph, ts=ts, max_steps=400_000, **options)
     return res, label
 
 
 def _analyse_law(
-    kind, game, graph, K, x_star, x0, t1, ts, map_points, seed, budget, say
+    kind, game, graph, K, x_star, x0, t1, ts, map_points, seed, budget, say, *, quick=False
 ) -> LawAnalysis:
     """Everything :func:`run` finds for one law."""
     spec = LAWS[kind]
@@ -222,12 +252,16 @@ def _analyse_law(
         points={"default": default.gains(), "tuned": tuned.gains, "certified": cert.gains},
     )
     say(f"{kind}: simulating default, tuned and certified gains")
-    sims, solvers = {}, {}
+    sims, solvers, skipped = {}, {}, {}
     for label, law in (
         ("default", default),
         ("tuned", tuned.law()),
         ("certified", cert_law),
     ):
+        if label == "certified" and quick and kind not in QUICK_CERTIFIED_RUNS:
+            solvers[label] = _solver_for(game, law, G, t1)[1]
+            skipped[label] = f"--quick simulates the certified gains of {QUICK_CERTIFIED_RUNS}"
+            continue
         sims[label], solvers[label] = _simulate_gains(game, law, G, x0, t1, ts)
     assert spec.theorem is not None  # (each of the paper's four laws has one)
     return LawAnalysis(
@@ -246,6 +280,7 @@ def _analyse_law(
         solvers=solvers,
         simulations=sims,
         stability_map=smap,
+        skipped=skipped,
     )
 
 
@@ -262,8 +297,10 @@ def run(
     """Analyse the four laws on the paper's example (see the module docstring).
 
     ``quick`` tunes with a smaller search (:data:`QUICK_TUNING` instead of
-    :func:`~nashseek.analysis.tune`'s defaults): a smoke run whose tuned gains are
-    still never worse than the defaults, but may be further from the best.
+    :func:`~nashseek.analysis.tune`'s defaults) and simulates the certified gains of
+    :data:`QUICK_CERTIFIED_RUNS` only (the others are reported with their solver and
+    ``"skipped"``): a smoke run whose tuned gains are still never worse than the
+    defaults, but may be further from the best.
     """
     t1 = check_real("t1", t1, positive=True)
     if not isinstance(quick, bool):
@@ -285,7 +322,7 @@ def run(
     laws: dict[str, LawAnalysis] = {}
     for kind in kinds:
         laws[kind] = _analyse_law(
-            kind, game, graph, K, x_star, x0, t1, ts, map_points, seed, budget, say
+            kind, game, graph, K, x_star, x0, t1, ts, map_points, seed, budget, say, quick=quick
         )
     constants = {**K.to_dict(), "lambda_min": lam}
     return AnalysisReport(x_star=x_star, graph=graph, constants=constants, laws=laws, t1=t1)

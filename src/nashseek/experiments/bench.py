@@ -5,8 +5,8 @@ implementation of the same equations integrated by ``scipy.integrate.solve_ivp``
 (RK45) at the same tolerances, in the same run:
 
 - **paper**: one run of each of the paper's four laws on its example
-  (``t1 = 30``, 301 saved times), after compilation; plus, in full mode, the
-  end-to-end wall time of ``nashseek reproduce``.
+  (``t1 = 30``, 301 saved times; quick: ``t1 = 10``, 101), after compilation; plus,
+  in full mode, the end-to-end wall time of ``nashseek reproduce``.
 - **batch**: many runs of the observer law on the paper's example from seeded
   random initial conditions in ``[-2, 2]^10``, as one :func:`~nashseek.simulate_batch`,
   against the baseline's loop (a subset of it is timed, and the figure scaled).
@@ -60,6 +60,8 @@ RTOL, ATOL = 1e-8, 1e-10
 SCALE_RTOL, SCALE_ATOL = 1e-4, 1e-6
 SCALE_SIZES = (10, 30, 100, 300, 1000)
 QUICK_SIZES = (10, 30)
+#: the horizon of the paper benchmark in quick mode (the full run's is 30)
+QUICK_PAPER_T1 = 10.0
 #: the largest scale size whose stability the analysis checks (dense eigenvalues)
 MAX_ANALYSIS_SIZE = 30
 #: explicit solver steps allowed in a scale run
@@ -122,14 +124,19 @@ def bench_paper(*, quick: bool, say: Callable[[str], None]) -> dict[str, Any]:
     game = connectivity_game_quadratic()
     graph = paper.default_graph()
     x0 = np.asarray(PAPER_X0)
-    t1, ts = 30.0, np.linspace(0.0, 30.0, 301)
+    # quick: a third of the horizon, for both programs (the scipy runs of the distributed
+    # laws are most of the cost of this benchmark); the figures are the same kind
+    t1 = QUICK_PAPER_T1 if quick else 30.0
+    ts = np.linspace(0.0, t1, int(round(10 * t1)) + 1)
     rows = {}
     for name, law in paper.default_laws().items():
         g = graph if law.requires_graph else None
         compile_start = time.perf_counter()
         res = simulate(game, law, x0, t1, graph=g, ts=ts)
         first = time.perf_counter() - compile_start
-        ours = _median_time(lambda law=law, g=g: simulate(game, law, x0, t1, graph=g, ts=ts), 5)
+        ours = _median_time(
+            lambda law=law, g=g: simulate(game, law, x0, t1, graph=g, ts=ts), 3 if quick else 5
+        )
         base, check = _timed(
             lambda law=law, g=g: _baseline_solve(law, game, g, x0, t1, ts),
             1 if quick else 3,
@@ -424,7 +431,8 @@ class BenchReport(Report):
 def run(
     *, quick: bool = False, on_progress: Callable[[str], None] | None = None, sizes=None
 ) -> BenchReport:
-    """Run the three benchmarks (``quick``: smaller sizes, for CI)."""
+    """Run the three benchmarks (``quick``: smaller sizes, a shorter paper horizon and
+    fewer repeats, all in this process, for CI)."""
     say = on_progress or (lambda msg: None)
     import jax
 
