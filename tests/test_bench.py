@@ -68,6 +68,7 @@ def test_bench_quick_writes_its_report(tmp_path, capsys):
     assert "speedup" in capsys.readouterr().out
 
 
+@pytest.mark.slow  # a spawned process imports JAX and compiles its run (about 25 s)
 def test_a_full_size_runs_in_its_own_process():
     # the full bench runs each scale size in a fresh process (wall time with compilation,
     # peak memory of that run alone); --quick runs them here
