@@ -77,7 +77,9 @@ from .models.network import Communication as Communication  # noqa: E402
 from .models.network import EventTrigger as EventTrigger  # noqa: E402
 from .models.network import PerfectNetwork as PerfectNetwork  # noqa: E402
 from .models.network import Periodic as Periodic  # noqa: E402
+from .models.plant import AbstractPlant as AbstractPlant  # noqa: E402
 from .models.plant import DoubleIntegrator as DoubleIntegrator  # noqa: E402
+from .models.plant import SingleIntegrator as SingleIntegrator  # noqa: E402
 from .models.schedule import GraphSchedule as GraphSchedule  # noqa: E402
 
 __version__ = "0.2.0"

@@ -54,6 +54,7 @@ from ..domain.graph import Graph
 from ..errors import InputError, NumericalError, PrecisionError
 from ..laws import SeekingLaw
 from ..laws._roots import polynomial_roots
+from ..models.plant import is_double_integrator
 
 __all__ = [
     "Linearization",
@@ -225,7 +226,12 @@ def free_entries(loop: ClosedLoop, rest: State) -> np.ndarray | None:
 
 @renamed(strategy="law", at="x_star")
 def linearize(
-    game: AbstractGame, law: SeekingLaw, graph: Graph | None = None, x_star: Any = None
+    game: AbstractGame,
+    law: SeekingLaw,
+    graph: Graph | None = None,
+    x_star: Any = None,
+    *,
+    plants: Any = None,
 ) -> Linearization:
     """Linearise the closed loop at its rest point.
 
@@ -237,8 +243,12 @@ def linearize(
         The rest point: ``None`` (the Nash equilibrium, computed), an action
         vector ``x*``, or a full :class:`~nashseek.State`. (Its old name ``at=``, and
         ``strategy=`` for ``law``, work for one more release.)
+    plants
+        The players' plants, as for :func:`nashseek.simulate`. The velocity entries of
+        first-order players are no state: they are frozen and left out of the spectrum
+        (:attr:`Linearization.free`).
     """
-    loop = closed_loop(game, law, graph)
+    loop = closed_loop(game, law, graph, plants=plants)
     rest = _rest_point(loop, x_star)
     size = int(ravel_pytree(rest)[0].size)
     return Linearization(loop=loop, at=rest, size=size, free=free_entries(loop, rest))
@@ -261,8 +271,10 @@ def structured_spectrum(
     return out
 
 
-def _has_structure(law: SeekingLaw) -> bool:
-    return law.has_structured_spectrum
+def _has_structure(law: SeekingLaw, loop: ClosedLoop | None = None) -> bool:
+    """Whether the structured spectrum applies: the law has one, and every player is the
+    paper's double integrator (its polynomials are those of eq. d1)."""
+    return law.has_structured_spectrum and (loop is None or is_double_integrator(loop.plant))
 
 
 @renamed(strategy="law", at="x_star")
@@ -275,24 +287,28 @@ def eigenvalues(
     method: str = "auto",
     dense_limit: int = DENSE_LIMIT,
     k: int = 6,
+    plants: Any = None,
 ) -> Complex[np.ndarray, " k"]:
     """Eigenvalues of the closed-loop Jacobian at the rest point.
 
     All ``D`` eigenvalues for ``"structured"`` and ``"dense"``; the ``k``
-    rightmost for ``"arnoldi"``. See the module docstring for the methods.
+    rightmost for ``"arnoldi"``. See the module docstring for the methods. With
+    ``plants`` (as for :func:`nashseek.simulate`) other than double integrators the
+    structured method does not apply (``"auto"`` is dense or Arnoldi), and the frozen
+    velocity entries of first-order players are left out.
     """
-    return _spectrum(game, law, graph, x_star, method, dense_limit, k)[0]
+    return _spectrum(game, law, graph, x_star, method, dense_limit, k, plants)[0]
 
 
-def _spectrum(game, law, graph, x_star, method, dense_limit, k):
+def _spectrum(game, law, graph, x_star, method, dense_limit, k, plants=None):
     """``(eigenvalues, method used, what they came from)``: the eigenvalues of ``H``
     for the structured method, the error-coordinate Jacobian for the dense one."""
     method = check_choice("method", method, ("auto", "structured", "dense", "arnoldi"))
     dense_limit = check_int("dense_limit", dense_limit, minimum=1)
     k = check_int("k", k, minimum=1)
-    lin = linearize(game, law, graph, x_star)
+    lin = linearize(game, law, graph, x_star, plants=plants)
     if method == "auto":
-        if _has_structure(law):
+        if _has_structure(law, lin.loop):
             method = "structured"
         else:
             method = "dense" if lin.n_free <= dense_limit else "arnoldi"
@@ -300,6 +316,11 @@ def _spectrum(game, law, graph, x_star, method, dense_limit, k):
         if not _has_structure(law):
             raise InputError(
                 f"method='structured' covers the centralized laws only, not {law.kind}"
+            )
+        if not _has_structure(law, lin.loop):
+            raise InputError(
+                "method='structured' assumes every player is a double integrator (eq. d1); "
+                f"plants are {lin.loop.plant.label}: use method='dense' or 'auto'"
             )
         mus = np.linalg.eigvals(np.asarray(game.jacobian(jnp.asarray(lin.at.x))))
         return structured_spectrum(law, mus, game.n), method, mus
@@ -368,10 +389,11 @@ def spectral_abscissa(
 
 
 def _eigenvalues_with_rounding(
-    game, law, graph=None, *, x_star=None, method="auto", dense_limit=DENSE_LIMIT, k=6
-):
+    game, law, graph=None, *, x_star=None, method="auto", dense_limit=DENSE_LIMIT, k=6,
+    plants=None,
+):  # fmt: skip
     """The eigenvalues, and those of two rounding-level perturbations (or None)."""
-    vals, method, source = _spectrum(game, law, graph, x_star, method, dense_limit, k)
+    vals, method, source = _spectrum(game, law, graph, x_star, method, dense_limit, k, plants)
     rng = np.random.default_rng(0)
     eps = 8 * np.finfo(float).eps
     if method == "structured":
@@ -468,7 +490,7 @@ def stiffness(
 
 
 def abscissa_function(
-    game: AbstractGame, law: SeekingLaw, graph: Graph | None, x_star: Any
+    game: AbstractGame, law: SeekingLaw, graph: Graph | None, x_star: Any, plants: Any = None
 ) -> Callable[[dict[str, float]], float]:
     """A fast ``gains -> α`` for one law structure, for sweeps and tuning.
 
@@ -477,14 +499,14 @@ def abscissa_function(
     gains as traced inputs, and a dense eigen-solve. Non-finite Jacobians
     give ``inf``.
     """
-    if _has_structure(law):
+    loop0 = closed_loop(game, law, graph, plants=plants)
+    if _has_structure(law, loop0):
         mus = np.linalg.eigvals(np.asarray(game.jacobian(x_star)))
 
         def alpha_structured(g: dict[str, float]) -> float:
             return float(np.max(structured_spectrum(law.with_gains(**g), mus).real))
 
         return alpha_structured
-    loop0 = closed_loop(game, law, graph)
     x_star = jnp.asarray(x_star)
     free = free_entries(loop0, loop0.equilibrium_state(x_star))
 

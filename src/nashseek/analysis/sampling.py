@@ -27,6 +27,7 @@ from ..domain.graph import Graph
 from ..errors import InputError, NumericalError
 from ..laws import SeekingLaw
 from ..laws._law import check_sampled_form
+from ..models.plant import check_sampled_plant
 from ..models.schedule import GraphSchedule
 from .constants import as_quadratic
 
@@ -76,6 +77,7 @@ def max_sample_period(
     shortest: float = 1e-4,
     longest: float = 10.0,
     rtol: float = 1e-6,
+    plants: Any = None,
 ) -> SamplePeriodBound:
     """The largest ``Ts`` such that sampled-data control is stable for all ``Ts`` below it.
 
@@ -92,6 +94,10 @@ def max_sample_period(
         it is stable up to ``longest``, ``period = longest`` with a note.
     rtol
         Relative accuracy of the bisection.
+    plants
+        The players' plants, as for :func:`nashseek.simulate` (each needs an exact
+        ``step``); the frozen velocity entries of first-order players are left out of the
+        period map.
     """
     shortest = check_real("shortest", shortest, positive=True)
     longest = check_real("longest", longest, positive=True)
@@ -106,8 +112,9 @@ def max_sample_period(
             "GraphSchedule switches between several; analyse each of its graphs "
             "(max_sample_period(..., graph=g) for g in schedule.graphs) or simulate the schedule"
         )
-    loop = closed_loop(game, law, graph)
+    loop = closed_loop(game, law, graph, plants=plants)
     check_sampled_form(law)
+    check_sampled_plant(loop.plant, "plants")
     rest = loop.rest_state(x_star)
     exact = as_quadratic(game) is not None
     grid, rho, period = stable_period(loop, rest, shortest=shortest, longest=longest, rtol=rtol)

@@ -207,6 +207,11 @@ def theorem_conditions(
     Lemma 1 (distributed observer, dd2-dd3), Theorem 4 (distributed filter,
     Y1-Y3). See the module docstring for how each is decided exactly.
 
+    The theorems are about double-integrator players (eq. d1): they say nothing about
+    mixed-order players (``plants=`` of :func:`~nashseek.simulate`, with first-order
+    players); decide those with :func:`~nashseek.analysis.spectral_abscissa` and the same
+    ``plants``.
+
     Parameters
     ----------
     game

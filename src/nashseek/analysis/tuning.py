@@ -89,6 +89,7 @@ def tune(
     maxiter: int = 40,
     popsize: int = 10,
     x_star: Any = None,
+    plants: Any = None,
 ) -> TuneResult:
     """Find gains that minimise the spectral abscissa within bounds.
 
@@ -119,6 +120,9 @@ def tune(
         Differential-evolution budget.
     x_star
         The Nash equilibrium, if already known.
+    plants
+        The players' plants, as for :func:`nashseek.simulate` (mixed orders: the dense
+        abscissa of the loop, without its frozen velocity entries).
     """
     spec = law_spec(law, name="law")
     kind = spec.name
@@ -134,7 +138,7 @@ def tune(
     popsize = check_int("popsize", popsize, minimum=1)
     law = spec(**start_g)
     x_star = nash_equilibrium(game) if x_star is None else game.check_action("x_star", x_star)
-    alpha = abscissa_function(game, law, graph, x_star)
+    alpha = abscissa_function(game, law, graph, x_star, plants)
     log_box = [(np.log(lo), np.log(hi)) for lo, hi in box]
     start_vec = np.clip(np.log([start_g[n] for n in names]), *np.array(log_box).T)
 

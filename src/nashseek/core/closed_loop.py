@@ -7,8 +7,9 @@ time ``t`` and state ``s``:
 2. the law commands ``u = -k1 (∂_i f_i(ξ_i) + ŵ_i)`` from the measured signals
    and its parts' states (with the graph in force at ``t``);
 3. the actuator model turns ``u`` into the applied input ``u_a``;
-4. the plant moves, ``x' = v``, ``v' = u_a``, and each part's state evolves
-   (the observer integrates ``u_a``).
+4. the plant moves (``x' = v``, ``v' = u_a``; ``x' = u_a`` for a first-order player,
+   whose command has no velocity term), and each part's state evolves (the observer
+   integrates ``u_a``).
 
 It is a pure JAX vector field of the named :class:`~nashseek.laws.State`,
 an :class:`equinox.Module` whose numbers (gains, game parameters, graph
@@ -38,7 +39,7 @@ from ..laws._law import SeekingLaw
 from ..models.actuator import AbstractActuator, IdealActuator
 from ..models.measurement import AbstractMeasurement, ExactMeasurement
 from ..models.network import AbstractNetwork, PerfectNetwork
-from ..models.plant import DoubleIntegrator
+from ..models.plant import AbstractPlant, player_plants
 from ..models.schedule import GraphSchedule
 from .imex import AbstractLinearSplit
 from .loop import AbstractLoop
@@ -66,7 +67,7 @@ class ClosedLoop(AbstractLoop):
     graph: AbstractTopology | None
     measurement: AbstractMeasurement
     actuator: AbstractActuator
-    plant: DoubleIntegrator
+    plant: AbstractPlant
     network: AbstractNetwork = PerfectNetwork()
 
     # -- the vector field ------------------------------------------------
@@ -74,10 +75,15 @@ class ClosedLoop(AbstractLoop):
         """The measured ``(x, v)`` that the law sees."""
         return self.measurement(t, s.measurement, s.x, s.v)
 
+    def _command(self, t: Any, s: State, xm: jax.Array, vm: jax.Array) -> jax.Array:
+        """The law's command from the measured signals, with the plant's velocity weight."""
+        w = self.plant.velocity_weight(self.game.n)  # (None: second order everywhere)
+        return self.law.command(t, s.gradient, s.velocity, xm, vm, self.game, velocity_weight=w)
+
     def control(self, t: Any, s: State) -> jax.Array:
         """The commanded input ``u = -k1 (∂_i f_i(ξ_i) + ŵ_i)`` (eqs. d2, eq1, dd2, Y1)."""
         xm, vm = self.measure(t, s)
-        return self.law.command(t, s.gradient, s.velocity, xm, vm, self.game)
+        return self._command(t, s, xm, vm)
 
     def __call__(self, t: Any, s: State, args: Any = None) -> State:
         return _traced_once(self, t, s)
@@ -95,7 +101,7 @@ class ClosedLoop(AbstractLoop):
         xm, vm = self.measure(t, s)
         if offset is not None:
             xm, vm = xm + offset[0], vm + offset[1]
-        u = self.law.command(t, s.gradient, s.velocity, xm, vm, self.game)
+        u = self._command(t, s, xm, vm)
         u_applied = self.actuator(t, u)
         dx, dv = self.plant(t, s.x, s.v, u_applied)
         part = self.law.gradient_info
@@ -162,7 +168,7 @@ class ClosedLoop(AbstractLoop):
         output ``y``, the consensus error ``max_i ‖z_i - x‖``).
         """
         xm, vm = self.measure(t, s)
-        u = self.law.command(t, s.gradient, s.velocity, xm, vm, self.game)
+        u = self._command(t, s, xm, vm)
         ve = self.law.velocity_estimate
         return {
             "u": u,
@@ -180,14 +186,14 @@ class ClosedLoop(AbstractLoop):
         applied input; then every part advances by the exact zero-order-hold
         solution of its own linear dynamics with its outside inputs held (the
         sampled positions, the held input, the neighbours' last estimates), and
-        the plant by the exact double-integrator step. ``hold["u"]`` is the
+        the plant by its exact step. ``hold["u"]`` is the
         commanded input, held.
         """
         graph = None if self.graph is None else self.graph.at(t)
         xm, vm = self.measure(t, s)
         # the network part says what each player holds of its neighbours at this sample
         graph, network = self.network.exchange(t, xm, s.gradient, s.network, graph)
-        u = self.law.command(t, s.gradient, s.velocity, xm, vm, self.game)
+        u = self._command(t, s, xm, vm)
         u_applied = self.actuator(t, u)
         x, v = self.plant.step(s.x, s.v, u_applied, dt)
         return State(
@@ -484,6 +490,7 @@ def closed_loop(
     actuator: AbstractActuator | None = None,
     horizon: float | None = None,
     network: AbstractNetwork | None = None,
+    plants: Any = None,
 ) -> ClosedLoop:
     """Validate the parts and assemble their :class:`ClosedLoop`.
 
@@ -512,6 +519,10 @@ def closed_loop(
         What each player holds of its neighbours' broadcasts in sampled-data control (an
         :class:`~nashseek.AbstractNetwork`, e.g. :class:`~nashseek.Communication`); the
         perfect network by default.
+    plants
+        The players' plants: None (every player a :class:`~nashseek.DoubleIntegrator`),
+        one :class:`~nashseek.AbstractPlant`, or one name (``"double"``, ``"single"``) or
+        plant per player (see :func:`~nashseek.models.plant.player_plants`).
     """
     _check_game_and_law(game, law)
     for name, value in law.gains().items():
@@ -570,6 +581,6 @@ def closed_loop(
         graph=op,
         measurement=measurement,
         actuator=actuator,
-        plant=DoubleIntegrator(),
+        plant=player_plants(plants, game.n_players, game.owner),
         network=network,
     )

@@ -189,6 +189,7 @@ def simulate_batch(
     dt: float | None = None,
     sample_period: float | None = None,
     stepping: str = "independent",
+    plants: Any = None,
 ) -> SimulationResult:
     """Simulate many initial conditions and gain sets in one compiled call.
 
@@ -205,7 +206,7 @@ def simulate_batch(
         As for :func:`nashseek.simulate` (``init`` is shared by the members).
     solver, rtol, atol, max_steps, divergence_bound, coordinates
         As for :func:`nashseek.simulate` (a batch does not run the IMEX solver).
-    measurement, actuator, sample_period
+    measurement, actuator, sample_period, plants
         As for :func:`nashseek.simulate`, shared by the members.
     x0s, v0s
         Initial actions and velocities, ``(B, n)`` or ``(n,)``.
@@ -265,7 +266,7 @@ def simulate_batch(
         n_points=n_points, solver=solver, rtol=rtol, atol=atol, max_steps=max_steps,
         divergence_bound=divergence_bound, coordinates=coordinates, measurement=measurement,
         actuator=actuator, save=save, sample_period=sample_period, noise=noise,
-        key=0, dt=dt, members=size, auto_imex=False,
+        key=0, dt=dt, members=size, auto_imex=False, plants=plants,
     )  # fmt: skip
     _check_batch_options(run, seeds, stepping, progress)
     chunk_size = _chunk_size(run, size, chunk_size)
@@ -289,11 +290,10 @@ def simulate_batch(
     stats.update(_why_failed(run, sol, all_gains))
     result = _failed_as_nan(pack(sol, run, graph, stats), all_gains, X0)
     if not result.ok.all():
-        bad = ~result.ok
         shown = dict(list(result.failures().items())[:5])
         warnings.warn(
-            f"{int(bad.sum())} of {size} batch members did not reach t1 = {run.t1:g} (their "
-            f"numbers are NaN); e.g. {shown}. See SimulationResult.failures().",
+            f"{int((~result.ok).sum())} of {size} batch members did not reach t1 = {run.t1:g}"
+            f" (their numbers are NaN); e.g. {shown}. See SimulationResult.failures().",
             NashseekWarning,
             stacklevel=3,
         )

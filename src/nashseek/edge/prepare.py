@@ -26,6 +26,7 @@ from ..errors import InputError
 from ..laws._base import AbstractLinearGradientInformation
 from ..laws._law import check_sampled_form
 from ..models.measurement import MeasurementNoise
+from ..models.plant import check_sampled_plant, is_double_integrator
 from .communication import check_period, network_part
 
 __all__ = [
@@ -141,6 +142,7 @@ class Run:
                 "num_rejected_steps": 0,
                 "save": self.save.name,
                 "wall_time_s": wall,
+                **self.plant_stats(),
             }
         return {
             "solver": type(self.solver).__name__,
@@ -153,7 +155,15 @@ class Run:
             "num_rejected_steps": rejected,
             "wall_time_s": wall,
             **noise_stats(self.loop, self.dt),
+            **self.plant_stats(),
         }
+
+    def plant_stats(self) -> dict[str, Any]:
+        """The players' plants by name, where they are not all the paper's double integrators."""
+        plant = self.loop.plant
+        if is_double_integrator(plant):
+            return {}
+        return {"plants": list(plant.player_kinds(self.loop.game.n_players))}
 
 
 def prepare(
@@ -189,6 +199,7 @@ def prepare(
     network: Any = None,
     members: int = 1,
     auto_imex: bool = True,
+    plants: Any = None,
 ) -> Run:
     """Check every option of a run and build it (see :func:`~nashseek.simulate` for each).
 
@@ -209,9 +220,11 @@ def prepare(
         actuator=actuator,
         horizon=t1,
         network=part,
+        plants=plants,
     )
     sample_period, period_source = check_period(loop, sample_period)
     s0 = loop.initial_state(x0, v0, init)
+    _check_frozen_velocity(loop, s0)
     noisy = loop.brownian_dim() > 0
     _check_switches(loop, graph, max_steps)
     max_steps = check_int("max_steps", max_steps, minimum=1)
@@ -318,6 +331,19 @@ def choose_solver(loop: ClosedLoop, t0: float, t1: float, coordinates: str) -> t
     return diffrax.Tsit5(), f"explicit (Tsit5): about {steps:.2g} explicit steps ({limits})"
 
 
+def _check_frozen_velocity(loop: ClosedLoop, s0: State) -> None:
+    """Refuse initial velocities of players whose plant has none (a first-order player)."""
+    frozen = np.asarray(loop.plant.frozen_velocity(s0.x, s0.v), dtype=bool)
+    moving = np.flatnonzero(frozen & (np.asarray(s0.v) != 0))
+    if moving.size:
+        owner = np.asarray(loop.game.owner)
+        players = sorted({int(owner[c]) for c in moving})
+        raise InputError(
+            f"v0: the plants of player(s) {players} have no velocity (coordinates "
+            f"{moving.tolist()}: first-order players, x' = u); their v0 entries must be 0"
+        )
+
+
 def _check_switches(loop: ClosedLoop, graph: Any, max_steps: Any) -> None:
     """Refuse a schedule whose switches alone take more steps than ``max_steps`` (the
     solver steps to each switch and restarts after it: two steps at least)."""
@@ -335,6 +361,7 @@ def _check_sampled(loop, s0, sample_period, t0, t1, max_steps) -> float:
     """The sample period, checked against the loop and the number of periods it runs."""
     period = check_real("sample_period", sample_period, positive=True)
     check_sampled_form(loop.law)
+    check_sampled_plant(loop.plant)
     if jax.tree_util.tree_leaves(s0.measurement):
         raise InputError(
             "sample_period needs a memoryless measurement model: this one has a state "

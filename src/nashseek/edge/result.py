@@ -184,6 +184,15 @@ class SimulationResult:
         return self.x0
 
     @property
+    def plants(self) -> tuple[str, ...]:
+        """The players' plants by name (``"double"``, ``"single"``, a plant's own
+        ``kind``): ``stats["plants"]`` where they were given, else double integrators."""
+        names = self.stats.get("plants")
+        if names is not None:
+            return tuple(names)
+        return ("double",) * self.game.n_players
+
+    @property
     def strategy(self) -> SeekingLaw:
         """Deprecated: the law (``result.law``)."""
         warnings.warn(

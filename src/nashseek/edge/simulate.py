@@ -90,6 +90,7 @@ def simulate(
     loss: float | None = None,
     quantum: float | None = None,
     network: AbstractNetwork | None = None,
+    plants: Any = None,
 ) -> SimulationResult:
     """Simulate players ``x' = v, v' = u`` (eq. d1) under a seeking law.
 
@@ -212,6 +213,13 @@ def simulate(
         The result then records ``broadcasts`` (per player), ``broadcast_times`` and
         ``stats["messages"]`` (broadcasts times the neighbours who hear them); a
         periodic sampled run of a distributed law records the same.
+    plants
+        The players' plants: None (the default: every player a double integrator, eq. d1),
+        one :class:`~nashseek.AbstractPlant` for every player, or a list of one name
+        (``"double"``, ``"single"``) or plant per player. A first-order player
+        (:class:`~nashseek.SingleIntegrator`, ``x_i' = u_i``) gets the gradient term alone,
+        ``u_i = -k1 ∂f_i/∂x_i(ξ_i)``; its ``v`` stays 0. Mixed plants are recorded in
+        ``result.stats["plants"]`` (and :attr:`~nashseek.SimulationResult.plants`).
 
     Returns
     -------
@@ -234,7 +242,7 @@ def simulate(
         divergence_bound=divergence_bound, coordinates=coordinates, progress=progress,
         measurement=measurement, actuator=actuator, save=save, sample_period=sample_period,
         noise=noise, key=key, dt=dt, trigger=trigger, delay=delay, loss=loss,
-        quantum=quantum, network=network,
+        quantum=quantum, network=network, plants=plants,
     )  # fmt: skip
     ts_run = run.ts if run.save.trajectories else np.asarray([run.t1])
     start = time.perf_counter()

@@ -140,10 +140,21 @@ class SeekingLaw(eqx.Module):
         x: jax.Array,
         v: jax.Array,
         game: Any,
+        *,
+        velocity_weight: Any = None,
     ) -> jax.Array:
-        """``u = -k1 (∂_i f_i(ξ_i) + ŵ_i)`` (eqs. d2, eq1, dd2, Y1) from measured ``x, v``."""
+        """``u = -k1 (∂_i f_i(ξ_i) + ŵ_i)`` (eqs. d2, eq1, dd2, Y1) from measured ``x, v``.
+
+        ``velocity_weight`` (an ``(n,)`` array, or None for ones) weighs the velocity
+        estimate per coordinate, ``u = -k1 (∂_i f_i(ξ_i) + w ŵ_i)``: players of mixed order
+        (ref. [Y]) feed back ``ŵ_i`` where their plant is of second order (``w = 1``) and
+        the gradient term alone where it is of first order (``w = 0``). The loop passes its
+        plant's weight; the consensus estimate ``ξ_i = z_i`` is unchanged.
+        """
         grad = self.gradient_info.gradient(t, gradient_state, x, game)
         w_hat = self.velocity_estimate.output(t, velocity_state, x, v)
+        if velocity_weight is not None:
+            w_hat = velocity_weight * w_hat
         return -self.k1 * (grad + w_hat)
 
     # -- gains -------------------------------------------------------------

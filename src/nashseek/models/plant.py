@@ -1,21 +1,107 @@
-"""The plant: each player is a double integrator ``x_i' = v_i``, ``v_i' = u_i`` (eq. d1)."""
+"""The plants: how each player moves under the input it receives.
+
+The paper's players are double integrators ``x_i' = v_i``, ``v_i' = u_i`` (eq. d1,
+:class:`DoubleIntegrator`). Players of mixed order (ref. [Y], Yin and Ye, "Distributed Nash
+equilibrium computation for mixed-order multi-player games") add first-order players
+``x_i' = u_i`` (:class:`SingleIntegrator`: a software agent, a price, a velocity-controlled
+robot), whose law feeds back no velocity estimate: ``u_i = -k1 ∂f_i/∂x_i(ξ_i)``.
+
+A plant of one's own subclasses :class:`AbstractPlant`. :func:`player_plants` turns the
+``plants=`` argument of every entry point (None, one plant, or one name or plant per
+player) into the loop's one plant: a single plant where all players share one, else a
+:class:`PlayerPlants` that applies each plant to its players' coordinates.
+"""
 
 from __future__ import annotations
 
-from typing import Any
+import abc
+from collections.abc import Sequence
+from typing import Any, ClassVar
 
 import equinox as eqx
 import jax
+import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["DoubleIntegrator"]
+from ..errors import InputError
+
+__all__ = [
+    "AbstractPlant",
+    "DoubleIntegrator",
+    "SingleIntegrator",
+    "PlayerPlants",
+    "PLANT_KINDS",
+    "player_plants",
+    "check_sampled_plant",
+    "is_double_integrator",
+]
 
 
-class DoubleIntegrator(eqx.Module):
+class AbstractPlant(eqx.Module):
+    """The dynamics of the players a plant serves, on the arrays of their coordinates.
+
+    Implement:
+
+    - ``__call__(t, x, v, u) -> (dx, dv)``: the derivatives of the position ``x`` and the
+      velocity slot ``v`` under the applied input ``u``, for the arrays of the coordinates
+      the plant serves (vectorised: one entry per coordinate, the same shapes out as in);
+    - ``step(x, v, u, dt) -> (x, v)`` (an ability): the exact state after ``dt`` with ``u``
+      held (zero-order hold). A plant without it runs in continuous time only; sampled-data
+      runs (``sample_period=``, :func:`~nashseek.analysis.max_sample_period`) refuse it;
+    - the class variable ``feeds_velocity``: whether the law feeds back its velocity
+      estimate ``ŵ_i`` for these players (True for a second-order plant; False for a
+      first-order one, whose command is ``u_i = -k1 ∂f_i/∂x_i(ξ_i)``);
+    - ``frozen_velocity(x, v)``: a boolean NumPy mask, shaped like ``v``, of the entries of
+      ``v`` that are no state of the plant. A first-order plant has no velocity: its ``v``
+      stays 0 with ``dv = 0``, and all its entries are frozen; the analysis removes them.
+      By default every entry is frozen exactly when ``feeds_velocity`` is False.
+
+    Gains of a plant are array leaves (fields), as for a law's parts; ``kind`` names the
+    plant in results (the class name by default).
+    """
+
+    feeds_velocity: ClassVar[bool] = True
+    kind: ClassVar[str] = ""
+
+    @abc.abstractmethod
+    def __call__(self, t: Any, x: jax.Array, v: jax.Array, u: jax.Array) -> Any:
+        """``(x', v')`` of the coordinates the plant serves."""
+
+    def step(self, x: jax.Array, v: jax.Array, u: jax.Array, dt: Any) -> Any:
+        """Exact ``(x, v)`` after ``dt`` with ``u`` held (zero-order hold), if the plant has it."""
+        raise NotImplementedError(f"the plant {self.label} has no exact sampled-data step")
+
+    @property
+    def has_step(self) -> bool:
+        """Whether the plant implements :meth:`step` (the sampled-data ability)."""
+        return type(self).step is not AbstractPlant.step
+
+    def frozen_velocity(self, x: Any, v: Any) -> np.ndarray:
+        """Which entries of ``v`` are no state of the plant."""
+        return np.full(np.shape(v), not self.feeds_velocity, dtype=bool)
+
+    def velocity_weight(self, n: int) -> np.ndarray | None:
+        """The ``(n,)`` weight of the velocity estimate in the law's command, ``u = -k1 (∂_i
+        f_i + w ŵ)``: None where it is 1 everywhere (the law runs as written)."""
+        return None if self.feeds_velocity else np.zeros(n)
+
+    @property
+    def label(self) -> str:
+        """The plant's name in results and messages."""
+        return self.kind or type(self).__name__
+
+    def player_kinds(self, n_players: int) -> tuple[str, ...]:
+        """The plant's name for each player."""
+        return (self.label,) * n_players
+
+
+class DoubleIntegrator(AbstractPlant):
     """The players' dynamics of eq. (d1): ``x' = v``, ``v' = u``.
 
     ``u`` is the input the plant receives (after the actuator model).
     """
+
+    kind: ClassVar[str] = "double"
 
     def __call__(self, t: Any, x: jax.Array, v: jax.Array, u: jax.Array):
         """``(x', v')``."""
@@ -28,3 +114,180 @@ class DoubleIntegrator(eqx.Module):
     def frozen_velocity(self, x: Any, v: Any) -> np.ndarray:
         """Which entries of ``v`` are no state of the plant (none: every player has a velocity)."""
         return np.zeros(np.shape(v), dtype=bool)
+
+
+class SingleIntegrator(AbstractPlant):
+    """A first-order player: ``x' = u``; its velocity slot stays 0 (``v' = 0``).
+
+    The law feeds back no velocity estimate for it (``u = -k1 ∂f_i/∂x_i(ξ_i)``, ref. [Y]),
+    and every entry of its ``v`` is frozen (no state).
+    """
+
+    feeds_velocity: ClassVar[bool] = False
+    kind: ClassVar[str] = "single"
+
+    def __call__(self, t: Any, x: jax.Array, v: jax.Array, u: jax.Array):
+        """``(x', v') = (u, 0)``."""
+        return u, jnp.zeros_like(v)
+
+    def step(self, x: jax.Array, v: jax.Array, u: jax.Array, dt: Any):
+        """Exact state after ``dt`` with ``u`` held: ``x + dt u``, ``v`` unchanged."""
+        return x + dt * u, v
+
+
+#: The plants that ``plants=`` names by string.
+PLANT_KINDS: dict[str, type[AbstractPlant]] = {
+    "double": DoubleIntegrator,
+    "single": SingleIntegrator,
+}
+
+
+class PlayerPlants(AbstractPlant):
+    """One plant per group of players, each applied to its players' coordinates.
+
+    Built by :func:`player_plants` where the players do not all share one plant. Each
+    group's coordinates are static indices: the plant is applied to the gathered slices and
+    the results scattered back (jit- and vmap-friendly).
+    """
+
+    plants: tuple[AbstractPlant, ...]
+    coordinates: tuple[tuple[int, ...], ...] = eqx.field(static=True)
+    kinds: tuple[str, ...] = eqx.field(static=True)
+    size: int = eqx.field(static=True)
+
+    def _apply(self, fn: Any, x: Any, v: Any, *rest: Any) -> tuple[Any, Any]:
+        outs = (jnp.zeros_like(x), jnp.zeros_like(v))
+        for plant, coords in zip(self.plants, self.coordinates, strict=True):
+            i = np.asarray(coords, dtype=int)
+            a, b = fn(plant, x[..., i], v[..., i], *(r[..., i] for r in rest))
+            outs = (outs[0].at[..., i].set(a), outs[1].at[..., i].set(b))
+        return outs
+
+    def __call__(self, t: Any, x: jax.Array, v: jax.Array, u: jax.Array):
+        """``(x', v')``, each group's from its own plant."""
+        return self._apply(lambda p, xi, vi, ui: p(t, xi, vi, ui), x, v, u)
+
+    def step(self, x: jax.Array, v: jax.Array, u: jax.Array, dt: Any):
+        """Each group's exact step (every plant must have one: see :attr:`has_step`)."""
+        return self._apply(lambda p, xi, vi, ui: p.step(xi, vi, ui, dt), x, v, u)
+
+    @property
+    def has_step(self) -> bool:
+        return all(p.has_step for p in self.plants)
+
+    @property
+    def label(self) -> str:
+        return "mixed (" + ", ".join(self.kinds) + ")"
+
+    def without_step(self) -> list[str]:
+        """The names of the plants that have no exact sampled-data step."""
+        return [p.label for p in self.plants if not p.has_step]
+
+    def frozen_velocity(self, x: Any, v: Any) -> np.ndarray:
+        mask = np.zeros(np.shape(v), dtype=bool)
+        x, v = np.asarray(x), np.asarray(v)
+        for plant, coords in zip(self.plants, self.coordinates, strict=True):
+            i = np.asarray(coords, dtype=int)
+            mask[..., i] = np.asarray(plant.frozen_velocity(x[..., i], v[..., i]), dtype=bool)
+        return mask
+
+    def velocity_weight(self, n: int) -> np.ndarray | None:
+        w = np.ones(n)
+        for plant, coords in zip(self.plants, self.coordinates, strict=True):
+            part = plant.velocity_weight(len(coords))
+            if part is not None:
+                w[np.asarray(coords, dtype=int)] = part
+        return None if np.all(w == 1.0) else w
+
+    def player_kinds(self, n_players: int) -> tuple[str, ...]:
+        return self.kinds
+
+
+def _plant_of(index: int, entry: Any) -> AbstractPlant:
+    if isinstance(entry, str):
+        cls = PLANT_KINDS.get(entry.lower())
+        if cls is None:
+            raise InputError(
+                f"plants[{index}] = {entry!r} is not a known plant; the known names are "
+                f"{sorted(PLANT_KINDS)}, or give an ns.AbstractPlant instance"
+            )
+        return cls()
+    if isinstance(entry, AbstractPlant) and not isinstance(entry, PlayerPlants):
+        return entry
+    raise InputError(
+        f"plants[{index}] must be a plant name ({', '.join(sorted(PLANT_KINDS))}) or an "
+        f"ns.AbstractPlant instance, got {type(entry).__name__}"
+    )
+
+
+def _group_key(plant: AbstractPlant) -> Any:
+    """Players share a plant object where it has no numbers of its own (by its type),
+    else where they were given the same instance."""
+    return type(plant) if not jax.tree_util.tree_leaves(plant) else id(plant)
+
+
+def player_plants(plants: Any, n_players: int, owner: Any) -> AbstractPlant:
+    """The loop's plant from the ``plants=`` argument of an entry point (the one check).
+
+    ``plants`` is None (every player a :class:`DoubleIntegrator`), one
+    :class:`AbstractPlant` or plant name for every player, or a list or tuple of one name
+    (``"double"``, ``"single"``) or plant per player. Where all players share one plant it
+    is returned itself (so all double integrators run exactly the paper's loop); else a
+    :class:`PlayerPlants`. ``owner[c]`` is the player of coordinate ``c``.
+    """
+    if plants is None:
+        return DoubleIntegrator()
+    if isinstance(plants, PlayerPlants):
+        if plants.size != np.size(owner) or len(plants.kinds) != n_players:
+            raise InputError(
+                f"plants was built for {len(plants.kinds)} players and {plants.size} "
+                f"coordinates, but the game has {n_players} players and {np.size(owner)}"
+            )
+        return plants
+    if isinstance(plants, str | AbstractPlant):
+        return _plant_of(0, plants) if isinstance(plants, str) else plants
+    if not isinstance(plants, Sequence):
+        raise InputError(
+            "plants must be None, an ns.AbstractPlant, or a list of one plant name "
+            f"({', '.join(sorted(PLANT_KINDS))}) or plant per player, got "
+            f"{type(plants).__name__}"
+        )
+    if len(plants) != n_players:
+        raise InputError(
+            f"plants has {len(plants)} entries but the game has {n_players} players: give "
+            "one plant (or name) per player"
+        )
+    each = [_plant_of(i, p) for i, p in enumerate(plants)]
+    groups: dict[Any, list[int]] = {}
+    first: dict[Any, AbstractPlant] = {}
+    for i, plant in enumerate(each):
+        key = _group_key(plant)
+        groups.setdefault(key, []).append(i)
+        first.setdefault(key, plant)
+    if len(groups) == 1:
+        return each[0]
+    owner = np.asarray(owner)
+    coords = tuple(tuple(np.flatnonzero(np.isin(owner, ps)).tolist()) for ps in groups.values())
+    return PlayerPlants(
+        plants=tuple(first.values()),
+        coordinates=coords,
+        kinds=tuple(p.label for p in each),
+        size=int(owner.size),
+    )
+
+
+def is_double_integrator(plant: AbstractPlant) -> bool:
+    """Whether ``plant`` is the paper's (every player a :class:`DoubleIntegrator`)."""
+    return type(plant) is DoubleIntegrator
+
+
+def check_sampled_plant(plant: AbstractPlant, what: str = "sample_period") -> None:
+    """Raise :class:`~nashseek.errors.InputError` unless ``plant`` has an exact sampled step."""
+    if plant.has_step:
+        return
+    names = plant.without_step() if isinstance(plant, PlayerPlants) else [plant.label]
+    raise InputError(
+        f"{what}: the plant {', '.join(names)} has no exact sampled-data step; implement "
+        "step(x, v, u, dt) (the state after dt with u held) on the plant to run it in "
+        "sampled data"
+    )

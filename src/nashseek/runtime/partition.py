@@ -42,7 +42,6 @@ from ..domain.graph import Graph
 from ..domain.topology import AbstractTopology, AnchorPattern, incoming_sum, laplacian_over_edges
 from ..errors import InputError
 from ..models.network import AbstractNetwork, Communication
-from ..models.plant import DoubleIntegrator
 
 __all__ = ["partition", "LocalGame", "HaloGraph", "RankCommunication", "RankLayout", "rank_loop"]
 
@@ -355,7 +354,7 @@ def rank_loop(loop: ClosedLoop, layout: RankLayout, graph: Graph | None) -> Clos
         graph=view,
         measurement=loop.measurement,
         actuator=loop.actuator,
-        plant=DoubleIntegrator(),
+        plant=loop.plant,  # (acts on the whole profile, as the rank loop does)
         network=network,
     )
 
