@@ -25,6 +25,10 @@ from ._spec import law_spec as law_spec
 from .cluster import ClusterConsensus as ClusterConsensus
 from .cluster import distributed_cluster_filter_based as distributed_cluster_filter_based
 from .cluster import distributed_cluster_observer_based as distributed_cluster_observer_based
+from .constrained import AbstractMultipliers as AbstractMultipliers
+from .constrained import MultiplierConsensus as MultiplierConsensus
+from .constrained import SharedMultipliers as SharedMultipliers
+from .constrained import with_constraints as with_constraints
 from .extremum import EXTREMUM_SEEKING as EXTREMUM_SEEKING
 from .extremum import EXTREMUM_SEEKING_FILTER as EXTREMUM_SEEKING_FILTER
 from .extremum import AveragedDemodulation as AveragedDemodulation

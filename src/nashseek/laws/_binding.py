@@ -14,9 +14,35 @@ from __future__ import annotations
 import abc
 from typing import Any
 
+import numpy as np
+
 from ._base import AbstractGradientInformation
 
-__all__ = ["AbstractBindingGradientInformation"]
+__all__ = ["AbstractBindingGradientInformation", "spanning_tree"]
+
+Tree = tuple[tuple[int, int], ...]
+
+
+def spanning_tree(adjacency: Any, members: Any) -> tuple[Tree, set[int]]:
+    """A spanning tree of the subgraph of ``members`` (its links among themselves), as
+    ``(child, parent)`` edges, and the members it reaches.
+
+    Breadth-first from the first member, visiting neighbours in index order; the tree
+    spans the subgraph where every member is reached.
+    """
+    A = np.asarray(adjacency)
+    members = [int(m) for m in members]
+    inside = set(members)
+    reached, frontier = {members[0]}, [members[0]]
+    edges: list[tuple[int, int]] = []
+    while frontier:
+        parent = frontier.pop(0)
+        for child in (int(k) for k in np.flatnonzero(A[parent])):
+            if child in inside and child not in reached:
+                reached.add(child)
+                edges.append((child, parent))
+                frontier.append(child)
+    return tuple(edges), reached
 
 
 class AbstractBindingGradientInformation(AbstractGradientInformation):

@@ -34,7 +34,7 @@ from ..domain.cluster import ClusterGame
 from ..domain.graph import Graph
 from ..errors import GraphError, InputError
 from ._base import replace_gain
-from ._binding import AbstractBindingGradientInformation
+from ._binding import AbstractBindingGradientInformation, Tree, spanning_tree
 from ._law import SeekingLaw
 from .filter import HighPassFilter
 from .gradient import ConsensusEstimate
@@ -47,8 +47,6 @@ __all__ = [
     "spanning_trees",
 ]
 
-Tree = tuple[tuple[int, int], ...]
-
 
 def spanning_trees(game: ClusterGame, graph: Graph) -> tuple[Tree, ...]:
     """A spanning tree of each cluster's subgraph, as ``(child, parent)`` edges.
@@ -57,19 +55,10 @@ def spanning_trees(game: ClusterGame, graph: Graph) -> tuple[Tree, ...]:
     order. Raises :class:`~nashseek.errors.GraphError` naming the first cluster
     whose subgraph (its members and the links among them) is disconnected.
     """
-    A = graph.adjacency
     trees: list[Tree] = []
     for c, members in enumerate(game.clusters):
+        edges, reached = spanning_tree(graph.adjacency, members)
         inside = set(members)
-        reached, frontier = {members[0]}, [members[0]]
-        edges: list[tuple[int, int]] = []
-        while frontier:
-            parent = frontier.pop(0)
-            for child in (int(k) for k in np.flatnonzero(A[parent])):
-                if child in inside and child not in reached:
-                    reached.add(child)
-                    edges.append((child, parent))
-                    frontier.append(child)
         if len(reached) < len(members):
             raise GraphError(
                 f"cluster {c} (players {list(members)}) is not connected within itself: "
