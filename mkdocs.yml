@@ -74,6 +74,7 @@ nav:
       - A law of your own, everywhere: tutorials/08_your_own_law.py
       - N-cluster games: tutorials/09_cluster_games.py
       - Model-free seeking: tutorials/10_model_free.py
+      - Shared constraints: tutorials/11_shared_constraints.py
   - Guides:
       - Architecture: architecture.md
       - Extending: extending.md
