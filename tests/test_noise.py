@@ -81,7 +81,15 @@ def _stationary(A, G):
     return scipy.linalg.solve_continuous_lyapunov(np.asarray(A), -np.outer(G, G))
 
 
-def _late_samples(law, noise, t1=10.0, seeds=256):
+#: The horizon of the covariance tests. np.cov removes the sample mean, so the deterministic
+#: transient from x0 does not bias it; what remains is the covariance's own transient, which
+#: decays as exp(-2 r t) with r the slowest rate of the loop (1.5, 1.0 and 1.5 in the three
+#: tests below): at t = 6 it is below 1e-5 (times a polynomial in t), against a tolerance of
+#: 35%. (It was 10; the runs are 256 SDE paths of 1/dt = 200 steps per unit time.)
+LATE_T1 = 6.0
+
+
+def _late_samples(law, noise, t1=LATE_T1, seeds=256):
     batch = ns.simulate_batch(
         SCALAR, law, [0.3], t1, noise=noise, seeds=np.arange(seeds), ts=[0.0, t1 - 2.0, t1]
     )
@@ -167,6 +175,7 @@ def test_kind_is_white_where_the_loop_reads_the_measurement_affinely():
     assert kind(PAPER, _cases.make_law("observer"), actuator=ns.saturation(1.0)) == "coloured"
 
 
+@pytest.mark.slow
 def test_velocity_noise_alone_is_white_on_any_game():
     # the velocity is only read affinely (by the baseline), so its noise is white even
     # where the game's gradient is not affine; position noise there is coloured
@@ -189,6 +198,7 @@ def test_velocity_noise_alone_is_white_on_any_game():
     np.testing.assert_array_equal(weak.x, strong.x)  # the observer never reads the velocity
 
 
+@pytest.mark.slow
 def test_coloured_noise_runs_on_a_nonlinear_game_and_says_so():
     quartic = ns.Game([lambda x: x[0] ** 4 / 4 + x[0] ** 2 / 2], dims=[1])
     res = ns.simulate(quartic, ns.observer_based(k1=2, k2=3, k3=4), [1.0], 6.0,
@@ -227,6 +237,7 @@ def test_bad_noise_input_gets_a_clear_error():
                           seeds=[1.5, 2])  # fmt: skip
 
 
+@pytest.mark.slow
 def test_batch_member_equals_the_single_run_with_its_seed():
     noise = ns.MeasurementNoise(sigma_x=0.02, sigma_v=0.05)
     law = ns.velocity_feedback(k1=3.0)
@@ -235,6 +246,7 @@ def test_batch_member_equals_the_single_run_with_its_seed():
     np.testing.assert_allclose(batch.x[1], one.x, rtol=0, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_sde_step_converges_strongly_on_one_brownian_path():
     # the same Brownian motion at two steps: the error to a fine reference falls
     # by more than the step ratio (strong order ≥ 1 for additive noise)
@@ -246,6 +258,7 @@ def test_sde_step_converges_strongly_on_one_brownian_path():
     assert e2 < e1 / 4
 
 
+@pytest.mark.slow
 def test_noise_on_a_switching_schedule_steps_on_every_switch():
     # no graph of the schedule is connected; their union is. With a tiny noise the
     # run must follow the noiseless one, which needs every switch stepped on
@@ -280,10 +293,10 @@ def test_more_bad_noise_options_get_clear_errors():
 
 
 def test_a_noisy_run_that_diverges_says_the_step_may_be_too_long():
-    law = _cases.make_law("distributed_filter")
+    # through _run (t1 = 4, 41 saved times on the ring), so that it reuses the program
+    # compiled for test_velocity_noise_never_reaches_a_velocity_free_law[distributed_filter]
     with pytest.raises(ns.errors.SimulationDivergedError, match="explicit SDE solver"):
-        ns.simulate(PAPER, law, ref.PAPER_X0, 2.0, graph=_cases.graph("ring", 5),
-                    noise=ns.MeasurementNoise(1e-3), key=0, dt=0.01)  # fmt: skip
+        _run("distributed_filter", noise=ns.MeasurementNoise(1e-3), key=0, dt=0.01)
 
 
 def test_the_base_measurement_model_is_deterministic():
