@@ -237,13 +237,23 @@ def test_bad_noise_input_gets_a_clear_error():
                           seeds=[1.5, 2])  # fmt: skip
 
 
+#: The saved times of the single SDE runs of the velocity feedback below: three in both tests, so
+#: that they reuse one compiled program (which depends on the number of saved times, not on t1,
+#: dt or the noise intensities)
+SHORT_TS = [0.0, 1.0, 2.0]
+
+
 @pytest.mark.slow
 def test_batch_member_equals_the_single_run_with_its_seed():
+    # three saved times, so that the single runs share their program with the next test
     noise = ns.MeasurementNoise(sigma_x=0.02, sigma_v=0.05)
     law = ns.velocity_feedback(k1=3.0)
-    batch = ns.simulate_batch(SCALAR, law, [0.3], 3.0, noise=noise, seeds=[5, 9], n_points=31)
-    one = ns.simulate(SCALAR, law, [0.3], 3.0, noise=noise, key=9, n_points=31)
-    np.testing.assert_allclose(batch.x[1], one.x, rtol=0, atol=1e-12)
+    ts = [0.0, 1.0, 3.0]
+    batch = ns.simulate_batch(SCALAR, law, [0.3], 3.0, noise=noise, seeds=[5, 9], ts=ts)
+    for b, seed in enumerate((5, 9)):
+        one = ns.simulate(SCALAR, law, [0.3], 3.0, noise=noise, key=seed, ts=ts)
+        np.testing.assert_allclose(batch.x[b], one.x, rtol=0, atol=1e-12)
+    assert np.max(np.abs(batch.x[0] - batch.x[1])) > 1e-4  # the seeds give different paths
 
 
 @pytest.mark.slow
@@ -252,7 +262,7 @@ def test_sde_step_converges_strongly_on_one_brownian_path():
     # by more than the step ratio (strong order ≥ 1 for additive noise)
     law = ns.velocity_feedback(k1=3.0)
     noise = ns.MeasurementNoise(sigma_v=0.3)
-    run = lambda dt: ns.simulate(SCALAR, law, [0.3], 2.0, noise=noise, key=2, dt=dt, ts=[2.0])  # noqa: E731
+    run = lambda dt: ns.simulate(SCALAR, law, [0.3], 2.0, noise=noise, key=2, dt=dt, ts=SHORT_TS)  # noqa: E731
     fine = run(1e-4).x[-1, 0]
     e1, e2 = abs(run(0.02).x[-1, 0] - fine), abs(run(0.005).x[-1, 0] - fine)
     assert e2 < e1 / 4
