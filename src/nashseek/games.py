@@ -37,6 +37,8 @@ __all__ = [
     "random_quadratic_game",
     "cournot_capacity",
     "sensor_network_disk",
+    "mixed_order_market",
+    "MIXED_ORDER_PLANTS",
     "ConstrainedProblem",
     "PAPER_X0",
     "BUILTIN",
@@ -382,6 +384,27 @@ def sensor_network_disk(
     return ConstrainedProblem(game, LinearConstraints(A, b))
 
 
+#: The players' plants of :func:`mixed_order_market`: firms 0 and 2 move physical output
+#: (double integrators), sellers 1 and 3 set their output in software (first order).
+MIXED_ORDER_PLANTS = ("double", "single", "double", "single")
+
+
+def mixed_order_market() -> QuadraticGame:
+    """A four-seller Cournot market of mixed order: players 1 and 3 are first-order.
+
+    Inverse demand ``p(Q) = 10 - Q``; seller ``i`` pays ``c_i q_i + d_i q_i²`` with ``c = (1,
+    2, 1.5, 2.5)``, ``d = (0.5, 0.5, 1, 1)``, so ``∂f_i/∂q_i = c_i - 10 + 2 d_i q_i + Q + q_i``
+    (``P(q) = A q + c``). Sellers 0 and 2 are double integrators (eq. d1, physical
+    output); sellers 1 and 3 are first-order, ``q_i' = u_i`` (software or price agents,
+    ref. [Y]): run it with ``plants=ns.games.MIXED_ORDER_PLANTS`` (in a TOML file,
+    ``[plants] kinds = ["double", "single", "double", "single"]``).
+    """
+    c = np.array([1.0, 2.0, 1.5, 2.5])
+    d = np.array([0.5, 0.5, 1.0, 1.0])
+    A = np.ones((4, 4)) + np.diag(2.0 * d + 1.0)
+    return QuadraticGame(A, c - 10.0, dims=[1] * 4)
+
+
 #: The built-in games by name (``nashseek games`` lists them; a TOML experiment names one as
 #: ``factory = "nashseek.games:NAME"``).
 BUILTIN = {
@@ -393,6 +416,7 @@ BUILTIN = {
         Cournot.random,
         cournot_firms,
         random_quadratic_game,
+        mixed_order_market,
     )
 }
 

@@ -66,6 +66,7 @@ def load_job(
     prepared = prepare(
         point.game, point.law, point.x0, cfg.t1, graph=point.graph, v0=point.v0,
         n_points=cfg.samples, actuator=point.actuator, sample_period=cfg.sample_period,
+        plants=point.plants,
         **point.communication(),
     )  # fmt: skip
     job = MPIJob(

@@ -51,6 +51,8 @@ class Point:
     actuator: Any
     #: the ``ns.EventTrigger`` of ``run.trigger`` (None where there is none)
     trigger: EventTrigger | None = None
+    #: the players' plants by name, from ``[plants] kinds`` (None: double integrators)
+    plants: list[str] | None = None
 
     def communication(self) -> dict[str, Any]:
         """The keyword arguments of :func:`~nashseek.simulate` that make the run
@@ -246,7 +248,7 @@ def _check_loop(point: Point) -> None:
             point.game, point.law, point.x0, run_cfg.t1, graph=point.graph, v0=point.v0,
             n_points=run_cfg.samples, solver=run_cfg.solver, noise=point.noise,
             key=0 if run_cfg.noise is None else run_cfg.noise.seed, actuator=point.actuator,
-            sample_period=run_cfg.sample_period, **point.communication(),
+            sample_period=run_cfg.sample_period, plants=point.plants, **point.communication(),
         )  # fmt: skip
     except GraphError as err:
         raise Bad("graph", str(err)) from None
@@ -259,6 +261,8 @@ def _run_key(text: str, point: Point) -> str:
     for name in ("sample_period", "solver", "samples", *COMMUNICATION_KEYS):
         if text.startswith(name):
             return f"run.{name}"
+    if text.startswith("plants"):
+        return "plants.kinds"
     if point.noise is not None and "nois" in text:
         return "run.noise"
     return "run"
@@ -280,6 +284,8 @@ def build_point(
     x0 = _vector("run.x0", run_cfg.x0, game)
     v0 = _vector("run.v0", run_cfg.v0, game)
     noise, actuator = _signal_models(run_cfg)
-    point = Point(params, config, game, law, graph, x0, v0, noise, actuator, _trigger(run_cfg))
+    plants = None if config.plants is None else list(config.plants.kinds)
+    point = Point(params, config, game, law, graph, x0, v0, noise, actuator, _trigger(run_cfg),
+                  plants)  # fmt: skip
     _check_loop(point)
     return point, {"game": game_dir, "law": law_dir}

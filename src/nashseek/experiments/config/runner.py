@@ -209,6 +209,7 @@ def _simulate_options(point: Point) -> dict[str, Any]:
         "noise": point.noise,
         "key": 0 if cfg.noise is None else cfg.noise.seed,
         "actuator": point.actuator,
+        "plants": point.plants,
         **point.communication(),
     }
 
@@ -260,6 +261,7 @@ def _run_batch(plan: Plan, ts, stars, say: Progress) -> list[RunRecord]:
             noise=first.noise,
             seeds=seeds,
             actuator=first.actuator,
+            plants=first.plants,
             sample_period=cfg.sample_period,
             progress=False,
         )

@@ -24,6 +24,7 @@ from pydantic import (
 from ...edge.simulate import SOLVERS
 from ...laws import LAWS
 from ...models.network import EventTrigger
+from ...models.plant import PLANT_KINDS
 from .messages import bad_value, custom, options, show
 
 __all__ = [
@@ -35,6 +36,7 @@ __all__ = [
     "GraphConfig",
     "LawConfig",
     "NoiseConfig",
+    "PlantsConfig",
     "RunConfig",
     "COMMUNICATION_KEYS",
     "SaturationConfig",
@@ -299,6 +301,21 @@ class RunConfig(_Table):
         return [k for k in COMMUNICATION_KEYS if getattr(self, k) is not None]
 
 
+class PlantsConfig(_Table):
+    """``[plants]``: the players' plants, one name per player (``kinds = ["double",
+    "single", ...]``: a double integrator, eq. d1, or a first-order player ``x' = u``)."""
+
+    kinds: list[str]
+
+    @field_validator("kinds")
+    @classmethod
+    def _known_kinds(cls, value: list[str]) -> list[str]:
+        for kind in value:
+            if kind not in PLANT_KINDS:
+                raise custom(f"expected plant names among {options(PLANT_KINDS)}, got {kind!r}")
+        return value
+
+
 class TrustConfig(_Table):
     """``[trust]``: the code beyond nashseek's and the file's own directory that its
     factories may run (see :mod:`.trust`); written by the file's author, on purpose."""
@@ -340,6 +357,7 @@ class Experiment(_Table):
     graph: GraphConfig | None = None
     law: LawConfig
     run: RunConfig
+    plants: PlantsConfig | None = None
     sweep: dict[str, list[Any]] = Field(default_factory=dict)
     trust: TrustConfig | None = None
 

@@ -1,0 +1,119 @@
+"""`[plants] kinds`: mixed-order players in an experiment file (schema, errors, the run)."""
+
+from __future__ import annotations
+
+import csv
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import nashseek as ns
+from nashseek.experiments import config
+
+BASE = """
+[game]
+factory = "nashseek.games:mixed_order_market"
+
+[law]
+name = "observer"
+gains = {{ k1 = 1.0, k2 = 2.0, k3 = 3.0 }}
+
+[run]
+t1 = 3.0
+x0 = [0.0, 0.0, 0.0, 0.0]
+samples = 7
+{run}
+{plants}
+"""
+
+PLANTS = '[plants]\nkinds = ["double", "single", "double", "single"]'
+
+
+def test_plants_run_as_simulate_runs_them():
+    experiment = config.loads(BASE.format(run="", plants=PLANTS))
+    assert experiment.plants is not None and experiment.plants.kinds == list(
+        ns.games.MIXED_ORDER_PLANTS
+    )
+    assert "[plants]" in experiment.to_toml()
+    (record,) = config.run(experiment).runs
+    game = ns.games.mixed_order_market()
+    law = ns.observer_based(k1=1.0, k2=2.0, k3=3.0)
+    direct = ns.simulate(
+        game, law, np.zeros(4), 3.0, n_points=7, plants=ns.games.MIXED_ORDER_PLANTS
+    )
+    np.testing.assert_allclose(record.x, direct.x, rtol=1e-9, atol=1e-12)
+    assert np.all(record.v[:, [1, 3]] == 0.0)
+    # a sweep of initial actions runs as one simulate_batch, with the same plants
+    swept = config.loads(
+        BASE.format(run="", plants=PLANTS) + '[sweep]\n"run.x0" = [[0.0, 0.0, 0.0, 0.0], '
+        "[1.0, 1.0, 1.0, 1.0]]\n"
+    )
+    assert swept.batched
+    first, _ = config.run(swept).runs
+    np.testing.assert_allclose(first.x, direct.x, rtol=1e-6, atol=1e-9)
+
+
+@pytest.mark.parametrize(
+    ("run", "plants", "match"),
+    [
+        ("", '[plants]\nkinds = ["double", "single"]',
+         r"plants\.kinds.*plants has 2 entries but the game has 4 players"),
+        ("", '[plants]\nkinds = ["double", "triple", "double", "single"]',
+         r"plants\.kinds.*expected plant names among 'double', 'single', got 'triple'"),
+        ("", "[plants]\nkinds = 3", r"plants\.kinds"),
+        ("", '[plants]\nkind = ["double"]', r"plants"),
+        ("v0 = [0.0, 1.0, 0.0, 0.0]", PLANTS, r"v0: the plants of player\(s\) \[1\] have no"),
+    ],
+)  # fmt: skip
+def test_bad_plants_are_one_line_naming_the_key(run, plants, match):
+    with pytest.raises(ns.errors.InputError, match=match):
+        config.loads(BASE.format(run=run, plants=plants), source="exp.toml")
+
+
+MPI = """
+[game]
+factory = "nashseek.games:mixed_order_market"
+
+[graph]
+kind = "ring"
+
+[law]
+name = "distributed_observer"
+gains = { k1 = 1.0, k2 = 2.0, k3 = 3.0, k4 = 10.0 }
+
+[run]
+t1 = 1.0
+x0 = [0.5, 0.0, -0.5, 1.0]
+samples = 11
+sample_period = 0.01
+
+[plants]
+kinds = ["double", "single", "double", "single"]
+"""
+
+
+@pytest.mark.slow
+def test_mixed_plants_run_under_mpi_as_in_one_process(tmp_path):
+    mpiexec = shutil.which("mpiexec") or Path(sys.executable).parent / "mpiexec"
+    if not Path(mpiexec).exists():
+        pytest.skip("no mpiexec")
+    path = tmp_path / "exp.toml"
+    path.write_text(MPI)
+    config.save(config.run(config.load(path)), tmp_path / "single", dpi=10)
+    cmd = [os.fspath(mpiexec), "-n", "2", sys.executable, "-m", "nashseek.cli", "run",
+           path.name, "--runtime", "mpi", "--dpi", "10", "--out", "mpi"]  # fmt: skip
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=180, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+
+    def rows(out):
+        with open(tmp_path / out / "run-000.csv", newline="") as fh:
+            return np.array(list(csv.reader(fh))[1:], dtype=float)
+
+    single, ranks = rows("single"), rows("mpi")
+    np.testing.assert_allclose(ranks, single, rtol=0, atol=1e-12)
+    assert np.all(single[:, [6, 8]] == 0.0)  # (t, x1..x4, v1..v4): v of players 1 and 3
