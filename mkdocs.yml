@@ -83,6 +83,7 @@ nav:
       - Communication: communication.md
       - Model-free seeking: model_free.md
       - Shared constraints: constraints.md
+      - Players of mixed order: plants.md
       - Experiments from files: experiments.md
       - Performance: performance.md
       - Beyond one machine: distributed.md
