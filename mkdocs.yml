@@ -75,6 +75,7 @@ nav:
       - N-cluster games: tutorials/09_cluster_games.py
       - Model-free seeking: tutorials/10_model_free.py
       - Shared constraints: tutorials/11_shared_constraints.py
+      - Mixed-order players: tutorials/12_mixed_order.py
   - Guides:
       - Architecture: architecture.md
       - Extending: extending.md
