@@ -19,16 +19,25 @@ from typing import Any
 import networkx as nx
 import numpy as np
 
+from ...domain.constraints import ConstrainedProblem, LinearConstraints
 from ...domain.game import AbstractGame
 from ...domain.graph import Graph
 from ...edge.prepare import prepare
 from ...errors import GraphError, InputError
-from ...laws import LAWS, SeekingLaw
+from ...laws import LAWS, SeekingLaw, with_constraints
 from ...models.actuator import saturation
 from ...models.measurement import MeasurementNoise
 from ...models.network import EventTrigger
 from .messages import Bad, options
-from .schema import COMMUNICATION_KEYS, Experiment, GameConfig, GraphConfig, LawConfig, RunConfig
+from .schema import (
+    COMMUNICATION_KEYS,
+    ConstraintsConfig,
+    Experiment,
+    GameConfig,
+    GraphConfig,
+    LawConfig,
+    RunConfig,
+)
 from .trust import Factory, Trust, call_factory
 
 __all__ = ["Context", "Point", "build_point", "factory_law"]
@@ -53,6 +62,8 @@ class Point:
     trigger: EventTrigger | None = None
     #: the players' plants by name, from ``[plants] kinds`` (None: double integrators)
     plants: list[str] | None = None
+    #: the shared constraints of ``[constraints]`` (or of the game factory's problem)
+    constraints: LinearConstraints | None = None
 
     def communication(self) -> dict[str, Any]:
         """The keyword arguments of :func:`~nashseek.simulate` that make the run
@@ -77,17 +88,70 @@ class Context:
     cache: Cache = field(default_factory=dict)
 
 
-def _build_game(config: GameConfig, ctx: Context) -> tuple[AbstractGame, str | None]:
-    """The game from its factory, and the directory its module came from (if it was used)."""
+def _build_game(
+    config: GameConfig, ctx: Context
+) -> tuple[AbstractGame, LinearConstraints | None, str | None]:
+    """The game from its factory, the constraints where the factory returns a
+    ``ConstrainedProblem`` (``ns.games.cournot_capacity``), and the directory its module
+    came from (if it was used)."""
     call = Factory("game", config.factory, config.args, config.path)
     game, used = call_factory(call, ctx.base_dir, ctx.trust, "a game")
+    constraints = None
+    if isinstance(game, ConstrainedProblem):
+        game, constraints = game
     if not isinstance(game, AbstractGame):
         raise Bad(
             "game.factory",
             f"{config.factory} returned a {type(game).__name__}, not a "
-            "nashseek game (an ns.AbstractGame such as ns.Game)",
+            "nashseek game (an ns.AbstractGame such as ns.Game, or an "
+            "ns.games.ConstrainedProblem)",
         )
-    return game, used
+    return game, constraints, used
+
+
+def _build_constraints(
+    config: ConstraintsConfig | None, given: LinearConstraints | None, ctx: Context
+) -> LinearConstraints | None:
+    """The shared constraints of ``[constraints]``, else those the game factory gave."""
+    if config is None:
+        return given
+    if config.factory is not None:
+        call = Factory("constraints", config.factory, config.args, config.path)
+        made, _ = call_factory(call, ctx.base_dir, ctx.trust, "constraints")
+        made = made.constraints if isinstance(made, ConstrainedProblem) else made
+        if not isinstance(made, LinearConstraints):
+            raise Bad(
+                "constraints.factory",
+                f"{config.factory} returned a {type(made).__name__}, not an "
+                "ns.LinearConstraints (or an ns.games.ConstrainedProblem)",
+            )
+        return made
+    if config.A is None:
+        if given is None:
+            raise Bad(
+                "constraints",
+                "give A and b (A x <= b), or a factory = 'module:callable'; the game "
+                "factory returns no constraints of its own",
+            )
+        return given
+    try:
+        return LinearConstraints(config.A, config.b)
+    except InputError as err:
+        raise Bad("constraints.A", str(err)) from None
+
+
+def _constrained(law: SeekingLaw, constraints: LinearConstraints | None, config: Experiment):
+    """``law`` seeking under ``constraints`` (the gains of ``[constraints]``), or ``law``."""
+    if constraints is None:
+        return law
+    table = config.constraints or ConstraintsConfig()
+    try:
+        return with_constraints(
+            law, constraints, dual_gain=table.dual_gain, consensus_gain=table.consensus_gain,
+            copies=table.copies,
+        )  # fmt: skip
+    except InputError as err:
+        raise Bad("constraints", str(err)) from None
 
 
 def factory_law(config: LawConfig, ctx: Context) -> tuple[SeekingLaw, str | None]:
@@ -263,6 +327,8 @@ def _run_key(text: str, point: Point) -> str:
             return f"run.{name}"
     if text.startswith("plants"):
         return "plants.kinds"
+    if text.startswith("constraints"):
+        return "constraints.A"
     if point.noise is not None and "nois" in text:
         return "run.noise"
     return "run"
@@ -273,10 +339,16 @@ def build_point(
 ) -> tuple[Point, dict[str, str | None]]:
     """One run's objects, every check done; and the directories the game's and the law's
     factories came from (by table; None where not from ``base_dir`` or ``path``)."""
-    game, game_dir = cached(
+    game, given, game_dir = cached(
         ctx.cache, ["game", config.game.model_dump()], lambda: _build_game(config.game, ctx)
     )
+    constraints = cached(
+        ctx.cache,
+        ["constraints", config.game.model_dump(), _dump(config.constraints)],
+        lambda: _build_constraints(config.constraints, given, ctx),
+    )
     law, law_dir = _build_law(config.law, ctx)
+    law = _constrained(law, constraints, config)
     graph = _graph_for(config, game, law, ctx.cache)
     run_cfg = config.run
     if run_cfg.x0 is None:
@@ -286,6 +358,13 @@ def build_point(
     noise, actuator = _signal_models(run_cfg)
     plants = None if config.plants is None else list(config.plants.kinds)
     point = Point(params, config, game, law, graph, x0, v0, noise, actuator, _trigger(run_cfg),
-                  plants)  # fmt: skip
+                  plants, constraints)  # fmt: skip
     _check_loop(point)
     return point, {"game": game_dir, "law": law_dir}
+
+
+def _dump(config: ConstraintsConfig | None) -> Any:
+    """The constraint-defining keys of ``[constraints]`` (not its gains), for the cache."""
+    if config is None:
+        return None
+    return config.model_dump(include={"A", "b", "factory", "args", "path"})

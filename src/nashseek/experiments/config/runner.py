@@ -91,18 +91,31 @@ def run(
     )
 
 
-def _equilibria(plan: Plan, notes: list[str]) -> dict[int, np.ndarray | None]:
-    """The Nash equilibrium of each game of the plan (by ``id``), None where none is found."""
-    stars: dict[int, np.ndarray | None] = {}
+def _rest_key(point: Any) -> tuple[int, int]:
+    """What a run's rest point depends on: its game and its shared constraints."""
+    return id(point.game), id(point.constraints)
+
+
+def _equilibria(plan: Plan, notes: list[str]) -> dict[tuple[int, int], np.ndarray | None]:
+    """The rest point of each game of the plan: its Nash equilibrium, or the variational
+    GNE of a constrained law (by :func:`_rest_key`); None where none is found."""
+    stars: dict[tuple[int, int], np.ndarray | None] = {}
     for point in plan.points:
-        if id(point.game) not in stars:
+        key = _rest_key(point)
+        if key not in stars:
             try:
-                stars[id(point.game)] = nash_equilibrium(point.game)
+                rest = point.law.gradient_info.rest_actions(point.game)
+                stars[key] = nash_equilibrium(point.game) if rest is None else np.asarray(rest)
             except NashseekError as err:
-                stars[id(point.game)] = None
+                stars[key] = None
                 notes.append(
                     f"no Nash equilibrium: {err}; x_error is null and no run counts as converged"
                 )
+    if any(p.constraints is not None for p in plan.points):
+        notes.append(
+            "the law seeks under shared constraints: x* is the variational generalized Nash "
+            "equilibrium (ns.generalized_nash_equilibrium)"
+        )
     return stars
 
 
@@ -138,14 +151,14 @@ def _run_on_cluster(plan: Plan, ts, stars, say: Progress, client, cluster) -> tu
                 p = points[i]
                 status = f"chunk {k} failed on the cluster after a retry: {error}"
                 records[i] = RunRecord(
-                    i, p.params, ts, None, None, status, stars[id(p.game)], cfg.tolerance
+                    i, p.params, ts, None, None, status, stars[_rest_key(p)], cfg.tolerance
                 )
             shown = "; ".join(describe_run(points[i].params, i) for i in runs)
             say(f"chunk {done}/{len(members)} failed after a retry ({shown}): {error}")
             return
         for i, t, x, v, status in rows:
             p = points[i]
-            records[i] = RunRecord(i, p.params, t, x, v, status, stars[id(p.game)], cfg.tolerance)
+            records[i] = RunRecord(i, p.params, t, x, v, status, stars[_rest_key(p)], cfg.tolerance)
         bad = sum(1 for i in runs if not records[i].ok)
         which = f"run {runs[0]}" if len(runs) == 1 else f"runs {runs[0]}-{runs[-1]}"
         say(
@@ -188,7 +201,7 @@ def _run_on_worker(resolved, items, where, batched):
         point, _ = build_point(Experiment.model_validate(cfg), params, ctx)
         points.append(point)
     plan = Plan(experiment, points, batched, [], ctx.base_dir)
-    stars = {id(p.game): None for p in points}
+    stars = {_rest_key(p): None for p in points}
     ts = np.linspace(0.0, experiment.run.t1, experiment.run.samples)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", NashseekWarning)
@@ -219,7 +232,7 @@ def _run_each(plan: Plan, ts, stars, say: Progress) -> list[RunRecord]:
     n = len(plan.points)
     for i, point in enumerate(plan.points):
         cfg = point.config.run
-        x_star = stars[id(point.game)]
+        x_star = stars[_rest_key(point)]
         tick = time.perf_counter()
         try:
             res = simulate(point.game, point.law, point.x0, cfg.t1, **_simulate_options(point))
@@ -267,7 +280,7 @@ def _run_batch(plan: Plan, ts, stars, say: Progress) -> list[RunRecord]:
         )
     assert batch.x is not None and batch.v is not None  # (save="trajectories", the default)
     failures = batch.failures()
-    x_star = stars[id(first.game)]
+    x_star = stars[_rest_key(first)]
     records = []
     for i, point in enumerate(plan.points):
         if i in failures:

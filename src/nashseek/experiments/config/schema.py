@@ -29,6 +29,7 @@ from .messages import bad_value, custom, options, show
 
 __all__ = [
     "BATCH_KEYS",
+    "ConstraintsConfig",
     "GRAPH_KINDS",
     "MAX_SAMPLES",
     "Experiment",
@@ -316,6 +317,37 @@ class PlantsConfig(_Table):
         return value
 
 
+class ConstraintsConfig(_Table):
+    """``[constraints]``: shared affine constraints ``A x ≤ b`` (``A`` and ``b``, or a factory
+    that returns an ``ns.LinearConstraints`` or an ``ns.games.ConstrainedProblem``) and the
+    gains of the dual dynamics of :func:`~nashseek.with_constraints`. With a game factory that
+    returns a ``ConstrainedProblem`` the table may give the gains alone."""
+
+    A: list[list[float]] | None = None
+    b: list[float] | None = None
+    factory: str | None = None
+    args: dict[str, Any] = Field(default_factory=dict)
+    path: str | None = None
+    dual_gain: Positive = 1.0
+    consensus_gain: Positive = 1.0
+    copies: bool | None = None
+
+    @field_validator("factory")
+    @classmethod
+    def _module_colon_callable(cls, value: str | None) -> str | None:
+        return None if value is None else _factory_name(value, "nashseek.games:cournot_capacity")
+
+    @model_validator(mode="after")
+    def _matrix_or_factory(self) -> ConstraintsConfig:
+        if (self.A is None) != (self.b is None):
+            missing = "b" if self.b is None else "A"
+            raise bad_value(missing, "required with " + ("A" if missing == "b" else "b")
+                            + " (A x <= b: A a list of rows, b one number per row)")  # fmt: skip
+        if self.A is not None and self.factory is not None:
+            raise bad_value("factory", "give either A and b or a factory, not both")
+        return self
+
+
 class TrustConfig(_Table):
     """``[trust]``: the code beyond nashseek's and the file's own directory that its
     factories may run (see :mod:`.trust`); written by the file's author, on purpose."""
@@ -358,6 +390,7 @@ class Experiment(_Table):
     law: LawConfig
     run: RunConfig
     plants: PlantsConfig | None = None
+    constraints: ConstraintsConfig | None = None
     sweep: dict[str, list[Any]] = Field(default_factory=dict)
     trust: TrustConfig | None = None
 
