@@ -122,6 +122,8 @@ CENTRAL = BASE.replace('[graph]\nkind = "ring"\n', "").replace("distributed_obse
         ("loss = 1.0", BASE, "run.loss", "< 1"),
         ("loss = -0.1", BASE, "run.loss", ">= 0"),
         ("quantum = 0.0", BASE, "run.quantum", "> 0"),
+        ("loss_seed = 3\nsample_period = 0.005", BASE, "run.loss_seed", "give run.loss"),
+        ("loss = 0.1\nloss_seed = -1", BASE, "run.loss_seed", ">= 0"),
         ("delay = 1\nnoise = { sigma_x = 0.01 }", BASE, "run.delay", "run.noise"),
         ("trigger = {}", CENTRAL, "run.trigger", "centralized"),
         ("loss = 0.1", CENTRAL, "run.loss", "centralized"),
@@ -147,6 +149,16 @@ def test_a_sweep_over_the_loss_runs_each_value():
     assert second["delivered"] < 0.6 * second["messages"]
     one = direct(sample_period=0.005, loss=0.5)
     np.testing.assert_allclose(result.runs[1].x[-1], one.final_x, rtol=0, atol=1e-12)
+
+
+def test_the_loss_seed_picks_which_messages_are_lost():
+    text = experiment("sample_period = 0.005\nloss = 0.5", sweep='"run.loss_seed" = [0, 7]')
+    result = config.run(config.loads(text))
+    zero, seven = result.runs
+    for record, seed in ((zero, 0), (seven, 7)):
+        one = direct(sample_period=0.005, loss=0.5, key=seed)
+        np.testing.assert_allclose(record.x[-1], one.final_x, rtol=0, atol=1e-12)
+    assert not np.allclose(zero.x[-1], seven.x[-1], rtol=0, atol=1e-12)
 
 
 def test_a_sweep_of_trigger_keys_and_tables_is_checked_and_never_batched():

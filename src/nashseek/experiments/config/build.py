@@ -311,7 +311,7 @@ def _check_loop(point: Point) -> None:
         prepare(
             point.game, point.law, point.x0, run_cfg.t1, graph=point.graph, v0=point.v0,
             n_points=run_cfg.samples, solver=run_cfg.solver, noise=point.noise,
-            key=0 if run_cfg.noise is None else run_cfg.noise.seed, actuator=point.actuator,
+            key=run_cfg.key, actuator=point.actuator,
             sample_period=run_cfg.sample_period, plants=point.plants, **point.communication(),
         )  # fmt: skip
     except GraphError as err:

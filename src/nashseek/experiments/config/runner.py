@@ -158,7 +158,9 @@ def _run_on_cluster(plan: Plan, ts, stars, say: Progress, client, cluster) -> tu
             return
         for i, t, x, v, status in rows:
             p = points[i]
-            records[i] = RunRecord(i, p.params, t, x, v, status, stars[_rest_key(p)], cfg.tolerance)
+            records[i] = RunRecord(
+                i, p.params, t, x, v, status, stars[_rest_key(p)], cfg.tolerance
+            )
         bad = sum(1 for i in runs if not records[i].ok)
         which = f"run {runs[0]}" if len(runs) == 1 else f"runs {runs[0]}-{runs[-1]}"
         say(
@@ -220,7 +222,7 @@ def _simulate_options(point: Point) -> dict[str, Any]:
         "solver": cfg.solver,
         "sample_period": cfg.sample_period,
         "noise": point.noise,
-        "key": 0 if cfg.noise is None else cfg.noise.seed,
+        "key": cfg.key,
         "actuator": point.actuator,
         "plants": point.plants,
         **point.communication(),

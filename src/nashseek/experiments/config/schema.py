@@ -244,6 +244,7 @@ class RunConfig(_Table):
     trigger: TriggerConfig | None = None
     delay: Annotated[int, Field(ge=0)] | None = None
     loss: Probability | None = None
+    loss_seed: Annotated[int, Field(ge=0)] | None = None
     quantum: Positive | None = None
 
     @field_validator("x0", "v0", mode="before")
@@ -289,6 +290,10 @@ class RunConfig(_Table):
                 "cannot be combined with run.noise: white noise "
                 "has no value at a sampling instant",
             )
+        if self.loss_seed is not None and self.loss is None:
+            raise bad_value(
+                "loss_seed", "seeds the lost messages of run.loss: give run.loss with it"
+            )
         if self.noise is not None and (given := self.communication()):
             raise bad_value(
                 given[0],
@@ -296,6 +301,13 @@ class RunConfig(_Table):
                 "control, and white noise has no value at a sampling instant",
             )
         return self
+
+    @property
+    def key(self) -> int:
+        """The seed of the run's randomness: ``noise.seed``, else ``loss_seed``, else 0."""
+        if self.noise is not None:
+            return self.noise.seed
+        return 0 if self.loss_seed is None else self.loss_seed
 
     def communication(self) -> list[str]:
         """The communication keys this run gives (``trigger``, ``delay``, ...)."""
