@@ -136,7 +136,14 @@ def test_a_failed_chunk_is_retried_reported_and_the_rest_kept(tmp_path, address,
     assert runtime["chunks"] == [[0], [1], [2]]
     assert runtime["failed_chunks"] == [{"chunk": 1, "runs": [1], "params": [{"run.t1": 0.5}]}]
     monkeypatch.delenv(cluster.FAULT_ENV)
-    assert_same(config.run(exp), there, skip={1})  # the others equal in-process, in order
+    here = config.run(exp)
+    assert_same(here, there, skip={1})  # the others equal in-process, in order
+    # what the sampled distributed law broadcast comes back from the workers too
+    sent_here, sent_there = (
+        [run.get("communication") for run in r.summary()["runs"]] for r in (here, there)
+    )
+    assert sent_there[0] is not None and sent_there[0]["broadcasts"] > 0
+    assert [sent_there[0], sent_there[2]] == [sent_here[0], sent_here[2]]
 
     # the command line: exit status 1, the good runs written, the failed one in the table
     monkeypatch.setenv(cluster.FAULT_ENV, "1")

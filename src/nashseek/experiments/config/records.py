@@ -40,6 +40,8 @@ class RunRecord:
     result: SimulationResult | None = None
     #: the gains of the run's law (every gain, by the law's names)
     gains: dict[str, float] | None = None
+    #: what a run that ran elsewhere (a Dask worker) sent, as :func:`communication` reads it
+    communication: dict[str, Any] | None = None
 
     @property
     def ok(self) -> bool:
@@ -157,7 +159,7 @@ class ExperimentResult(Report):
                 "status": r.status,
                 "csv": csv_name(r.index, len(self.runs)) if r.ok else None,
             }
-            if (comm := _communication(r)) is not None:
+            if (comm := communication(r)) is not None:
                 entry["communication"] = comm
             if self.varies_game:
                 entry["nash_equilibrium"] = None if r.x_star is None else r.x_star.tolist()
@@ -219,10 +221,12 @@ class ExperimentResult(Report):
         return {"distance": fig}
 
 
-def _communication(record: RunRecord) -> dict[str, Any] | None:
-    """What a sampled run of a distributed law sent (None where it has no count, or ran
-    elsewhere): ``broadcasts`` (total), ``per_player``, ``messages``, ``delivered`` and
-    the ``check_period``."""
+def communication(record: RunRecord) -> dict[str, Any] | None:
+    """What a sampled run of a distributed law sent (None where it has no count):
+    ``broadcasts`` (total), ``per_player``, ``messages``, ``delivered`` and the
+    ``check_period``. A run on a Dask worker brings its counts back with its trajectory."""
+    if record.communication is not None:
+        return record.communication
     result = record.result
     counts = None if result is None else getattr(result, "broadcasts", None)
     if result is None or counts is None or "broadcasts" not in result.stats:

@@ -18,7 +18,7 @@ from ...edge.simulate import simulate
 from ...errors import InputError, NashseekError, NashseekWarning, NumericalError
 from .build import Context, Point, build_point
 from .plan import Plan, describe_run, plan_for
-from .records import ExperimentResult, RunRecord
+from .records import ExperimentResult, RunRecord, communication
 from .schema import Experiment
 from .trust import Trust
 
@@ -156,11 +156,12 @@ def _run_on_cluster(plan: Plan, ts, stars, say: Progress, client, cluster) -> tu
             shown = "; ".join(describe_run(points[i].params, i) for i in runs)
             say(f"chunk {done}/{len(members)} failed after a retry ({shown}): {error}")
             return
-        for i, t, x, v, status in rows:
+        for i, t, x, v, status, *sent in rows:
             p = points[i]
             records[i] = RunRecord(
-                i, p.params, t, x, v, status, stars[_rest_key(p)], cfg.tolerance
-            )
+                i, p.params, t, x, v, status, stars[_rest_key(p)], cfg.tolerance,
+                communication=sent[0] if sent else None,
+            )  # fmt: skip
         bad = sum(1 for i in runs if not records[i].ok)
         which = f"run {runs[0]}" if len(runs) == 1 else f"runs {runs[0]}-{runs[-1]}"
         say(
@@ -209,7 +210,8 @@ def _run_on_worker(resolved, items, where, batched):
         warnings.simplefilter("ignore", NashseekWarning)
         records = _run_here(plan, ts, stars, lambda msg: None)
     return [
-        (index, r.t, r.x, r.v, r.status) for (index, _, _), r in zip(items, records, strict=True)
+        (index, r.t, r.x, r.v, r.status, communication(r))
+        for (index, _, _), r in zip(items, records, strict=True)
     ]
 
 
