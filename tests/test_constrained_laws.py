@@ -249,3 +249,22 @@ def test_gains_are_named_and_replaceable() -> None:
     shared = ns.with_constraints(ns.distributed_filter_based(**DIST), constraints, copies=False)
     assert isinstance(shared.gradient_info, ns.laws.SharedMultipliers)
     assert sorted(shared.gains()) == ["k1", "k2", "k3", "k_dual"]
+
+
+def test_constraints_combine_with_mixed_order_players() -> None:
+    """Constraints and plants are independent parts: the constrained observer law on the
+    mixed-order market (two first-order sellers) ends at the GNE, and its abscissa comes
+    from the loop without the first-order sellers' velocity slots."""
+    game, plants = ns.games.mixed_order_market(), ns.games.MIXED_ORDER_PLANTS
+    constraints = ns.LinearConstraints([[1.0, 1.0, 1.0, 1.0]], [4.0])  # total output ≤ 4
+    gne = ns.generalized_nash_equilibrium(game, constraints)
+    assert gne.active.all() and ns.nash_equilibrium(game).sum() > 4.0
+    law = ns.with_constraints(
+        ns.observer_based(k1=1.0, k2=10.0, k3=20.0), constraints, dual_gain=0.5
+    )
+    lin = ns.analysis.linearize(game, law, plants=plants)
+    assert lin.n_free == lin.size - 2  # (v_1, v_3; the multiplier is active)
+    assert ns.analysis.spectral_abscissa(game, law, plants=plants) < -0.1
+    result = ns.simulate(game, law, np.zeros(4), 60.0, plants=plants)
+    assert np.max(np.abs(result.final_x - gne.x)) < 1e-6
+    assert constraints.violation(result.final_x) < 1e-6
