@@ -324,6 +324,7 @@ def test_a_dask_worker_finds_the_users_module(tmp_path, module, monkeypatch):
     where = (str(plan.base_dir), plan.trust, "token")
     rows = runner._run_on_worker(exp.to_dict(), items, where, plan.batched)
     user = imported()
-    for (index, _, x, _, status), a in zip(rows, [10.0, 20.0], strict=True):
+    for (index, _, x, _, status, sent), a in zip(rows, [10.0, 20.0], strict=True):
+        assert sent is None  # (a continuous-time run broadcasts nothing)
         assert status == "ok" and rows[index][0] == index
         np.testing.assert_allclose(x, simulate(user.make(a=a)).x, rtol=0, atol=1e-9)
