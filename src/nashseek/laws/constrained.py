@@ -51,6 +51,7 @@ is not built (the part has no exact zero-order-hold step).
 
 from __future__ import annotations
 
+import abc
 from typing import Any, ClassVar
 
 import equinox as eqx
@@ -184,25 +185,25 @@ class AbstractMultipliers(AbstractBindingGradientInformation):
         return self.frozen_own(inactive, state)
 
     # -- what a kind of multipliers implements ---------------------------------
+    @abc.abstractmethod
     def multiplier_term(self, lam: jax.Array, game: Any) -> jax.Array:
         """``[A_iᵀ λ_i]_i``, shape ``(n,)``, from the multipliers (made non-negative)."""
-        raise NotImplementedError
 
+    @abc.abstractmethod
     def dual_init(self, x0: Any, game: Any) -> dict[str, jax.Array]:
         """The multipliers' initial state (zeros)."""
-        raise NotImplementedError
 
+    @abc.abstractmethod
     def dual_rhs(self, own: dict, x: Any, game: Any, graph: Any) -> dict[str, jax.Array]:
         """The multipliers' projected dynamics."""
-        raise NotImplementedError
 
+    @abc.abstractmethod
     def dual_rest(self, x_star: np.ndarray, lam: np.ndarray, game: Any) -> dict[str, Any]:
         """The multipliers' state at the rest point ``x*`` with shared multipliers ``λ``."""
-        raise NotImplementedError
 
+    @abc.abstractmethod
     def frozen_own(self, inactive: np.ndarray, state: dict) -> dict[str, np.ndarray]:
         """The frozen entries of the multipliers' states for the inactive constraints."""
-        raise NotImplementedError
 
 
 class SharedMultipliers(AbstractMultipliers):
