@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import doctest
+import logging
 import re
 from pathlib import Path
 
@@ -138,3 +139,23 @@ def test_the_readme_says_at_which_tolerance_1000_firms_take_100_s():
     claim = text.index("1000 Cournot firms")
     assert "rtol = 1e-4" in text[claim - 200 : claim + 400]
     assert "default tolerances" in text[claim : claim + 600]
+
+
+def test_every_docstring_parses_without_a_warning(caplog):
+    """The API pages render every docstring with griffe's NumPy parser, and ``mkdocs build
+    --strict`` fails on its first warning (a paragraph inside ``Parameters`` reads as a
+    parameter); the same parse here fails in seconds, before the site is built."""
+    import griffe
+
+    package = griffe.load("nashseek", search_paths=[str(ROOT / "src")], docstring_parser="numpy")
+
+    def parse(obj):
+        if obj.docstring is not None:
+            obj.docstring.parse("numpy")
+        for member in obj.members.values():
+            if not member.is_alias:
+                parse(member)
+
+    with caplog.at_level(logging.WARNING, logger="griffe"):
+        parse(package)
+    assert not [r.getMessage() for r in caplog.records if r.levelno >= logging.WARNING]

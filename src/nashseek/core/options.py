@@ -41,6 +41,8 @@ class Save:
         saved time; False keeps the final state only (``final_x``, ``final_v``), for
         batches too large to hold.
 
+    Notes
+    -----
     Every ``save=`` also takes a short name: ``"auto"`` (``Save()``), ``"all"``
     (``Save(states=True)``), ``"signals"`` and ``"trajectories"`` (``Save(states=False)``)
     and ``"final"`` (``Save(states=False, trajectories=False)``).

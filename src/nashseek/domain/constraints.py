@@ -54,7 +54,10 @@ class LinearConstraints(eqx.Module):
     b
         ``(m,)`` right-hand side.
 
-    Both are float64 JAX arrays (leaves), so constraints of the same shape can be batched.
+    Notes
+    -----
+    ``A`` and ``b`` are float64 JAX arrays (leaves), so constraints of the same shape can be
+    batched.
 
     Examples
     --------
