@@ -3,12 +3,33 @@ cached games, graphs and simulations in ``_cases.py``."""
 
 from __future__ import annotations
 
-import matplotlib
+import atexit
+import os
+import shutil
+import tempfile
+
+#: One persistent XLA compilation cache for the whole run, shared by the test workers and
+#: by the processes the tests start (the CLI, ``mpiexec``, Dask workers inherit the
+#: environment): the suite compiles the same programs (the paper's game under each law,
+#: at the same shapes) in many files, and each compile then happens once. A fresh
+#: directory per run, so a run's time does not depend on an earlier one; the process that
+#: made it removes it. Programs with a host callback are never cached, and diffrax checks
+#: ``saveat.ts`` with one (``equinox.error_if``) unless ``EQX_ON_ERROR=nan``; nashseek
+#: checks the times itself before it calls diffrax (``simulate``, ``simulate_batch``), so
+#: the check is not what the suite tests. Both must be set before equinox is imported.
+if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
+    _CACHE = tempfile.mkdtemp(prefix="nashseek-tests-xla-")
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = _CACHE
+    atexit.register(shutil.rmtree, _CACHE, ignore_errors=True)
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.1")
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES", "0")
+os.environ.setdefault("EQX_ON_ERROR", "nan")
+
+import matplotlib  # noqa: E402
 
 matplotlib.use("Agg")
 
 import gc  # noqa: E402
-import os  # noqa: E402
 
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
