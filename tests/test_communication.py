@@ -42,15 +42,18 @@ class Reference:
     """The triggered, delayed, lossy, quantised sampled loop, written out in NumPy."""
 
     def __init__(self, c0=0.0, c1=0.0, rate=0.0, periodic=True, delay=0, loss=0.0,
-                 quantum=None, key=0):  # fmt: skip
+                 quantum=None, key=0, graph_at=None):  # fmt: skip
         self.c0, self.c1, self.rate, self.periodic = c0, c1, rate, periodic
         self.delay, self.loss, self.quantum = delay, loss, quantum
         self.key = jax.random.key(key)
         adj = np.zeros((3, 3))
         for i, j in EDGES:
             adj[i, j] = adj[j, i] = 1.0
-        self.adj = adj
-        recv, send = np.nonzero(adj)  # the edges, receiver-major
+        # graph_at(t): the adjacency in force at the sample t (default: the path, always);
+        # its links are among the union's, given as graph_at.union
+        self.graph_at = graph_at or (lambda t: adj)
+        self.adj = adj if graph_at is None else graph_at.union
+        recv, send = np.nonzero(self.adj)  # the links, receiver-major
         self.recv, self.send = recv, send
 
     def q(self, a):
@@ -86,9 +89,12 @@ class Reference:
             arriving, s["queue"] = s["queue"][0], s["queue"][1:] + [message]
         else:
             arriving = message
-        draw = np.asarray(jax.random.uniform(jax.random.fold_in(self.key, s["k"]), (4,)))
+        n_links = len(self.recv)
+        draw = np.asarray(jax.random.uniform(jax.random.fold_in(self.key, s["k"]), (n_links,)))
+        adj = self.graph_at(t)
         for e, j in enumerate(self.send):
-            if arriving[0][j] and draw[e] >= self.loss:
+            if arriving[0][j] and adj[self.recv[e], j] > 0 and draw[e] >= self.loss:
+                s["delivered"] = s.get("delivered", 0) + 1
                 s["heard_x"][e] = arriving[1][j]
                 s["heard_z"][e] = arriving[2][j]
         # the law at the sample: u_i = -k1 (∂_i f_i(z_i) + v̄_i)
@@ -99,9 +105,9 @@ class Reference:
         for i in range(3):
             for c in range(3):
                 into = [e for e in range(len(self.recv)) if self.recv[e] == i]
-                held = sum(s["heard_z"][e][c] for e in into)
-                anchor = sum(s["heard_x"][e] for e in into if self.send[e] == c)
-                r = k4 * (self.adj[i].sum() + self.adj[i, c])
+                held = sum(adj[i, self.send[e]] * s["heard_z"][e][c] for e in into)
+                anchor = sum(adj[i, c] * s["heard_x"][e] for e in into if self.send[e] == c)
+                r = k4 * (adj[i].sum() + adj[i, c])
                 b = k4 * (held + anchor)
                 z_new[i, c] = np.exp(-r * H) * s["z"][i, c] + (1 - np.exp(-r * H)) * b / r
         # the observer, held input: the exponential of [[F, g], [0, 0]]
@@ -285,12 +291,6 @@ def test_a_trigger_on_a_centralized_law_is_refused():
     law = ns.observer_based(k1=1, k2=3, k3=2)
     with pytest.raises(InputError, match="centralized"):
         ns.simulate(_game(), law, X0, 1.0, trigger=ns.EventTrigger(), sample_period=H)
-
-
-def test_a_trigger_on_a_schedule_is_refused():
-    sched = ns.GraphSchedule.periodic([_graph(), ns.Graph.from_edges(3, [(0, 2), (1, 2)])], 0.5)
-    with pytest.raises(InputError, match="fixed ns.Graph"):
-        ns.simulate(_game(), _law(), X0, 1.0, graph=sched, trigger=ns.EventTrigger())
 
 
 @pytest.mark.parametrize(

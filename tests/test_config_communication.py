@@ -163,13 +163,38 @@ def test_the_loss_seed_picks_which_messages_are_lost():
 
 def test_a_sweep_of_trigger_keys_and_tables_is_checked_and_never_batched():
     swept = config.loads(experiment("trigger = {}", sweep='"run.trigger.c1" = [0.01, 0.1]'))
+    assert not swept.batched  # (the trigger is part of the loop's structure)
     assert [p.trigger.c1 for p in config.plan_for(swept).points] == pytest.approx([0.01, 0.1])
     tables = config.loads(experiment(sweep='"run.trigger" = [{}, { c1 = 0.1 }]'))
     assert [p.config.run.trigger.c1 for p in config.plan_for(tables).points] == [0.05, 0.1]
-    # an initial state sweep would be one simulate_batch, which does not communicate
-    x0s = '"run.x0" = [[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], "zeros"]'
-    assert not config.loads(experiment("delay = 1", sweep=x0s)).batched
     with pytest.raises(ns.errors.InputError, match=r"run\.trigger.*add one"):
         config.loads(experiment(sweep='"run.trigger.c1" = [0.01]'), source="exp.toml")
     with pytest.raises(ns.errors.InputError, match=r"run\.delay \(sweep run 1"):
         config.loads(experiment(sweep='"run.delay" = [0, -2]'), source="exp.toml")
+
+
+def test_a_gain_and_initial_state_sweep_with_communication_is_one_batch():
+    """Members of a lossy, triggered batch equal ns.simulate of their runs, seed and all."""
+    x0 = "[0.4, 0.0, -0.2, 0.1, 0.3, 0.0, 0.0, -0.5, -1.0, -1.0]"
+    sweep = f'"law.gains.k4" = [10.0, 40.0]\n"run.x0" = [{x0}, "zeros"]'
+    extra = "sample_period = 0.005\nloss = 0.3\nloss_seed = 4\ntrigger = {}"
+    experiment_ = config.loads(experiment(extra, sweep=sweep))
+    assert experiment_.batched
+    result = config.run(experiment_)
+    assert result.mode == "batch"
+    law = LAWS["distributed_observer"].default()
+    summary = result.summary()["runs"]
+    for record, entry in zip(result.runs, summary, strict=True):
+        k4 = record.params["law.gains.k4"]
+        start = record.params["run.x0"]
+        x0_run = np.zeros(10) if isinstance(start, str) else np.asarray(start)
+        one = ns.simulate(
+            ns.games.connectivity_game(), law.with_gains(k4=k4), x0_run, 2.0,
+            graph=ns.Graph.ring(5), n_points=21, sample_period=0.005, loss=0.3, key=4,
+            trigger=ns.EventTrigger(),
+        )  # fmt: skip
+        np.testing.assert_allclose(record.x[-1], one.final_x, rtol=0, atol=1e-12)
+        sent = entry["communication"]
+        assert sent["broadcasts"] == one.stats["broadcasts"]
+        assert sent["per_player"] == one.broadcasts.tolist()
+        assert sent["delivered"] == one.stats["delivered"] < sent["messages"]

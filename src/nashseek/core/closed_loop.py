@@ -570,10 +570,10 @@ def closed_loop(
         raise GraphError(f"graph must be a nashseek Graph, got {type(graph).__name__}")
     law = _bound(law, game, graph)
     network = _model("network", network, AbstractNetwork, PerfectNetwork)
-    if network.communicates and not isinstance(op, GraphOperator):
+    if network.communicates and op is None:
         raise GraphError(
-            "network: communication is modelled on the links of one fixed graph, and the "
-            f"{law.kind} law " + ("is centralized" if op is None else "runs on a schedule")
+            f"network: communication is modelled on the links of a graph, and the {law.kind} "
+            "law is centralized"
         )
     return ClosedLoop(
         game=game,

@@ -34,7 +34,7 @@ from ..errors import InputError, NashseekWarning
 from ..laws._law import SeekingLaw
 from .prepare import DEFAULTS, MAX_SEED, Run, prepare
 from .result import BatchResult, SimulationResult
-from .simulate import nonfinite_rhs, pack
+from .simulate import nonfinite_rhs, pack, with_communication
 
 __all__ = ["BatchResult", "simulate_batch"]
 
@@ -125,6 +125,8 @@ def _run_chunk(base, gains, X0, V0, seeds, init, ts, numbers, static):
     def one(gain_values, x0, v0, seed):
         loop = _member(base, gain_values)
         key = None if seed is None else jax.random.key(seed)
+        if key is not None:  # the same seed as the noise's: ns.simulate's key= seeds both
+            loop = eqx.tree_at(lambda lp: lp.network, loop, loop.network.with_key(key))
         return solve(loop, loop.initial_state(x0, v0, init), ts, **_options(options, numbers,
                      sampled), key=key)  # fmt: skip
 
@@ -190,6 +192,11 @@ def simulate_batch(
     sample_period: float | None = None,
     stepping: str = "independent",
     plants: Any = None,
+    trigger: Any = None,
+    delay: int | None = None,
+    loss: float | None = None,
+    quantum: float | None = None,
+    network: Any = None,
 ) -> SimulationResult:
     """Simulate many initial conditions and gain sets in one compiled call.
 
@@ -208,6 +215,10 @@ def simulate_batch(
         As for :func:`nashseek.simulate` (a batch does not run the IMEX solver).
     measurement, actuator, sample_period, plants
         As for :func:`nashseek.simulate`, shared by the members.
+    trigger, delay, loss, quantum, network
+        Communication, as for :func:`nashseek.simulate`, shared by the members (a
+        distributed law in sampled-data control). With ``loss``, each member loses its
+        own messages: those of ``ns.simulate(..., key=seeds[b])``.
     x0s, v0s
         Initial actions and velocities, ``(B, n)`` or ``(n,)``.
     gains
@@ -237,15 +248,18 @@ def simulate_batch(
         :class:`~nashseek.GraphSchedule`, as ``simulate`` does. A member that
         diverges is frozen and reported; the others go on. Not for noisy runs.
     seeds
-        Seeds of the members' Brownian paths, integers in ``[0, 2**63 - 1]`` of
-        shape ``(B,)`` (or one, shared); by default ``0, 1, ..., B-1``, so that
-        every member sees its own noise. Member ``b`` equals
-        ``ns.simulate(..., noise=noise, key=seeds[b])``.
+        Seeds of the members' random draws (their Brownian paths with ``noise``, their
+        lost messages with ``loss``), integers in ``[0, 2**63 - 1]`` of shape ``(B,)``
+        (or one, shared); by default ``0, 1, ..., B-1``, so that every member sees its
+        own noise and losses. Member ``b`` equals ``ns.simulate(..., key=seeds[b])``.
 
     Returns
     -------
     SimulationResult
         Every array with a leading member axis ``B`` (``result[b]`` is member ``b``).
+        A sampled run of a distributed law has ``broadcasts`` of shape ``(B, N)``,
+        ``broadcast_times`` per member and ``stats["broadcasts"]``,
+        ``stats["messages"]`` and ``stats["delivered"]`` of shape ``(B,)``.
         Failed members are listed by index (:attr:`~nashseek.SimulationResult.failed`)
         with a :class:`~nashseek.errors.NashseekWarning`; their numbers are NaN.
     """
@@ -266,7 +280,8 @@ def simulate_batch(
         n_points=n_points, solver=solver, rtol=rtol, atol=atol, max_steps=max_steps,
         divergence_bound=divergence_bound, coordinates=coordinates, measurement=measurement,
         actuator=actuator, save=save, sample_period=sample_period, noise=noise,
-        key=0, dt=dt, members=size, auto_imex=False, plants=plants,
+        key=0, dt=dt, members=size, auto_imex=False, plants=plants, trigger=trigger,
+        delay=delay, loss=loss, quantum=quantum, network=network,
     )  # fmt: skip
     _check_batch_options(run, seeds, stepping, progress)
     chunk_size = _chunk_size(run, size, chunk_size)
@@ -289,15 +304,22 @@ def simulate_batch(
         stats.pop(name)  # (per member, in the result)
     stats.update(_why_failed(run, sol, all_gains))
     result = _failed_as_nan(pack(sol, run, graph, stats), all_gains, X0)
-    if not result.ok.all():
-        shown = dict(list(result.failures().items())[:5])
-        warnings.warn(
-            f"{int((~result.ok).sum())} of {size} batch members did not reach t1 = {run.t1:g}"
-            f" (their numbers are NaN); e.g. {shown}. See SimulationResult.failures().",
-            NashseekWarning,
-            stacklevel=3,
-        )
+    result = with_communication(result, run, sol, graph)
+    _warn_failed(result, run.t1)
     return result
+
+
+def _warn_failed(result: SimulationResult, t1: float) -> None:
+    """A warning naming the first failed members, if any failed."""
+    if result.ok.all():
+        return
+    shown = dict(list(result.failures().items())[:5])
+    warnings.warn(
+        f"{int((~result.ok).sum())} of {len(result)} batch members did not reach t1 = {t1:g}"
+        f" (their numbers are NaN); e.g. {shown}. See SimulationResult.failures().",
+        NashseekWarning,
+        stacklevel=4,
+    )
 
 
 def _check_batch_options(run: Run, seeds: Any, stepping: str, progress: Any) -> None:
@@ -307,23 +329,35 @@ def _check_batch_options(run: Run, seeds: Any, stepping: str, progress: Any) -> 
             "solver='imex' runs single simulations (ns.simulate) of large networks; "
             "simulate_batch does not run it: use an explicit or implicit diffrax solver"
         )
-    if seeds is not None and not run.noisy:
+    if seeds is not None and not _random(run):
         raise InputError(
-            "seeds are the members' Brownian paths: they need noise= (a noiseless batch has "
-            "no path to seed)"
+            "seeds are the members' Brownian paths and lost messages: they need noise= or "
+            "loss= (a batch without either has nothing to seed)"
         )
     if stepping == "shared" and run.noisy:
         raise InputError(
             "stepping='shared' runs deterministic batches; a noisy batch steps each member "
             "on its own Brownian path: use stepping='independent'"
         )
+    if stepping == "shared" and run.loop.network.communicates:
+        raise InputError(
+            "stepping='shared' is for continuous-time steps; a batch with communication "
+            "(trigger, delay, loss, quantum, network) runs sampled periods, which every "
+            "member takes anyway: use stepping='independent'"
+        )
     if progress is not None and not isinstance(progress, bool):
         raise InputError(f"progress must be True, False or None, got {progress!r}")
 
 
+def _random(run: Run) -> bool:
+    """Whether the members' runs draw random numbers (noise, or a lossy network)."""
+    return run.noisy or run.loop.network.random
+
+
 def _member_seeds(run: Run, seeds: np.ndarray | None, size: int) -> np.ndarray | None:
-    """Every member's seed (int64): as given, or ``0, 1, ..., B-1``; None without noise."""
-    if not run.noisy:
+    """Every member's seed (int64): as given, or ``0, 1, ..., B-1``; None without noise
+    or losses."""
+    if not _random(run):
         return None
     if seeds is None:
         return np.arange(size, dtype=np.int64)

@@ -22,6 +22,7 @@ from ..domain.equilibrium import nash_equilibrium
 from ..domain.graph import Graph
 from ..errors import InputError, NumericalError
 from ..models.network import AbstractNetwork, Communication, PerfectNetwork
+from ..models.schedule import GraphSchedule, SwitchingOperator
 
 __all__ = ["network_part", "check_period", "default_period", "communication_fields"]
 
@@ -80,10 +81,10 @@ def network_part(
             "so there are no broadcasts to trigger, delay, lose or round; use a distributed "
             "law (distributed_observer, distributed_filter)"
         )
-    if not isinstance(graph, Graph):
+    if not isinstance(graph, Graph | GraphSchedule):
         raise InputError(
-            f"{names}: communication runs on one fixed ns.Graph, got "
-            f"{type(graph).__name__}; a GraphSchedule's links change and are not modelled"
+            f"{names}: communication runs on an ns.Graph or an ns.GraphSchedule, got "
+            f"{type(graph).__name__}"
         )
     return part
 
@@ -93,11 +94,15 @@ def default_period(loop: ClosedLoop) -> tuple[float, str]:
 
     Half of the largest stable sample period of periodic sampling
     (:func:`~nashseek.analysis.max_sample_period`) for a game with an affine
-    pseudo-gradient, and :data:`NONLINEAR_PERIOD` otherwise.
+    pseudo-gradient on a fixed graph, and :data:`NONLINEAR_PERIOD` otherwise (a game
+    that is not affine, where the bound is only local, or a switching graph, where no
+    period map is fixed).
     """
     game = loop.game
     if not game.is_affine():
         return NONLINEAR_PERIOD, f"{NONLINEAR_PERIOD:g} s (the game is not affine)"
+    if isinstance(loop.graph, SwitchingOperator):
+        return NONLINEAR_PERIOD, f"{NONLINEAR_PERIOD:g} s (the graph switches)"
     plain = eqx.tree_at(lambda lp: lp.network, loop, PerfectNetwork())  # periodic sampling
     rest = plain.equilibrium_state(nash_equilibrium(game))
     _, rho, bound = stable_period(plain, rest, rtol=1e-3)
@@ -136,27 +141,41 @@ def communication_fields(
 ) -> dict[str, Any]:
     """``broadcasts``, ``broadcast_times`` and the message statistics of a sampled run of
     a distributed law (empty for a continuous or centralized run)."""
-    if period is None or not isinstance(graph, Graph) or not loop.law.requires_graph:
+    if period is None or graph is None or not loop.law.requires_graph:
         return {}
-    degree = np.count_nonzero(graph.adjacency, axis=0)  # neighbours who hear each player
+    samples = t0 + period * np.arange(n_samples)
+    hearers = _hearers(graph, samples)  # (samples, N): the neighbours who hear each player
     if sol.records is None:  # periodic: every player at every sample
         n = graph.n_players
+        book = np.ones((n_samples, n), dtype=bool)
         counts = np.full(n, n_samples, dtype=np.int64)
-        times = [t0 + period * np.arange(n_samples) for _ in range(n)]
-        delivered = int(counts @ degree)
+        delivered = int(hearers.sum())
     else:
         book = np.asarray(sol.records)[:n_samples].astype(bool)
         totals = loop.network.counts(sol.final_state.network)
         counts = np.asarray(totals["broadcasts"], dtype=np.int64)
-        times = [t0 + period * np.flatnonzero(book[:, i]) for i in range(book.shape[1])]
         delivered = int(totals["delivered"])
+    times = [samples[book[:, i]] for i in range(book.shape[1])]
     return {
         "broadcasts": counts,
         "broadcast_times": times,
         "stats": {
             "broadcasts": int(counts.sum()),
-            "messages": int(counts @ degree),
+            "messages": int((book * hearers).sum()),
             "delivered": delivered,
             "check_period": period,
         },
     }
+
+
+def _hearers(graph: Graph | GraphSchedule, samples: np.ndarray) -> np.ndarray:
+    """``(samples, N)``: how many neighbours hear player ``j`` at each sample (the graph in
+    force there: a schedule's switch at a sample time already holds at it)."""
+    if isinstance(graph, Graph):
+        degree = np.count_nonzero(graph.adjacency, axis=0)
+        return np.broadcast_to(degree, (samples.size, degree.size))
+    if samples.size == 0:
+        return np.zeros((0, graph.n_players), dtype=np.int64)
+    times, modes = graph.switches(max(float(samples[-1]), 0.0) + 1.0)  # (past the last)
+    degrees = np.stack([np.count_nonzero(g.adjacency, axis=0) for g in graph.graphs])
+    return degrees[np.asarray(modes)[np.searchsorted(times, samples, side="right")]]

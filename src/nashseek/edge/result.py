@@ -29,6 +29,9 @@ from ..models.schedule import GraphSchedule
 
 __all__ = ["SimulationResult", "BatchResult"]
 
+#: The communication statistics that a batch holds per member (shape ``(B,)``).
+MEMBER_STATS = ("broadcasts", "messages", "delivered")
+
 
 @dataclass(frozen=True, eq=False)
 class SimulationResult:
@@ -72,13 +75,14 @@ class SimulationResult:
         Initial actions.
     gains : dict of float or ndarray of shape (B,)
         Every gain of the law (per member for a batch).
-    broadcasts : ndarray of int, shape (N,), or None
+    broadcasts : ndarray of int, shape ([B,] N), or None
         Sampled runs of a distributed law: how many times each player broadcast
         (every sample when periodic; what the trigger decided otherwise).
         ``stats["messages"]`` counts the point-to-point messages (a broadcast times
-        the neighbours who hear it), ``stats["delivered"]`` those that arrived.
+        the neighbours who hear it), ``stats["delivered"]`` those that arrived (per
+        member for a batch).
     broadcast_times : list of ndarray, or None
-        Per player, the times of its broadcasts.
+        Per player, the times of its broadcasts (for a batch: one such list per member).
     """
 
     t: Float[np.ndarray, " T"]
@@ -100,9 +104,9 @@ class SimulationResult:
     x0: Float[np.ndarray, "*B n"] | None = None
     gains: dict[str, Any] = field(default_factory=dict)
     #: sampled runs of a distributed law: how many times each player broadcast
-    broadcasts: Int[np.ndarray, " N"] | None = None
+    broadcasts: Int[np.ndarray, "*B N"] | None = None
     #: sampled runs of a distributed law: per player, the times of its broadcasts
-    broadcast_times: list[np.ndarray] | None = None
+    broadcast_times: list[Any] | None = None
 
     def __post_init__(self) -> None:
         # a single result built from its trajectory: the summaries follow from it
@@ -153,8 +157,16 @@ class SimulationResult:
             t_final=float(self.t_final[b]),  # type: ignore[index]
             num_steps=int(self.num_steps[b]),  # type: ignore[index]
             gains={k: float(np.broadcast_to(g, (size,))[b]) for k, g in self.gains.items()},
-            stats={**self.stats, "member": int(b)},
+            stats={**self.stats, **self._member_stats(b), "member": int(b)},
+            broadcasts=take(self.broadcasts),
+            broadcast_times=None if self.broadcast_times is None else self.broadcast_times[b],
         )
+
+    def _member_stats(self, b: int) -> dict[str, Any]:
+        """The communication counts that a batch holds per member, of member ``b``."""
+        if self.broadcasts is None:
+            return {}
+        return {k: int(self.stats[k][b]) for k in MEMBER_STATS}
 
     @property
     def ok(self) -> Any:

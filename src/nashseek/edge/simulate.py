@@ -44,7 +44,7 @@ from .prepare import (
     prepare,
     resolve_solver,
 )
-from .result import SimulationResult
+from .result import MEMBER_STATS, SimulationResult
 
 __all__ = [
     "simulate",
@@ -255,19 +255,43 @@ def simulate(
     wall = time.perf_counter() - start
     raise_for_outcome(sol, run)
     steps = (sol.num_steps, sol.num_accepted_steps, sol.num_rejected_steps)
-    result = pack(sol, run, graph, run.stats(steps, wall))
-    if run.sample_period is not None:
-        n_samples = count_periods(run.t0, run.t1, run.sample_period)
-        n_samples += int(
-            run.t1 - (run.t0 + n_samples * run.sample_period) > 1e-9 * run.sample_period
+    return with_communication(pack(sol, run, graph, run.stats(steps, wall)), run, sol, graph)
+
+
+def with_communication(
+    result: SimulationResult, run: Run, sol: Solution, graph: Any
+) -> SimulationResult:
+    """The result with the broadcasts of a sampled run of a distributed law
+    (:func:`~nashseek.edge.communication.communication_fields`; per member for a batch,
+    whose ``stats`` then hold :data:`MEMBER_STATS` as arrays of shape ``(B,)``)."""
+    period = run.sample_period
+    if period is None:
+        return result
+    n_samples = count_periods(run.t0, run.t1, period)
+    n_samples += int(run.t1 - (run.t0 + n_samples * period) > 1e-9 * period)
+    members = [sol] if not result.is_batch else [
+        jax.tree_util.tree_map(lambda a, b=b: a[b], sol) for b in range(len(result))
+    ]  # fmt: skip
+    fields = [
+        communication_fields(run.loop, one, graph, run.t0, period, n_samples) for one in members
+    ]
+    if not fields[0]:
+        return result
+    if not result.is_batch:
+        (one,) = fields
+        result.stats.update(one["stats"])
+        return dataclasses.replace(
+            result, broadcasts=one["broadcasts"], broadcast_times=one["broadcast_times"]
         )
-        fields = communication_fields(run.loop, sol, graph, run.t0, run.sample_period, n_samples)
-        if fields:
-            result.stats.update(fields["stats"])
-            result = dataclasses.replace(
-                result, broadcasts=fields["broadcasts"], broadcast_times=fields["broadcast_times"]
-            )
-    return result
+    result.stats.update(
+        {k: np.asarray([f["stats"][k] for f in fields]) for k in MEMBER_STATS},
+        check_period=period,
+    )
+    return dataclasses.replace(
+        result,
+        broadcasts=np.stack([f["broadcasts"] for f in fields]),
+        broadcast_times=[f["broadcast_times"] for f in fields],
+    )
 
 
 def pack(sol: Solution, run: Run, graph: Any, stats: dict[str, Any]) -> SimulationResult:

@@ -168,6 +168,17 @@ class AbstractNetwork(eqx.Module):
         ``delivered`` (point-to-point messages that arrived); empty if not counted."""
         return {}
 
+    @property
+    def random(self) -> bool:
+        """Whether the part draws random numbers (so that a seed matters)."""
+        return False
+
+    def with_key(self, key: jax.Array) -> AbstractNetwork:
+        """The part with its random draws seeded by ``key`` (a ``jax.random`` key, perhaps
+        traced: each member of a batch gets its own). A part that draws nothing returns
+        itself."""
+        return self
+
 
 class PerfectNetwork(AbstractNetwork):
     """Every player hears its neighbours' current values at every sample (no state)."""
@@ -247,6 +258,14 @@ class Communication(AbstractNetwork):
 
     def _round(self, a: jax.Array) -> jax.Array:
         return a if self.quantum is None else self.quantum * jnp.round(a / self.quantum)
+
+    @property
+    def random(self) -> bool:
+        """Whether messages can be lost (``loss > 0``)."""
+        return bool(self.loss > 0)
+
+    def with_key(self, key):
+        return eqx.tree_at(lambda c: c.key_data, self, jax.random.key_data(key))
 
     def init(self, x0, rows, graph, sender_rows=None):
         """The state at the start. ``sender_rows`` are the rows of every sender of
@@ -354,7 +373,10 @@ class Communication(AbstractNetwork):
         )
         if edge_ids is not None:
             draw = draw[edge_ids]
-        got = arriving["sent"][graph.senders] & (draw >= self.loss)
+        # a message travels on a link of the graph in force (a schedule's union edges
+        # carry weight zero where their graph lacks them)
+        up = graph.weights != 0
+        got = arriving["sent"][graph.senders] & up & (draw >= self.loss)
         heard = state["heard"]
         new_heard = {
             "x": jnp.where(got[pattern.edges], arriving["x"][pattern.cols], heard["x"]),

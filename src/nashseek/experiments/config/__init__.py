@@ -77,7 +77,8 @@ The schema (every table and key; anything else is an error):
     (:func:`itertools.product`) of the lists in the order the keys are written,
     the last key varying fastest: run ``i`` is the ``i``-th tuple. When only
     gains, ``run.x0`` and ``run.v0`` vary the sweep runs as one
-    :func:`~nashseek.simulate_batch` (sampled data and saturation included); otherwise
+    :func:`~nashseek.simulate_batch` (sampled data, saturation and communication
+    included); otherwise
     as one :func:`~nashseek.simulate` per run. Either way member ``i`` equals
     ``ns.simulate`` of run ``i``'s configuration. A key cannot be swept with the
     table that holds it, nor inside a table the file does not have; at most

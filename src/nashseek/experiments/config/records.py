@@ -227,9 +227,14 @@ def communication(record: RunRecord) -> dict[str, Any] | None:
     ``check_period``. A run on a Dask worker brings its counts back with its trajectory."""
     if record.communication is not None:
         return record.communication
-    result = record.result
-    counts = None if result is None else getattr(result, "broadcasts", None)
-    if result is None or counts is None or "broadcasts" not in result.stats:
+    return None if record.result is None else result_communication(record.result)
+
+
+def result_communication(result: SimulationResult) -> dict[str, Any] | None:
+    """What the sampled run ``result`` (a single run, or a batch's ``result[i]``) of a
+    distributed law sent, as :func:`communication` reports it (None where not counted)."""
+    counts = getattr(result, "broadcasts", None)
+    if counts is None or "broadcasts" not in result.stats:
         return None
     stats = result.stats
     return {

@@ -18,7 +18,7 @@ from ...edge.simulate import simulate
 from ...errors import InputError, NashseekError, NashseekWarning, NumericalError
 from .build import Context, Point, build_point
 from .plan import Plan, describe_run, plan_for
-from .records import ExperimentResult, RunRecord, communication
+from .records import ExperimentResult, RunRecord, communication, result_communication
 from .schema import Experiment
 from .trust import Trust
 
@@ -261,7 +261,8 @@ def _run_batch(plan: Plan, ts, stars, say: Progress) -> list[RunRecord]:
     gains = {g: np.array([float(p.law.gains()[g]) for p in plan.points]) for g in names}
     x0s = np.stack([p.x0 for p in plan.points]) if "run.x0" in swept else first.x0
     v0s = np.stack([p.v0 for p in plan.points]) if "run.v0" in swept else first.v0
-    seeds = None if cfg.noise is None else np.full(len(plan.points), cfg.noise.seed)
+    random = cfg.noise is not None or (cfg.loss or 0.0) > 0.0  # (the seed: cfg.key)
+    seeds = np.full(len(plan.points), cfg.key) if random else None
     tick = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", NashseekWarning)  # failures are recorded per run
@@ -281,6 +282,7 @@ def _run_batch(plan: Plan, ts, stars, say: Progress) -> list[RunRecord]:
             plants=first.plants,
             sample_period=cfg.sample_period,
             progress=False,
+            **first.communication(),
         )
     assert batch.x is not None and batch.v is not None  # (save="trajectories", the default)
     failures = batch.failures()
@@ -295,7 +297,15 @@ def _run_batch(plan: Plan, ts, stars, say: Progress) -> list[RunRecord]:
         else:
             records.append(
                 RunRecord(
-                    i, point.params, batch.t, batch.x[i], batch.v[i], "ok", x_star, cfg.tolerance
+                    i,
+                    point.params,
+                    batch.t,
+                    batch.x[i],
+                    batch.v[i],
+                    "ok",
+                    x_star,
+                    cfg.tolerance,
+                    communication=result_communication(batch[i]),
                 )
             )
     say(

@@ -442,7 +442,7 @@ class Experiment(_Table):
     @property
     def batched(self) -> bool:
         """Whether the sweep runs as one :func:`~nashseek.simulate_batch`."""
-        if not self.sweep or self.run.communication():  # (simulate_batch does not communicate)
+        if not self.sweep:
             return False
         return all(k in BATCH_KEYS or k.startswith("law.gains.") for k in self.sweep)
 
