@@ -121,13 +121,16 @@ class Reference:
         s["k"] += 1
         return s, fire
 
-    def run(self, periods):
-        s = self.start(X0)
+    def run(self, periods, x0=X0):
+        """The trajectory and the broadcast flags of ``periods`` samples from ``x0``; the
+        messages that arrived are left in ``self.delivered``."""
+        s = self.start(x0)
         xs, fires = [s["x"].copy()], []
         for k in range(periods):
             s, fire = self.step(s, k * H)
             xs.append(s["x"].copy())
             fires.append(fire)
+        self.delivered = s.get("delivered", 0)
         return np.array(xs), np.array(fires)
 
 

@@ -20,14 +20,7 @@ SEEDS = np.array([7, 3, 11])
 
 def _reference(x0, **options):
     """The reference run from ``x0``: trajectory and broadcast flags."""
-    ref = Reference(*TRIGGER, periodic=False, **options)
-    s = ref.start(x0)
-    xs, fires = [s["x"].copy()], []
-    for k in range(PERIODS):
-        s, fire = ref.step(s, k * H)
-        xs.append(s["x"].copy())
-        fires.append(fire)
-    return np.array(xs), np.array(fires)
+    return Reference(*TRIGGER, periodic=False, **options).run(PERIODS, x0)
 
 
 def _batch(x0s=X0S, **kw):

@@ -30,13 +30,8 @@ def _reference(trigger=None, **options):
     periodic = trigger is None
     ref = Reference(*(trigger or (0.0, 0.0, 0.0)), periodic=periodic, graph_at=_graph_at,
                     **options)  # fmt: skip
-    s = ref.start(X0)
-    xs, fires = [s["x"].copy()], []
-    for k in range(PERIODS):
-        s, fire = ref.step(s, k * H)
-        xs.append(s["x"].copy())
-        fires.append(fire)
-    return np.array(xs), np.array(fires), s.get("delivered", 0)
+    xs, fires = ref.run(PERIODS)
+    return xs, fires, ref.delivered
 
 
 def _simulate(**kw):
