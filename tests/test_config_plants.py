@@ -3,17 +3,13 @@
 from __future__ import annotations
 
 import csv
-import os
-import shutil
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
+import _threaded_mpi
 import nashseek as ns
-from nashseek.experiments import config
+from nashseek.experiments import config, mpi
 
 BASE = """
 [game]
@@ -97,18 +93,15 @@ kinds = ["double", "single", "double", "single"]
 """
 
 
-@pytest.mark.slow
 def test_mixed_plants_run_under_mpi_as_in_one_process(tmp_path):
-    mpiexec = shutil.which("mpiexec") or Path(sys.executable).parent / "mpiexec"
-    if not Path(mpiexec).exists():
-        pytest.skip("no mpiexec")
+    # the MPI runtime's own code, with its two ranks as threads (tests/_threaded_mpi.py)
     path = tmp_path / "exp.toml"
     path.write_text(MPI)
     config.save(config.run(config.load(path)), tmp_path / "single", dpi=10)
-    cmd = [os.fspath(mpiexec), "-n", "2", sys.executable, "-m", "nashseek.cli", "run",
-           path.name, "--runtime", "mpi", "--dpi", "10", "--out", "mpi"]  # fmt: skip
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=180, cwd=tmp_path)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
+    results, _ = _threaded_mpi.run_ranks(
+        2, lambda MPI, rank: mpi.run(path, out=tmp_path / "mpi", timeout=60.0, dpi=10, mpi=MPI)
+    )
+    assert [status for status, _, _ in results.values()] == [0, 0]
 
     def rows(out):
         with open(tmp_path / out / "run-000.csv", newline="") as fh:

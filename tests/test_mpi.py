@@ -1,9 +1,11 @@
 """The MPI runtime (``mpiexec -n R nashseek run EXP.toml --runtime mpi``) and own gradients.
 
 The fast tests check :meth:`AbstractGame.own_gradient`, the partition and the
-checks made before any message; the slow ones launch ``mpiexec`` in a
-subprocess (each launch starts R Python processes that import JAX, a few
-seconds on two cores) and compare with the single-process run to 1e-12.
+checks made before any message. The runs themselves go through the runtime's own code
+(:func:`nashseek.experiments.mpi.run`) with R ranks as threads of this process, on the
+in-memory MPI of ``_threaded_mpi``, and are compared with the single-process run to
+1e-12. A few tests launch ``mpiexec`` (marked slow): where the process boundary is what
+they test (exit codes, one line on stderr, a rank that dies or hangs, the command line).
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+import _threaded_mpi
 import nashseek as ns
 from nashseek.analysis import max_sample_period
 from nashseek.errors import InputError
@@ -52,7 +55,8 @@ def mpiexec() -> str:
     return os.fspath(found)
 
 
-#: JAX's persistent compilation cache, shared by the launches (saves ~2 s each)
+#: The launches compile with the suite's persistent compilation cache (conftest.py sets its
+#: directory in the environment, which mpiexec's processes inherit), from any compile time.
 CACHE = {"JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0"}
 
 
@@ -71,6 +75,15 @@ def launch(ranks: int, path: Path, *extra: str, env=None, timeout: float = 600.0
         env={**os.environ, **CACHE, **(env or {})},
         cwd=path.parent,
     )
+
+
+def threaded(ranks: int, path: Path, out: Path, **options):
+    """The MPI run of ``path`` on ``ranks`` threads (``nashseek.experiments.mpi.run`` on
+    each, as every rank of ``mpiexec`` calls it): ``(status, message, done)`` by rank."""
+    results, _ = _threaded_mpi.run_ranks(
+        ranks, lambda MPI, rank: mpi.run(path, out=out, timeout=60.0, dpi=10, mpi=MPI, **options)
+    )
+    return results
 
 
 def read_csv(path: Path) -> tuple[list[str], np.ndarray]:
@@ -193,14 +206,13 @@ def test_the_default_gains_are_stable_at_the_tested_sample_period():
         assert TS < 0.6 * bound.period, law
 
 
-# -- mpiexec ----------------------------------------------------------------------------
+# -- runs ---------------------------------------------------------------------------------
 
 
 @pytest.fixture(scope="module")
 def single(tmp_path_factory) -> dict[str, tuple[Path, Path]]:
     """Each law's experiment file and its single-process ``nashseek run`` output."""
     root = tmp_path_factory.mktemp("mpi")
-    CACHE["JAX_COMPILATION_CACHE_DIR"] = os.fspath(root / "jax-cache")
     done = {}
     for law in LAWS_TESTED:
         path = root / f"{law}.toml"
@@ -228,25 +240,9 @@ def traffic_per_period(partition, edges, dims, consensus: bool) -> tuple[int, in
     return len(senders), size
 
 
-#: each law at a partition into ranks; one player per rank (R = 5) for a consensus law,
-#: a rank that holds several players and neighbours on another rank (R = 2) for every
-#: law, and the trivial partition (R = 1) once: each launch starts R processes that
-#: compile the loop, so the grid of every law at every R is not run
-MPI_CASES = [
-    ("distributed_filter", 1),
-    ("distributed_filter", 5),
-    ("distributed_observer", 2),
-    ("observer", 2),
-]
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize(("law", "ranks"), MPI_CASES)
-def test_mpi_equals_the_single_process_run(single, law, ranks, tmp_path):
-    path, reference = single[law]
-    out = tmp_path / "out"
-    proc = launch(ranks, path, "--out", str(out))
-    assert proc.returncode == 0, proc.stdout + proc.stderr
+def assert_equals_single(out: Path, reference: Path) -> tuple[dict, dict]:
+    """The MPI run's CSV and final actions equal the single-process run's to 1e-12, and it
+    describes the same experiment; returns both summaries."""
     head, want = read_csv(reference / "run-000.csv")
     head2, got = read_csv(out / "run-000.csv")
     assert head == head2
@@ -256,6 +252,30 @@ def test_mpi_equals_the_single_process_run(single, law, ranks, tmp_path):
     np.testing.assert_allclose(summary["runs"][0]["final_x"], ref["runs"][0]["final_x"],
                                rtol=0, atol=1e-12)  # fmt: skip
     assert summary["experiment"] == ref["experiment"]
+    assert (out / "config.toml").exists()
+    return summary, ref
+
+
+#: each law at a partition into ranks; one player per rank (R = 5) for a consensus law,
+#: a rank that holds several players and neighbours on another rank (R = 2) for every
+#: law, and the trivial partition (R = 1) once: each rank compiles its own period map, so
+#: the grid of every law at every R is not run
+MPI_CASES = [
+    ("distributed_filter", 1),
+    ("distributed_filter", 5),
+    ("distributed_observer", 2),
+    ("observer", 2),
+]
+
+
+@pytest.mark.parametrize(("law", "ranks"), MPI_CASES)
+def test_mpi_equals_the_single_process_run(single, law, ranks, tmp_path):
+    path, reference = single[law]
+    out = tmp_path / "out"
+    outcomes = threaded(ranks, path, out)
+    assert [status for status, _, _ in outcomes.values()] == [0] * ranks
+    assert outcomes[0][2] is not None and all(outcomes[r][2] is None for r in range(1, ranks))
+    summary, _ = assert_equals_single(out, reference)
     runtime = summary["runtime"]
     assert runtime["kind"] == "mpi" and runtime["ranks"] == ranks
     assert sorted(i for p in runtime["partition"] for i in p) == list(range(5))
@@ -273,7 +293,6 @@ def test_mpi_equals_the_single_process_run(single, law, ranks, tmp_path):
     else:  # centralized: an allgather of x, every rank to every other
         assert runtime["exchange"] == "allgather"
         assert "allgather" in " ".join(summary["notes"])
-    assert (out / "config.toml").exists()
 
 
 @pytest.fixture(scope="module")
@@ -293,16 +312,14 @@ def triggered(tmp_path_factory) -> tuple[Path, Path]:
     return path, out
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("ranks", [1, 5])
+@pytest.mark.parametrize("ranks", [1, 3])  # (one player per rank: the R = 5 case above)
 def test_mpi_sends_only_what_is_triggered_and_equals_the_single_process(
     triggered, ranks, tmp_path
 ):
     path, reference = triggered
     out = tmp_path / "out"
-    # two compiled programs per period (the decision, then the period), on 2 cores
-    proc = launch(ranks, path, "--out", str(out))
-    assert proc.returncode == 0, proc.stdout + proc.stderr
+    outcomes = threaded(ranks, path, out)
+    assert [status for status, _, _ in outcomes.values()] == [0] * ranks
     head, want = read_csv(reference / "run-000.csv")
     head2, got = read_csv(out / "run-000.csv")
     assert head == head2
@@ -332,27 +349,32 @@ def test_the_traffic_formula_gives_the_documented_example():
 
 RECORDING_GAME = """
 import os
+import threading
 
 import jax
 
 import nashseek as ns
 
 
-def _record(i):
+def _record(i, who):
     def write():
         path = os.path.join(os.environ["NASHSEEK_TEST_RECORD"], f"{os.getpid()}.txt")
         with open(path, "a") as fh:
-            fh.write(f"{os.environ.get('PMI_RANK', '-')} {i}\\n")
+            fh.write(f"{who} {i}\\n")
 
     return write
 
 
 def make():
+    # who evaluates: the MPI rank of this process (mpiexec), else the thread that built
+    # the game (a rank of the threaded runtime builds its own), else "-"
+    who = os.environ.get("PMI_RANK") or threading.current_thread().name.removeprefix("rank-")
+    who = who if who.isdigit() else "-"
     base = ns.games.connectivity_game()
 
     def cost(i):
         def f(x):
-            jax.debug.callback(_record(i))  # each evaluation, on the process that makes it
+            jax.debug.callback(_record(i, who))  # each evaluation, by whoever built the game
             return base.cost(i, x)
 
         return f
@@ -362,7 +384,7 @@ def make():
 
 
 def evaluations(directory: Path) -> dict[tuple[str, int], int]:
-    """(rank, player) -> how many times that process evaluated that player's cost."""
+    """(rank, player) -> how many times that rank evaluated that player's cost."""
     counts: dict[tuple[str, int], int] = {}
     for path in directory.glob("*.txt"):
         for line in path.read_text().splitlines():
@@ -371,8 +393,9 @@ def evaluations(directory: Path) -> dict[tuple[str, int], int]:
     return counts
 
 
-@pytest.mark.slow
-def test_each_rank_evaluates_only_its_own_players_costs_in_the_periods(single, tmp_path):
+def recording_experiment(tmp_path: Path) -> tuple[Path, dict[tuple[str, int], int]]:
+    """An experiment whose game records each cost evaluation, and what the checks before
+    the first period and the equilibrium of the summary cost (measured in this process)."""
     (tmp_path / "recording_game.py").write_text(RECORDING_GAME)
     path = tmp_path / "exp.toml"
     path.write_text(
@@ -380,8 +403,6 @@ def test_each_rank_evaluates_only_its_own_players_costs_in_the_periods(single, t
             "nashseek.games:connectivity_game", "recording_game:make"
         )
     )
-    # what the checks before the first period and the equilibrium of the summary cost,
-    # measured in this process: every player's cost a few times
     setup_dir = tmp_path / "setup"
     setup_dir.mkdir()
     os.environ["NASHSEEK_TEST_RECORD"] = os.fspath(setup_dir)
@@ -394,13 +415,10 @@ def test_each_rank_evaluates_only_its_own_players_costs_in_the_periods(single, t
         del os.environ["NASHSEEK_TEST_RECORD"]
     setup = evaluations(setup_dir)
     assert all(setup.get(("-", i), 0) < 100 for i in range(5))
-    record = tmp_path / "record"
-    record.mkdir()
-    proc = launch(2, path, "--out", str(tmp_path / "out"),
-                  env={"NASHSEEK_TEST_RECORD": os.fspath(record)})  # fmt: skip
-    assert proc.returncode == 0, proc.stdout + proc.stderr
-    parts = json.loads((tmp_path / "out" / "summary.json").read_text())["runtime"]["partition"]
-    counts = evaluations(record)
+    return path, setup
+
+
+def assert_own_costs_only(counts, parts, setup) -> None:
     for rank, own in enumerate(parts):
         for i in range(5):
             seen = counts.get((str(rank), i), 0)
@@ -410,8 +428,59 @@ def test_each_rank_evaluates_only_its_own_players_costs_in_the_periods(single, t
                 assert seen <= setup.get(("-", i), 0), (rank, i, seen)
 
 
+def test_each_rank_evaluates_only_its_own_players_costs_in_the_periods(tmp_path, monkeypatch):
+    path, setup = recording_experiment(tmp_path)
+    record = tmp_path / "record"
+    record.mkdir()
+    monkeypatch.setenv("NASHSEEK_TEST_RECORD", os.fspath(record))
+    monkeypatch.delenv("PMI_RANK", raising=False)
+    outcomes = threaded(2, path, tmp_path / "out")
+    jax.effects_barrier()
+    assert [status for status, _, _ in outcomes.values()] == [0, 0]
+    parts = json.loads((tmp_path / "out" / "summary.json").read_text())["runtime"]["partition"]
+    assert_own_costs_only(evaluations(record), parts, setup)
+
+
+def test_a_missing_sample_period_stops_every_rank_before_any_message(tmp_path):
+    path = tmp_path / "exp.toml"
+    path.write_text(experiment_text("distributed_filter", sample_period=None))
+    outcomes = threaded(2, path, tmp_path / "never")
+    assert [status for status, _, _ in outcomes.values()] == [2, 2]
+    assert "exp.toml: run.sample_period: required" in outcomes[0][1]
+    assert outcomes[1][1] is None  # one message, from the lowest rank that found it
+    assert not (tmp_path / "never").exists()
+
+
+# -- mpiexec: the process boundary --------------------------------------------------------
+
+
 @pytest.mark.slow
-def test_a_missing_sample_period_is_one_line_and_exit_2_on_every_rank(single, tmp_path):
+def test_mpiexec_runs_the_command_line_and_equals_the_single_process(single, tmp_path):
+    # the one real launch of a run: two processes, each its own JAX, the CLI's report
+    path, reference = single["distributed_filter"]
+    out = tmp_path / "out"
+    proc = launch(2, path, "--out", str(out))
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    summary, _ = assert_equals_single(out, reference)
+    assert summary["runtime"]["ranks"] == 2
+    assert "messages" in proc.stdout and "between 2 ranks" in proc.stdout
+    assert proc.stdout.startswith("nashseek ") and "(MPI: 2 ranks, 200 periods" in proc.stdout
+
+
+@pytest.mark.slow
+def test_each_mpiexec_process_evaluates_only_its_own_players_costs(tmp_path):
+    path, setup = recording_experiment(tmp_path)
+    record = tmp_path / "record"
+    record.mkdir()
+    proc = launch(2, path, "--out", str(tmp_path / "out"),
+                  env={"NASHSEEK_TEST_RECORD": os.fspath(record)})  # fmt: skip
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    parts = json.loads((tmp_path / "out" / "summary.json").read_text())["runtime"]["partition"]
+    assert_own_costs_only(evaluations(record), parts, setup)
+
+
+@pytest.mark.slow
+def test_a_missing_sample_period_is_one_line_and_exit_2_on_every_rank(tmp_path):
     path = tmp_path / "exp.toml"
     path.write_text(experiment_text("distributed_filter", sample_period=None))
     proc = launch(2, path, "--out", str(tmp_path / "never"))

@@ -3,8 +3,9 @@
 ``user_law.py`` (a file outside ``src/``) writes a velocity estimate against the public
 abstract class; here it runs on the paper's example through ``simulate``,
 ``simulate_batch`` with both steppings on a switching schedule, ``sample_period=``, a TOML
-file that names it by ``factory``, and ``mpiexec -n 2 ... --runtime mpi``: every path
-agrees with ``simulate`` to 1e-9, and MPI with the single process to 1e-12.
+file that names it by ``factory``, and the MPI runtime (its ranks as threads here, and once
+under ``mpiexec -n 2 ... --runtime mpi``): every path agrees with ``simulate`` to 1e-9, and
+MPI with the single process to 1e-12.
 """
 
 from __future__ import annotations
@@ -21,9 +22,10 @@ import pytest
 import scipy.linalg
 
 import _cases
+import _threaded_mpi
 import nashseek as ns
 import user_law
-from nashseek.experiments import config
+from nashseek.experiments import config, mpi
 
 PAPER = _cases.game("paper")
 RING = _cases.graph("ring", 5)
@@ -111,7 +113,22 @@ def _csv(path: Path) -> np.ndarray:
         return np.array(list(csv.reader(fh))[1:], dtype=float)
 
 
-@pytest.mark.slow
+def test_the_users_law_runs_on_the_mpi_runtime_and_equals_the_single_process(tmp_path):
+    # the MPI runtime's own code, with its two ranks as threads (tests/_threaded_mpi.py)
+    path = _toml(tmp_path)
+    config.save(config.run(config.load(path)), tmp_path / "single", dpi=10)
+    results, _ = _threaded_mpi.run_ranks(
+        2, lambda MPI, rank: mpi.run(path, out=tmp_path / "mpi", timeout=60.0, dpi=10, mpi=MPI)
+    )
+    assert [status for status, _, _ in results.values()] == [0, 0]
+    assert results[0][2].result.experiment.law.factory == "user_law:make"
+    np.testing.assert_allclose(
+        _csv(tmp_path / "mpi" / "run-000.csv"), _csv(tmp_path / "single" / "run-000.csv"),
+        rtol=0, atol=1e-12,
+    )  # fmt: skip
+
+
+@pytest.mark.slow  # the process boundary: each mpiexec process imports the user's module
 def test_the_users_law_runs_under_mpi_and_equals_the_single_process(tmp_path):
     path = _toml(tmp_path)
     config.save(config.run(config.load(path)), tmp_path / "single", dpi=10)

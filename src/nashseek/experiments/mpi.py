@@ -92,13 +92,15 @@ def run(
     on_start: Any = None,
     trust: Sequence[str] = (),
     force: bool = False,
+    mpi: Any = None,
 ) -> tuple[int, str | None, MPIRun | None]:
     """Run the experiment file on this MPI rank: ``(status, message, what rank 0 wrote)``.
 
     ``on_start(job)`` is called on rank 0 once every rank has loaded the file (each rank
     calls the file's factories once). The message is the one line to print (bad input, on
     the lowest rank that found it). ``trust`` is ``config.load``'s, ``force``
-    ``config.save``'s (which never writes into the directory of the file itself).
+    ``config.save``'s (which never writes into the directory of the file itself), ``mpi``
+    the MPI module (:func:`nashseek.runtime.mpi.run`; ``mpi4py.MPI`` by default).
     """
     source = os.fspath(source)
     loaded: dict[str, Any] = {}
@@ -113,7 +115,7 @@ def run(
         if on_start is not None:
             on_start(job)
 
-    outcome = run_ranks(load, timeout=timeout, on_start=started)
+    outcome = run_ranks(load, timeout=timeout, on_start=started, mpi=mpi)
     if outcome.status != 0 or outcome.result is None:
         return outcome.status, outcome.error, None
     saved = _save(loaded["plan"], loaded["job"], outcome.result, out, dpi, force=force,

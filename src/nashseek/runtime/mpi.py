@@ -140,6 +140,7 @@ def run(
     *,
     timeout: float,
     on_start: Callable[[MPIJob], None] | None = None,
+    mpi: Any = None,
 ) -> RankOutcome:
     """Run the job that ``load(size)`` builds on this rank (see the module docstring).
 
@@ -147,10 +148,16 @@ def run(
     periods); ``on_start(job)`` is called on rank 0 once every rank has loaded. Failures
     during the run abort the whole job with one line per rank that noticed; bad input
     returns status 2 with the message on the lowest rank that found it.
+
+    ``mpi`` is the MPI module to run on: ``mpi4py.MPI`` (imported here) by default. Any
+    object with the same names works (``COMM_WORLD``, the datatypes ``INT32_T``,
+    ``INT64_T``, ``DOUBLE``, the operations ``MIN``, ``SUM`` and ``UNWEIGHTED``), and the
+    communicator's non-blocking calls this module makes (``Iallreduce``, ``Ireduce``,
+    ``Isend``, ``Irecv``, ``Create_dist_graph_adjacent``, ``Abort``): the test suite runs
+    several ranks as threads of one process on such a stand-in.
     """
-    try:
-        from mpi4py import MPI
-    except ImportError:  # pragma: no cover - declared in the distributed extra
+    MPI = mpi if mpi is not None else _mpi4py()
+    if MPI is None:  # pragma: no cover - declared in the distributed extra
         return RankOutcome(0, 2, "--runtime mpi needs mpi4py: pip install 'nashseek[distributed]'")
     world = MPI.COMM_WORLD
     rank, size = world.Get_rank(), world.Get_size()
@@ -185,6 +192,15 @@ def run(
         when = "while starting" if k < 0 else f"at period {k} (t = {k * job.period:.6g})"
         _abort(world, rank, f"failed {when}: {type(err).__name__}: {err}")
     return RankOutcome(rank, 0, None, result)
+
+
+def _mpi4py() -> Any:
+    """``mpi4py.MPI``, or None where mpi4py is not installed."""
+    try:
+        from mpi4py import MPI
+    except ImportError:  # pragma: no cover - declared in the distributed extra
+        return None
+    return MPI
 
 
 def _slow_hint(this: _Rank | None, job: MPIJob) -> str:
