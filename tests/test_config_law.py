@@ -90,30 +90,57 @@ x0 = [1.0, -0.5, 0.25]
 samples = 31
 """
 
-_names = itertools.count()
+
+@pytest.fixture(scope="module")
+def law_dir(tmp_path_factory):
+    """One directory for the whole file with the law module written once. nashseek loads a
+    factory's module from its file once (again only when the file changes), so every test
+    runs the same ``DirtyDerivative`` class and the runs share their compiled programs (a
+    module per test made each test compile its runs again). Each test writes its own
+    experiment file and output directory there (:class:`User`)."""
+    directory = tmp_path_factory.mktemp("law")
+    (directory / "user_law.py").write_text(LAW_MODULE)
+    return directory
+
+
+class User:
+    """The law module of :func:`law_dir` as a test sees it: its name, the module as
+    nashseek loaded it, and fresh experiment and output paths beside it."""
+
+    name = "user_law"
+
+    def __init__(self, directory, monkeypatch):
+        self.dir, self._monkeypatch = directory, monkeypatch
+        self.stem = f"exp-{next(_tests)}"
+
+    def imported(self):
+        # the module nashseek loaded from its file (under a name of its own), else imported
+        loaded = loaded_module(self.dir / f"{self.name}.py")
+        if loaded is not None:
+            return loaded
+        self._monkeypatch.syspath_prepend(str(self.dir))
+        return importlib.import_module(self.name)
+
+    def out(self):
+        return self.dir / f"{self.stem}-out"
+
+
+_tests = itertools.count()
 
 
 @pytest.fixture
-def module(tmp_path, monkeypatch):
-    """The law module, written beside the experiment under a fresh name (imported
-    modules are cached by name); its name and the module as the test imports it."""
-    name = f"user_law_{next(_names)}"
-    (tmp_path / f"{name}.py").write_text(LAW_MODULE)
-
-    def imported():
-        # the module nashseek loaded from its file (under a name of its own), else imported
-        loaded = loaded_module(tmp_path / f"{name}.py")
-        if loaded is not None:
-            return loaded
-        monkeypatch.syspath_prepend(str(tmp_path))
-        return importlib.import_module(name)
-
-    yield name, imported
-    sys.modules.pop(name, None)
+def module(law_dir, monkeypatch):
+    """The shared law module, with its record of factory calls emptied for this test."""
+    user = User(law_dir, monkeypatch)
+    loaded = loaded_module(law_dir / f"{user.name}.py")
+    if loaded is not None:
+        loaded.CALLS.clear()
+    yield user
+    sys.modules.pop(user.name, None)
 
 
-def write(tmp_path, law: str, extra: str = "", game: str = GAME) -> object:
-    path = tmp_path / "exp.toml"
+def write(user: User, law: str, extra: str = "", game: str = GAME) -> object:
+    path = user.dir / f"{user.stem}.toml"
     path.write_text(game + "\n[law]\n" + law + "\n" + RUN + extra)
     return path
 
@@ -133,11 +160,11 @@ def run_cli(*argv) -> tuple[int, str, str]:
     return rc, out.getvalue(), err.getvalue()
 
 
-def test_a_law_of_ones_own_runs_and_equals_simulate(tmp_path, module):
-    name, imported = module
+def test_a_law_of_ones_own_runs_and_equals_simulate(module):
+    name, imported = module.name, module.imported
     law = f'factory = "{name}:make"\nargs = {{ a = 30.0 }}\ngains = {{ k1 = 3.0 }}'
-    path = write(tmp_path, law)
-    out = tmp_path / "out"
+    path = write(module, law)
+    out = module.out()
     rc, stdout, stderr = run_cli(path, "--out", out)
     assert rc == 0 and stderr == "", stdout + stderr
     assert "the dirty_derivative law, 1 run" in stdout
@@ -159,16 +186,16 @@ def test_a_law_of_ones_own_runs_and_equals_simulate(tmp_path, module):
     assert written["law"] == {
         "factory": f"{name}:make",
         "args": {"a": 30.0},
-        "path": str(tmp_path),
+        "path": str(module.dir),
         "gains": {"a": 30.0, "k1": 3.0},
     }
     assert "name" not in written["law"]
     assert config.load(out / "config.toml") == config.load(path)
 
 
-def test_gains_go_through_with_gains(tmp_path, module):
-    name, imported = module
-    path = write(tmp_path, f'factory = "{name}:make"\ngains = {{ a = 12.0, k1 = 2.0 }}')
+def test_gains_go_through_with_gains(module):
+    name, imported = module.name, module.imported
+    path = write(module, f'factory = "{name}:make"\ngains = {{ a = 12.0, k1 = 2.0 }}')
     exp = config.load(path)
     assert exp.law.gains == {"a": 12.0, "k1": 2.0}
     result = config.run(exp)
@@ -176,10 +203,10 @@ def test_gains_go_through_with_gains(tmp_path, module):
     np.testing.assert_allclose(result.runs[0].x, one.x, rtol=0, atol=1e-9)
 
 
-def test_a_sweep_over_the_users_gain_runs_as_one_batch(tmp_path, module):
-    name, imported = module
+def test_a_sweep_over_the_users_gain_runs_as_one_batch(module):
+    name, imported = module.name, module.imported
     path = write(
-        tmp_path,
+        module,
         f'factory = "{name}:make"',
         '\n[sweep]\n"law.gains.a" = [10.0, 25.0, 60.0]\n"law.gains.k1" = [2.0, 5.0]\n',
     )
@@ -196,10 +223,10 @@ def test_a_sweep_over_the_users_gain_runs_as_one_batch(tmp_path, module):
         np.testing.assert_allclose(record.v, one.v, rtol=0, atol=1e-9)
 
 
-def test_a_sweep_over_the_factorys_args(tmp_path, module):
-    name, imported = module
+def test_a_sweep_over_the_factorys_args(module):
+    name, imported = module.name, module.imported
     path = write(
-        tmp_path,
+        module,
         f'factory = "{name}:make"\nargs = {{ k1 = 3.0 }}',
         '\n[graph]\nkind = "ring"\n[sweep]\n"law.args.distributed" = [false, true]\n',
     )
@@ -216,12 +243,12 @@ def test_a_sweep_over_the_factorys_args(tmp_path, module):
     assert result.notes[0] == "the dirty_derivative law is not distributed: the graph is not used"
 
 
-def test_a_distributed_law_of_ones_own_needs_a_graph(tmp_path, module):
-    name, _ = module
+def test_a_distributed_law_of_ones_own_needs_a_graph(module):
+    name = module.name
     law = f'factory = "{name}:make"\nargs = {{ distributed = true }}'
     with pytest.raises(ns.errors.InputError, match="graph: the dirty_derivative law is distrib"):
-        config.load(write(tmp_path, law))
-    exp = config.load(write(tmp_path, law, '\n[graph]\nkind = "ring"\n'))
+        config.load(write(module, law))
+    exp = config.load(write(module, law, '\n[graph]\nkind = "ring"\n'))
     assert exp.law.gains == {"a": 40.0, "k1": 4.0, "k3": 200.0}
 
 
@@ -265,15 +292,15 @@ BAD = {
 
 
 @pytest.mark.parametrize("case", list(BAD))
-def test_a_bad_law_is_one_line_naming_the_key(tmp_path, module, case):
-    name, _ = module
+def test_a_bad_law_is_one_line_naming_the_key(module, case):
+    name = module.name
     law, expected = (s.replace("{m}", name) for s in BAD[case])
     if "[sweep]" in law:  # the sweep table comes after [run]
         law, sweep = law.split("\n[sweep]")
-        path = write(tmp_path, law, "\n[sweep]" + sweep + "\n")
+        path = write(module, law, "\n[sweep]" + sweep + "\n")
     else:
-        path = write(tmp_path, law)
-    out = tmp_path / "out"
+        path = write(module, law)
+    out = module.out()
     rc, stdout, stderr = run_cli(path, "--out", out)
     assert rc == 2 and stdout == ""
     assert stderr.count("\n") == 1 and "Traceback" not in stderr, stderr
@@ -282,9 +309,9 @@ def test_a_bad_law_is_one_line_naming_the_key(tmp_path, module, case):
     assert not out.exists()
 
 
-def test_load_builds_once_and_run_reuses_it(tmp_path, module):
-    name, imported = module
-    path = write(tmp_path, f'factory = "{name}:make"', '\n[sweep]\n"run.t1" = [1.0, 2.0, 3.0]\n')
+def test_load_builds_once_and_run_reuses_it(module):
+    name, imported = module.name, module.imported
+    path = write(module, f'factory = "{name}:make"', '\n[sweep]\n"run.t1" = [1.0, 2.0, 3.0]\n')
     exp = config.load(path)
     user = imported()
     assert len(user.CALLS) == 1  # three runs, one law built (and one game)
@@ -310,11 +337,14 @@ def test_load_builds_once_and_run_reuses_it(tmp_path, module):
 def test_a_dask_worker_finds_the_users_module(tmp_path, module, monkeypatch):
     # what a worker does with a chunk, in this process: rebuild the runs from their resolved
     # configuration, with the module neither imported nor on sys.path, from another directory
-    name, imported = module
-    path = write(tmp_path, f'factory = "{name}:make"', '\n[sweep]\n"law.gains.a" = [10.0, 20.0]\n')
+    # (this reloads the shared module: the tests after this one get a new law class and
+    # compile their runs again, so it is the file's last test that runs the law)
+    name, imported = module.name, module.imported
+    path = write(module, f'factory = "{name}:make"', '\n[sweep]\n"law.gains.a" = [10.0, 20.0]\n')
     exp = config.load(path)
     plan = config.plan_for(exp)
-    sys.modules.pop(imported().__name__)  # (a fresh worker has not loaded it)
+    before = imported()
+    sys.modules.pop(before.__name__)  # (a fresh worker has not loaded it)
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
     monkeypatch.chdir(elsewhere)
@@ -323,8 +353,9 @@ def test_a_dask_worker_finds_the_users_module(tmp_path, module, monkeypatch):
 
     where = (str(plan.base_dir), plan.trust, "token")
     rows = runner._run_on_worker(exp.to_dict(), items, where, plan.batched)
-    user = imported()
+    assert imported() is not before  # the worker loaded the module again, from its file
     for (index, _, x, _, status, sent), a in zip(rows, [10.0, 20.0], strict=True):
         assert sent is None  # (a continuous-time run broadcasts nothing)
         assert status == "ok" and rows[index][0] == index
-        np.testing.assert_allclose(x, simulate(user.make(a=a)).x, rtol=0, atol=1e-9)
+        # the reference runs the module as loaded before (its program is compiled already)
+        np.testing.assert_allclose(x, simulate(before.make(a=a)).x, rtol=0, atol=1e-9)
