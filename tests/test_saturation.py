@@ -12,6 +12,10 @@ import nashseek as ns
 from nashseek.errors import InputError
 
 PAPER = _cases.game("paper")
+#: Every run of this file records 601 times: the saturated runs of the observer law (clip,
+#: tanh) then share the programs of test_applied_input_never_exceeds_the_bound (the bound, t1
+#: and the times' values are numbers, not structure).
+N_POINTS = 601
 
 
 @pytest.mark.parametrize("kind", ["clip", "tanh"])
@@ -19,7 +23,7 @@ PAPER = _cases.game("paper")
 def test_applied_input_never_exceeds_the_bound(kind, law):
     graph = _cases.graph("ring", 5) if law == "distributed_filter" else None
     res = ns.simulate(
-        PAPER, _cases.make_law(law), ref.PAPER_X0, 60.0, graph=graph, n_points=601,
+        PAPER, _cases.make_law(law), ref.PAPER_X0, 60.0, graph=graph, n_points=N_POINTS,
         actuator=ns.saturation(0.8, kind=kind),
     )  # fmt: skip
     assert np.max(np.abs(res.u_applied)) <= 0.8 + 1e-12
@@ -34,12 +38,12 @@ def test_applied_input_never_exceeds_the_bound(kind, law):
 
 def test_observer_error_is_input_free_under_tanh_saturation():
     res = ns.simulate(
-        PAPER, _cases.make_law("observer"), ref.PAPER_X0, 3.0, n_points=301,
+        PAPER, _cases.make_law("observer"), ref.PAPER_X0, 3.0, n_points=N_POINTS,
         actuator=ns.saturation(0.5, kind="tanh"),
     )  # fmt: skip
     k2, k3 = _cases.GAINS["observer"]["k2"], _cases.GAINS["observer"]["k3"]
     e0 = np.stack([-ref.PAPER_X0, np.zeros(10)])
-    for k in (100, 300):
+    for k in (200, 600):  # t = 1 and t = 3
         want = scipy.linalg.expm(np.array([[-k2, 1.0], [-k3, 0.0]]) * res.t[k]) @ e0
         got = np.stack([res.xbar[k] - res.x[k], res.vbar[k] - res.v[k]])
         np.testing.assert_allclose(got, want, atol=1e-8)
@@ -62,7 +66,17 @@ def _kinked_reference(loop, x0, ts, bound):
     y, unravel = ravel_pytree(loop.initial_state(x0))
     y = np.asarray(y)
     field = jax.jit(lambda t, y: ravel_pytree(loop(t, unravel(y)))[0])
-    control = jax.jit(lambda t, y: loop.control(t, unravel(y)))
+    jitted_control = jax.jit(lambda t, y: loop.control(t, unravel(y)))
+    last = {}
+
+    def control(t, y):
+        # scipy asks each of the 2 n events at the same (t, y): compute u there once
+        key = (t, y.tobytes())
+        if key not in last:
+            last.clear()
+            last[key] = np.asarray(jitted_control(t, y))
+        return last[key]
+
     n = len(x0)
     events = []
     for i in range(n):
@@ -89,7 +103,7 @@ def test_a_clipped_run_meets_the_requested_tolerance():
     # the solver lands its steps on the clip's kinks and runs at a tighter tolerance there:
     # at the default rtol = 1e-8 the error was 1e-5 (measured against this reference)
     loop = ns.closed_loop(PAPER, _cases.make_law("observer"), actuator=ns.saturation(2.0))
-    ts = np.linspace(0.0, 12.0, 121)
+    ts = np.linspace(0.0, 12.0, N_POINTS)
     want = _kinked_reference(loop, ref.PAPER_X0, ts, 2.0)
     res = ns.simulate(PAPER, _cases.make_law("observer"), ref.PAPER_X0, 12.0, ts=ts,
                       actuator=ns.saturation(2.0))  # fmt: skip
