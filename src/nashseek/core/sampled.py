@@ -114,7 +114,7 @@ def _run(loop, state0, ts, t0, t1, period, n_periods, bound, save):
     # for the loop's own record of each period (the broadcasts of a network part)
     k = jnp.clip(jnp.floor((ts - t0) / period + 1e-9).astype(jnp.int64), 0, n_periods)
     tau = ts - (t0 + k * period)
-    never = jnp.int64(n_periods + 1)
+    never = jnp.asarray(n_periods, dtype=jnp.int64) + 1
     record0 = loop.record(state0)
     book0 = (
         None
@@ -212,6 +212,9 @@ def solve_sampled(
             f"more than max_steps = {max_periods}: lengthen the period or raise max_steps"
         )
     state0 = state0._replace(hold={})
+    # the number of periods is a leaf (one program for every period and horizon), unless
+    # the loop keeps a record of each period, whose book it shapes
+    books = eqx.filter_eval_shape(loop.record, state0) is not None
     return _run(
         loop,
         state0,
@@ -219,7 +222,7 @@ def solve_sampled(
         np.float64(t0),
         np.float64(t1),
         np.float64(sample_period),
-        n_periods,
+        n_periods if books else np.int64(n_periods),
         np.float64(divergence_bound),
         check_choice("save", save, ("all", "signals")),
     )

@@ -5,7 +5,7 @@ implementation of the same equations integrated by ``scipy.integrate.solve_ivp``
 (RK45) at the same tolerances, in the same run:
 
 - **paper**: one run of each of the paper's four laws on its example
-  (``t1 = 30``, 301 saved times; quick: ``t1 = 10``, 101), after compilation; plus,
+  (``t1 = 30``, 301 saved times; quick: ``t1 = 3``, 31), after compilation; plus,
   in full mode, the end-to-end wall time of ``nashseek reproduce``.
 - **batch**: many runs of the observer law on the paper's example from seeded
   random initial conditions in ``[-2, 2]^10``, as one :func:`~nashseek.simulate_batch`,
@@ -14,6 +14,10 @@ implementation of the same equations integrated by ``scipy.integrate.solve_ivp``
   markets of ``N`` scalar players on a seeded random 6-regular graph, from the
   zero state to ``t1 = 100``, with ``k1 = 1``, ``k2 = 6`` and a consensus gain
   ``4N``. Each size runs in its own process, so that its peak memory is its own.
+
+``quick=True`` (``nashseek bench --quick``) is a smoke run of the same report: the paper
+runs to ``t1 = 3``, a batch of 50 (the baseline timed on 2), the sizes 10 and 30 in this
+process without their baseline.
 
 Compute (:func:`run`) is separate from writing files (:func:`save`).
 """
@@ -61,7 +65,9 @@ SCALE_RTOL, SCALE_ATOL = 1e-4, 1e-6
 SCALE_SIZES = (10, 30, 100, 300, 1000)
 QUICK_SIZES = (10, 30)
 #: the horizon of the paper benchmark in quick mode (the full run's is 30)
-QUICK_PAPER_T1 = 10.0
+QUICK_PAPER_T1 = 3.0
+#: quick mode's batch: runs, and how many of them the scipy loop times
+QUICK_BATCH = (50, 2)
 #: the largest scale size whose stability the analysis checks (dense eigenvalues)
 MAX_ANALYSIS_SIZE = 30
 #: explicit solver steps allowed in a scale run
@@ -168,8 +174,7 @@ def bench_paper(*, quick: bool, say: Callable[[str], None]) -> dict[str, Any]:
 def bench_batch(*, quick: bool, say: Callable[[str], None]) -> dict[str, Any]:
     game = connectivity_game_quadratic()
     law = LAWS["observer"].default()
-    size = 100 if quick else 1000
-    subset = 5 if quick else 20
+    size, subset = QUICK_BATCH if quick else (1000, 20)
     x0s = np.random.default_rng(0).uniform(-2.0, 2.0, (size, game.n))
     t1, ts = 30.0, np.linspace(0.0, 30.0, 301)
     chunk = min(size, 1000)
@@ -345,9 +350,9 @@ def bench_scale(*, quick: bool, say: Callable[[str], None], sizes=None) -> dict[
                 state_bytes = (N * N + 3 * N) * 8
                 bytes_moved = state_bytes * 7 * steps  # ~7 reads per step
                 row["nashseek"]["bandwidth_bound_s"] = bytes_moved / bandwidth
-        if quick and N <= 10:  # in this process: it times only solve_ivp, not the imports
-            row["baseline"] = _in_process(_baseline_child, N, t1)
-        elif not quick and N <= 100:
+        if quick:  # (the paper and batch benchmarks time the baseline in quick mode)
+            row["baseline"] = {"skipped": "not timed in quick mode"}
+        elif N <= 100:
             row["baseline"] = _in_child(_baseline_child, N, t1, base_cap)
         else:
             row["baseline"] = {"skipped": "not attempted at this size"}
