@@ -1,8 +1,10 @@
 """Sweeps on a Dask cluster (``nashseek run SWEEP.toml --scheduler local|ADDRESS``).
 
-One cluster of two worker processes serves the failure tests (passed by its
-address); one test starts its own with ``scheduler="local"``. About 45 s in all,
-most of it the workers importing JAX and compiling.
+One cluster of two workers in this process (threads, ``processes=False``) serves the
+failure tests, passed by its address as a user passes a remote scheduler's: what they
+test (chunks, retries, the failed chunk named, the rest kept, the command line's exit
+status) does not depend on where the workers run. One slow test starts the real thing,
+``scheduler="local"``, whose workers are processes that import JAX and compile.
 """
 
 from __future__ import annotations
@@ -89,8 +91,9 @@ def _fresh_compiler_caches():
 
 @pytest.fixture(scope="module")
 def address():
+    """The address of a cluster of two single-threaded workers in this process."""
     with distributed.LocalCluster(
-        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+        n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None
     ) as local:
         yield local.scheduler_address
 
@@ -102,7 +105,7 @@ def run_cli(*argv: str) -> tuple[int, str, str]:
     return rc, out.getvalue(), err.getvalue()
 
 
-@pytest.mark.slow
+@pytest.mark.slow  # worker processes: each imports JAX and compiles its batch
 def test_local_cluster_equals_the_in_process_sweep(tmp_path):
     _, exp = experiment(tmp_path, BATCHED, "batched")
     assert exp.batched
@@ -118,7 +121,6 @@ def test_local_cluster_equals_the_in_process_sweep(tmp_path):
     assert there.mode == here.mode == "batch"
 
 
-@pytest.mark.slow
 def test_a_failed_chunk_is_retried_reported_and_the_rest_kept(tmp_path, address, monkeypatch):
     # by address, one run per chunk (a sweep of the horizon does not batch); run 1 always fails
     path, exp = experiment(tmp_path, SEQUENTIAL, "faulty")
