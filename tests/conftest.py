@@ -40,6 +40,25 @@ import _cases  # noqa: E402
 import _reference as ref  # noqa: E402
 import nashseek as ns  # noqa: E402, F401  (enables float64 before any test runs)
 
+
+def pytest_addoption(parser):
+    parser.addoption(
+        "--compile-report",
+        action="store_true",
+        default=False,
+        help="print, per test file, the JAX programs compiled and the seconds spent tracing "
+        "and compiling them (tests/_compile_report.py)",
+    )
+
+
+def pytest_configure(config):
+    if config.getoption("--compile-report"):
+        import _compile_report
+
+        _compile_report.install()
+        config.pluginmanager.register(_compile_report, "compile-report")
+
+
 settings.register_profile(
     "nashseek",
     max_examples=15,

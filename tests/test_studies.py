@@ -65,6 +65,7 @@ def test_the_law_order_is_derived_from_the_registry(monkeypatch):
     assert order == paper[:3] + ("zz_new",) + paper[3:] + ("aa_new_distributed",)
 
 
+@pytest.mark.slow
 def test_velocity_noise_study(tmp_path, capsys):
     data, printed = _run("velocity-noise", tmp_path, capsys)
     assert set(data["rms_error"]) == {"velocity_feedback", "observer", "filter"}

@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 import math
 
+import pytest
+
 from nashseek import cli
 from nashseek.errors import SimulationDivergedError
 from nashseek.experiments import communication_study, studies
@@ -12,6 +14,7 @@ from nashseek.experiments import communication_study, studies
 PARTS = ("messages_vs_accuracy", "delay", "loss", "quantum")
 
 
+@pytest.mark.slow
 def test_the_quick_communication_study_writes_its_files(tmp_path, capsys):
     out = tmp_path / "communication"
     assert cli.main(["study", "communication", "--quick", "--out", str(out), "--dpi", "40"]) == 0

@@ -263,20 +263,28 @@ def _first_below(t: np.ndarray, d: np.ndarray, level: float) -> float:
     return float(t[above[-1] + 1])
 
 
+#: The input bound of the quick saturation study's unbounded runs: far above any input the
+#: laws command on the paper's example (at most about 10 there).
+QUICK_NEVER_REACHED = 1e12
+
+
 def saturation_study(*, quick: bool = False, progress: Progress = _quiet) -> StudyReport:
     """Time to reach ``‖x - x*‖ < 1e-3`` against the input bound ``ū`` (clip)."""
     game, x_star, x0, graph = _example()
     bounds = np.array([2.0, 5.0]) if quick else np.geomspace(0.05, 5.0, 9)
     t1 = 20.0 if quick else 200.0
-    ts = np.linspace(0.0, t1, 4001)
+    ts = np.linspace(0.0, t1, 801 if quick else 4001)
     level = 1e-3
     reach = {k: np.full(bounds.size, np.inf) for k in FIVE_LAWS}
     outcome: dict[str, list[str]] = {k: [] for k in FIVE_LAWS}
     free = {}
+    # quick: the unbounded law runs as the clipped one with a bound it never reaches (the
+    # same equations; one compiled program per law instead of two)
+    unbounded = saturation(QUICK_NEVER_REACHED) if quick else None
     for law_name in FIVE_LAWS:
         law = _law(law_name)
         g = graph if law.requires_graph else None
-        res = simulate(game, law, x0, t1, graph=g, ts=ts, save="signals")
+        res = simulate(game, law, x0, t1, graph=g, ts=ts, save="signals", actuator=unbounded)
         free[law_name] = _first_below(ts, res.distance_to(x_star), level)
         for k, bound in enumerate(bounds):
             try:
