@@ -25,7 +25,7 @@ from . import __version__
 from ._validation import check_int, check_output_dir, check_real
 from .domain.graph import Graph
 from .errors import InputError, NashseekError
-from .experiments import _interrupt, analyze, bench, config, paper, studies
+from .experiments import _cache, _interrupt, analyze, bench, config, paper, studies
 from .experiments._files import check_out_dir
 from .experiments.config import plan as config_plan
 from .experiments.report import MAX_DPI, MIN_DPI
@@ -522,6 +522,11 @@ def build_parser() -> argparse.ArgumentParser:
         description="Velocity-free Nash equilibrium seeking for second-order players.",
     )
     parser.add_argument("--version", action="version", version=f"nashseek {__version__}")
+    parser.add_argument(
+        "--no-cache", action="store_true",
+        help="compile every program anew, and keep none (by default compiled programs are "
+        f"kept in the user's cache directory, or in ${_cache.CACHE_ENV})",
+    )  # fmt: skip
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     for add in (_add_reproduce, _add_analyze, _add_bench, _add_study, _add_games, _add_run):
@@ -569,6 +574,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     _check_launch(args)
+    if not args.no_cache:
+        _cache.enable()
     try:
         with _interrupt.handling():
             return args.func(args)
