@@ -17,9 +17,20 @@ import nashseek as ns
 TOL = 1e-12
 
 
-def jitted(game):
-    """(P, H, player_gradients) compiled once: eager autodiff is slow op by op."""
-    return (jax.jit(game.pseudo_gradient), jax.jit(game.jacobian), jax.jit(game.player_gradients))
+def evaluated(game, points, Z):
+    """P and H at each of ``points`` and the player gradients at ``Z``, as NumPy arrays,
+    from one compiled program per game (eager autodiff compiles op by op, and a program
+    for each of the three would compile three times)."""
+
+    @jax.jit
+    def run(X, Z):
+        return (
+            jax.vmap(game.pseudo_gradient)(X),
+            jax.vmap(game.jacobian)(X),
+            (game.player_gradients(Z)),
+        )
+
+    return tuple(np.asarray(a) for a in run(jnp.asarray(np.stack(points)), jnp.asarray(Z)))
 
 
 def random_points(rng, n, count=5, scale=2.0):
@@ -51,11 +62,13 @@ def test_paper_costs_match_the_tex(paper_game, rng):
 
 
 def test_paper_pseudo_gradient_and_jacobian_by_hand(paper_game, rng):
-    P, H, _ = jitted(paper_game)
-    for x in random_points(rng, 10):
-        np.testing.assert_allclose(P(x), ref.paper_P(x), atol=TOL)
-        np.testing.assert_allclose(H(x), ref.paper_H(), atol=TOL)
+    points = random_points(rng, 10)
+    Ps, Hs, _ = evaluated(paper_game, points, np.zeros((5, 10)))
+    for x, P, H in zip(points, Ps, Hs, strict=True):
+        np.testing.assert_allclose(P, ref.paper_P(x), atol=TOL)
+        np.testing.assert_allclose(H, ref.paper_H(), atol=TOL)
     # the unjitted method gives the same
+    x = points[-1]
     np.testing.assert_allclose(paper_game.pseudo_gradient(x), ref.paper_P(x), atol=TOL)
 
 
@@ -81,12 +94,13 @@ def test_connectivity_game_quadratic_matches_hand_derivation(rng):
 # a non-quadratic game: H depends on x
 # ---------------------------------------------------------------------------
 def test_logcosh_game_gradient_and_jacobian(rng):
-    P, H, PG = jitted(_cases.game("logcosh"))
-    for x in random_points(rng, 10, count=4):
-        np.testing.assert_allclose(P(x), ref.logcosh_P(x), atol=TOL)
-        np.testing.assert_allclose(H(x), ref.logcosh_H(x), atol=TOL)
+    points = random_points(rng, 10, count=4)
     Z = rng.normal(size=(5, 10))
-    np.testing.assert_allclose(PG(Z), ref.logcosh_player_gradients(Z), atol=TOL)
+    Ps, Hs, PG = evaluated(_cases.game("logcosh"), points, Z)
+    for x, P, H in zip(points, Ps, Hs, strict=True):
+        np.testing.assert_allclose(P, ref.logcosh_P(x), atol=TOL)
+        np.testing.assert_allclose(H, ref.logcosh_H(x), atol=TOL)
+    np.testing.assert_allclose(PG, ref.logcosh_player_gradients(Z), atol=TOL)
 
 
 # ---------------------------------------------------------------------------
@@ -159,20 +173,27 @@ def explicit132():
     return ExplicitQuadratic([1, 3, 2], seed=7)
 
 
-def test_explicit_quadratic_pseudo_gradient_and_jacobian(explicit132, rng):
-    g = explicit132.game()
+@pytest.fixture(scope="module")
+def explicit132_game(explicit132):
+    """Its ns.Game, built once for the file (a Game built twice is a new program)."""
+    return explicit132.game()
+
+
+def test_explicit_quadratic_pseudo_gradient_and_jacobian(explicit132, explicit132_game, rng):
+    g = explicit132_game
     assert g.dims == (1, 3, 2) and g.n == 6
     np.testing.assert_array_equal(g.owner, [0, 1, 1, 1, 2, 2])
-    P, H, PG = jitted(g)
-    for x in random_points(rng, 6):
-        np.testing.assert_allclose(P(x), explicit132.P(x), atol=TOL)
-        np.testing.assert_allclose(H(x), explicit132.H(), atol=TOL)
+    points = random_points(rng, 6)
     Z = rng.normal(size=(3, 6))
-    np.testing.assert_allclose(PG(Z), explicit132.player_gradients(Z), atol=TOL)
+    Ps, Hs, PG = evaluated(g, points, Z)
+    for x, P, H in zip(points, Ps, Hs, strict=True):
+        np.testing.assert_allclose(P, explicit132.P(x), atol=TOL)
+        np.testing.assert_allclose(H, explicit132.H(), atol=TOL)
+    np.testing.assert_allclose(PG, explicit132.player_gradients(Z), atol=TOL)
 
 
-def test_explicit_quadratic_equilibrium_is_linear_solve(explicit132):
-    g = explicit132.game()
+def test_explicit_quadratic_equilibrium_is_linear_solve(explicit132, explicit132_game):
+    g = explicit132_game
     c = explicit132.P(np.zeros(6))
     expected = np.linalg.solve(explicit132.H(), -c)
     np.testing.assert_allclose(ns.nash_equilibrium(g), expected, atol=1e-10)
@@ -198,33 +219,38 @@ def paper_indexed_cost():
 def test_from_indexed_cost_matches_list_form_paper(paper_game, rng):
     indexed = ns.Game.from_indexed_cost(paper_indexed_cost(), dims=[2] * 5)
     assert indexed.dims == paper_game.dims
-    P, H, PG = jitted(indexed)
-    for x in random_points(rng, 10, count=3):
-        np.testing.assert_allclose(P(x), ref.paper_P(x), atol=TOL)
-        np.testing.assert_allclose(H(x), ref.paper_H(), atol=TOL)
-        for i in range(5):
-            assert float(indexed.costs[i](jnp.asarray(x))) == pytest.approx(
-                float(paper_game.costs[i](jnp.asarray(x))), rel=1e-13
-            )
+    points = random_points(rng, 10, count=3)
     Z = rng.normal(size=(5, 10))
-    np.testing.assert_allclose(PG(Z), ref.paper_player_gradients(Z), atol=TOL)
+    Ps, Hs, PG = evaluated(indexed, points, Z)
+
+    @jax.jit
+    def costs(X):  # every player's cost at every point, both games, in one program
+        return [jnp.stack([jax.vmap(f)(X) for f in g.costs]) for g in (indexed, paper_game)]
+
+    by_index, listed = (np.asarray(c) for c in costs(jnp.asarray(np.stack(points))))
+    for k, (x, P, H) in enumerate(zip(points, Ps, Hs, strict=True)):
+        np.testing.assert_allclose(P, ref.paper_P(x), atol=TOL)
+        np.testing.assert_allclose(H, ref.paper_H(), atol=TOL)
+        for i in range(5):
+            assert by_index[i, k] == pytest.approx(listed[i, k], rel=1e-13)
+    np.testing.assert_allclose(PG, ref.paper_player_gradients(Z), atol=TOL)
 
 
-def test_from_indexed_cost_unequal_dims(explicit132, rng):
+def test_from_indexed_cost_unequal_dims(explicit132, explicit132_game, rng):
     fs = [explicit132.cost(i) for i in range(3)]
 
     def cost(i, x):
         return jnp.stack([f(x) for f in fs])[i]
 
     indexed = ns.Game.from_indexed_cost(cost, dims=[1, 3, 2])
-    P_i, H_i, PG_i = jitted(indexed)
-    P_l, _, PG_l = jitted(explicit132.game())
     Z = rng.normal(size=(3, 6))
-    np.testing.assert_allclose(PG_i(Z), PG_l(Z), atol=TOL)
-    np.testing.assert_allclose(PG_i(Z), explicit132.player_gradients(Z), atol=TOL)
     x = rng.normal(size=6)
-    np.testing.assert_allclose(P_i(x), P_l(x), atol=TOL)
-    np.testing.assert_allclose(H_i(x), explicit132.H(), atol=TOL)
+    (P_i,), (H_i,), PG_i = evaluated(indexed, [x], Z)
+    (P_l,), _, PG_l = evaluated(explicit132_game, [x], Z)
+    np.testing.assert_allclose(PG_i, PG_l, atol=TOL)
+    np.testing.assert_allclose(PG_i, explicit132.player_gradients(Z), atol=TOL)
+    np.testing.assert_allclose(P_i, P_l, atol=TOL)
+    np.testing.assert_allclose(H_i, explicit132.H(), atol=TOL)
 
 
 def test_gradients_are_jittable(paper_game, rng):
