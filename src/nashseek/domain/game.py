@@ -91,6 +91,13 @@ def check_costs(costs: Any, *, hint: str = "") -> tuple[Callable[..., Any], ...]
     return costs
 
 
+@eqx.filter_jit
+def _pseudo_gradients(game: AbstractGame, points: jax.Array) -> jax.Array:
+    """``P`` at each row of ``points``, as one compiled call (evaluated op by op, the
+    vmapped gradients compile dozens of small programs the first time)."""
+    return jax.vmap(game.pseudo_gradient)(points)
+
+
 class AbstractGame(eqx.Module):
     """What every game offers: the layout of the action vector and gradients.
 
@@ -363,7 +370,7 @@ class Game(AbstractGame):
             [[1.0], [3.0], [0.3]]
         )
         try:
-            P = np.asarray(jax.vmap(self.pseudo_gradient)(jnp.asarray(points)))
+            P = np.asarray(_pseudo_gradients(self, jnp.asarray(points)))
         except Exception as err:  # user code: report what failed and where
             raise InputError(
                 f"the costs' gradients could not be evaluated (dims {self.dims}): "
