@@ -22,7 +22,7 @@ __all__ = ["Save", "progress_meter", "AUTO_SAVE_LIMIT"]
 AUTO_SAVE_LIMIT = 10**6
 
 #: The short names of :class:`Save`, accepted wherever a ``save`` is.
-SAVE_NAMES = ("auto", "all", "signals", "trajectories", "final")
+SAVE_NAMES = ("auto", "all", "signals", "trajectories", "plant", "final")
 
 
 @dataclass(frozen=True)
@@ -40,16 +40,24 @@ class Save:
         Whether to keep the trajectories (``x``, ``v``, the inputs and signals) at every
         saved time; False keeps the final state only (``final_x``, ``final_v``), for
         batches too large to hold.
+    signals
+        Whether to keep the signals with the trajectories: the inputs ``u`` and
+        ``u_applied``, the velocity estimate ``w_hat`` and the parts' own signals (the
+        filter output ``y``, the consensus error). False keeps ``x`` and ``v`` alone (and
+        no estimator states): the saved outputs are then not computed at all, which makes
+        the compiled solve smaller and faster to build (what ``nashseek reproduce`` needs).
 
     Notes
     -----
     Every ``save=`` also takes a short name: ``"auto"`` (``Save()``), ``"all"``
-    (``Save(states=True)``), ``"signals"`` and ``"trajectories"`` (``Save(states=False)``)
-    and ``"final"`` (``Save(states=False, trajectories=False)``).
+    (``Save(states=True)``), ``"signals"`` and ``"trajectories"`` (``Save(states=False)``),
+    ``"plant"`` (``Save(states=False, signals=False)``: ``x`` and ``v`` only) and
+    ``"final"`` (``Save(states=False, trajectories=False)``).
     """
 
     states: bool | None = None
     trajectories: bool = True
+    signals: bool = True
 
     def __post_init__(self) -> None:
         if self.states is not None and not isinstance(self.states, bool | np.bool_):
@@ -57,6 +65,13 @@ class Save:
         if not isinstance(self.trajectories, bool | np.bool_):
             raise InputError(
                 f"Save(trajectories=...) must be True or False, got {self.trajectories!r}"
+            )
+        if not isinstance(self.signals, bool | np.bool_):
+            raise InputError(f"Save(signals=...) must be True or False, got {self.signals!r}")
+        if not self.signals and self.states:
+            raise InputError(
+                "Save(signals=False) keeps x and v alone: the estimator states are not kept "
+                "either, so give states=False (or leave it out)"
             )
 
     @classmethod
@@ -72,6 +87,7 @@ class Save:
                 "all": cls(states=True),
                 "signals": cls(states=False),
                 "trajectories": cls(states=False),
+                "plant": cls(states=False, signals=False),
                 "final": cls(states=False, trajectories=False),
             }[value]
         raise InputError(
@@ -84,19 +100,20 @@ class Save:
         they take at most :data:`AUTO_SAVE_LIMIT` numbers."""
         if self.states is not None:
             return self
-        return Save(states=estimate_numbers <= AUTO_SAVE_LIMIT, trajectories=self.trajectories)
+        keep = self.signals and estimate_numbers <= AUTO_SAVE_LIMIT
+        return Save(states=keep, trajectories=self.trajectories, signals=self.signals)
 
     @property
     def core(self) -> str:
-        """What :func:`~nashseek.solve` saves (``"all"`` or ``"signals"``)."""
-        return "all" if self.states else "signals"
+        """What :func:`~nashseek.solve` saves (``"all"``, ``"signals"`` or ``"plant"``)."""
+        return "all" if self.states else ("signals" if self.signals else "plant")
 
     @property
     def name(self) -> str:
         """The short name of a resolved save (what ``result.stats["save"]`` records)."""
         if not self.trajectories:
             return "final"
-        return "all" if self.states else "signals"
+        return self.core
 
 
 def progress_meter(progress: Any, *, name: str = "progress") -> diffrax.AbstractProgressMeter:

@@ -140,13 +140,11 @@ def _run(loop, state0, ts, t0, t1, period, n_periods, bound, save):
         carry = advance(carry, kj)
         s, t_k = carry[1], t0 + kj * period
         moved = loop.sampled_step(t_k, s, tj)
-        held = loop.signals(t_k, s)  # u, u_applied, w_hat: what the period holds
-        now = loop.signals(t_k + tj, moved._replace(hold={}))  # y, consensus error at t
-        out = {
-            "x": moved.x,
-            "v": moved.v,
-            "signals": {**now, **{key: held[key] for key in HELD_SIGNALS}},
-        }
+        out = {"x": moved.x, "v": moved.v, "signals": {}}
+        if save != "plant":
+            held = loop.signals(t_k, s)  # u, u_applied, w_hat: what the period holds
+            now = loop.signals(t_k + tj, moved._replace(hold={}))  # y, consensus error at t
+            out["signals"] = {**now, **{key: held[key] for key in HELD_SIGNALS}}
         if save == "all":
             out["states"] = {**moved.gradient, **moved.velocity}
         return carry, out
@@ -224,5 +222,5 @@ def solve_sampled(
         np.float64(sample_period),
         n_periods if books else np.int64(n_periods),
         np.float64(divergence_bound),
-        check_choice("save", save, ("all", "signals")),
+        check_choice("save", save, ("all", "signals", "plant")),
     )

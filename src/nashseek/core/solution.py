@@ -52,9 +52,10 @@ class Solution(eqx.Module):
         The law's estimator states by name (``xbar``, ``vbar``, ``xhat``, ``z``
         of shape ``(T, N, n)``) and its parts' recorded signals (``y``,
         ``consensus_error``): every name a part declares.
-    u, u_applied : (T, n)
-        The commanded input and the input the plant received.
-    w_hat : (T, n)
+    u, u_applied : (T, n), or None
+        The commanded input and the input the plant received (None where the signals
+        were not saved, ``save="plant"``).
+    w_hat : (T, n), or None
         The velocity estimate the law fed back.
     result : int array
         An :class:`Outcome` code. Saved values after a failure are not finite.
@@ -79,9 +80,9 @@ class Solution(eqx.Module):
     x: Float[Array, "T n"]
     v: Float[Array, "T n"]
     estimates: dict[str, Float[Array, "T ..."]]
-    u: Float[Array, "T n"]
-    u_applied: Float[Array, "T n"]
-    w_hat: Float[Array, "T n"]
+    u: Float[Array, "T n"] | None
+    u_applied: Float[Array, "T n"] | None
+    w_hat: Float[Array, "T n"] | None
     result: Int[Array, ""]
     t_final: Float[Array, ""]
     final_state: State
@@ -140,9 +141,9 @@ def assemble(
         x=saved["x"],
         v=saved["v"],
         estimates=estimates,
-        u=signals["u"],
-        u_applied=signals["u_applied"],
-        w_hat=signals["w_hat"],
+        u=signals.get("u"),
+        u_applied=signals.get("u_applied"),
+        w_hat=signals.get("w_hat"),
         result=code,
         t_final=t_final,
         final_state=final_state,
@@ -155,10 +156,11 @@ def assemble(
 
 
 def record(loop: Any, t: Any, state: State, save: str) -> dict[str, Any]:
-    """What is kept at a saved time: the plant, the signals and (``save="all"``) the
-    estimator states; never more than asked, so large networks need not hold their
-    estimate matrices."""
-    out = {"x": state.x, "v": state.v, "signals": loop.signals(t, state)}
+    """What is kept at a saved time: the plant, the signals (not with ``save="plant"``)
+    and (``save="all"``) the estimator states; never more than asked, so large networks
+    need not hold their estimate matrices."""
+    signals = {} if save == "plant" else loop.signals(t, state)
+    out = {"x": state.x, "v": state.v, "signals": signals}
     if save == "all":
         out["states"] = {**state.gradient, **state.velocity}
     return out

@@ -158,8 +158,10 @@ def solve(
         ``"all"`` (or ``ns.Save(states=True)``) records the estimator states at
         ``ts``; ``"signals"`` (``ns.Save(states=False)``) only ``x``, ``v`` and the
         signals (``u``, ``y``, the consensus error ...), which is what a large network
-        can afford. (The core saves at every time of ``ts``: to keep only the final
-        state, pass ``ts=[t1]``.)
+        can afford; ``"plant"`` (``ns.Save(states=False, signals=False)``) ``x`` and
+        ``v`` alone (``u``, ``u_applied`` and ``w_hat`` of the solution are None). (The
+        core saves at every time of ``ts``: to keep only the final state, pass
+        ``ts=[t1]``.)
     key
         A ``jax.random`` key for the Brownian path of a noisy measurement
         (``loop.brownian_dim() > 0``); required then, ignored otherwise. The
@@ -211,14 +213,16 @@ def solve(
 
 
 def _core_save(save: Any) -> str:
-    """``"all"`` or ``"signals"`` from a :class:`~nashseek.Save` or a short name."""
-    if isinstance(save, str) and save in ("all", "signals"):
+    """``"all"``, ``"signals"`` or ``"plant"`` from a :class:`~nashseek.Save` or a short
+    name."""
+    if isinstance(save, str) and save in ("all", "signals", "plant"):
         return save
     resolved = Save.of(save)
     if resolved.states is None or not resolved.trajectories:
         raise InputError(
             "save: the core saves at every time of ts, with the estimator states or without "
-            f"them: give 'all', 'signals' or ns.Save(states=True or False), got {save!r}"
+            "them: give 'all', 'signals', 'plant' or ns.Save(states=True or False), got "
+            f"{save!r}"
         )
     return resolved.core
 

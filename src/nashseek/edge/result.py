@@ -322,6 +322,7 @@ class SimulationResult:
         data: dict[str, tuple[tuple[str, ...], Any]] = {
             name: (("t", "coordinate"), getattr(self, name))
             for name in ("x", "v", "u", "u_applied", "w_hat")
+            if getattr(self, name) is not None  # (save="plant" keeps x and v alone)
         }
         for name, arr in self.estimates.items():
             dims = {1: ("t",), 2: ("t", "coordinate")}.get(arr.ndim, ("t", "player", "coordinate"))

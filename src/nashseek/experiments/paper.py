@@ -199,6 +199,7 @@ def run(
     t1: float = DEFAULT_T1,
     dt: float = DEFAULT_DT,
     on_result: Callable[[str, SimulationResult], None] | None = None,
+    save: Any = "plant",
     **simulate_options: Any,
 ) -> PaperExample:
     """Simulate the paper's example with all four laws.
@@ -213,6 +214,11 @@ def run(
         Horizon and recording step.
     on_result
         Called as ``on_result(name, result)`` after each law (e.g. to report progress).
+    save
+        What each run keeps (:class:`~nashseek.Save`): by default ``"plant"``, ``x`` and
+        ``v`` alone, which is all that the figures, the CSV files and the summary show
+        (and a smaller program to compile); ``"all"`` keeps the inputs, the estimator
+        states and the parts' signals too.
     simulate_options
         Passed on to :func:`nashseek.simulate` (``solver``, ``rtol``, ...).
     """
@@ -228,7 +234,7 @@ def run(
     x0 = np.asarray(PAPER_X0, dtype=float)
     results = {}
     for name, law in laws.items():
-        res = simulate(game, law, x0, t1, graph=graph, ts=ts, **simulate_options)
+        res = simulate(game, law, x0, t1, graph=graph, ts=ts, save=save, **simulate_options)
         results[name] = res
         if on_result is not None:
             on_result(name, res)
