@@ -213,13 +213,17 @@ def test_from_indexed_cost_builds_an_indexed_game(rng):
     assert indexed.indexed_cost is cost and listed.indexed_cost is None
     assert type(ns.IndexedGame(cost, [1, 1, 1])) is ns.IndexedGame
     Z = jnp.asarray(rng.normal(size=(3, 3)))
-    np.testing.assert_allclose(
-        indexed.player_gradients(Z), listed.player_gradients(Z), rtol=0, atol=1e-15
-    )
-    np.testing.assert_allclose(
-        indexed.own_gradients([2, 0], Z[:2]), listed.own_gradients([2, 0], Z[:2]), atol=1e-15
-    )
-    assert float(indexed.cost(1, Z[0])) == float(listed.cost(1, Z[0]))
+
+    # each game's methods compiled as one program (eagerly, autodiff of the indexed cost
+    # dispatches, and compiles, each of its many small operations apart)
+    @jax.jit
+    def evaluate(game, Z):
+        return game.player_gradients(Z), game.own_gradients([2, 0], Z[:2]), game.cost(1, Z[0])
+
+    (pg_i, own_i, cost_i), (pg_l, own_l, cost_l) = evaluate(indexed, Z), evaluate(listed, Z)
+    np.testing.assert_allclose(pg_i, pg_l, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(own_i, own_l, atol=1e-15)
+    assert float(cost_i) == float(cost_l)
     with pytest.raises(InputError, match="cost must be callable"):
         ns.IndexedGame(3, [1])
 
@@ -352,13 +356,30 @@ def test_an_old_linear_and_sampled_gradient_part_is_adopted_with_a_warning():
         pass
 
     assert isinstance(Derived(ConsensusEstimate(1.0)), AbstractLinearGradientInformation)
-    # it runs as before: IMEX, and sampled-data control, equal to the built-in part's
+
+
+@pytest.mark.slow  # four compiled runs, two of them IMEX; the fast test above checks the
+# adoption that routes the part to the IMEX split and to sampled-data control (isinstance)
+def test_the_adopted_old_part_runs_like_the_built_in_one():
+    """The adopted 0.2 consensus runs as before: under the IMEX solver (its linear split)
+    and under sampled-data control (its ``sampled_step``), equal to the built-in part's.
+
+    The IMEX runs use the 3rd-order method (its program compiles in about half the time
+    of the default 5th-order one; both call the part's linear split the same way) at the
+    default tolerances: the two runs take the same steps, so they agree to rounding
+    (1e-14). Runs that took other steps differ far more than the 1e-10 asserted (measured:
+    2e-9 between this method and the 4th-order one, or Tsit5).
+    """
+    with pytest.warns(DeprecationWarning):
+        OldConsensus = _define_old_consensus()
     graph = _cases.graph("ring", 5)
-    old = ns.SeekingLaw(4.0, part, HighPassFilter(40.0), name="old")
+    old = ns.SeekingLaw(4.0, OldConsensus(ConsensusEstimate(200.0, label="k3")),
+                        HighPassFilter(40.0), name="old")  # fmt: skip
     new = _cases.make_law("distributed_filter")
-    kw = dict(graph=graph, n_points=5, rtol=1e-10, atol=1e-12)
-    imex_old = ns.simulate(PAPER, old, ref.PAPER_X0, 1.0, solver="imex", **kw)
-    imex_new = ns.simulate(PAPER, new, ref.PAPER_X0, 1.0, solver="imex", **kw)
+    kw = dict(graph=graph, n_points=5, solver=ns.IMEX(method_order=3))
+    imex_old = ns.simulate(PAPER, old, ref.PAPER_X0, 1.0, **kw)
+    imex_new = ns.simulate(PAPER, new, ref.PAPER_X0, 1.0, **kw)
+    assert imex_old.stats["solver"] == imex_new.stats["solver"] == "IMEX"
     # (the old part computes its explicit rest generically, rhs - J s: rounding apart)
     np.testing.assert_allclose(imex_old.x, imex_new.x, rtol=0, atol=1e-10)
     held_old = ns.simulate(PAPER, old, ref.PAPER_X0, 1.0, graph=graph, sample_period=0.01)
