@@ -129,10 +129,18 @@ def test_cost_that_never_reads_its_own_action():
 
 @pytest.fixture(scope="module")
 def short_example():
-    """The paper's example over a very short horizon (shared: it compiles four laws)."""
+    """The paper's example over a very short horizon, t1 = 0.001 < dt = 0.01: two saved
+    times (shared: it compiles four laws; test_numpy_scalars_are_numbers runs the
+    observer's program again)."""
     return ns.experiments.paper.run(t1=0.001)
 
 
+def test_a_horizon_below_dt_saves_its_two_ends():
+    # (the fast check of the short horizon: the times the example records)
+    np.testing.assert_array_equal(ns.experiments.paper.saved_times(0.001), [0.0, 0.001])
+
+
+@pytest.mark.slow  # the example's four laws compile four programs; see the test above
 def test_short_horizon_is_recorded_as_given(short_example):
     example = short_example
     for run in example.summary()["runs"].values():
@@ -175,8 +183,10 @@ def test_bad_argument_is_named(name, call):
 
 
 def test_numpy_scalars_are_numbers():
-    res = ns.simulate(PAPER, LAW, X0, np.float32(1.0), n_points=np.int64(5), rtol=np.float32(1e-8))
-    assert res.x.shape == (5, 10)
+    # two saved times: the program of the observer's run in short_example (t1 and rtol are
+    # numbers, not structure), so in the full suite this run compiles nothing of its own
+    res = ns.simulate(PAPER, LAW, X0, np.float32(1.0), n_points=np.int64(2), rtol=np.float32(1e-8))
+    assert res.x.shape == (2, 10)
     smap = ns.analysis.stability_map(PAPER, "filter", n=np.int64(3))
     assert smap.abscissa.shape == (3, 3)
 
@@ -192,7 +202,11 @@ def _nan_beyond_one(x):
 NAN_GAME = ns.Game([_nan_beyond_one, lambda x: (x[1] - x[0]) ** 2], dims=[1, 1])
 
 
-@pytest.mark.parametrize("solver", [None, "kvaerno5"])
+@pytest.mark.parametrize(
+    # (the implicit solver's run is slow-marked; the explicit one's diagnosis is the same code)
+    "solver",
+    [None, pytest.param("kvaerno5", marks=pytest.mark.slow)],
+)
 def test_non_finite_gradient_mid_run_is_named(solver):
     law = ns.observer_based(k1=2.0, k2=5.0, k3=6.0)
     with pytest.raises(SimulationError) as info:
@@ -204,10 +218,13 @@ def test_non_finite_gradient_mid_run_is_named(solver):
 
 
 def test_max_steps_hint_depends_on_the_solver():
-    law = _cases.make_law("distributed_filter")
+    # the hint reads the solver only, so a small game serves (two small programs, instead
+    # of the paper's under the distributed filter law); the explicit run is test_errors'
+    game = ns.QuadraticGame(np.eye(2), [1.0, -1.0])
+    law = ns.velocity_feedback(k1=4.0)
     for solver, hint in ((None, "solver='kvaerno5'"), ("kvaerno5", "raise max_steps")):
         with pytest.raises(SimulationError, match="max_steps") as info:
-            ns.simulate(PAPER, law, X0, 10.0, graph=RING, solver=solver, max_steps=5)
+            ns.simulate(game, law, [1.0, 1.0], 10.0, solver=solver, max_steps=3)
         assert hint in str(info.value)
         if solver == "kvaerno5":
             assert "try solver='kvaerno5'" not in str(info.value)
@@ -330,6 +347,8 @@ def test_cli_rejects_bad_flags_in_one_line(argv, flag, no_work, capsys):
     assert "Traceback" not in err
 
 
+@pytest.mark.slow  # the paper example's four runs and figures; test_report checks
+# save_report's all-or-nothing write on a small report in the fast tier
 def test_failed_save_leaves_no_half_written_set(tmp_path, monkeypatch, short_example):
     example = short_example
     report = ns.experiments.report
