@@ -183,9 +183,11 @@ def test_bad_argument_is_named(name, call):
 
 
 def test_numpy_scalars_are_numbers():
-    # two saved times: the program of the observer's run in short_example (t1 and rtol are
-    # numbers, not structure), so in the full suite this run compiles nothing of its own
-    res = ns.simulate(PAPER, LAW, X0, np.float32(1.0), n_points=np.int64(2), rtol=np.float32(1e-8))
+    # two saved times of x and v (save="plant", as paper.run saves): the program of the
+    # observer's run in short_example (t1 and rtol are numbers, not structure), so in the
+    # full suite this run compiles nothing of its own
+    res = ns.simulate(PAPER, LAW, X0, np.float32(1.0), n_points=np.int64(2),
+                      rtol=np.float32(1e-8), save="plant")  # fmt: skip
     assert res.x.shape == (2, 10)
     smap = ns.analysis.stability_map(PAPER, "filter", n=np.int64(3))
     assert smap.abscissa.shape == (3, 3)
