@@ -5,9 +5,15 @@ NumPy, for the distributed observer law (dd2)-(dd3) on scalar players: the obser
 advances by the matrix exponential of its augmented system, the consensus entry by
 entry, the plant exactly. Only the loss draws (the documented ``uniform(fold_in(key, k),
 (E,))``) are taken from JAX, as data.
+
+The runs compared with the reference are :data:`PERIODS` samples long (the number of
+periods and of saved times are shapes of the compiled program: runs of one structure that
+only differ in numbers share theirs), and so are the other runs of :func:`_simulate`.
 """
 
 from __future__ import annotations
+
+import functools
 
 import jax
 import numpy as np
@@ -24,6 +30,7 @@ GAINS = {"k1": 1.0, "k2": 3.0, "k3": 2.0, "k4": 10.0}
 X0 = np.array([1.0, -0.5, 0.8])
 H = 0.01
 EDGES = [(0, 1), (1, 2)]
+PERIODS = 300
 
 
 def _game():
@@ -55,6 +62,20 @@ class Reference:
         self.adj = adj if graph_at is None else graph_at.union
         recv, send = np.nonzero(self.adj)  # the links, receiver-major
         self.recv, self.send = recv, send
+
+    @functools.cached_property
+    def observer_map(self):
+        """One period of the observer of a player under a held drive ``g``: the exponential
+        of the augmented system ``[[F, g], [0, 0]]`` (``F = [[-k2, 1], [-k3, 0]]``) maps
+        ``(x̄, v̄, 1)`` to ``(e^{FH} (x̄, v̄) + Φ g, 1)`` with ``Φ = ∫_0^H e^{Fs} ds``; both
+        blocks from one exponential, ``expm([[F, I], [0, 0]] H)``, which does not depend on
+        the sample (the drive does)."""
+        k2, k3 = GAINS["k2"], GAINS["k3"]
+        aug = np.zeros((4, 4))
+        aug[:2, :2] = [[-k2, 1.0], [-k3, 0.0]]
+        aug[:2, 2:] = np.eye(2)
+        E = scipy.linalg.expm(aug * H)
+        return E[:2, :2], E[:2, 2:]
 
     def q(self, a):
         return a if self.quantum is None else self.quantum * np.round(a / self.quantum)
@@ -110,11 +131,12 @@ class Reference:
                 r = k4 * (adj[i].sum() + adj[i, c])
                 b = k4 * (held + anchor)
                 z_new[i, c] = np.exp(-r * H) * s["z"][i, c] + (1 - np.exp(-r * H)) * b / r
-        # the observer, held input: the exponential of [[F, g], [0, 0]]
+        # the observer, held input: the exponential of [[F, g], [0, 0]] (observer_map)
         xb, vb = s["xb"].copy(), s["vb"].copy()
+        decay, drive = self.observer_map
         for i in range(3):
-            M = np.array([[-k2, 1.0, k2 * x[i]], [-k3, 0.0, k3 * x[i] + u[i]], [0, 0, 0]])
-            out = scipy.linalg.expm(M * H) @ np.array([s["xb"][i], s["vb"][i], 1.0])
+            g = np.array([k2 * x[i], k3 * x[i] + u[i]])
+            out = decay @ np.array([s["xb"][i], s["vb"][i]]) + drive @ g
             xb[i], vb[i] = out[0], out[1]
         s["x"], s["v"] = x + H * s["v"] + 0.5 * H**2 * u, s["v"] + H * u
         s["xb"], s["vb"], s["z"] = xb, vb, z_new
@@ -134,9 +156,13 @@ class Reference:
         return np.array(xs), np.array(fires)
 
 
-def _simulate(periods, **kw):
-    ts = H * np.arange(periods + 1)
-    return ns.simulate(_game(), _law(), X0, ts[-1], graph=_graph(), ts=ts, sample_period=H, **kw)
+def _simulate(law=None, period=H, **kw):
+    """:data:`PERIODS` samples of ``period`` from X0 (the law of GAINS by default), saved at
+    every sample."""
+    ts = period * np.arange(PERIODS + 1)
+    law = _law() if law is None else law
+    return ns.simulate(_game(), law, X0, ts[-1], graph=_graph(), ts=ts, sample_period=period,
+                       **kw)  # fmt: skip
 
 
 @pytest.mark.parametrize(
@@ -150,14 +176,14 @@ def _simulate(periods, **kw):
     ids=["trigger", "trigger+delay", "trigger+loss", "periodic+delay+loss+quantum"],
 )
 def test_triggered_run_equals_the_numpy_reference(options):
-    periods = 300
+    periods = PERIODS
     options = dict(options)
     trig = options.pop("trigger", None)
     ref = Reference(*(trig or (0.0, 0.0, 0.0)), periodic=trig is None, **options).run(periods)
     kw = dict(options)
     if trig is not None:
         kw["trigger"] = ns.EventTrigger(*trig)
-    res = _simulate(periods, **kw)
+    res = _simulate(**kw)
     times = [np.flatnonzero(ref[1][:, i]) * H for i in range(3)]
     for i in range(3):
         np.testing.assert_allclose(res.broadcast_times[i], times[i], rtol=0, atol=1e-12)
@@ -170,24 +196,24 @@ def test_triggered_run_equals_the_numpy_reference(options):
 
 
 def test_perfect_links_equal_the_plain_sampled_run_bit_for_bit():
-    plain = _simulate(200)
+    plain = _simulate()
     for kw in (
         {"delay": 0, "loss": 0.0},
         {"trigger": ns.Periodic()},
         {"network": ns.Communication()},
     ):
-        same = _simulate(200, **kw)
+        same = _simulate(**kw)
         assert np.array_equal(same.x, plain.x) and np.array_equal(same.v, plain.v)
         for name in plain.estimates:
             assert np.array_equal(same.estimates[name], plain.estimates[name])
-        assert same.broadcasts.tolist() == plain.broadcasts.tolist() == [200] * 3
-        assert same.stats["messages"] == plain.stats["messages"] == 200 * 4
+        assert same.broadcasts.tolist() == plain.broadcasts.tolist() == [PERIODS] * 3
+        assert same.stats["messages"] == plain.stats["messages"] == PERIODS * 4
 
 
 def test_the_same_seed_loses_the_same_messages():
-    a = _simulate(200, loss=0.4, key=5)
-    b = _simulate(200, loss=0.4, key=5)
-    c = _simulate(200, loss=0.4, key=6)
+    a = _simulate(loss=0.4, key=5)
+    b = _simulate(loss=0.4, key=5)
+    c = _simulate(loss=0.4, key=6)
     assert np.array_equal(a.x, b.x) and a.stats["delivered"] == b.stats["delivered"]
     assert not np.array_equal(a.x, c.x)
     assert a.stats["delivered"] < a.stats["messages"]
@@ -236,36 +262,40 @@ def test_delayed_spectral_radius_is_that_of_the_augmented_map(delay):
 
 
 def test_max_delay_is_confirmed_by_simulation_on_both_sides():
-    # stiffer gains, so that a few periods of delay matter
+    # stiffer gains and a longer period, so that a few periods of delay matter (the
+    # bound is 2 here: the scan computes the delays 0 to 3, those of the test above but 2)
     game, graph = _game(), _graph()
-    law = ns.distributed_observer_based(k1=2, k2=6, k3=8, k4=40)
-    period = 0.02
+    law = ns.distributed_observer_based(k1=4.0, k2=24.0, k3=32.0, k4=20.0)
+    period = 0.06
     bound = ns.analysis.max_delay(game, law, graph, sample_period=period)
     assert bound.exact and bound.delay >= 2
     assert bound.spectral_radius[bound.delay] < 1 <= bound.spectral_radius[-1]
     x_star = np.linalg.solve(A, -C)
-    ts = np.linspace(0.0, 200.0, 3)
+    t1 = 2000 * period  # (rho = 0.996 and 1.0009 at the two delays)
+    ts = np.linspace(0.0, t1, 3)
     for delay, grows in ((bound.delay, False), (bound.delay + 1, True)):
-        res = ns.simulate(game, law, X0, 200.0, graph=graph, ts=ts, sample_period=period,
+        res = ns.simulate(game, law, X0, t1, graph=graph, ts=ts, sample_period=period,
                           delay=delay)  # fmt: skip
         middle, end = np.linalg.norm(res.x[1:] - x_star, axis=1)
         assert bool(end > middle) is grows, (delay, middle, end)
 
 
 def test_quantisation_leaves_a_bounded_error_floor_that_vanishes_with_the_quantum():
+    # gains and a period that converge within PERIODS samples (rho = 0.94 per period)
     x_star = np.linalg.solve(A, -C)
-    plain = _simulate(8000)
-    fine = _simulate(8000, quantum=1e-10)
+    fast = dict(law=ns.distributed_observer_based(k1=8.0, k2=6.0, k3=32.0, k4=80.0), period=0.04)
+    plain = _simulate(**fast)
+    fine = _simulate(**fast, quantum=1e-10)
     np.testing.assert_allclose(fine.x, plain.x, atol=1e-7)
-    coarse = _simulate(8000, quantum=1e-2)
-    floor = np.linalg.norm(coarse.x[-800:] - x_star, axis=1).mean()
+    coarse = _simulate(**fast, quantum=1e-2)
+    floor = np.linalg.norm(coarse.x[-PERIODS // 10 :] - x_star, axis=1).mean()
     assert np.linalg.norm(plain.final_x - x_star) < 1e-2 * floor and floor < 0.5
 
 
 def test_periodic_sampled_runs_report_their_broadcasts():
-    res = _simulate(50)
-    assert res.broadcasts.tolist() == [50, 50, 50]
-    np.testing.assert_allclose(res.broadcast_times[1], H * np.arange(50))
+    res = _simulate()
+    assert res.broadcasts.tolist() == [PERIODS] * 3
+    np.testing.assert_allclose(res.broadcast_times[1], H * np.arange(PERIODS))
     cont = ns.simulate(_game(), _law(), X0, 0.5, graph=_graph())
     assert cont.broadcasts is None and "messages" not in cont.stats
 
@@ -287,7 +317,7 @@ def test_periodic_sampled_runs_report_their_broadcasts():
 )
 def test_bad_communication_options_are_refused(kw, match):
     with pytest.raises(InputError, match=match):
-        _simulate(10, **kw)
+        _simulate(**kw)
 
 
 def test_a_trigger_on_a_centralized_law_is_refused():
@@ -312,7 +342,13 @@ def test_bad_trigger_parameters_are_refused(kw, match):
 
 def test_the_default_check_period_is_half_the_largest_stable_sample_period():
     game, law, graph = _game(), _law(), _graph()
-    res = ns.simulate(game, law, X0, 2.0, graph=graph, trigger=ns.EventTrigger())
     bound = ns.analysis.max_sample_period(game, law, graph, rtol=1e-6).period
+    # a horizon of PERIODS + 1/2 checks, saved at PERIODS + 1 times: the program of the
+    # triggered runs above (the default period is the bisection's to rtol = 1e-3: 300
+    # whole periods either way)
+    t1 = (PERIODS + 0.5) * bound / 2
+    ts = np.linspace(0.0, t1, PERIODS + 1)
+    res = ns.simulate(game, law, X0, t1, graph=graph, ts=ts, trigger=ns.EventTrigger())
     assert res.stats["check_period"] == pytest.approx(bound / 2, rel=2e-3)
+    assert res.stats["num_steps"] == PERIODS
     assert "half of max_sample_period" in res.stats["period_source"]
