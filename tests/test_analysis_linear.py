@@ -330,7 +330,16 @@ def decay_cases(g3, gvec, g4, graph4, paper):
 
 
 @pytest.mark.parametrize(
-    "kind", ["observer", "filter", "distributed_observer", "distributed_filter"]
+    "kind",
+    # (two laws in the fast tier, a centralized one and a distributed one whose program the
+    # unstable-gain test shares; every law's matrix is checked against the field's Jacobian
+    # in test_matrix_is_the_jacobian_of_the_field)
+    [
+        "observer",
+        pytest.param("filter", marks=pytest.mark.slow),
+        "distributed_observer",
+        pytest.param("distributed_filter", marks=pytest.mark.slow),
+    ],
 )
 def test_spectral_abscissa_predicts_simulated_decay(kind, decay_cases):
     game, law, graph = decay_cases[kind]
@@ -340,7 +349,8 @@ def test_spectral_abscissa_predicts_simulated_decay(kind, decay_cases):
     # run for about 20 time constants; the paper game uses PAPER_T1 (20.2/|α|)
     t1 = PAPER_T1 if game is decay_cases["distributed_observer"][0] else 20.0 / -alpha
     x0 = x_star + np.random.default_rng(0).normal(size=game.n)
-    res = ns.simulate(game, law, x0, t1, graph=graph, n_points=2001)
+    # (x alone is read: save="plant" compiles a smaller program; the same as below)
+    res = ns.simulate(game, law, x0, t1, graph=graph, n_points=2001, save="plant")
     e = res.distance_to(x_star)
     assert e[-1] < 1e-6 * e[0]
     slope = fitted_log_slope(res.t, e, (0.3 * t1, 0.9 * t1))
@@ -366,7 +376,7 @@ def test_unstable_consensus_gain_is_detected_and_grows(paper, paper_quadratic):
 
     x0 = x_star + np.random.default_rng(0).normal(size=game.n)
     try:
-        res = ns.simulate(game, law, x0, PAPER_T1, graph=ring, n_points=2001)
+        res = ns.simulate(game, law, x0, PAPER_T1, graph=ring, n_points=2001, save="plant")
     except ns.errors.SimulationDivergedError:  # diverging is growing too
         return
     e = res.distance_to(x_star)

@@ -120,14 +120,20 @@ def test_filter_output_is_the_high_pass_convolution_of_x(paper_game):
 def test_high_pass_filter_closed_form_for_a_sinusoid(omega):
     """The filter part alone, driven by x(t) = sin(ω t), x̂(0) = 0:
     ∫_0^t e^{-k2(t-τ)} sin(ωτ) dτ = (k2 sin ωt - ω cos ωt + ω e^{-k2 t}) / (k2² + ω²)."""
+    import jax
     import jax.numpy as jnp
 
     k2 = 7.0
     filt = ns.laws.HighPassFilter(k2)
 
+    # the part's own rhs, compiled once (scipy calls it thousands of times at ω = 40)
+    @jax.jit
+    def part_rhs(t, xhat):
+        x = jnp.full(1, jnp.sin(omega * t))
+        return filt.rhs(0.0, {"xhat": xhat}, x, None, None)["xhat"]
+
     def rhs(t, xhat):
-        x = jnp.full(1, np.sin(omega * t))
-        return np.asarray(filt.rhs(0.0, {"xhat": jnp.asarray(xhat)}, x, None, None)["xhat"])
+        return np.asarray(part_rhs(t, xhat))
 
     ts = np.linspace(0.0, 3.0, 31)
     sol = scipy.integrate.solve_ivp(
@@ -171,7 +177,13 @@ def test_consensus_estimates_converge_to_x(kind, graph_name):
     assert np.max(np.abs(res.z[-1] - ref.paper_ne()[None, :])) < 2e-3
 
 
-@pytest.mark.parametrize("kind", _cases.DISTRIBUTED)
+@pytest.mark.parametrize(
+    "kind",
+    # (both laws run the same consensus part, ConsensusEstimate; the filter law's run is
+    # slow-marked)
+    [k if k == "distributed_observer" else pytest.param(k, marks=pytest.mark.slow)
+     for k in _cases.DISTRIBUTED],
+)  # fmt: skip
 def test_consensus_dynamics_with_frozen_actions(kind):
     """Zero costs and estimators at rest freeze x; then z follows
     ż = -k (L ⊗ I + A_0)(z - 1 ⊗ x) exactly (weighted graph, unequal dims)."""

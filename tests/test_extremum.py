@@ -55,6 +55,11 @@ def ripple_free_prediction(a, frequencies, t0, t1):
     return a * np.linalg.norm(np.sin(np.outer(t, frequencies)), axis=1).mean()
 
 
+#: The saved times of the long runs (the averaged-rate, amplitude and value-game tests): one
+#: count, so the runs of one game share a program (t1 and the times' values are numbers).
+N_TIMES = 4001
+
+
 def tail_mean(result, x_star, signal="x", fraction=0.1):
     traj = result.x if signal == "x" else getattr(result, signal)
     keep = result.t >= result.t[-1] * (1 - fraction)
@@ -192,7 +197,7 @@ def test_default_gains_end_within_the_target_at_the_averaged_rate(which):
     A, c = np.asarray(game.A), np.asarray(game.c)
     x_star = np.linalg.solve(A, -c)
     law = ns.extremum_seeking()
-    r = ns.simulate(game, law, x_star + 1.0, 300.0, n_points=1501)
+    r = ns.simulate(game, law, x_star + 1.0, 300.0, n_points=N_TIMES)
     assert tail_mean(r, x_star, "dithered") < 3e-2
     assert tail_mean(r, x_star) < 3e-2
     if which == "vector actions":
@@ -243,8 +248,9 @@ def test_in_a_cluster_game_each_player_measures_its_clusters_total():
 def test_a_value_game_runs_the_same_loop_as_its_jax_game():
     value_game = ns.Game.from_values(numpy_costs(A2, C2, [1, 1]), [1, 1])
     law = ns.extremum_seeking()
-    r_values = ns.simulate(value_game, law, [1.0, 1.0], 1.5, n_points=31)
-    r_jax = ns.simulate(ns.QuadraticGame(A2, C2), law, [1.0, 1.0], 1.5, n_points=31)
+    # (the JAX game's run is the program of the averaged-rate test's two-player run)
+    r_values = ns.simulate(value_game, law, [1.0, 1.0], 1.5, n_points=N_TIMES)
+    r_jax = ns.simulate(ns.QuadraticGame(A2, C2), law, [1.0, 1.0], 1.5, n_points=N_TIMES)
     np.testing.assert_allclose(r_values.x, r_jax.x, rtol=0, atol=1e-10)
     assert r_values.stats["num_steps"] == r_jax.stats["num_steps"]
 
@@ -282,7 +288,7 @@ def test_halving_the_amplitude_halves_the_residual_as_predicted():
     x_star = np.linalg.solve(np.asarray(game.A), -np.asarray(game.c))
     w = 40.0 + 5.0 * np.arange(game.n)  # the default frequencies, written out
     measured, predicted = [], []
-    ts = np.linspace(180.0, 200.0, 4001)  # the last 10%, densely
+    ts = np.linspace(180.0, 200.0, N_TIMES)  # the last 10%, densely
     for a in (0.02, 0.01):
         law = ns.extremum_seeking(a=a)
         r = ns.simulate(game, law, x_star + 0.5, 200.0, ts=ts)

@@ -52,11 +52,13 @@ def test_default_gains_are_the_shared_test_gains():
 
 
 @pytest.mark.parametrize("kind", PAPER_LAWS)
-def test_simulate_matches_high_accuracy_reference(kind, paper_game, ring_adjacency):
-    gains = DEFAULT_GAINS[kind]
-    law = _cases.CONSTRUCTORS[kind](**gains)
-    graph = ns.Graph.from_adjacency(ring_adjacency) if kind.startswith("distributed") else None
-    res = ns.simulate(paper_game, law, ref.PAPER_X0, T1, graph=graph, n_points=N_POINTS)
+def test_simulate_matches_high_accuracy_reference(kind, ring_adjacency):
+    # the session's cached run (_cases.run: the same gains, x0 = PAPER_X0, T1, N_POINTS, on
+    # ns.Graph.ring(5), whose adjacency the fixture checks against the ring typed out)
+    res = _cases.run("paper", kind, _cases.default_graph(kind))
+    law = res.law
+    assert {k: float(v) for k, v in law.gains().items()} == DEFAULT_GAINS[kind]
+    np.testing.assert_array_equal(res.x[0], ref.PAPER_X0)
     hand = ReferenceLaw(law, ref.paper_player_gradients, ref.PAPER_OWNER, ring_adjacency)
     want = reference_solution(hand, hand.initial(ref.PAPER_X0), res.t)
     # the documented accuracy of the default tolerances (rtol 1e-8, atol 1e-10)
@@ -119,7 +121,12 @@ def test_changing_gains_changes_the_run(paper_game):
     np.testing.assert_allclose(other.x[:41], stack(want, "x"), atol=1e-6, rtol=0)
 
 
-@pytest.mark.parametrize("kind", ["filter", "distributed_observer"])
+@pytest.mark.parametrize(
+    "kind",
+    # (the distributed law's run is slow-marked: the filter law's run checks the same
+    # change of coordinates in the fast tier)
+    ["filter", pytest.param("distributed_observer", marks=pytest.mark.slow)],
+)
 def test_error_coordinates_integrate_the_same_dynamics(kind, paper_game, ring_adjacency):
     # coordinates="errors" integrates T F(T^-1 e) and maps back; both must match the
     # independent DOP853 reference (the dynamics are the same, only the coordinates differ)

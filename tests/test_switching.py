@@ -69,10 +69,17 @@ def test_vector_field_uses_the_graph_active_at_t(kind, rng):
         np.testing.assert_allclose(loop(t, s).gradient["z"], fixed(t, s).gradient["z"], atol=1e-12)
 
 
+@pytest.mark.slow  # three runs at rtol 1e-10; in the fast tier the field's switching is
+# test_vector_field_uses_the_graph_active_at_t and a switching run is
+# test_jointly_connected_schedule_still_seeks_the_equilibrium
 def test_switching_run_equals_piecewise_fixed_runs():
     """The solver steps on each switch: the run equals fixed-graph runs chained
     from switch to switch."""
-    graphs = [_cases.graph("ring", 5), _cases.graph("complete", 5)]
+    # the ring and the pentagram: other links, the same number of them, so the fixed-graph
+    # runs of both share one program (the edges are numbers; their count is structure)
+    pentagram = ns.Graph.from_edges(5, [(0, 2), (2, 4), (4, 1), (1, 3), (3, 0)])
+    graphs = [_cases.graph("ring", 5), pentagram]
+    assert not set(graphs[0].edges) & set(pentagram.edges)
     law = _cases.make_law("distributed_filter")
     switched = ns.simulate(PAPER, law, ref.PAPER_X0, 3.0, graph=ns.GraphSchedule.periodic(
         graphs, dwell=1.0), ts=[1.0, 2.0, 3.0], rtol=1e-10, atol=1e-12)  # fmt: skip
@@ -81,13 +88,17 @@ def test_switching_run_equals_piecewise_fixed_runs():
         part = ns.simulate(PAPER, law, state["x0"], 1.0, graph=graphs[k % 2], v0=state["v0"],
                            init=state["init"], ts=[1.0], rtol=1e-10, atol=1e-12)  # fmt: skip
         np.testing.assert_allclose(switched.x[k], part.x[-1], atol=1e-8)
+        if k == 1:  # (the pentagram's second of the run is not the ring's: the check can fail)
+            ring = ns.simulate(PAPER, law, state["x0"], 1.0, graph=graphs[0], v0=state["v0"],
+                               init=state["init"], ts=[1.0], rtol=1e-10, atol=1e-12)  # fmt: skip
+            assert np.max(np.abs(ring.x[-1] - part.x[-1])) > 1e-4
         state = {"x0": part.x[-1], "v0": part.v[-1],
                  "init": {"z": part.z[-1], "xhat": part.xhat[-1]}}  # fmt: skip
 
 
 def test_jointly_connected_schedule_still_seeks_the_equilibrium():
     law = _cases.make_law("distributed_filter")
-    res = ns.simulate(PAPER, law, ref.PAPER_X0, 30.0, n_points=4,
+    res = ns.simulate(PAPER, law, ref.PAPER_X0, 30.0, n_points=4, save="plant",
                       graph=ns.GraphSchedule.periodic([HALF_A, HALF_B], dwell=0.05))  # fmt: skip
     assert res.distance_to(_cases.x_star("paper"))[-1] < 1e-4
 
