@@ -88,6 +88,7 @@ nav:
       - Experiments from files: experiments.md
       - Performance: performance.md
       - Beyond one machine: distributed.md
+      - Development: development.md
   - Reference:
       - Simulation: api/simulation.md
       - Games and graphs: api/games.md
