@@ -122,3 +122,14 @@ def test_tune_bad_input(g3):
         ns.analysis.tune(g3, "observer", bounds={"k1": (2.0, 1.0)})
     with pytest.raises(ns.errors.InputError, match="k1"):
         ns.analysis.tune(g3, "observer", bounds={"k1": (0.0, 1.0)})
+
+
+def test_the_polish_has_a_budget(g3, tuned_observer):
+    # the Nelder-Mead polish after the search: none (polish=0), a few iterations, or the
+    # default (400 per gain); more polish never gives a worse rate, and costs evaluations
+    none = ns.analysis.tune(g3, "observer", seed=0, bounds=OBS_BOUNDS, polish=0, **BUDGET)
+    few = ns.analysis.tune(g3, "observer", seed=0, bounds=OBS_BOUNDS, polish=5, **BUDGET)
+    assert none.n_evaluations < few.n_evaluations < tuned_observer.n_evaluations
+    assert tuned_observer.abscissa <= few.abscissa <= none.abscissa <= none.start_abscissa
+    with pytest.raises(ns.errors.InputError, match="polish"):
+        ns.analysis.tune(g3, "observer", polish=-1, **BUDGET)

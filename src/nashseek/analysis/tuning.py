@@ -88,6 +88,7 @@ def tune(
     seed: int = 0,
     maxiter: int = 40,
     popsize: int = 10,
+    polish: int | None = None,
     x_star: Any = None,
     plants: Any = None,
 ) -> TuneResult:
@@ -118,6 +119,9 @@ def tune(
         Random seed of the search.
     maxiter, popsize
         Differential-evolution budget.
+    polish
+        The most iterations of the Nelder-Mead polish that follows it (default ``400`` per
+        gain; ``0`` keeps the differential evolution's best).
     x_star
         The Nash equilibrium, if already known.
     plants
@@ -136,6 +140,7 @@ def tune(
     seed = check_int("seed", seed, minimum=0)
     maxiter = check_int("maxiter", maxiter, minimum=1)
     popsize = check_int("popsize", popsize, minimum=1)
+    polish = 400 * len(names) if polish is None else check_int("polish", polish, minimum=0)
     law = spec(**start_g)
     x_star = nash_equilibrium(game) if x_star is None else game.check_action("x_star", x_star)
     alpha = abscissa_function(game, law, graph, x_star, plants)
@@ -163,15 +168,16 @@ def tune(
         init="sobol" if len(names) > 1 else "latinhypercube",
     )
     best_x, best_f = de.x, de.fun
-    nm = scipy.optimize.minimize(
-        objective,
-        best_x,
-        method="Nelder-Mead",
-        bounds=log_box,
-        options={"xatol": 1e-6, "fatol": 1e-10, "maxiter": 400 * len(names)},
-    )
-    if nm.fun < best_f:
-        best_x, best_f = nm.x, nm.fun
+    if polish > 0:
+        nm = scipy.optimize.minimize(
+            objective,
+            best_x,
+            method="Nelder-Mead",
+            bounds=log_box,
+            options={"xatol": 1e-6, "fatol": 1e-10, "maxiter": polish},
+        )
+        if nm.fun < best_f:
+            best_x, best_f = nm.x, nm.fun
     if start_value <= best_f:
         best_x, best_f = start_vec, start_value
     gains = dict(zip(names, np.exp(best_x).tolist(), strict=True))

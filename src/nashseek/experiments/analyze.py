@@ -62,8 +62,9 @@ __all__ = [
 
 #: Tolerances used with the implicit solver for stiff (certified) gain sets.
 STIFF_TOLERANCES = {"rtol": 1e-5, "atol": 1e-7}
-#: The tuning budget of ``run(quick=True)`` (``nashseek analyze --quick``).
-QUICK_TUNING = {"maxiter": 6, "popsize": 5}
+#: The tuning budget of ``run(quick=True)`` (``nashseek analyze --quick``): a short search
+#: and polish (the full run's polish alone evaluates the filter law's spectrum ~1500 times).
+QUICK_TUNING = {"maxiter": 6, "popsize": 5, "polish": 40}
 #: The laws whose certified gains ``run(quick=True)`` simulates: the stiffest one (consensus
 #: gains near 1e13). Each certified run compiles an implicit solver (about 15 s); the other
 #: laws' certified runs are reported with the solver they would use, and "skipped".
