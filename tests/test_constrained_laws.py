@@ -176,6 +176,8 @@ def test_constrained_laws_converge_to_the_gne_and_end_feasible(active) -> None:
         assert constraints.violation(result.final_x) < 1e-4
 
 
+@pytest.mark.slow  # the same two constrained laws converge to the GNE in the fast tier
+# (test_constrained_laws_converge_to_the_gne_and_end_feasible), on a smaller market
 def test_the_targets_on_the_capacity_market() -> None:
     """The issue's targets: the constrained observer law and the constrained distributed
     filter law on a path end within 1e-4 of the variational GNE, violation below 1e-4,
