@@ -41,6 +41,8 @@ def test_a_schedule_with_more_switches_than_max_steps_is_refused_before_running(
     assert time.perf_counter() - start < 30.0
 
 
+@pytest.mark.slow  # a batch and its per-member diagnosis; the single run's diagnosis of a
+# NaN gradient is test_hostile.py::test_non_finite_gradient_mid_run_is_named (fast tier)
 def test_a_batch_member_with_a_nan_gradient_names_the_player():
     # M2: it was reported as "max_steps at t = 0", which points at stiffness
     def cost(i, x):
