@@ -181,13 +181,21 @@ LAWS = {
 }
 
 
-@pytest.mark.parametrize("name", sorted(LAWS))
+@pytest.mark.parametrize(
+    "name",
+    # (the observer law's run in the fast tier; every law's mixed-order spectrum is checked
+    # against a hand-written matrix in the linearisation tests, and the mixed observer loop
+    # converges in test_simulate_batch_takes_plants)
+    [n if n == "observer" else pytest.param(n, marks=pytest.mark.slow) for n in sorted(LAWS)],
+)
 def test_mixed_players_converge_at_the_rate_of_the_abscissa(game, path, name):
     make, distributed = LAWS[name]
     law, graph = make(), path if LAWS[name][1] else None
     alpha = ns.analysis.spectral_abscissa(game, law, graph, plants=MIXED)
     assert alpha < 0
-    result = ns.simulate(game, law, X0, 14.0, graph=graph, plants=MIXED, n_points=281)
+    # (x and v are all it reads: save="plant" compiles a smaller program)
+    result = ns.simulate(game, law, X0, 14.0, graph=graph, plants=MIXED, n_points=281,
+                         save="plant")  # fmt: skip
     assert result.plants == tuple(MIXED)
     assert np.all(result.v[:, 1] == 0.0)  # the first-order player has no velocity
     d = np.linalg.norm(result.x - X_STAR, axis=1)
@@ -270,7 +278,7 @@ def test_simulate_batch_takes_plants(game):
 # -- a plant of a user's own ------------------------------------------------------------
 
 
-def test_a_users_own_plant_runs_and_has_the_hand_written_spectrum(game):
+def test_a_users_own_plant_has_the_hand_written_spectrum(game):
     law = ns.observer_based(k1=2.0, k2=3.0, k3=4.0)
     damped = user_plant.DampedDoubleIntegrator(0.7)
     kinds = ["damped", "single", "damped"]
@@ -279,15 +287,23 @@ def test_a_users_own_plant_runs_and_has_the_hand_written_spectrum(game):
     alpha = ns.analysis.spectral_abscissa(game, law, plants=plants)
     assert abs(alpha - hand_eigenvalues(M).real.max()) < 1e-9
     assert_same_spectrum(ns.analysis.eigenvalues(game, law, plants=plants), M)
+    # one plant for every player, with its damping as a leaf
+    everyone = ns.analysis.spectral_abscissa(game, law, plants=damped)
+    M_all = observer_matrix(["damped"] * 3, 2.0, 3.0, 4.0, damping=0.7)
+    assert abs(everyone - hand_eigenvalues(M_all).real.max()) < 1e-9
+
+
+@pytest.mark.slow  # two runs (continuous, sampled) of their own programs; the fast tier runs
+# the user's plant through the linearisation above and mixed plants in the other tests
+def test_a_users_own_plant_runs_continuous_and_sampled(game):
+    law = ns.observer_based(k1=2.0, k2=3.0, k3=4.0)
+    damped = user_plant.DampedDoubleIntegrator(0.7)
+    plants = [damped, "single", damped]
     result = ns.simulate(game, law, X0, 12.0, plants=plants, n_points=25)
     assert result.plants == ("DampedDoubleIntegrator", "single", "DampedDoubleIntegrator")
     assert np.linalg.norm(result.final_x - X_STAR) < 1e-3
     sampled = ns.simulate(game, law, X0, 12.0, plants=plants, sample_period=0.2, n_points=13)
     assert np.linalg.norm(sampled.final_x - X_STAR) < 1e-3
-    # one plant for every player, with its damping as a leaf
-    everyone = ns.analysis.spectral_abscissa(game, law, plants=damped)
-    M_all = observer_matrix(["damped"] * 3, 2.0, 3.0, 4.0, damping=0.7)
-    assert abs(everyone - hand_eigenvalues(M_all).real.max()) < 1e-9
 
 
 # -- (e) bad input ----------------------------------------------------------------------
