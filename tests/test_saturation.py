@@ -18,9 +18,17 @@ PAPER = _cases.game("paper")
 N_POINTS = 601
 
 
-@pytest.mark.parametrize("kind", ["clip", "tanh"])
-@pytest.mark.parametrize("law", ["observer", "distributed_filter"])
-def test_applied_input_never_exceeds_the_bound(kind, law):
+@pytest.mark.parametrize(
+    "law, kind",
+    # (each law and each kind in the fast tier; the other two pairs are slow-marked)
+    [
+        ("observer", "clip"),
+        pytest.param("observer", "tanh", marks=pytest.mark.slow),
+        pytest.param("distributed_filter", "clip", marks=pytest.mark.slow),
+        ("distributed_filter", "tanh"),
+    ],
+)
+def test_applied_input_never_exceeds_the_bound(law, kind):
     graph = _cases.graph("ring", 5) if law == "distributed_filter" else None
     res = ns.simulate(
         PAPER, _cases.make_law(law), ref.PAPER_X0, 60.0, graph=graph, n_points=N_POINTS,
