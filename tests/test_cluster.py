@@ -229,12 +229,16 @@ def firms():
 
 @pytest.mark.parametrize(
     "law",
-    [ns.observer_based(k1=4.0, k2=10.0, k3=20.0), ns.filter_based(k1=4.0, k2=40.0)],
+    [
+        ns.observer_based(k1=4.0, k2=10.0, k3=20.0),
+        # (the observer law's run checks the same in the fast tier)
+        pytest.param(ns.filter_based(k1=4.0, k2=40.0), marks=pytest.mark.slow),
+    ],
     ids=["observer", "filter"],
 )
 def test_centralized_laws_converge_to_the_cluster_equilibrium(firms, law):
     game, x_star = firms
-    result = ns.simulate(game, law, np.zeros(game.n), 25.0, n_points=11)
+    result = ns.simulate(game, law, np.zeros(game.n), 25.0, n_points=11, save="plant")
     assert np.max(np.abs(result.x[-1] - x_star)) < 1e-6
     # not to the plants' Nash equilibrium: the firms restrain their plants
     nash = ns.nash_equilibrium(game.game)
@@ -266,7 +270,7 @@ def test_distributed_cluster_laws_converge(small_cluster_game, graph, law):
     game, x_star = small_cluster_game
     alpha = ns.analysis.spectral_abscissa(game, law, graph)
     assert alpha < -0.2
-    result = ns.simulate(game, law, np.ones(5), 30.0, graph=graph, n_points=31)
+    result = ns.simulate(game, law, np.ones(5), 30.0, graph=graph, n_points=31, save="plant")
     err = np.max(np.abs(result.x - x_star), axis=1)
     assert err[-1] < 1e-3 * err[0]
     # the error decays at the linearisation's rate: between t = 15 and 30, e^{α 15} up to a
