@@ -223,6 +223,9 @@ def test_a_sweep_over_the_users_gain_runs_as_one_batch(module):
         np.testing.assert_allclose(record.v, one.v, rtol=0, atol=1e-9)
 
 
+@pytest.mark.slow  # a sequential sweep of the factory's law (two programs); the fast tier
+# runs the factory's law in test_a_law_of_ones_own_runs_and_equals_simulate and sequential
+# sweeps in test_load_builds_once_and_run_reuses_it
 def test_a_sweep_over_the_factorys_args(module):
     name, imported = module.name, module.imported
     path = write(
@@ -334,6 +337,7 @@ def test_load_builds_once_and_run_reuses_it(module):
     assert pickle.loads(pickle.dumps(exp))._plan is None
 
 
+@pytest.mark.slow  # the worker's reload compiles the batch again for the new class
 def test_a_dask_worker_finds_the_users_module(tmp_path, module, monkeypatch):
     # what a worker does with a chunk, in this process: rebuild the runs from their resolved
     # configuration, with the module neither imported nor on sys.path, from another directory
