@@ -23,6 +23,12 @@ from nashseek.laws import LAWS
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = sorted((ROOT / "examples").glob("*.toml"))
+#: The tests that read the examples' runs (the ``examples`` fixture runs every example through
+#: the command line: about half of this file's time). In the fast tier every example file is
+#: validated (test_every_example_file_is_valid) and the command line runs a batched sweep of
+#: the cournot-sweep structure (test_a_failed_run_is_recorded_and_the_others_kept) and a
+#: sequential one (test_a_sequential_sweep_runs_in_product_order), writing their files.
+RUNS_THE_EXAMPLES = pytest.mark.slow
 RUN_KEYS = {"index", "params", "final_x", "final_v", "x_error", "v_norm", "converged", "status"}
 
 
@@ -55,6 +61,7 @@ def test_the_examples_exist():
     assert {p.stem for p in EXAMPLES} >= {"paper", "cournot-sweep", "custom-game", "custom-law"}
 
 
+@RUNS_THE_EXAMPLES
 @pytest.mark.parametrize("path", EXAMPLES, ids=lambda p: p.stem)
 def test_example_runs_and_writes_its_files(examples, path):
     rc, out, stdout = examples[path.stem]
@@ -106,6 +113,7 @@ def test_every_example_file_is_valid(path):
         assert experiment.run.sample_period is not None  # --runtime mpi needs it
 
 
+@RUNS_THE_EXAMPLES
 @pytest.mark.parametrize("path", EXAMPLES, ids=lambda p: p.stem)
 def test_config_toml_round_trips(examples, path):
     _, out, _ = examples[path.stem]
@@ -122,6 +130,7 @@ def test_config_toml_round_trips(examples, path):
     assert {"t1", "v0", "samples", "solver", "tolerance"} <= set(written["run"])
 
 
+@RUNS_THE_EXAMPLES
 def test_the_paper_example_is_the_papers(examples):
     text = tomllib.loads((ROOT / "examples" / "paper.toml").read_text())
     assert text["game"]["factory"] == "nashseek.games:connectivity_game"
@@ -131,6 +140,7 @@ def test_the_paper_example_is_the_papers(examples):
     assert summary["runs"][0]["converged"]
 
 
+@RUNS_THE_EXAMPLES
 def test_custom_game_records_where_its_module_is(examples):
     _, out, _ = examples["custom-game"]
     written = tomllib.loads((out / "config.toml").read_text())
@@ -138,6 +148,7 @@ def test_custom_game_records_where_its_module_is(examples):
     assert "path" not in tomllib.loads((examples["paper"][1] / "config.toml").read_text())["game"]
 
 
+@RUNS_THE_EXAMPLES
 def test_the_custom_law_is_the_papers_observer_placed_by_its_poles(examples):
     _, out, _ = examples["custom-law"]
     spec = tomllib.loads((ROOT / "examples" / "custom-law.toml").read_text())
@@ -157,6 +168,7 @@ def test_the_custom_law_is_the_papers_observer_placed_by_its_poles(examples):
     assert written["law"]["gains"] == {"k1": k1, "p1": p1, "p2": 7.2}  # make's default p2
 
 
+@RUNS_THE_EXAMPLES
 def test_a_batched_sweep_equals_the_runs_one_by_one(examples):
     _, out, _ = examples["cournot-sweep"]
     spec = tomllib.loads((ROOT / "examples" / "cournot-sweep.toml").read_text())
