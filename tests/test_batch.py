@@ -1,6 +1,14 @@
-"""simulate_batch against single runs, and the Cournot game against its closed form."""
+"""simulate_batch against single runs, and the Cournot game against its closed form.
+
+The runs are saved at :data:`N` times, and a law's single runs (and batches of one
+stepping and size) differ only in numbers (gains, x0, t1, tolerances): each of those
+structures is one compiled program, shared by the tests. The batches several tests read
+are cached (``_observer_batch``, ``_shared``).
+"""
 
 from __future__ import annotations
+
+import functools
 
 import jax.numpy as jnp
 import numpy as np
@@ -13,14 +21,32 @@ from nashseek.errors import InputError, NashseekWarning
 PAPER = _cases.game("paper")
 RING = _cases.graph("ring", 5)
 X0S = np.random.default_rng(3).uniform(-2.0, 2.0, (7, 10))
+N = 11  # saved times
+K1S = np.linspace(2.0, 5.0, 7)
+TIGHT = dict(rtol=1e-11, atol=1e-13)
+
+
+@functools.cache
+def _observer_batch():
+    """The observer law from the 7 initial actions, over [0, 5]."""
+    return ns.simulate_batch(PAPER, _cases.make_law("observer"), X0S, 5.0, n_points=N)
+
+
+@functools.cache
+def _shared(kind):
+    """A batch over k1 and x0 with shared steps, tight tolerances, over [0, 4]."""
+    law = _cases.make_law(kind)
+    graph = RING if law.requires_graph else None
+    return ns.simulate_batch(PAPER, law, X0S, 4.0, gains={"k1": K1S}, stepping="shared",
+                             graph=graph, n_points=N, **TIGHT)  # fmt: skip
 
 
 def test_batch_over_initial_conditions_matches_single_runs():
     law = _cases.make_law("observer")
-    batch = ns.simulate_batch(PAPER, law, X0S, 5.0, n_points=11)
-    assert batch.x.shape == (7, 11, 10) and batch.ok.all()
+    batch = _observer_batch()
+    assert batch.x.shape == (7, N, 10) and batch.ok.all()
     for b in range(7):
-        one = ns.simulate(PAPER, law, X0S[b], 5.0, n_points=11)
+        one = ns.simulate(PAPER, law, X0S[b], 5.0, n_points=N)
         np.testing.assert_allclose(batch.x[b], one.x, rtol=0, atol=1e-9)
         np.testing.assert_allclose(batch.v[b], one.v, rtol=0, atol=1e-9)
         assert batch.num_steps[b] == one.stats["num_steps"]
@@ -29,32 +55,38 @@ def test_batch_over_initial_conditions_matches_single_runs():
 def test_batch_over_gains_and_initial_conditions_at_once():
     law = _cases.make_law("distributed_filter")
     k3s = np.linspace(100.0, 400.0, 7)
-    batch = ns.simulate_batch(PAPER, law, X0S, 3.0, gains={"k3": k3s}, graph=RING, n_points=7)
+    batch = ns.simulate_batch(PAPER, law, X0S, 3.0, gains={"k3": k3s}, graph=RING, n_points=N)
     np.testing.assert_array_equal(batch.gains["k3"], k3s)
     np.testing.assert_array_equal(batch.gains["k1"], 4.0)
     for b in (0, 3, 6):
-        one = ns.simulate(PAPER, law.with_gains(k3=k3s[b]), X0S[b], 3.0, graph=RING, n_points=7)
+        one = ns.simulate(PAPER, law.with_gains(k3=k3s[b]), X0S[b], 3.0, graph=RING, n_points=N)
         np.testing.assert_allclose(batch.x[b], one.x, rtol=0, atol=1e-9)
 
 
 def test_chunks_give_the_same_results():
-    law = _cases.make_law("filter")
-    whole = ns.simulate_batch(PAPER, law, X0S, 2.0, n_points=5)
-    chunked = ns.simulate_batch(PAPER, law, X0S, 2.0, n_points=5, chunk_size=3, progress=False)
+    law = _cases.make_law("observer")
+    whole = _observer_batch()  # (one chunk of 7)
+    chunked = ns.simulate_batch(PAPER, law, X0S, 5.0, n_points=N, chunk_size=3, progress=False)
     assert chunked.stats["chunks"] == 3 and chunked.stats["chunk_size"] == 3
+    assert whole.stats["chunks"] == 1
     np.testing.assert_array_equal(chunked.x, whole.x)
-    final = ns.simulate_batch(PAPER, law, X0S, 2.0, n_points=5, save="final")
+    final = ns.simulate_batch(PAPER, law, X0S, 5.0, n_points=N, save="final")
     assert final.x is None
     # the state saved at t1 against the trajectory interpolated at ts[-1] = t1
     np.testing.assert_allclose(final.final_x, whole.x[:, -1], rtol=0, atol=1e-14)
 
 
+#: the consensus gain of the distributed filter per member: k3 = 5 is unstable on the ring
+#: (diverges at t = 3.6), 200 is the default (the batches of 7 share the programs above)
+K3S_ONE_UNSTABLE = np.array([200.0, 5.0, 200.0, 200.0, 200.0, 200.0, 200.0])
+STABLE = [0, 2, 3, 4, 5, 6]
+
+
 def test_failed_member_is_reported_by_index():
-    law = _cases.make_law("distributed_observer")
-    k4s = np.array([200.0, 5.0, 200.0])  # k4 = 5 is unstable on the ring
-    with pytest.warns(NashseekWarning, match="1 of 3 batch members"):
+    law = _cases.make_law("distributed_filter")
+    with pytest.warns(NashseekWarning, match="1 of 7 batch members"):
         batch = ns.simulate_batch(
-            PAPER, law, X0S[0], 40.0, gains={"k4": k4s}, graph=RING, n_points=5,
+            PAPER, law, X0S[0], 40.0, gains={"k3": K3S_ONE_UNSTABLE}, graph=RING, n_points=N,
             divergence_bound=1e3,
         )  # fmt: skip
     assert list(batch.failed) == [1]
@@ -62,20 +94,19 @@ def test_failed_member_is_reported_by_index():
     assert "diverged" in batch.failures()[1]
     assert np.all(np.isnan(batch.x[1])) and np.all(np.isnan(batch.final_x[1]))
     x_star = _cases.x_star("paper")
-    assert np.all(batch.final_distance_to(x_star)[[0, 2]] < 1e-6)
+    assert np.all(batch.final_distance_to(x_star)[STABLE] < 1e-6)
 
 
 @pytest.mark.parametrize("kind", ["observer", "distributed_filter"])
 def test_shared_steps_match_single_runs(kind):
     law = _cases.make_law(kind)
     graph = RING if law.requires_graph else None
-    kw = dict(graph=graph, n_points=11, rtol=1e-11, atol=1e-13)
-    k1s = np.linspace(2.0, 5.0, 7)
-    shared = ns.simulate_batch(PAPER, law, X0S, 4.0, gains={"k1": k1s}, stepping="shared", **kw)
+    kw = dict(graph=graph, n_points=N, **TIGHT)
+    shared = _shared(kind)
     assert shared.ok.all() and shared.stats["stepping"] == "shared"
     assert len(set(shared.num_steps)) == 1  # one step sequence for the whole chunk
     for b in range(7):
-        one = ns.simulate(PAPER, law.with_gains(k1=k1s[b]), X0S[b], 4.0, **kw)
+        one = ns.simulate(PAPER, law.with_gains(k1=K1S[b]), X0S[b], 4.0, **kw)
         np.testing.assert_allclose(shared.x[b], one.x, rtol=0, atol=1e-9)
         np.testing.assert_allclose(shared.final_v[b], one.final_v, rtol=0, atol=1e-9)
         assert shared.num_steps[b] >= one.stats["num_steps"]  # the hardest member sets them
@@ -86,7 +117,7 @@ def test_shared_steps_on_a_switching_schedule_match_single_runs():
     law = _cases.make_law("distributed_filter")
     schedule = ns.GraphSchedule.periodic([RING, ns.Graph.path(5)], dwell=0.37)
     k1s = np.linspace(3.0, 5.0, 3)
-    kw = dict(graph=schedule, n_points=13)
+    kw = dict(graph=schedule, n_points=N)
     shared = ns.simulate_batch(PAPER, law, X0S[0], 6.0, gains={"k1": k1s}, stepping="shared", **kw)
     assert shared.ok.all()
     for b, k1 in enumerate(k1s):
@@ -97,15 +128,14 @@ def test_shared_steps_on_a_switching_schedule_match_single_runs():
 
 
 def test_shared_steps_freeze_a_diverging_member_and_go_on():
-    law = _cases.make_law("distributed_observer")
-    k4s = np.array([200.0, 5.0, 200.0])  # k4 = 5 is unstable on the ring
-    kw = dict(gains={"k4": k4s}, graph=RING, n_points=5, divergence_bound=1e3)
-    with pytest.warns(NashseekWarning, match="1 of 3 batch members"):
-        shared = ns.simulate_batch(PAPER, law, X0S[0], 40.0, stepping="shared", **kw)
+    law = _cases.make_law("distributed_filter")
+    kw = dict(gains={"k3": K3S_ONE_UNSTABLE}, graph=RING, n_points=N, divergence_bound=1e3)
+    with pytest.warns(NashseekWarning, match="1 of 7 batch members"):
+        shared = ns.simulate_batch(PAPER, law, X0S[0], 40.0, stepping="shared", **TIGHT, **kw)
     assert list(shared.failed) == [1] and shared.outcome[1] == ns.Outcome.DIVERGED
     assert 0 < shared.t_final[1] <= 40.0
     x_star = _cases.x_star("paper")
-    assert np.all(shared.final_distance_to(x_star)[[0, 2]] < 1e-6)
+    assert np.all(shared.final_distance_to(x_star)[STABLE] < 1e-6)
     with pytest.raises(InputError, match="stepping='shared' runs deterministic"):
         ns.simulate_batch(PAPER, law, X0S[:2], 1.0, graph=RING, stepping="shared",
                           noise=ns.MeasurementNoise(sigma_x=0.01))  # fmt: skip
@@ -170,9 +200,9 @@ def test_cournot_benchmark_market_and_validation():
 
 
 def test_shared_steps_in_error_coordinates_integrate_the_same_dynamics():
-    law = _cases.make_law("filter")
-    kw = dict(n_points=5, rtol=1e-11, atol=1e-13, stepping="shared", save="final")
-    state = ns.simulate_batch(PAPER, law, X0S[:3], 2.0, **kw)
-    errors = ns.simulate_batch(PAPER, law, X0S[:3], 2.0, coordinates="errors", **kw)
+    law = _cases.make_law("observer")
+    state = _shared("observer")  # (state coordinates)
+    kw = dict(gains={"k1": K1S}, n_points=N, stepping="shared", save="final", **TIGHT)
+    errors = ns.simulate_batch(PAPER, law, X0S, 4.0, coordinates="errors", **kw)
     np.testing.assert_allclose(errors.final_x, state.final_x, rtol=0, atol=1e-9)
-    assert state.x is None
+    assert errors.x is None and state.x.shape == (7, N, 10)
