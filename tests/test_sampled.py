@@ -1,8 +1,17 @@
 """Sampled-data control: exact zero-order hold, first-order agreement with the
-continuous loop, and the longest stable sample period."""
+continuous loop, and the longest stable sample period.
+
+A sampled run's program depends on its law, its number of periods and of saved times, not
+on the period or the horizon: the runs of the paper game here are :data:`PERIODS` periods
+long, saved at three times, so that each law's runs (below and above its longest stable
+period, the first-order study, the held input, the saves) share one program.
+"""
 
 from __future__ import annotations
 
+import functools
+
+import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -15,6 +24,39 @@ from nashseek.errors import InputError, SimulationDivergedError
 
 QUAD = _cases.game("quad4")  # 4 scalar players, P = A x + c
 A, C = np.asarray(QUAD.A), np.asarray(QUAD.c)
+#: the periods of every sampled run of the paper game: 100 s and more at 0.8 times the
+#: longest stable period of each law (0.0086 s to 0.11 s)
+PERIODS = 15_000
+
+
+def _graph(kind):
+    return _cases.graph("ring", 5) if kind in _cases.DISTRIBUTED else None
+
+
+@functools.cache
+def _bound(kind):
+    """max_sample_period of the paper game under the law of ``kind``."""
+    return ns.analysis.max_sample_period(_cases.game("paper"), _cases.make_law(kind), _graph(kind))
+
+
+def _sampled(kind, period, save="auto", ts=None, **kw):
+    """PERIODS periods of ``period`` from the paper's x0, saved at ``ts`` (default: three
+    times over the horizon)."""
+    t1 = PERIODS * period
+    ts = np.linspace(0.0, t1, 3) if ts is None else ts
+    law = _cases.make_law(kind)
+    return ns.simulate(_cases.game("paper"), law, ref.PAPER_X0, t1, graph=_graph(kind), ts=ts,
+                       sample_period=period, save=save, **kw)  # fmt: skip
+
+
+@functools.cache
+def _below(kind, save="auto"):
+    """The run at 0.8 times the longest stable period."""
+    return _sampled(kind, 0.8 * _bound(kind).period, save=save)
+
+
+#: one sampled-data period (eager op by op it compiles each operation; one program here)
+_sampled_step = eqx.filter_jit(lambda loop, s, dt: loop.sampled_step(0.0, s, dt))
 
 
 def held_period_by_expm(kind, gains, w0, dt, adjacency=None):
@@ -74,7 +116,7 @@ def test_one_period_is_the_exact_zero_order_hold(kind, rng):
     w0 = {"x": np.asarray(s.x), "v": np.asarray(s.v), **{k: np.asarray(a) for k, a in
           {**s.gradient, **s.velocity}.items()}}  # fmt: skip
     for dt in (0.01, 0.3):
-        got = loop.sampled_step(0.0, s, dt)
+        got = _sampled_step(loop, s, jnp.float64(dt))
         flat = np.concatenate([got.x, got.v] + ([got.velocity["xbar"], got.velocity["vbar"]]
                               if kind == "observer" else [got.velocity["xhat"],
                               np.ravel(got.gradient["z"])]))  # fmt: skip
@@ -83,16 +125,13 @@ def test_one_period_is_the_exact_zero_order_hold(kind, rng):
 
 
 def test_short_periods_approach_the_continuous_loop_at_first_order():
+    # on [0, 1.25] (the horizons PERIODS * Ts run on, saving nothing later)
     law = _cases.make_law("observer")
     game = _cases.game("paper")
-    cont = ns.simulate(game, law, ref.PAPER_X0, 5.0, n_points=11, rtol=1e-11, atol=1e-13)
+    ts = [0.0, 0.6, 1.25]
+    cont = ns.simulate(game, law, ref.PAPER_X0, 1.25, ts=ts, rtol=1e-11, atol=1e-13)
     errors = [
-        np.max(
-            np.abs(
-                ns.simulate(game, law, ref.PAPER_X0, 5.0, n_points=11, sample_period=Ts).x - cont.x
-            )
-        )  # fmt: skip
-        for Ts in (0.004, 0.002, 0.001)
+        np.max(np.abs(_sampled("observer", Ts, ts=ts).x - cont.x)) for Ts in (0.004, 0.002, 0.001)
     ]
     ratios = np.array(errors[:-1]) / np.array(errors[1:])
     assert np.all((1.8 < ratios) & (ratios < 2.2)), ratios  # error ∝ Ts
@@ -100,29 +139,25 @@ def test_short_periods_approach_the_continuous_loop_at_first_order():
 
 @pytest.mark.parametrize("kind", _cases.ALL_LAWS)
 def test_max_sample_period_agrees_with_simulation(kind):
-    game = _cases.game("paper")
-    graph = _cases.graph("ring", 5) if kind in _cases.DISTRIBUTED else None
-    law = _cases.make_law(kind)
-    bound = ns.analysis.max_sample_period(game, law, graph)
+    bound = _bound(kind)
     assert bound.exact and 1e-3 < bound.period < 10.0
     x_star = _cases.x_star("paper")
-    below = ns.simulate(game, law, ref.PAPER_X0, 100.0, graph=graph, n_points=3,
-                        sample_period=0.8 * bound.period)  # fmt: skip
+    below = _below(kind)
+    assert below.stats["num_steps"] == PERIODS and PERIODS * 0.8 * bound.period >= 100.0
     assert below.distance_to(x_star)[-1] < 1e-6
     with pytest.raises(SimulationDivergedError, match="sample period"):
-        ns.simulate(game, law, ref.PAPER_X0, 100.0, graph=graph, n_points=3,
-                    sample_period=1.25 * bound.period, divergence_bound=1e6)  # fmt: skip
+        _sampled(kind, 1.25 * bound.period, divergence_bound=1e6)
 
 
 def test_sampled_run_records_the_held_input():
-    game = _cases.game("paper")
-    res = ns.simulate(game, _cases.make_law("filter"), ref.PAPER_X0, 1.0, ts=[0.0, 0.05, 0.09],
-                      sample_period=0.1)  # fmt: skip
+    period = 0.8 * _bound("filter").period  # (a stable run of PERIODS periods)
+    res = _sampled("filter", period, ts=[0.0, 0.5 * period, 0.9 * period])
     np.testing.assert_allclose(res.u[1], res.u[0])  # one period: the same held input
     np.testing.assert_allclose(res.u[2], res.u[0])
     # the plant moved exactly under the held input: x(t) = x0 + t v0 + t²/2 u0
-    np.testing.assert_allclose(res.x[2], ref.PAPER_X0 + 0.5 * 0.09**2 * res.u[0], atol=1e-14)
-    assert res.stats["sample_period"] == 0.1 and "zero-order hold" in res.stats["solver"]
+    t = 0.9 * period
+    np.testing.assert_allclose(res.x[2], ref.PAPER_X0 + 0.5 * t**2 * res.u[0], atol=1e-14)
+    assert res.stats["sample_period"] == period and "zero-order hold" in res.stats["solver"]
 
 
 def test_bad_sample_period():
@@ -132,15 +167,12 @@ def test_bad_sample_period():
 
 
 def test_save_signals_keeps_the_trajectory_and_drops_the_estimates():
-    law = ns.distributed_filter_based(k1=2.0, k2=6.0, k3=30.0)
-    ring = ns.Graph.ring(4)
-    kw = dict(graph=ring, sample_period=0.01, n_points=31)
-    full = ns.simulate(QUAD, law, [1.0, -1.0, 0.5, 0.0], 3.0, save="all", **kw)
-    lean = ns.simulate(QUAD, law, [1.0, -1.0, 0.5, 0.0], 3.0, save="signals", **kw)
+    full = _below("distributed_filter", save="all")  # (the program of the run "auto" saves)
+    lean = _below("distributed_filter", save="signals")
     assert full.stats["save"] == "all" and lean.stats["save"] == "signals"
     np.testing.assert_array_equal(lean.x, full.x)
     np.testing.assert_array_equal(lean.v, full.v)
-    assert full.z.shape == (31, 4, 4)
+    assert full.z.shape == (3, 5, 10)
     with pytest.raises(AttributeError, match="was not saved"):
         lean.z  # noqa: B018  (the property raises)
     np.testing.assert_allclose(  # the same numbers, compiled in another program
