@@ -1,7 +1,10 @@
 """Communication over a switching graph (``ns.GraphSchedule``): a message travels only on a
 link of the graph in force at the sample, and a receiver keeps what it last heard over a
 link while the link is down. Against the NumPy reference of ``test_communication``, given
-the schedule's adjacency at each sample."""
+the schedule's adjacency at each sample.
+
+Every run is :data:`PERIODS` samples saved at each (the number of periods and of saved
+times are shapes of the compiled program; the runs of one structure share theirs)."""
 
 from __future__ import annotations
 
@@ -84,8 +87,14 @@ def test_perfect_links_on_a_schedule_equal_the_plain_sampled_run_bit_for_bit():
 
 
 def test_a_trigger_on_a_schedule_checks_every_5_ms_by_default():
-    res = ns.simulate(_game(), _law(), X0, 0.2, graph=SCHEDULE, trigger=ns.EventTrigger())
-    assert res.stats["check_period"] == 0.005
+    # PERIODS checks of 5 ms saved at each, on the schedule switching twice as fast (as many
+    # switches over the half horizon: their count is a shape too): the program of the
+    # triggered reference run
+    t1 = PERIODS * 0.005
+    ts = np.linspace(0.0, t1, PERIODS + 1)
+    faster = ns.GraphSchedule.periodic([_graph(), SECOND], DWELL / 2)
+    res = ns.simulate(_game(), _law(), X0, t1, graph=faster, ts=ts, trigger=ns.EventTrigger())
+    assert res.stats["check_period"] == 0.005 and res.stats["num_steps"] == PERIODS
     assert "switches" in res.stats["period_source"]
 
 
