@@ -59,6 +59,34 @@ def pytest_configure(config):
         config.pluginmanager.register(_compile_report, "compile-report")
 
 
+#: The files that take longest (seconds on 2 cores, from ``pytest --compile-report``): the
+#: workers take whole files (``--dist loadfile``), in collection order, so these go first and
+#: the short ones fill in at the end, rather than one long file starting last and running
+#: alone. A file not listed runs after them; refresh the list when a file grows past 30 s.
+LONGEST_FIRST = {
+    "test_studies.py": 180,
+    "test_imex.py": 120,
+    "test_noise.py": 110,
+    "test_mpi.py": 100,
+    "test_cli_analyze.py": 85,
+    "test_bench.py": 70,
+    "test_convergence.py": 60,
+    "test_solve.py": 60,
+    "test_hostile_cli.py": 55,
+    "test_dask.py": 50,
+    "test_communication.py": 50,
+    "test_edge.py": 50,
+    "test_batch.py": 45,
+    "test_study_communication.py": 40,
+    "test_plane.py": 40,
+    "test_cli_reproduce.py": 35,
+}
+
+
+def pytest_collection_modifyitems(config, items):
+    items.sort(key=lambda item: -LONGEST_FIRST.get(item.path.name, 0))  # (stable)
+
+
 settings.register_profile(
     "nashseek",
     max_examples=15,
