@@ -1,5 +1,11 @@
 """`[run] trigger`, `delay`, `loss`, `quantum`: the communication of a distributed law
-in an experiment file (its schema, its errors, its sweeps and its summary)."""
+in an experiment file (its schema, its errors, its sweeps and its summary).
+
+The runs are of BASE (the paper's game, one compiled program per structure: trigger or
+not, delay, quantum, the number of periods and of saved times); the sweeps over the loss
+and its seed run the default trigger at its default period, the program of the triggered
+run of ``test_a_triggered_run_writes_its_broadcasts``.
+"""
 
 from __future__ import annotations
 
@@ -104,6 +110,10 @@ def test_periodic_sampling_reports_its_broadcasts_too():
     assert comm["delivered"] == comm["messages"] == 2 * comm["broadcasts"]  # two listeners
 
 
+#: a sample period with the default trigger's 466 checks over [0, 2]
+PERIOD_466 = 0.00429
+
+
 CENTRAL = BASE.replace('[graph]\nkind = "ring"\n', "").replace("distributed_observer", "observer")
 
 
@@ -138,7 +148,7 @@ def test_a_bad_value_names_the_file_and_its_key(extra, base, key, words):
 
 
 def test_a_sweep_over_the_loss_runs_each_value():
-    text = experiment("sample_period = 0.005", sweep='"run.loss" = [0.0, 0.5]')
+    text = experiment("trigger = {}", sweep='"run.loss" = [0.0, 0.5]')
     experiment_ = config.loads(text)
     assert not experiment_.batched
     result = config.run(experiment_)
@@ -147,16 +157,16 @@ def test_a_sweep_over_the_loss_runs_each_value():
     assert [r.params for r in result.runs] == [{"run.loss": 0.0}, {"run.loss": 0.5}]
     assert first["delivered"] == first["messages"]
     assert second["delivered"] < 0.6 * second["messages"]
-    one = direct(sample_period=0.005, loss=0.5)
+    one = direct(trigger=ns.EventTrigger(), loss=0.5)
     np.testing.assert_allclose(result.runs[1].x[-1], one.final_x, rtol=0, atol=1e-12)
 
 
 def test_the_loss_seed_picks_which_messages_are_lost():
-    text = experiment("sample_period = 0.005\nloss = 0.5", sweep='"run.loss_seed" = [0, 7]')
+    text = experiment("trigger = {}\nloss = 0.5", sweep='"run.loss_seed" = [0, 7]')
     result = config.run(config.loads(text))
     zero, seven = result.runs
     for record, seed in ((zero, 0), (seven, 7)):
-        one = direct(sample_period=0.005, loss=0.5, key=seed)
+        one = direct(trigger=ns.EventTrigger(), loss=0.5, key=seed)
         np.testing.assert_allclose(record.x[-1], one.final_x, rtol=0, atol=1e-12)
     assert not np.allclose(zero.x[-1], seven.x[-1], rtol=0, atol=1e-12)
 
@@ -177,7 +187,9 @@ def test_a_gain_and_initial_state_sweep_with_communication_is_one_batch():
     """Members of a lossy, triggered batch equal ns.simulate of their runs, seed and all."""
     x0 = "[0.4, 0.0, -0.2, 0.1, 0.3, 0.0, 0.0, -0.5, -1.0, -1.0]"
     sweep = f'"law.gains.k4" = [10.0, 40.0]\n"run.x0" = [{x0}, "zeros"]'
-    extra = "sample_period = 0.005\nloss = 0.3\nloss_seed = 4\ntrigger = {}"
+    # a period a little above the default trigger's (0.004287 s): as many checks over
+    # [0, 2], 466, so that the single runs are the program of the triggered runs above
+    extra = f"sample_period = {PERIOD_466}\nloss = 0.3\nloss_seed = 4\ntrigger = {{}}"
     experiment_ = config.loads(experiment(extra, sweep=sweep))
     assert experiment_.batched
     result = config.run(experiment_)
@@ -190,7 +202,7 @@ def test_a_gain_and_initial_state_sweep_with_communication_is_one_batch():
         x0_run = np.zeros(10) if isinstance(start, str) else np.asarray(start)
         one = ns.simulate(
             ns.games.connectivity_game(), law.with_gains(k4=k4), x0_run, 2.0,
-            graph=ns.Graph.ring(5), n_points=21, sample_period=0.005, loss=0.3, key=4,
+            graph=ns.Graph.ring(5), n_points=21, sample_period=PERIOD_466, loss=0.3, key=4,
             trigger=ns.EventTrigger(),
         )  # fmt: skip
         np.testing.assert_allclose(record.x[-1], one.final_x, rtol=0, atol=1e-12)
