@@ -1,6 +1,10 @@
 """Communication in batches: ``ns.simulate_batch`` with a trigger, delay, loss and
 quantum, each member against the NumPy reference of ``test_communication`` (the rule as
-documented) and against ``ns.simulate`` with the member's seed."""
+documented) and against ``ns.simulate`` with the member's seed.
+
+The batches are of three members, :data:`PERIODS` samples saved at each (as in
+``test_communication``), and the lossy ones share one structure (trigger, one period of
+delay): one compiled batch and one compiled single run serve the tests."""
 
 from __future__ import annotations
 
@@ -11,7 +15,7 @@ import nashseek as ns
 from nashseek.errors import InputError
 from test_communication import EDGES, GAINS, X0, H, Reference, _game, _graph, _law
 
-PERIODS = 200
+PERIODS = 300
 TS = H * np.arange(PERIODS + 1)
 TRIGGER = (0.0, 0.02, 0.3)
 X0S = np.stack([X0, -X0, 0.5 * X0])
@@ -69,19 +73,21 @@ def test_a_member_equals_simulate_with_its_seed(lossy):
 
 
 def test_the_default_seeds_give_each_member_its_own_losses():
-    same = _batch(x0s=X0, gains={"k4": np.full(3, GAINS["k4"])}, loss=0.4)
+    comm = dict(trigger=ns.EventTrigger(*TRIGGER), delay=1, loss=0.4)  # (lossy's structure)
+    same = _batch(x0s=X0, gains={"k4": np.full(3, GAINS["k4"])}, **comm)
     assert same.stats["seeds"] == [0, 1, 2]
     assert len({int(d) for d in same.stats["delivered"]}) > 1  # not the same messages
+    assert len({tuple(b) for b in same.broadcasts.tolist()}) > 1  # (nor the same broadcasts)
     first = ns.simulate(
-        _game(), _law(), X0, TS[-1], graph=_graph(), ts=TS, sample_period=H, loss=0.4
+        _game(), _law(), X0, TS[-1], graph=_graph(), ts=TS, sample_period=H, **comm
     )  # (key=0, simulate's default)
     np.testing.assert_allclose(same.x[0], first.x, rtol=0, atol=1e-12)
 
 
 def test_a_periodic_batch_reports_its_broadcasts():
-    res = _batch(gains={"k4": [10.0, 20.0]}, x0s=X0)
-    assert res.broadcasts.tolist() == [[PERIODS] * 3] * 2
-    assert res.stats["messages"].tolist() == [PERIODS * 2 * len(EDGES)] * 2
+    res = _batch(gains={"k4": [10.0, 20.0, 30.0]}, x0s=X0)
+    assert res.broadcasts.tolist() == [[PERIODS] * 3] * 3
+    assert res.stats["messages"].tolist() == [PERIODS * 2 * len(EDGES)] * 3
     np.testing.assert_allclose(res[1].broadcast_times[2], H * np.arange(PERIODS))
     cont = ns.simulate_batch(_game(), _law(), X0S, 0.2, graph=_graph(), n_points=5)
     assert cont.broadcasts is None and "messages" not in cont.stats
