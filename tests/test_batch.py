@@ -66,10 +66,14 @@ def test_batch_over_gains_and_initial_conditions_at_once():
 def test_chunks_give_the_same_results():
     law = _cases.make_law("observer")
     whole = _observer_batch()  # (one chunk of 7)
-    chunked = ns.simulate_batch(PAPER, law, X0S, 5.0, n_points=N, chunk_size=3, progress=False)
-    assert chunked.stats["chunks"] == 3 and chunked.stats["chunk_size"] == 3
-    assert whole.stats["chunks"] == 1
-    np.testing.assert_array_equal(chunked.x, whole.x)
+    # 13 members (X0S and its first 6 again) in chunks of 7, the last one padded: each
+    # chunk is the program of the whole batch of 7
+    x0s = np.concatenate([X0S, X0S[:6]])
+    chunked = ns.simulate_batch(PAPER, law, x0s, 5.0, n_points=N, chunk_size=7, progress=False)
+    assert chunked.stats["chunks"] == 2 and chunked.stats["chunk_size"] == 7
+    assert whole.stats["chunks"] == 1 and len(chunked) == 13
+    np.testing.assert_array_equal(chunked.x[:7], whole.x)
+    np.testing.assert_array_equal(chunked.x[7:], whole.x[:6])
     final = ns.simulate_batch(PAPER, law, X0S, 5.0, n_points=N, save="final")
     assert final.x is None
     # the state saved at t1 against the trajectory interpolated at ts[-1] = t1
