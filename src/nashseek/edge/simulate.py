@@ -13,7 +13,9 @@ from collections.abc import Sequence
 from typing import Any
 
 import diffrax
+import equinox as eqx
 import jax
+import jax.numpy as jnp
 import numpy as np
 from jaxtyping import ArrayLike, Float
 
@@ -417,17 +419,22 @@ def nonfinite_rhs(loop: ClosedLoop, t: Any, state: State) -> str | None:
     Probes the state itself and small steps along the field; returns None if
     every probe is finite.
     """
-    field = jax.jit(lambda s, tt: loop(tt, s))
-    f0 = field(state, t)
+    f0 = _field_at(loop, state, jnp.asarray(t, dtype=jnp.float64))
     probes = [(state, f0)]
     if _all_finite(f0):
         for h in (1e-12, 1e-9, 1e-6, 1e-3):
             moved = jax.tree_util.tree_map(lambda y, dy, h=h: y + h * dy, state, f0)
-            probes.append((moved, field(moved, t + h)))
+            probes.append((moved, _field_at(loop, moved, jnp.asarray(t + h, dtype=jnp.float64))))
     for _, f in probes:
         if not _all_finite(f):
             return _describe_nonfinite(loop, f)
     return None
+
+
+@eqx.filter_jit
+def _field_at(loop: ClosedLoop, state: State, t: Any) -> State:
+    """The loop's field at ``state`` (compiled once per loop structure, not per failure)."""
+    return loop(t, state)
 
 
 def _all_finite(tree: Any) -> bool:
