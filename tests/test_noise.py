@@ -8,6 +8,7 @@ closed loop, written out by hand and solved as a Lyapunov equation
 
 from __future__ import annotations
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -27,8 +28,18 @@ A_COST, C_COST = 1.5, 0.6
 SCALAR = ns.QuadraticGame([[A_COST]], [C_COST])
 X_STAR = -C_COST / A_COST
 
+#: A nonlinear one-player game, built once so that the tests running it share programs
+QUARTIC = ns.Game([lambda x: x[0] ** 4 / 4 + x[0] ** 2 / 2], dims=[1])
+
+#: The saved times of the single SDE runs of the velocity feedback on SCALAR: three in every
+#: test that runs one, so that they reuse one compiled program (which depends on the number
+#: of saved times, not on t1, dt or the noise intensities)
+SHORT_TS = [0.0, 1.0, 2.0]
+
 
 def _run(law, **kw):
+    """A noisy run of the paper's example (t1 = 4, 41 saved times): one SDE program per law,
+    shared by every test that runs that law."""
     graph = _cases.graph("ring", 5) if "distributed" in law else None
     return ns.simulate(
         PAPER, _cases.make_law(law), ref.PAPER_X0, 4.0, graph=graph, n_points=41, **kw
@@ -37,8 +48,12 @@ def _run(law, **kw):
 
 @pytest.mark.parametrize("law", LAWS)
 def test_zero_noise_is_the_noiseless_simulation_exactly(law):
-    quiet = _run(law)
-    zero = _run(law, noise=ns.MeasurementNoise(0.0, 0.0), key=7)
+    # the noiseless run is the suite's cached one (_cases.run: t1 = T1, N_POINTS saved
+    # times), and the zero-noise run has its shapes, so both run the program it compiled
+    quiet = _cases.run("paper", law, _cases.default_graph(law))
+    graph = _cases.graph("ring", 5) if "distributed" in law else None
+    kw = dict(graph=graph, n_points=_cases.N_POINTS, noise=ns.MeasurementNoise(0.0, 0.0), key=7)
+    zero = ns.simulate(PAPER, _cases.make_law(law), _cases.x0("paper"), _cases.T1, **kw)
     np.testing.assert_array_equal(zero.x, quiet.x)
     assert zero.stats["noise"] == "none"
 
@@ -63,17 +78,57 @@ def test_a_seed_a_typed_key_and_a_legacy_key_give_the_same_path():
         _run("observer", noise=noise, key=1.5)
 
 
+#: ``G(t, s) dW`` of a loop, compiled once per loop structure
+_diffusion = eqx.filter_jit(lambda loop, s, dw: loop.diffusion(0.0, s, dw))
+
+
+def _kick(law, noise, game=PAPER):
+    """The largest entry of ``G dW`` (every state) for a random ``dW`` (by default on the
+    paper's game, ``law`` one of LAWS; or a law object on ``game``)."""
+    if isinstance(law, str):
+        graph = _cases.graph("ring", 5) if "distributed" in law else None
+        law = _cases.make_law(law)
+    else:
+        graph = None
+    loop = ns.closed_loop(game, law, graph, measurement=noise)
+    rng = np.random.default_rng(0)
+    s = loop.initial_state(rng.normal(size=game.n), rng.normal(size=game.n))
+    dw = jnp.asarray(rng.normal(size=loop.brownian_dim()))
+    leaves = jax.tree_util.tree_leaves(_diffusion(loop, s, dw))
+    return loop, max(float(np.max(np.abs(leaf))) for leaf in leaves if np.size(leaf))
+
+
+#: the laws whose velocity-noise test also runs the SDE end to end: their programs are
+#: shared with test_same_key_same_path_and_different_keys_differ (observer) and
+#: test_a_noisy_run_that_diverges_says_the_step_may_be_too_long (distributed_filter)
+END_TO_END = ("observer", "distributed_filter")
+
+
 @pytest.mark.parametrize("law", LAWS[1:])
 def test_velocity_noise_never_reaches_a_velocity_free_law(law):
-    small = _run(law, noise=ns.MeasurementNoise(sigma_v=1e-3), key=1)
-    large = _run(law, noise=ns.MeasurementNoise(sigma_v=1.0), key=1)
-    np.testing.assert_array_equal(small.x, large.x)
-    assert small.stats["noise"] == "white"
+    # white noise moves the state only through G dW (the drift is the noiseless field): a
+    # velocity-free law's G has no velocity column, while position noise does reach it
+    loop, kick = _kick(law, ns.MeasurementNoise(sigma_v=1.0))
+    assert loop.noise_kind == "white"
+    assert kick == 0.0, law
+    assert _kick(law, ns.MeasurementNoise(sigma_x=1.0))[1] > 1e-3, law
+    if law in END_TO_END:  # and the paths themselves, through the SDE solver
+        small = _run(law, noise=ns.MeasurementNoise(sigma_v=1e-3), key=1)
+        large = _run(law, noise=ns.MeasurementNoise(sigma_v=1.0), key=1)
+        np.testing.assert_array_equal(small.x, large.x)
+        assert small.stats["noise"] == "white"
 
 
 def test_velocity_noise_reaches_the_baseline():
-    small = _run("velocity_feedback", noise=ns.MeasurementNoise(sigma_v=1e-3), key=1)
-    large = _run("velocity_feedback", noise=ns.MeasurementNoise(sigma_v=1.0), key=1)
+    assert _kick("velocity_feedback", ns.MeasurementNoise(sigma_v=1.0))[1] > 1e-3
+    # on SCALAR with SHORT_TS: the program of the single velocity-feedback SDE runs below
+    law = ns.velocity_feedback(k1=3.0)
+    small, large = (
+        ns.simulate(
+            SCALAR, law, [0.3], 2.0, noise=ns.MeasurementNoise(sigma_v=s), key=1, ts=SHORT_TS
+        )  # fmt: skip
+        for s in (1e-3, 1.0)
+    )
     assert np.max(np.abs(small.x - large.x)) > 1e-2
 
 
@@ -82,17 +137,27 @@ def _stationary(A, G):
 
 
 #: The horizon of the covariance tests. np.cov removes the sample mean, so the deterministic
-#: transient from x0 does not bias it; what remains is the covariance's own transient, which
-#: decays as exp(-2 r t) with r the slowest rate of the loop (1.5, 1.0 and 1.5 in the three
-#: tests below): at t = 6 it is below 1e-5 (times a polynomial in t), against a tolerance of
-#: 35%. (It was 10; the runs are 256 SDE paths of 1/dt = 200 steps per unit time.)
-LATE_T1 = 6.0
+#: transient from x0 does not bias it; what remains is the covariance's own transient
+#: P(t) - P = -e^{At} P e^{Aᵀt}, which decays as exp(-2 r t) with r the slowest rate of the
+#: loop (1.5, 1.0 and 1.5 in the three tests below). Computed from A: at t = 4 it is at most
+#: 0.21% of the variances (the observer loop; 0.001% and 0.007% for the other two) and 0.003%
+#: for the correlation, against a tolerance of 35% (the sampling spread is 9%). The mean
+#: check of the first test sees the deterministic transient e^{At}(x0 - x*): 0.16 of its
+#: standard error at t = 4, against a bound of 4. (It was 10, then 6.)
+LATE_T1 = 4.0
+#: The step of the covariance runs. The Brownian paths are the same whatever the step (a
+#: VirtualBrownianTree per seed), so the step's own effect shows directly: on these 256
+#: paths the sample variances and correlations at dt = 0.02 equal those at the default
+#: dt = 0.005 to 0.1% (measured), against the 35% tolerance; a quarter of the steps.
+LATE_DT = 0.02
+#: The covariance batches run in chunks of this many members; the batch-member test runs
+#: one chunk of the same size, so it shares the velocity-feedback batch program.
+CHUNK = 64
 
 
 def _late_samples(law, noise, t1=LATE_T1, seeds=256):
-    batch = ns.simulate_batch(
-        SCALAR, law, [0.3], t1, noise=noise, seeds=np.arange(seeds), ts=[0.0, t1 - 2.0, t1]
-    )
+    batch = ns.simulate_batch(SCALAR, law, [0.3], t1, noise=noise, seeds=np.arange(seeds),
+                              ts=[0.0, t1 - 2.0, t1], chunk_size=CHUNK, dt=LATE_DT)  # fmt: skip
     assert batch.ok.all()
     return batch
 
@@ -179,7 +244,7 @@ def test_kind_is_white_where_the_loop_reads_the_measurement_affinely():
 def test_velocity_noise_alone_is_white_on_any_game():
     # the velocity is only read affinely (by the baseline), so its noise is white even
     # where the game's gradient is not affine; position noise there is coloured
-    quartic = ns.Game([lambda x: x[0] ** 4 / 4 + x[0] ** 2 / 2], dims=[1])
+    quartic = QUARTIC
     baseline = ns.velocity_feedback(k1=2.0)
     velocity_only = ns.MeasurementNoise(sigma_v=0.05)
     loop = ns.closed_loop(quartic, baseline, None, measurement=velocity_only)
@@ -190,25 +255,25 @@ def test_velocity_noise_alone_is_white_on_any_game():
     assert res.stats["noise"] == "white"
     late = res.x[res.t > 10.0, 0]
     assert 1e-4 < np.sqrt(np.mean(late**2)) < 0.5  # the noise moves it about x* = 0
+    # the observer never reads the velocity: white, and G has no velocity column on the
+    # nonlinear game either (its paths are then those of the noiseless drift, as
+    # test_velocity_noise_never_reaches_a_velocity_free_law[observer] runs end to end)
     observer = ns.observer_based(k1=2, k2=3, k3=4)
-    weak = ns.simulate(quartic, observer, [1.0], 6.0, noise=velocity_only, key=3)
-    strong = ns.simulate(quartic, observer, [1.0], 6.0, noise=ns.MeasurementNoise(sigma_v=5.0),
-                         key=4)  # fmt: skip
-    assert weak.stats["noise"] == strong.stats["noise"] == "white"
-    np.testing.assert_array_equal(weak.x, strong.x)  # the observer never reads the velocity
+    loop, kick = _kick(observer, ns.MeasurementNoise(sigma_v=5.0), game=quartic)
+    assert loop.noise_kind == "white"
+    assert kick == 0.0
 
 
 @pytest.mark.slow
 def test_coloured_noise_runs_on_a_nonlinear_game_and_says_so():
-    quartic = ns.Game([lambda x: x[0] ** 4 / 4 + x[0] ** 2 / 2], dims=[1])
-    res = ns.simulate(quartic, ns.observer_based(k1=2, k2=3, k3=4), [1.0], 6.0,
+    res = ns.simulate(QUARTIC, ns.observer_based(k1=2, k2=3, k3=4), [1.0], 6.0,
                       noise=ns.MeasurementNoise(sigma_x=0.01, tau=0.05), key=0)  # fmt: skip
     assert res.stats["noise"] == "coloured" and res.stats["tau"] == 0.05
     assert np.all(np.isfinite(res.x)) and abs(res.x[-1, 0]) < 0.1
 
 
 def test_bad_noise_input_gets_a_clear_error():
-    quartic = ns.Game([lambda x: x[0] ** 4 / 4 + x[0] ** 2 / 2], dims=[1])
+    quartic = QUARTIC
     law = ns.observer_based(k1=2, k2=3, k3=4)
     with pytest.raises(InputError, match="kind='white' is not defined here"):
         ns.simulate(quartic, law, [1.0], 1.0, noise=ns.MeasurementNoise(0.1, kind="white"))
@@ -237,23 +302,21 @@ def test_bad_noise_input_gets_a_clear_error():
                           seeds=[1.5, 2])  # fmt: skip
 
 
-#: The saved times of the single SDE runs of the velocity feedback below: three in both tests, so
-#: that they reuse one compiled program (which depends on the number of saved times, not on t1,
-#: dt or the noise intensities)
-SHORT_TS = [0.0, 1.0, 2.0]
-
-
 @pytest.mark.slow
 def test_batch_member_equals_the_single_run_with_its_seed():
-    # three saved times, so that the single runs share their program with the next test
+    # one chunk of CHUNK members with three saved times: the program of the white
+    # velocity-noise covariance batch (the noise intensities are leaves); the single runs
+    # share theirs with test_velocity_noise_reaches_the_baseline and the next test
     noise = ns.MeasurementNoise(sigma_x=0.02, sigma_v=0.05)
     law = ns.velocity_feedback(k1=3.0)
     ts = [0.0, 1.0, 3.0]
-    batch = ns.simulate_batch(SCALAR, law, [0.3], 3.0, noise=noise, seeds=[5, 9], ts=ts)
-    for b, seed in enumerate((5, 9)):
-        one = ns.simulate(SCALAR, law, [0.3], 3.0, noise=noise, key=seed, ts=ts)
-        np.testing.assert_allclose(batch.x[b], one.x, rtol=0, atol=1e-12)
-    assert np.max(np.abs(batch.x[0] - batch.x[1])) > 1e-4  # the seeds give different paths
+    seeds = np.arange(100, 100 + CHUNK)
+    batch = ns.simulate_batch(SCALAR, law, [0.3], 3.0, noise=noise, seeds=seeds, ts=ts,
+                              chunk_size=CHUNK)  # fmt: skip
+    for b in (5, 9):
+        one = ns.simulate(SCALAR, law, [0.3], 3.0, noise=noise, key=int(seeds[b]), ts=ts)
+        np.testing.assert_allclose(batch.x[b], one.x, rtol=0, atol=1e-12, err_msg=f"member {b}")
+    assert np.max(np.abs(batch.x[5] - batch.x[9])) > 1e-4  # the seeds give different paths
 
 
 @pytest.mark.slow
@@ -263,7 +326,8 @@ def test_sde_step_converges_strongly_on_one_brownian_path():
     law = ns.velocity_feedback(k1=3.0)
     noise = ns.MeasurementNoise(sigma_v=0.3)
     run = lambda dt: ns.simulate(SCALAR, law, [0.3], 2.0, noise=noise, key=2, dt=dt, ts=SHORT_TS)  # noqa: E731
-    fine = run(1e-4).x[-1, 0]
+    # (a reference ten times finer than the finer step: its own error, 3e-8, is 0.6% of e2)
+    fine = run(5e-4).x[-1, 0]
     e1, e2 = abs(run(0.02).x[-1, 0] - fine), abs(run(0.005).x[-1, 0] - fine)
     assert e2 < e1 / 4
 
