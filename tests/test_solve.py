@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 import diffrax
 import equinox as eqx
 import jax
@@ -34,6 +36,22 @@ def simulate3(law, x0, game=GAME3, graph=PATH3):
 # ---------------------------------------------------------------------------
 # vmap over gains, initial conditions and games matches a loop of ns.simulate
 # ---------------------------------------------------------------------------
+#: The observer law of the three observer vmap tests below. Each vmaps ns.solve over a
+#: stack of N_BATCH whole closed loops and N_BATCH initial states (in_axes 0, 0, None), so
+#: the three (gains, initial conditions, games) run one compiled batched program, and
+#: their looped references (simulate3 with this law) share one more.
+OBSERVER = ns.observer_based(k1=2.0, k2=5.0, k3=6.0)
+N_BATCH = 16
+_solve_stacked = eqx.filter_jit(jax.vmap(ns.solve, in_axes=(0, 0, None)))
+
+
+def _vmapped(loops, x0s):
+    """ns.solve vmapped over the members ``(loops[b], x0s[b])``."""
+    assert len(loops) == len(x0s) == N_BATCH
+    s0s = [lp.initial_state(x0) for lp, x0 in zip(loops, x0s, strict=True)]
+    return _solve_stacked(stack(loops), stack(s0s), TS)
+
+
 def _gain_batch(law, loop, x0, **ranges):
     rng = np.random.default_rng(0)
     draws = {k: rng.uniform(lo, hi, 16) for k, (lo, hi) in ranges.items()}
@@ -47,11 +65,12 @@ def _gain_batch(law, loop, x0, **ranges):
 
 
 def test_vmap_over_16_gain_sets_matches_simulate_loop():
-    law = ns.observer_based(k1=1.0, k2=5.0, k3=6.0)
     x0 = np.linspace(-1.0, 1.0, GAME3.n)
-    laws, sols = _gain_batch(
-        law, ns.closed_loop(GAME3, law), x0, k1=(0.5, 2.0), k2=(2.0, 8.0), k3=(3.0, 9.0)
-    )
+    rng = np.random.default_rng(0)
+    draws = {k: rng.uniform(lo, hi, N_BATCH) for k, (lo, hi) in
+             {"k1": (0.5, 2.0), "k2": (2.0, 8.0), "k3": (3.0, 9.0)}.items()}  # fmt: skip
+    laws = [OBSERVER.with_gains(**{k: v[b] for k, v in draws.items()}) for b in range(N_BATCH)]
+    sols = _vmapped([ns.closed_loop(GAME3, one) for one in laws], [x0] * N_BATCH)
     assert sols.x.shape == (16, TS.size, GAME3.n)
     assert np.all(np.asarray(sols.result) == ns.Outcome.SUCCESS)
     for b, one in enumerate(laws):
@@ -61,6 +80,8 @@ def test_vmap_over_16_gain_sets_matches_simulate_loop():
         np.testing.assert_allclose(sols.estimates["xbar"][b], res.xbar, rtol=0, atol=1e-12)
 
 
+@pytest.mark.slow  # (the fast tier vmaps gains of the observer law, and a distributed law's
+# graph weights, below)
 def test_vmap_over_gains_of_a_distributed_law():
     """Batched and looped runs are two compiled programs whose last bits differ;
     the adaptive step controller amplifies that. Measured on this problem: a
@@ -81,11 +102,17 @@ def test_vmap_over_gains_of_a_distributed_law():
 
 
 def test_vmap_over_16_initial_conditions_matches_simulate_loop():
-    law = ns.observer_based(k1=2.0, k2=5.0, k3=6.0)
+    law = OBSERVER
     loop = ns.closed_loop(GAME3, law)
     x0s = np.random.default_rng(1).uniform(-2.0, 2.0, (16, GAME3.n))
+    # (the initial states built in a vmap too, as a batch over x0 would build them)
     s0s = jax.vmap(loop.initial_state)(jnp.asarray(x0s))
-    sols = jax.vmap(ns.solve, in_axes=(None, 0, None))(loop, s0s, TS)
+    for b in range(16):
+        s0 = loop.initial_state(x0s[b])
+        for got, want in zip(jax.tree_util.tree_leaves(s0s), jax.tree_util.tree_leaves(s0),
+                             strict=True):  # fmt: skip
+            np.testing.assert_array_equal(got[b], want)
+    sols = _vmapped([loop] * N_BATCH, list(x0s))
     for b in range(16):
         res = simulate3(law, x0s[b])
         np.testing.assert_allclose(sols.x[b], res.x, rtol=0, atol=1e-12)
@@ -93,17 +120,16 @@ def test_vmap_over_16_initial_conditions_matches_simulate_loop():
         np.testing.assert_allclose(sols.estimates["vbar"][b], res.vbar, rtol=0, atol=1e-12)
 
 
-def test_vmap_over_4_quadratic_games_matches_simulate_loop():
-    games = [ns.games.random_quadratic_game([1, 2, 1], seed=s) for s in range(4)]
-    law = ns.filter_based(k1=2.0, k2=10.0)
+def test_vmap_over_16_quadratic_games_matches_simulate_loop():
+    games = [ns.games.random_quadratic_game([1, 2, 1], seed=s) for s in range(N_BATCH)]
+    law = OBSERVER
     x0 = np.array([0.5, -0.5, 1.0, -1.0])
-    loops = [ns.closed_loop(g, law) for g in games]
-    s0 = loops[0].initial_state(x0)
-    sols = jax.vmap(ns.solve, in_axes=(0, None, None))(stack(loops), s0, TS)
+    sols = _vmapped([ns.closed_loop(g, law) for g in games], [x0] * N_BATCH)
     for b, g in enumerate(games):
         res = simulate3(law, x0, game=g)
-        np.testing.assert_allclose(sols.x[b], res.x, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(sols.estimates["y"][b], res.y, rtol=0, atol=1e-11)
+        np.testing.assert_allclose(sols.x[b], res.x, rtol=0, atol=1e-12, err_msg=f"game {b}")
+        np.testing.assert_allclose(sols.estimates["xbar"][b], res.xbar, rtol=0, atol=1e-11)
+        np.testing.assert_allclose(sols.estimates["vbar"][b], res.vbar, rtol=0, atol=1e-11)
 
 
 def test_vmap_over_graph_weights_on_a_fixed_edge_set():
@@ -127,18 +153,19 @@ def test_vmap_over_graph_weights_on_a_fixed_edge_set():
 
 
 def test_solve_is_jittable_with_t1_as_an_argument():
-    law = ns.observer_based(k1=2.0, k2=5.0, k3=6.0)
+    law = OBSERVER
     loop = ns.closed_loop(GAME3, law)
     s0 = loop.initial_state(np.ones(GAME3.n))
 
     @jax.jit
-    def final_x(t1):
-        ts = jnp.linspace(0.0, t1, 3)
-        return ns.solve(loop, s0, ts, t1=t1).x[-1]
+    def path_x(t1):
+        ts = jnp.linspace(0.0, t1, TS.size)
+        return ns.solve(loop, s0, ts, t1=t1).x
 
     for t1 in (1.0, 2.0):
-        res = ns.simulate(GAME3, law, np.ones(GAME3.n), t1, n_points=3)
-        np.testing.assert_allclose(final_x(t1), res.x[-1], atol=1e-12)
+        # TS.size saved times: the references run simulate3's program
+        res = ns.simulate(GAME3, law, np.ones(GAME3.n), t1, ts=np.linspace(0.0, t1, TS.size))
+        np.testing.assert_allclose(path_x(t1), res.x, atol=1e-12, err_msg=f"t1={t1}")
 
 
 # ---------------------------------------------------------------------------
@@ -200,16 +227,34 @@ def plain_reference(kind):
     )  # fmt: skip
 
 
-def _plain_solve(kind, ts, controller, dt0=None):
+@functools.cache
+def _plain_problem(kind):
+    """The typed-out equations of ``kind`` as one diffrax term and its initial state, built
+    once per law: the step-for-step and the adaptive reference share one compiled program."""
     hand = plain_reference(kind)
     y0 = {name: jnp.zeros(hand.shape(name)) for name in hand.names}
     y0["x"] = jnp.asarray(ref.PAPER_X0)
+    return diffrax.ODETerm(lambda t, y, args: hand.rhs_dict(y)), y0
+
+
+def _controller(dt=None):
+    """simulate's default step control (PID, rtol 1e-8, atol 1e-10), or with ``dt`` the same
+    controller pinned to that step (dtmin = dtmax = dt: every step, the first included, is
+    dt). The bounds are arrays, so the two are one compiled program (0 and inf bound nothing)."""
+    lo, hi = (0.0, np.inf) if dt is None else (dt, dt)
+    return diffrax.PIDController(
+        rtol=1e-8, atol=1e-10, dtmin=jnp.asarray(lo), dtmax=jnp.asarray(hi)
+    )
+
+
+def _plain_solve(kind, ts, controller):
+    term, y0 = _plain_problem(kind)
     return diffrax.diffeqsolve(
-        diffrax.ODETerm(lambda t, y, args: hand.rhs_dict(y)),
+        term,
         diffrax.Tsit5(),
-        0.0,
-        float(ts[-1]),
-        dt0,
+        jnp.asarray(0.0),
+        jnp.asarray(ts[-1]),
+        None,
         y0,
         saveat=diffrax.SaveAt(ts=ts),
         stepsize_controller=controller,
@@ -217,18 +262,28 @@ def _plain_solve(kind, ts, controller, dt0=None):
     ).ys
 
 
-@pytest.mark.parametrize("kind", _cases.ALL_LAWS)
+#: The laws whose comparisons with the plain equations run in the fast tier; the other
+#: three run in the full suite (in the fast tier test_convergence checks their runs on
+#: the paper's example against the exact matrix-exponential solution, to 1e-6)
+FAST_LAWS = ("observer", "distributed_filter")
+LAW_PARAMS = [
+    k if k in FAST_LAWS else pytest.param(k, marks=pytest.mark.slow) for k in _cases.ALL_LAWS
+]
+
+
+@pytest.mark.parametrize("kind", LAW_PARAMS)
 def test_every_law_reproduces_the_plain_equations_step_for_step(kind):
     """On the same fixed steps, ns.solve equals a plain diffrax run of the typed-out
     equations to rounding: the parts, seams and state layout add nothing."""
     graph = _cases.graph("ring", 5) if kind in _cases.DISTRIBUTED else None
     loop = ns.closed_loop(_cases.game("paper"), _cases.make_law(kind), graph)
-    ts = jnp.linspace(0.0, 2.0, 21)
-    sol = ns.solve(
-        loop, loop.initial_state(ref.PAPER_X0), ts, controller=diffrax.ConstantStepSize(),
-        dt0=1e-3,
-    )  # fmt: skip
-    want = _plain_solve(kind, ts, diffrax.ConstantStepSize(), dt0=1e-3)
+    ts = jnp.linspace(0.0, 2.0, _cases.N_POINTS)
+    pinned = _controller(dt=1e-3)
+    sol = ns.solve(loop, loop.initial_state(ref.PAPER_X0), ts, controller=pinned)
+    # fixed steps: 2000 of dt (and a last one of rounding size); a step the error control
+    # rejects is retried at the same dt (dtmin), identically in the plain run
+    assert int(sol.num_accepted_steps) in (2000, 2001)
+    want = _plain_solve(kind, ts, pinned)
     np.testing.assert_allclose(sol.x, want["x"], rtol=0, atol=1e-12)
     np.testing.assert_allclose(sol.v, want["v"], rtol=0, atol=1e-12)
     for name in plain_reference(kind).states:
@@ -237,14 +292,14 @@ def test_every_law_reproduces_the_plain_equations_step_for_step(kind):
     np.testing.assert_array_equal(sol.u_applied, sol.u)
 
 
-@pytest.mark.parametrize("kind", _cases.ALL_LAWS)
+@pytest.mark.parametrize("kind", LAW_PARAMS)
 def test_every_law_reproduces_the_plain_equations_adaptively(kind):
     """With adaptive steps the two programs' last-bit differences move the step
     sequence (measured: a 2e-16 change of x0 moves x by up to 2e-11 on this
     example), so the adaptive runs agree to 1e-10, far inside rtol = 1e-8."""
     res = _cases.run("paper", kind, _cases.default_graph(kind))
     ts = jnp.linspace(0.0, _cases.T1, _cases.N_POINTS)
-    want = _plain_solve(kind, ts, diffrax.PIDController(rtol=1e-8, atol=1e-10))
+    want = _plain_solve(kind, ts, _controller())
     np.testing.assert_allclose(res.x, want["x"], rtol=0, atol=1e-10)
     np.testing.assert_allclose(res.v, want["v"], rtol=0, atol=1e-8)  # |v| reaches 5
 
@@ -327,7 +382,8 @@ def test_solution_reports_divergence_without_raising():
     # on the ring the linearisation is unstable for k4 = 5 (Re λ ≈ +0.8)
     law = _cases.make_law("distributed_observer", k4=5.0)
     loop = ns.closed_loop(_cases.game("paper"), law, _cases.graph("ring", 5))
-    ts = jnp.linspace(0, 50.0, 6)
+    # N_POINTS saved times: the program of _cases.run("paper", "distributed_observer", "ring")
+    ts = jnp.linspace(0, 50.0, _cases.N_POINTS)
     sol = ns.solve(loop, loop.initial_state(ref.PAPER_X0), ts, divergence_bound=1e3)
     assert int(sol.result) == ns.Outcome.DIVERGED
     assert 0 < float(sol.t_final) < 50.0
@@ -339,7 +395,8 @@ def test_solution_reports_divergence_without_raising():
 def test_solution_final_state_and_steps():
     law = _cases.make_law("observer")
     loop = ns.closed_loop(_cases.game("paper"), law)
-    ts = jnp.linspace(0.0, 3.0, 4)
+    # N_POINTS saved times: the program of _cases.run("paper", "observer")
+    ts = jnp.linspace(0.0, 3.0, _cases.N_POINTS)
     sol = ns.solve(loop, loop.initial_state(ref.PAPER_X0), ts)
     assert int(sol.result) == ns.Outcome.SUCCESS
     assert float(sol.t_final) == 3.0
