@@ -261,12 +261,29 @@ def test_delayed_spectral_radius_is_that_of_the_augmented_map(delay):
     assert got == pytest.approx(expected, rel=1e-9)
 
 
-def test_max_delay_is_confirmed_by_simulation_on_both_sides():
-    # stiffer gains and a longer period, so that a few periods of delay matter (the
-    # bound is 2 here: the scan computes the delays 0 to 3, those of the test above but 2)
+#: stiffer gains and a longer period, so that a few periods of delay matter (the bound is
+#: 2: the scan computes the delays 0 to 3, those of the test above but 2)
+STIFF = ns.distributed_observer_based(k1=4.0, k2=24.0, k3=32.0, k4=20.0)
+STIFF_PERIOD = 0.06
+
+
+def test_max_delay_is_the_last_delay_before_the_first_unstable_one():
     game, graph = _game(), _graph()
-    law = ns.distributed_observer_based(k1=4.0, k2=24.0, k3=32.0, k4=20.0)
-    period = 0.06
+    bound = ns.analysis.max_delay(game, STIFF, graph, sample_period=STIFF_PERIOD)
+    assert bound.exact and bound.delay >= 2 and bound.sample_period == STIFF_PERIOD
+    assert bound.spectral_radius.shape == (bound.delay + 2,)
+    assert np.all(bound.spectral_radius[: bound.delay + 1] < 1)
+    assert bound.spectral_radius[-1] >= 1
+    for d, rho in enumerate(bound.spectral_radius):  # the scan is of the augmented maps
+        got = delayed_spectral_radius(game, STIFF, graph, d, STIFF_PERIOD)
+        assert rho == pytest.approx(got, rel=1e-12), d
+
+
+@pytest.mark.slow
+def test_max_delay_is_confirmed_by_simulation_on_both_sides():
+    # (the analysis alone: the test above; this one simulates the two delays)
+    game, graph = _game(), _graph()
+    law, period = STIFF, STIFF_PERIOD
     bound = ns.analysis.max_delay(game, law, graph, sample_period=period)
     assert bound.exact and bound.delay >= 2
     assert bound.spectral_radius[bound.delay] < 1 <= bound.spectral_radius[-1]
@@ -280,7 +297,9 @@ def test_max_delay_is_confirmed_by_simulation_on_both_sides():
         assert bool(end > middle) is grows, (delay, middle, end)
 
 
+@pytest.mark.slow
 def test_quantisation_leaves_a_bounded_error_floor_that_vanishes_with_the_quantum():
+    # (the quantised messages themselves: the reference run periodic+delay+loss+quantum)
     # gains and a period that converge within PERIODS samples (rho = 0.94 per period)
     x_star = np.linalg.solve(A, -C)
     fast = dict(law=ns.distributed_observer_based(k1=8.0, k2=6.0, k3=32.0, k4=80.0), period=0.04)
