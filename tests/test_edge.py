@@ -225,7 +225,22 @@ def test_results_name_every_state_and_signal_of_any_part():
         _ = lean.z
 
 
+def test_a_batched_loop_stacks_its_members_and_refuses_imex():
+    loops = [_loop(b) for b in range(3)]
+    batched = BatchedLoop.stack(loops)
+    assert batched.size == 3
+    state = batched.initial_state(X0S)
+    np.testing.assert_array_equal(state.x, X0S)  # a leading member axis
+    first = batched.first
+    assert float(first.law.gains()["k1"]) == K1S[0] and first.graph is not None
+    with pytest.raises(InputError, match="a batch with shared steps does not run it"):
+        ns.solve(batched, state, np.linspace(0.0, 2.0, N), solver=ns.IMEX())
+
+
+@pytest.mark.slow
 def test_a_batched_loop_through_solve_equals_vmap_of_solve():
+    # (simulate_batch(stepping="shared") solves a BatchedLoop by solve: the shared batches
+    # of test_a_sampled_batch_equals_sampled_simulations and test_batch check it coarsely)
     loops = [_loop(b) for b in range(3)]
     batched = BatchedLoop.stack(loops)
     assert batched.size == 3
