@@ -21,7 +21,7 @@ from nashseek.errors import InputError, NashseekWarning
 PAPER = _cases.game("paper")
 RING = _cases.graph("ring", 5)
 X0S = np.random.default_rng(3).uniform(-2.0, 2.0, (7, 10))
-N = 11  # saved times
+N = _cases.N_POINTS  # saved times (201: the single runs are _cases.run's programs too)
 K1S = np.linspace(2.0, 5.0, 7)
 TIGHT = dict(rtol=1e-11, atol=1e-13)
 
@@ -116,8 +116,11 @@ def test_shared_steps_match_single_runs(kind):
         assert shared.num_steps[b] >= one.stats["num_steps"]  # the hardest member sets them
 
 
+@pytest.mark.slow
 def test_shared_steps_on_a_switching_schedule_match_single_runs():
     # the batch is one loop solved by ns.solve, so it steps on every switch as simulate does
+    # (slow: the shared steps on a fixed graph are test_shared_steps_match_single_runs, and
+    # ns.solve's steps on the switches test_switching's)
     law = _cases.make_law("distributed_filter")
     schedule = ns.GraphSchedule.periodic([RING, ns.Graph.path(5)], dwell=0.37)
     k1s = np.linspace(3.0, 5.0, 3)
