@@ -76,7 +76,10 @@ def test_a_run_on_a_schedule_equals_the_numpy_reference(options):
         assert delivered < res.stats["messages"]
 
 
+@pytest.mark.slow
 def test_perfect_links_on_a_schedule_equal_the_plain_sampled_run_bit_for_bit():
+    # (slow: perfect links on a fixed graph are test_communication's, and the messages on a
+    # schedule are checked against the reference above, periodic sampling included)
     plain = _simulate()
     same = _simulate(network=ns.Communication())
     assert np.array_equal(same.x, plain.x) and np.array_equal(same.v, plain.v)
