@@ -3,8 +3,10 @@ quantum, each member against the NumPy reference of ``test_communication`` (the 
 documented) and against ``ns.simulate`` with the member's seed.
 
 The batches are of three members, :data:`PERIODS` samples saved at each (as in
-``test_communication``), and the lossy ones share one structure (trigger, one period of
-delay): one compiled batch and one compiled single run serve the tests."""
+``test_communication``), and the lossy ones share one structure (trigger, two periods of
+delay: the single runs are the program of test_communication's trigger+delay reference
+run, which the suite's shared compilation cache then holds): one compiled batch and one
+compiled single run serve the tests."""
 
 from __future__ import annotations
 
@@ -18,6 +20,7 @@ from test_communication import EDGES, GAINS, X0, H, Reference, _game, _graph, _l
 PERIODS = 300
 TS = H * np.arange(PERIODS + 1)
 TRIGGER = (0.0, 0.02, 0.3)
+DELAY = 2
 X0S = np.stack([X0, -X0, 0.5 * X0])
 SEEDS = np.array([7, 3, 11])
 
@@ -36,14 +39,14 @@ def _batch(x0s=X0S, **kw):
 @pytest.fixture(scope="module")
 def lossy():
     """Three members from three initial actions, each with its own lost messages."""
-    return _batch(trigger=ns.EventTrigger(*TRIGGER), loss=0.3, delay=1, seeds=SEEDS)
+    return _batch(trigger=ns.EventTrigger(*TRIGGER), loss=0.3, delay=DELAY, seeds=SEEDS)
 
 
 def test_each_member_of_a_lossy_triggered_batch_equals_the_numpy_reference(lossy):
     degree = np.count_nonzero(_graph().adjacency, axis=0)
     assert lossy.broadcasts.shape == (3, 3) and len(lossy.broadcast_times) == 3
     for b in range(3):
-        x_ref, fires = _reference(X0S[b], loss=0.3, delay=1, key=int(SEEDS[b]))
+        x_ref, fires = _reference(X0S[b], loss=0.3, delay=DELAY, key=int(SEEDS[b]))
         np.testing.assert_allclose(lossy.x[b], x_ref, rtol=0, atol=1e-10)
         assert lossy.broadcasts[b].tolist() == fires.sum(axis=0).tolist()
         for i in range(3):
@@ -60,7 +63,7 @@ def test_a_member_equals_simulate_with_its_seed(lossy):
     for b in (0, 2):
         alone = ns.simulate(
             _game(), _law(), X0S[b], TS[-1], graph=_graph(), ts=TS, sample_period=H,
-            trigger=ns.EventTrigger(*TRIGGER), loss=0.3, delay=1, key=int(SEEDS[b]),
+            trigger=ns.EventTrigger(*TRIGGER), loss=0.3, delay=DELAY, key=int(SEEDS[b]),
         )  # fmt: skip
         member = lossy[b]
         np.testing.assert_allclose(member.x, alone.x, rtol=0, atol=1e-12)
@@ -73,7 +76,7 @@ def test_a_member_equals_simulate_with_its_seed(lossy):
 
 
 def test_the_default_seeds_give_each_member_its_own_losses():
-    comm = dict(trigger=ns.EventTrigger(*TRIGGER), delay=1, loss=0.4)  # (lossy's structure)
+    comm = dict(trigger=ns.EventTrigger(*TRIGGER), delay=DELAY, loss=0.4)  # (lossy's structure)
     same = _batch(x0s=X0, gains={"k4": np.full(3, GAINS["k4"])}, **comm)
     assert same.stats["seeds"] == [0, 1, 2]
     assert len({int(d) for d in same.stats["delivered"]}) > 1  # not the same messages
