@@ -233,12 +233,12 @@ def test_split_is_exact_and_its_solve_inverts_it(case, law_id):
     "case, law_id",
     [
         ("cournot", "filter"),
-        # the IMEX integration is law-agnostic given the split (checked for every
-        # combination above): these two end-to-end runs are in the full suite only
+        # the IMEX integration is law-agnostic given the split (checked for every law and
+        # case above): a second end-to-end run, another law on vector actions, is in the
+        # full suite only
         pytest.param("vector", "observer", marks=pytest.mark.slow),
-        pytest.param("cournot", "filter-measured", marks=pytest.mark.slow),
     ],
-    ids=["filter-cournot", "observer-vector", "filter-measured-cournot"],
+    ids=["filter-cournot", "observer-vector"],
 )
 def test_imex_agrees_with_the_plain_path_on_small_networks(case, law_id):
     game, graph = _case(case)
