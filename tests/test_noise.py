@@ -58,24 +58,30 @@ def test_zero_noise_is_the_noiseless_simulation_exactly(law):
     assert zero.stats["noise"] == "none"
 
 
+def _scalar_run(noise, key):
+    """A noisy run of the velocity feedback on SCALAR with SHORT_TS: the single SDE program
+    that the baseline, batch-member and strong-order tests run too."""
+    law = ns.velocity_feedback(k1=3.0)
+    return ns.simulate(SCALAR, law, [0.3], 2.0, noise=noise, key=key, ts=SHORT_TS)
+
+
 def test_same_key_same_path_and_different_keys_differ():
     noise = ns.MeasurementNoise(sigma_x=0.01)
-    a, b = _run("observer", noise=noise, key=3), _run("observer", noise=noise, key=3)
-    c = _run("observer", noise=noise, key=4)
+    a, b = _scalar_run(noise, key=3), _scalar_run(noise, key=3)
+    c = _scalar_run(noise, key=4)
     np.testing.assert_array_equal(a.x, b.x)
     assert np.max(np.abs(a.x - c.x)) > 1e-4
-    key = _run("observer", noise=noise, key=jax.random.key(3))
+    key = _scalar_run(noise, key=jax.random.key(3))
     np.testing.assert_array_equal(key.x, a.x)
 
 
 def test_a_seed_a_typed_key_and_a_legacy_key_give_the_same_path():
     noise = ns.MeasurementNoise(sigma_x=0.01)
-    runs = [_run("observer", noise=noise, key=k)
-            for k in (7, jax.random.key(7), jax.random.PRNGKey(7))]  # fmt: skip
+    runs = [_scalar_run(noise, key=k) for k in (7, jax.random.key(7), jax.random.PRNGKey(7))]
     for other in runs[1:]:
         np.testing.assert_array_equal(other.x, runs[0].x)
     with pytest.raises(InputError, match="key must be an integer seed >= 0 or a jax.random key"):
-        _run("observer", noise=noise, key=1.5)
+        _scalar_run(noise, key=1.5)
 
 
 #: ``G(t, s) dW`` of a loop, compiled once per loop structure
@@ -98,10 +104,9 @@ def _kick(law, noise, game=PAPER):
     return loop, max(float(np.max(np.abs(leaf))) for leaf in leaves if np.size(leaf))
 
 
-#: the laws whose velocity-noise test also runs the SDE end to end: their programs are
-#: shared with test_same_key_same_path_and_different_keys_differ (observer) and
-#: test_a_noisy_run_that_diverges_says_the_step_may_be_too_long (distributed_filter)
-END_TO_END = ("observer", "distributed_filter")
+#: the law whose velocity-noise test also runs the SDE end to end: its program is shared
+#: with test_a_noisy_run_that_diverges_says_the_step_may_be_too_long
+END_TO_END = ("distributed_filter",)
 
 
 @pytest.mark.parametrize("law", LAWS[1:])
@@ -121,14 +126,7 @@ def test_velocity_noise_never_reaches_a_velocity_free_law(law):
 
 def test_velocity_noise_reaches_the_baseline():
     assert _kick("velocity_feedback", ns.MeasurementNoise(sigma_v=1.0))[1] > 1e-3
-    # on SCALAR with SHORT_TS: the program of the single velocity-feedback SDE runs below
-    law = ns.velocity_feedback(k1=3.0)
-    small, large = (
-        ns.simulate(
-            SCALAR, law, [0.3], 2.0, noise=ns.MeasurementNoise(sigma_v=s), key=1, ts=SHORT_TS
-        )  # fmt: skip
-        for s in (1e-3, 1.0)
-    )
+    small, large = (_scalar_run(ns.MeasurementNoise(sigma_v=s), key=1) for s in (1e-3, 1.0))
     assert np.max(np.abs(small.x - large.x)) > 1e-2
 
 
@@ -257,7 +255,8 @@ def test_velocity_noise_alone_is_white_on_any_game():
     assert 1e-4 < np.sqrt(np.mean(late**2)) < 0.5  # the noise moves it about x* = 0
     # the observer never reads the velocity: white, and G has no velocity column on the
     # nonlinear game either (its paths are then those of the noiseless drift, as
-    # test_velocity_noise_never_reaches_a_velocity_free_law[observer] runs end to end)
+    # test_velocity_noise_never_reaches_a_velocity_free_law[distributed_filter] runs end to
+    # end)
     observer = ns.observer_based(k1=2, k2=3, k3=4)
     loop, kick = _kick(observer, ns.MeasurementNoise(sigma_v=5.0), game=quartic)
     assert loop.noise_kind == "white"
