@@ -103,7 +103,7 @@ def enable(setting: str | None = None) -> Path | None:
     :data:`OFF`, JAX's cache is already on, or the directory cannot be written."""
     import jax
 
-    if jax.config.jax_compilation_cache_dir:  # the user's own cache (JAX_COMPILATION_CACHE_DIR)
+    if getattr(jax.config, "jax_compilation_cache_dir", None):  # JAX_COMPILATION_CACHE_DIR
         return None
     setting = os.environ.get(CACHE_ENV) if setting is None else setting
     if setting is not None and setting.strip().lower() in OFF:
