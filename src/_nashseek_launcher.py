@@ -1,22 +1,72 @@
 """The ``nashseek`` console script's entry point, outside the package on purpose.
 
-What must be decided before equinox is first imported is decided here, and only for the
-command line: importing :mod:`nashseek` as a library changes nothing. Equinox reads
-``EQX_ON_ERROR`` once, at import. With its default, diffrax checks a solve's saved times
-with a host callback, and JAX never writes a program with a host callback to its
-persistent compilation cache, so no solve would be kept between two commands. The command
-line checks the saved times itself before it solves (``simulate``, ``simulate_batch``), so
-it runs with ``EQX_ON_ERROR=nan`` (unless the environment says otherwise) and keeps its
-compiled solves (:mod:`nashseek.experiments._cache`).
+What must be decided before equinox and JAX are first imported is decided here, and only
+for the command line: importing :mod:`nashseek` as a library changes nothing.
+
+* Equinox reads ``EQX_ON_ERROR`` once, at import. With its default, diffrax checks a
+  solve's saved times with a host callback, and JAX never writes a program with a host
+  callback to its persistent compilation cache, so no solve would be kept between two
+  commands. The command line checks the saved times itself before it solves
+  (``simulate``, ``simulate_batch``), so it runs with ``EQX_ON_ERROR=nan`` (unless the
+  environment says otherwise) and keeps its compiled solves
+  (:mod:`nashseek.experiments._cache`).
+* ``nashseek reproduce`` spends most of its time compiling four programs that then run for
+  milliseconds, so it asks XLA for a quick compile (:data:`QUICK_COMPILE_FLAGS`, see
+  :func:`quick_compile`): about half the compile time, the same numbers to about 1e-10.
+  The test suite compiles the same way (``tests/conftest.py``); ``bench``, which measures
+  run times, and every other command compile with XLA's defaults.
 """
 
 from __future__ import annotations
 
 import os
+import sys
+from collections.abc import MutableMapping
+from importlib import metadata
+
+#: XLA settings for the CPU that trade a program's speed for its compile time: no LLVM
+#: optimisation and XLA's classic fusion emitters. Measured on the paper's four laws
+#: (jaxlib 0.10, 2 cores): 6.0 s of compiling down to 2.7 s, runs 2.6x slower (0.1 s to
+#: 0.27 s for all four at t1 = 30), trajectories equal to 4e-11.
+QUICK_COMPILE_FLAGS = ("--xla_backend_optimization_level=0", "--xla_cpu_use_fusion_emitters=false")
+
+#: The jaxlib releases (major, minor) on which these flags were checked. XLA aborts the
+#: process on a flag it does not know, so other releases compile with XLA's defaults.
+CHECKED_JAXLIB = ((0, 10),)
+
+
+def _jaxlib_release() -> tuple[int, int] | None:
+    try:
+        major, minor = metadata.version("jaxlib").split(".")[:2]
+        return int(major), int(minor)
+    except (metadata.PackageNotFoundError, ValueError):
+        return None
+
+
+def quick_compile(environ: MutableMapping[str, str] | None = None) -> bool:
+    """Add :data:`QUICK_COMPILE_FLAGS` to ``XLA_FLAGS`` in ``environ`` (default
+    ``os.environ``), before JAX starts its CPU backend; True when they were added. Nothing
+    changes where the installed jaxlib is not one of :data:`CHECKED_JAXLIB`, or where
+    ``XLA_FLAGS`` already sets any of them (the user's choice wins)."""
+    environ = os.environ if environ is None else environ
+    if _jaxlib_release() not in CHECKED_JAXLIB:
+        return False
+    current = environ.get("XLA_FLAGS", "")
+    if any(flag.split("=")[0] in current for flag in QUICK_COMPILE_FLAGS):
+        return False
+    environ["XLA_FLAGS"] = " ".join([current, *QUICK_COMPILE_FLAGS]).strip()
+    return True
+
+
+def _command(argv: list[str]) -> str | None:
+    """The subcommand's name: the first argument that is not an option."""
+    return next((arg for arg in argv if not arg.startswith("-")), None)
 
 
 def main() -> int:
     os.environ.setdefault("EQX_ON_ERROR", "nan")
-    from nashseek.cli import main as command_line  # (imports equinox, now)
+    if _command(sys.argv[1:]) == "reproduce":
+        quick_compile()
+    from nashseek.cli import main as command_line  # (imports equinox and JAX, now)
 
     return command_line()

@@ -8,6 +8,8 @@ import os
 import shutil
 import tempfile
 
+import _nashseek_launcher
+
 #: One persistent XLA compilation cache for the whole run, shared by the test workers and
 #: by the processes the tests start (the CLI, ``mpiexec``, Dask workers inherit the
 #: environment): the suite compiles the same programs (the paper's game under each law,
@@ -24,6 +26,9 @@ if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.1")
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES", "0")
 os.environ.setdefault("EQX_ON_ERROR", "nan")
+#: XLA's quick compile (``_nashseek_launcher.QUICK_COMPILE_FLAGS``): the suite's programs run
+#: for milliseconds and take seconds to compile, and half of that goes.
+_nashseek_launcher.quick_compile()
 
 import matplotlib  # noqa: E402
 
