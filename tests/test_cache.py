@@ -17,6 +17,7 @@ from pathlib import Path
 import jax
 import pytest
 
+import _nashseek_launcher
 from nashseek.experiments import _cache
 
 
@@ -123,7 +124,8 @@ def test_a_damaged_or_foreign_cache_is_compiled_again_without_a_word(tmp_path):
     (foreign / "jit__solve-00-cache").write_bytes(b"not an executable")
     first, reference = _nashseek(tmp_path, cache, "a")
     mine = [p for p in (cache / "xla").iterdir() if p != foreign]
-    assert len(mine) == 1 and mine[0].name == _cache_fingerprint_of_a_fresh_process(tmp_path)
+    # (the console script's environment is this process's: EQX_ON_ERROR=nan, the same XLA_FLAGS)
+    assert len(mine) == 1 and mine[0].name == _cache.fingerprint()
     entries = sorted(mine[0].glob("*-cache"))
     assert any(p.name.startswith("jit__solve") for p in entries)  # the solve was kept
     # a warm run reads them; a damaged entry is compiled again, with no warning printed
@@ -137,10 +139,40 @@ def test_a_damaged_or_foreign_cache_is_compiled_again_without_a_word(tmp_path):
     shutil.rmtree(cache)
 
 
-def _cache_fingerprint_of_a_fresh_process(tmp_path: Path) -> str:
-    env = {k: v for k, v in os.environ.items() if not k.startswith(("JAX_", "EQX_"))}
-    env["EQX_ON_ERROR"] = "nan"  # (what the console script sets)
-    code = "from nashseek.experiments import _cache; print(_cache.fingerprint())"
-    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
-                          text=True, check=True, cwd=tmp_path)  # fmt: skip
-    return done.stdout.strip()
+def test_the_quick_compile_flags_are_added_once_and_never_over_the_users(monkeypatch):
+    monkeypatch.setattr(_nashseek_launcher, "_jaxlib_release", lambda: (0, 10))
+    env = {}
+    assert _nashseek_launcher.quick_compile(env) is True
+    assert env["XLA_FLAGS"].split() == list(_nashseek_launcher.QUICK_COMPILE_FLAGS)
+    assert _nashseek_launcher.quick_compile(env) is False  # (already there: not twice)
+    own = {"XLA_FLAGS": "--xla_backend_optimization_level=3"}
+    assert _nashseek_launcher.quick_compile(own) is False
+    assert own == {"XLA_FLAGS": "--xla_backend_optimization_level=3"}
+    other = {"XLA_FLAGS": "--xla_force_host_platform_device_count=2"}
+    assert _nashseek_launcher.quick_compile(other) is True
+    assert other["XLA_FLAGS"].startswith("--xla_force_host_platform_device_count=2 ")
+
+
+def test_an_unchecked_jaxlib_compiles_with_xlas_defaults(monkeypatch):
+    # XLA aborts the process on a flag it does not know: only checked releases get them
+    for release in [(0, 4), (1, 0), None]:
+        monkeypatch.setattr(_nashseek_launcher, "_jaxlib_release", lambda r=release: r)
+        env = {}
+        assert _nashseek_launcher.quick_compile(env) is False and env == {}
+
+
+def test_only_reproduce_asks_for_a_quick_compile(monkeypatch):
+    calls = []
+    monkeypatch.setattr(_nashseek_launcher, "quick_compile", lambda: calls.append(1))
+    monkeypatch.setattr("nashseek.cli.main", lambda: 0)
+    for argv, expected in [
+        (["nashseek", "reproduce", "--out", "x"], 1),
+        (["nashseek", "--no-cache", "reproduce"], 1),
+        (["nashseek", "bench", "--quick"], 0),
+        (["nashseek", "run", "reproduce.toml"], 0),
+        (["nashseek"], 0),
+    ]:
+        calls.clear()
+        monkeypatch.setattr(sys, "argv", argv)
+        assert _nashseek_launcher.main() == 0
+        assert len(calls) == expected, argv
