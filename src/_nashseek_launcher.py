@@ -14,7 +14,9 @@ for the command line: importing :mod:`nashseek` as a library changes nothing.
   milliseconds, so it asks XLA for a quick compile (:data:`QUICK_COMPILE_FLAGS`, see
   :func:`quick_compile`): about half the compile time, the same numbers to about 1e-10.
   The test suite compiles the same way (``tests/conftest.py``); ``bench``, which measures
-  run times, and every other command compile with XLA's defaults.
+  run times, and every other command compile with XLA's defaults. It also draws its 14
+  figures in two worker processes, forked here while the process has one thread
+  (:mod:`_nashseek_figures`).
 """
 
 from __future__ import annotations
@@ -67,6 +69,9 @@ def main() -> int:
     os.environ.setdefault("EQX_ON_ERROR", "nan")
     if _command(sys.argv[1:]) == "reproduce":
         quick_compile()
+        import _nashseek_figures
+
+        _nashseek_figures.start_pool()  # (before JAX starts its threads: see the module)
     from nashseek.cli import main as command_line  # (imports equinox and JAX, now)
 
     return command_line()

@@ -141,7 +141,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
                 f"({res.stats['num_steps']} {res.stats['solver']} steps)"
             )
 
-        example = paper.run(graph=graph, t1=args.t1, on_result=report)
+        example = paper.run(graph=graph, t1=args.t1, on_result=report, threads=2)
     if args.animate:
         print("  writing the animations (one GIF per law)", flush=True)
     written = paper.save(example, out, dpi=args.dpi, animate=args.animate, force=args.force)

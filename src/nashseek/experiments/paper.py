@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable, Mapping
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -200,6 +201,7 @@ def run(
     dt: float = DEFAULT_DT,
     on_result: Callable[[str, SimulationResult], None] | None = None,
     save: Any = "plant",
+    threads: int = 1,
     **simulate_options: Any,
 ) -> PaperExample:
     """Simulate the paper's example with all four laws.
@@ -219,6 +221,11 @@ def run(
         ``v`` alone, which is all that the figures, the CSV files and the summary show
         (and a smaller program to compile); ``"all"`` keeps the inputs, the estimator
         states and the parts' signals too.
+    threads
+        How many laws are solved at once (``nashseek reproduce`` uses 2): XLA compiles one
+        law's program while Python traces the next one's, so two threads take about a fifth
+        off the solves on two cores. The results are the same; ``on_result`` is still called
+        in the order of the laws, from the calling thread.
     simulate_options
         Passed on to :func:`nashseek.simulate` (``solver``, ``rtol``, ...).
     """
@@ -232,12 +239,23 @@ def run(
     x_star = nash_equilibrium(game)
     ts = saved_times(t1, dt)
     x0 = np.asarray(PAPER_X0, dtype=float)
+    threads = check_int("threads", threads, minimum=1)
+
+    def solve(law: SeekingLaw) -> SimulationResult:
+        return simulate(game, law, x0, t1, graph=graph, ts=ts, save=save, **simulate_options)
+
     results = {}
-    for name, law in laws.items():
-        res = simulate(game, law, x0, t1, graph=graph, ts=ts, save=save, **simulate_options)
-        results[name] = res
-        if on_result is not None:
-            on_result(name, res)
+    with ThreadPoolExecutor(threads) as pool:
+        futures = {name: pool.submit(solve, law) for name, law in laws.items()}
+        try:
+            for name, future in futures.items():
+                results[name] = future.result()
+                if on_result is not None:
+                    on_result(name, results[name])
+        except BaseException:
+            for future in futures.values():
+                future.cancel()
+            raise
     return PaperExample(x_star=x_star, x0=x0, graph=graph, t1=float(t1), results=results)
 
 

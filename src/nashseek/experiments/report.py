@@ -16,9 +16,14 @@ from __future__ import annotations
 import abc
 import json
 import os
+import pickle
 from collections.abc import Callable, Iterable
+from concurrent.futures import Future, wait
+from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
+
+import _nashseek_figures
 
 from .._validation import check_int
 from ..errors import InputError
@@ -31,6 +36,8 @@ __all__ = ["FIGURE_FORMATS", "MAX_DPI", "MIN_DPI", "Report", "save_report"]
 
 #: The formats every figure is written in.
 FIGURE_FORMATS = ("png", "pdf")
+#: A report of fewer figures is drawn in the calling process, drawing processes or not.
+MIN_POOLED = 4
 
 #: The lowest resolution matplotlib can save the figures at: below it a small font is
 #: less than one pixel high and FreeType refuses it (``invalid ppem value`` at dpi 1-3).
@@ -99,21 +106,67 @@ def save_report(
 
 def _write(report: Report, out: Path, dpi: int, written: list[Path]) -> None:
     """Every file of ``report`` into the directory ``out``; each path is added to ``written``."""
-    for stem, fig in report.figures().items():
-        for k, ext in enumerate(FIGURE_FORMATS):
-            path = out / f"{stem}.{ext}"
-            fig.savefig(path, dpi=dpi)
-            written.append(path)
-            if k == 0:
-                # the layout is laid out once, by the first format; the others reuse it
-                # (constrained layout measures every text again at each save: half the time)
-                fig.set_layout_engine("none")
-            written_one()
+    _write_figures(report.figures(), out, dpi, written)
     for name, payload in report.data().items():
         path = out / name
         _write_file(path, payload)
         written.append(path)
         written_one()
+
+
+def _write_figures(figures: dict[str, Figure], out: Path, dpi: int, written: list[Path]) -> None:
+    """Each figure in every format: by the command line's drawing processes where it started
+    them (:mod:`_nashseek_figures`), else here; ``written`` in the order of ``figures``."""
+    executor = _nashseek_figures.pool() if len(figures) >= MIN_POOLED else None
+    jobs = []
+    for stem, fig in figures.items():
+        paths = [out / f"{stem}.{ext}" for ext in FIGURE_FORMATS]
+        jobs.append((fig, paths, _submit(executor, fig, paths, dpi)))
+    try:
+        for fig, paths, job in jobs:
+            if job is None:
+                _draw(fig, paths, dpi)
+            else:
+                try:
+                    job.result()
+                except BrokenProcessPool:  # a worker died: draw the rest here
+                    _nashseek_figures.forget()
+                    _draw(fig, paths, dpi)
+            for path in paths:
+                written.append(path)
+                written_one()
+    except BaseException:
+        # an error or a signal: let no worker write into the directory once it is removed
+        pending = [job for _, _, job in jobs if job is not None]
+        for job in pending:
+            job.cancel()
+        wait(pending)
+        raise
+
+
+def _submit(executor: Any, fig: Figure, paths: list[Path], dpi: int) -> Future | None:
+    """``fig`` handed to a drawing process; None where it is drawn here (no processes, a
+    broken pool, or a figure that cannot be pickled)."""
+    if executor is None:
+        return None
+    import matplotlib
+
+    try:
+        blob = pickle.dumps(fig)
+        rc: dict[str, Any] = {k: v for k, v in matplotlib.rcParams.items() if k != "backend"}
+        return executor.submit(_nashseek_figures.render, blob, [os.fspath(p) for p in paths],
+                               dpi, rc)  # fmt: skip
+    except (pickle.PicklingError, TypeError, AttributeError, BrokenProcessPool, RuntimeError):
+        return None
+
+
+def _draw(fig: Figure, paths: list[Path], dpi: int) -> None:
+    for k, path in enumerate(paths):
+        fig.savefig(path, dpi=dpi)
+        if k == 0:
+            # the layout is laid out once, by the first format; the others reuse it
+            # (constrained layout measures every text again at each save: half the time)
+            fig.set_layout_engine("none")
 
 
 def _write_file(path: Path, payload: Any) -> None:
