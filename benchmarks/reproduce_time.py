@@ -31,13 +31,16 @@ import time
 LAUNCH = "import sys; from _nashseek_launcher import main; sys.exit(main())"
 STAGES = """
 import os, time, json
-os.environ.setdefault("EQX_ON_ERROR", "nan")   # as the console script does
+os.environ.setdefault("EQX_ON_ERROR", "nan")   # as the console script does for reproduce:
 start = time.perf_counter()
+import _nashseek_launcher, _nashseek_figures
+_nashseek_launcher.quick_compile()             # XLA's quick compile
+_nashseek_figures.start_pool()                 # the drawing processes, before JAX
 import nashseek.cli
 from nashseek.experiments import _cache, paper
 _cache.enable()
 imported = time.perf_counter()
-example = paper.run()
+example = paper.run(threads=2)
 solved = time.perf_counter()
 paper.save(example, os.environ["OUT"])
 done = time.perf_counter()

@@ -240,9 +240,10 @@ def traffic_per_period(partition, edges, dims, consensus: bool) -> tuple[int, in
     return len(senders), size
 
 
-def assert_equals_single(out: Path, reference: Path) -> tuple[dict, dict]:
+def assert_equals_single(out: Path, reference: Path, path: Path | None = None) -> dict:
     """The MPI run's CSV and final actions equal the single-process run's to 1e-12, and it
-    describes the same experiment; returns both summaries."""
+    describes the same experiment (with ``path``: the one loaded from ``path``, whose game
+    is another factory of the same game); returns its summary."""
     head, want = read_csv(reference / "run-000.csv")
     head2, got = read_csv(out / "run-000.csv")
     assert head == head2
@@ -251,9 +252,16 @@ def assert_equals_single(out: Path, reference: Path) -> tuple[dict, dict]:
     ref = json.loads((reference / "summary.json").read_text())
     np.testing.assert_allclose(summary["runs"][0]["final_x"], ref["runs"][0]["final_x"],
                                rtol=0, atol=1e-12)  # fmt: skip
-    assert summary["experiment"] == ref["experiment"]
+    if path is None:
+        assert summary["experiment"] == ref["experiment"]
+    else:
+        assert summary["experiment"] == config.load(path).to_dict(mode="json")
+        drop = {"game", "trust"}  # the rest (graph, law, run, sweep) is the reference's
+        assert {k: v for k, v in summary["experiment"].items() if k not in drop} == {
+            k: v for k, v in ref["experiment"].items() if k not in drop
+        }
     assert (out / "config.toml").exists()
-    return summary, ref
+    return summary
 
 
 #: each law at a partition into ranks; one player per rank (R = 5) for a consensus law,
@@ -275,7 +283,7 @@ def test_mpi_equals_the_single_process_run(single, law, ranks, tmp_path):
     outcomes = threaded(ranks, path, out)
     assert [status for status, _, _ in outcomes.values()] == [0] * ranks
     assert outcomes[0][2] is not None and all(outcomes[r][2] is None for r in range(1, ranks))
-    summary, _ = assert_equals_single(out, reference)
+    summary = assert_equals_single(out, reference)
     runtime = summary["runtime"]
     assert runtime["kind"] == "mpi" and runtime["ranks"] == ranks
     assert sorted(i for p in runtime["partition"] for i in p) == list(range(5))
@@ -393,9 +401,11 @@ def evaluations(directory: Path) -> dict[tuple[str, int], int]:
     return counts
 
 
-def recording_experiment(tmp_path: Path) -> tuple[Path, dict[tuple[str, int], int]]:
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory) -> tuple[Path, dict[tuple[str, int], int]]:
     """An experiment whose game records each cost evaluation, and what the checks before
     the first period and the equilibrium of the summary cost (measured in this process)."""
+    tmp_path = tmp_path_factory.mktemp("mpi-recording")
     (tmp_path / "recording_game.py").write_text(RECORDING_GAME)
     path = tmp_path / "exp.toml"
     path.write_text(
@@ -428,8 +438,10 @@ def assert_own_costs_only(counts, parts, setup) -> None:
                 assert seen <= setup.get(("-", i), 0), (rank, i, seen)
 
 
-def test_each_rank_evaluates_only_its_own_players_costs_in_the_periods(tmp_path, monkeypatch):
-    path, setup = recording_experiment(tmp_path)
+def test_each_rank_evaluates_only_its_own_players_costs_in_the_periods(
+    recording, tmp_path, monkeypatch
+):
+    path, setup = recording
     record = tmp_path / "record"
     record.mkdir()
     monkeypatch.setenv("NASHSEEK_TEST_RECORD", os.fspath(record))
@@ -453,30 +465,30 @@ def test_a_missing_sample_period_stops_every_rank_before_any_message(tmp_path):
 
 # -- mpiexec: the process boundary --------------------------------------------------------
 
+#: The experiment of the launches with a failing rank: a consensus law whose two-rank
+#: programs test_mpi_equals_the_single_process_run compiled into the persistent cache
+#: (shared with the launches), so these launches compile nothing.
+FAULTY = "distributed_observer"
+
 
 @pytest.mark.slow
-def test_mpiexec_runs_the_command_line_and_equals_the_single_process(single, tmp_path):
-    # the one real launch of a run: two processes, each its own JAX, the CLI's report
-    path, reference = single["distributed_filter"]
+def test_mpiexec_runs_the_command_line_and_each_process_evaluates_only_its_own_costs(
+    single, recording, tmp_path
+):
+    # the one real launch of a run: two processes, each its own JAX, the CLI's report; the
+    # game (the paper's, with each cost evaluation recorded by the process that made it)
+    # shows that each process evaluates only its own players' costs in the periods
+    path, setup = recording
+    record = tmp_path / "record"
+    record.mkdir()
     out = tmp_path / "out"
-    proc = launch(2, path, "--out", str(out))
+    proc = launch(2, path, "--out", str(out), env={"NASHSEEK_TEST_RECORD": os.fspath(record)})
     assert proc.returncode == 0, proc.stdout + proc.stderr
-    summary, _ = assert_equals_single(out, reference)
+    summary = assert_equals_single(out, single["distributed_filter"][1], path)
     assert summary["runtime"]["ranks"] == 2
     assert "messages" in proc.stdout and "between 2 ranks" in proc.stdout
     assert proc.stdout.startswith("nashseek ") and "(MPI: 2 ranks, 200 periods" in proc.stdout
-
-
-@pytest.mark.slow
-def test_each_mpiexec_process_evaluates_only_its_own_players_costs(tmp_path):
-    path, setup = recording_experiment(tmp_path)
-    record = tmp_path / "record"
-    record.mkdir()
-    proc = launch(2, path, "--out", str(tmp_path / "out"),
-                  env={"NASHSEEK_TEST_RECORD": os.fspath(record)})  # fmt: skip
-    assert proc.returncode == 0, proc.stdout + proc.stderr
-    parts = json.loads((tmp_path / "out" / "summary.json").read_text())["runtime"]["partition"]
-    assert_own_costs_only(evaluations(record), parts, setup)
+    assert_own_costs_only(evaluations(record), summary["runtime"]["partition"], setup)
 
 
 @pytest.mark.slow
@@ -493,7 +505,7 @@ def test_a_missing_sample_period_is_one_line_and_exit_2_on_every_rank(tmp_path):
 
 @pytest.mark.slow
 def test_a_silent_rank_is_named_and_the_job_ends_within_the_timeout(single, tmp_path):
-    path, _ = single["distributed_filter"]
+    path, _ = single[FAULTY]
     tick = time.perf_counter()
     proc = launch(2, path, "--out", str(tmp_path / "never"), "--mpi-timeout", "2",
                   env={mpi.FAULT_ENV: "1:50"}, timeout=300)  # fmt: skip
@@ -509,7 +521,7 @@ def test_a_silent_rank_is_named_and_the_job_ends_within_the_timeout(single, tmp_
 @pytest.mark.slow
 @pytest.mark.parametrize("cleanup", [True, False], ids=["default", "disable-auto-cleanup"])
 def test_a_killed_rank_ends_the_job_within_the_timeout(single, tmp_path, cleanup):
-    path, _ = single["distributed_filter"]
+    path, _ = single[FAULTY]
     flags = [] if cleanup else ["-disable-auto-cleanup"]
     cmd = [mpiexec(), *flags, "-n", "2", sys.executable, "-m", "nashseek.cli", "run", path.name,
            "--runtime", "mpi", "--mpi-timeout", "2", "--out", str(tmp_path / "never")]  # fmt: skip
