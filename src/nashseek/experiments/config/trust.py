@@ -8,6 +8,15 @@ may run only two kinds:
 - a module under the experiment file's own directory (``factory = "my_game:make"`` with
   ``my_game.py`` beside the file, or in the directory ``path`` names below it).
 
+What is checked is what is called, not only where it was found: the callable's own module
+(the one that defines it) must be allowed too, so ``nashseek.games:np.zeros`` or a user
+module's ``from os import system`` is refused like ``os:system``; an attribute path may not
+pass through a module; nashseek's engine (:data:`ENGINE`: the modules that read, run and
+write experiments) holds no factories, so a file cannot call ``nashseek.cli:main`` or
+``nashseek.experiments.config:load`` to grant itself trust; and a module file found under
+the experiment's directory counts as being where it really is (a symbolic link to a file
+elsewhere needs that place's trust).
+
 Anything else is refused with one line that names the way to trust it: an installed
 module (the standard library's ``os``, ``shutil``, ``subprocess``, or another package)
 and a ``path`` outside the file's directory (``..``, an absolute path). The opt-in is
@@ -26,6 +35,7 @@ working directory is restored afterwards. A factory that raises, or calls
 from __future__ import annotations
 
 import contextlib
+import functools
 import hashlib
 import importlib
 import importlib.util
@@ -44,6 +54,16 @@ __all__ = ["Trust", "call_factory", "loaded_module"]
 
 #: What ``--trust-factory`` and ``[trust] any`` take to trust every module and path.
 ANY = "*"
+
+#: nashseek's own modules that hold no factories: the engine that reads experiment files,
+#: runs them and writes their output. A factory builds a game, a law, a plant or constraints.
+ENGINE = ("nashseek.experiments", "nashseek.cli", "nashseek.runtime", "nashseek.__main__")
+#: The prefix of the names under which modules of an experiment's directories are loaded.
+USER_PREFIX = "nashseek_user_"
+
+
+def _under(module: str, roots: Iterable[str]) -> bool:
+    return any(module == root or module.startswith(root + ".") for root in roots)
 
 
 @dataclass(frozen=True)
@@ -118,7 +138,7 @@ def _unique(anchor: Path) -> str:
     """The module name nashseek gives the module (or package) at ``anchor``."""
     digest = hashlib.sha256(os.fspath(anchor).encode()).hexdigest()[:12]
     stem = anchor.stem if anchor.suffix == ".py" else anchor.name
-    return f"nashseek_user_{digest}_{stem}"
+    return f"{USER_PREFIX}{digest}_{stem}"
 
 
 def _find(directory: Path, module: str) -> tuple[Path, str] | None:
@@ -242,7 +262,66 @@ def _module_of(table: str, factory: str, directory: Path, base_dir: Path, trust:
                 f"write [trust] paths = [{os.fspath(directory)!r}] in the file, or pass "
                 f"--trust-factory {os.fspath(directory)}",
             )
+    real = found[0].resolve()  # (a symbolic link counts as where it points)
+    if not _inside(real.parent if real.is_file() else real, base_dir, trust):
+        raise Bad(
+            f"{table}.factory",
+            f"{os.fspath(found[0])!r} is a link to {os.fspath(real)!r}, outside the "
+            f"experiment's directory {os.fspath(base_dir)!r}; its code must be trusted: write "
+            f"[trust] paths = [{os.fspath(real.parent)!r}] in the file, or pass "
+            f"--trust-factory {os.fspath(real.parent)}",
+        )
     return _load(*found), directory
+
+
+def _inside(directory: Path, base_dir: Path, trust: Trust) -> bool:
+    return (
+        directory == base_dir or directory.is_relative_to(base_dir) or trust.allows_path(directory)
+    )
+
+
+def _home(obj: Any) -> str:
+    """The module that defines ``obj``: a function's, a class's or a method's own, a
+    partial's function's, else its type's."""
+    while isinstance(obj, functools.partial):
+        obj = obj.func
+    module = getattr(obj, "__module__", None)
+    return module if isinstance(module, str) else type(obj).__module__
+
+
+def _check_home(table: str, factory: str, make: Any, base_dir: Path, trust: Trust) -> None:
+    """Refuse a callable whose own module the trust does not allow, or nashseek's engine."""
+    home = _home(make)
+    if _under(home, ENGINE):
+        raise Bad(
+            f"{table}.factory",
+            f"{factory!r} is part of nashseek's engine ({home}), not a factory: a factory "
+            "returns a game, a law, a plant or constraints (e.g. nashseek.games:Cournot, "
+            "nashseek.laws:observer_based, or a function of a module beside the file)",
+        )
+    if _under(home, ["nashseek"]) or trust.allows_module(home):
+        return
+    # a module of the experiment's own (loaded by nashseek, or one that it imports from
+    # beside it): where its file really is decides
+    file = getattr(sys.modules.get(home), "__file__", None)
+    if file is not None:
+        where = Path(file).resolve()
+        installed = {"site-packages", "dist-packages"} & set(where.parts)
+        if not installed and _inside(where.parent, base_dir, trust):
+            return
+    top = home.split(".")[0]
+    what = "the Python standard library" if top in sys.stdlib_module_names else "elsewhere"
+    raise Bad(
+        f"{table}.factory",
+        f"{factory!r} is {_home_name(make)} from {home!r} ({what}), not nashseek's nor the "
+        f"experiment's own; a factory runs as code, so it must be trusted: pass "
+        f'--trust-factory {top} or write [trust] factories = ["{top}"] in the file',
+    )
+
+
+def _home_name(make: Any) -> str:
+    name = getattr(make, "__qualname__", None) or type(make).__name__
+    return f"{name!r}, defined"
 
 
 def _user_error(err: BaseException, doing: str) -> str:
@@ -259,6 +338,13 @@ def _attribute(module: ModuleType, factory: str, table: str, what: str) -> Calla
             name = factory.partition(":")[0] if obj is module else getattr(obj, "__name__", attr)
             raise Bad(f"{table}.factory", f"{name!r} has no attribute {part!r} (from {factory!r})")
         obj = getattr(obj, part)
+        if isinstance(obj, ModuleType):
+            raise Bad(
+                f"{table}.factory",
+                f"{factory!r} goes through the module {obj.__name__!r}: name a callable "
+                f"of the module that defines it ({obj.__name__}:NAME), which is then "
+                "checked against the trust",
+            )
     if not callable(obj):
         raise Bad(
             f"{table}.factory",
@@ -297,6 +383,7 @@ def call_factory(call: Factory, base_dir: Path, trust: Trust, what: str) -> tupl
                 f"{table}.factory", _user_error(err, f"importing module {module_name!r}")
             ) from None
         make = _attribute(module, factory, table, what)
+        _check_home(table, factory, make, base_dir, trust)
         try:
             obj = make(**call.args)
         except (KeyboardInterrupt, Interrupted):
