@@ -15,6 +15,17 @@ def test_version(capsys):
     assert capsys.readouterr().out.strip() == f"nashseek {ns.__version__}"
 
 
+def test_the_summary_of_study_names_every_study(capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["--help"])
+    assert exc.value.code == 0
+    summary = " ".join(capsys.readouterr().out.split())  # (argparse wraps the lines)
+    from nashseek.experiments import studies
+
+    for name in studies.STUDIES:  # communication and model-free were missing
+        assert name in summary, name
+
+
 def test_games_lists_every_builtin_game_with_its_arguments(capsys):
     assert cli.main(["games"]) == 0
     out = capsys.readouterr().out

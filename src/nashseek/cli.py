@@ -420,7 +420,7 @@ def _add_bench(sub) -> None:
 def _add_study(sub) -> None:
     stu = sub.add_parser(
         "study",
-        help="robustness studies: noise, switching graphs, saturation, sampled data",
+        help="studies of the paper's example: " + ", ".join(studies.STUDIES),
         description="Run one robustness study on the paper's example and its default graph: "
         + "; ".join(f"{s.name}: {s.title}" for s in studies.STUDIES.values())
         + ". Writes figures (PNG, PDF) and study.json, and prints a table.",
