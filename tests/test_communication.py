@@ -371,3 +371,5 @@ def test_the_default_check_period_is_half_the_largest_stable_sample_period():
     assert res.stats["check_period"] == pytest.approx(bound / 2, rel=2e-3)
     assert res.stats["num_steps"] == PERIODS
     assert "half of max_sample_period" in res.stats["period_source"]
+    # the period named first is the one used (it read as if max_sample_period were it)
+    assert res.stats["period_source"].startswith(f"{res.stats['check_period']:.6g} s, half")

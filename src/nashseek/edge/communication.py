@@ -112,7 +112,7 @@ def default_period(loop: ClosedLoop) -> tuple[float, str]:
             "closed loop is not stable); check the gains or give sample_period="
         )
     longest = 10.0 if bound is None else bound
-    return 0.5 * longest, f"half of max_sample_period = {longest:.6g} s"
+    return 0.5 * longest, f"{0.5 * longest:.6g} s, half of max_sample_period ({longest:.6g} s)"
 
 
 def check_period(loop: ClosedLoop, sample_period: Any) -> tuple[float | None, str | None]:
