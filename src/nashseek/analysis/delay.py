@@ -55,6 +55,13 @@ class DelayBound:
     spectral_radius: np.ndarray
     note: str
 
+    def __repr__(self) -> str:  # (the scan's radii summarised, not dumped)
+        kind = "exact" if self.exact else "linearised"
+        return (
+            f"DelayBound(delay={self.delay}, {kind}, sample_period={self.sample_period:.6g}, "
+            f"{len(self.spectral_radius)} delays scanned, note={self.note!r})"
+        )
+
     def to_dict(self) -> dict[str, Any]:
         return {
             "delay": self.delay,

@@ -57,6 +57,13 @@ class SamplePeriodBound:
     spectral_radius: np.ndarray
     note: str
 
+    def __repr__(self) -> str:  # (the scan's arrays summarised, not dumped)
+        kind = "exact" if self.exact else "linearised"
+        return (
+            f"SamplePeriodBound(period={self.period:.6g}, {kind}, "
+            f"{len(self.grid)} periods scanned, note={self.note!r})"
+        )
+
     def to_dict(self) -> dict[str, Any]:
         return {
             "period": self.period,
