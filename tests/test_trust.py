@@ -15,6 +15,7 @@ import pytest
 
 from nashseek.errors import InputError
 from nashseek.experiments import config
+from nashseek.experiments.config.trust import Trust
 
 RUN = """
 [law]
@@ -125,3 +126,10 @@ def test_the_factories_users_write_still_run(tmp_path):
         args = "{ n_players = 3, seed = 1 }" if "random" in factory else "{}"
         path = experiment(tmp_path / "exp", f'factory = "{factory}"\nargs = {args}')
         assert config.load(path).game.factory == factory
+
+
+def test_a_trusted_value_that_is_no_module_name_is_a_directory(tmp_path):
+    # "--trust-factory .." was taken as a module named ".."
+    trust = Trust.of(["..", ".", "~x", "lib", "my_pkg.sub", "./lib", "*"], tmp_path)
+    assert trust.modules == {"lib", "my_pkg.sub"} and trust.any
+    assert set(trust.paths) == {tmp_path.parent, tmp_path, tmp_path / "~x", tmp_path / "lib"}

@@ -81,14 +81,14 @@ class Trust:
 
     @classmethod
     def of(cls, names: Iterable[str], base_dir: Path | None = None) -> Trust:
-        """From ``--trust-factory`` values: module names, directories (a value with a
-        ``/``, relative to ``base_dir``, by default the current directory) or ``"*"``
-        (anything)."""
+        """From ``--trust-factory`` values: module names (dotted identifiers), directories
+        (any other value, such as ``..`` or ``./lib``, relative to ``base_dir``, by default
+        the current directory) or ``"*"`` (anything)."""
         modules, paths, anything = set(), [], False
         for name in names:
             if name == ANY:
                 anything = True
-            elif "/" in name or os.sep in name:
+            elif not all(part.isidentifier() for part in name.split(".")):
                 paths.append(
                     (Path.cwd() if base_dir is None else base_dir).joinpath(name).resolve()
                 )
