@@ -341,6 +341,10 @@ def test_other_refusals(game):
     law = ns.observer_based(k1=2.0, k2=3.0, k3=4.0)
     with pytest.raises(InputError, match=r"v0: the plants of player\(s\) \[1\] have no velocity"):
         ns.simulate(game, law, X0, 1.0, plants=MIXED, v0=[0.0, 1.0, 0.0])
+    # a batch checks every member (it checked member 0 alone, and reported v = 1 throughout)
+    v0s = [[0.0, 0.0, 0.0], [0.0, 1.0, 0.0]]
+    with pytest.raises(InputError, match=r"v0s\[1\]: the plants of player\(s\) \[1\] have no"):
+        ns.simulate_batch(game, law, [X0, X0], 1.0, plants=MIXED, v0s=v0s, n_points=5)
     no_step = [user_plant.DampedNoStep(0.5), "single", "double"]
     with pytest.raises(InputError, match="sample_period: the plant DampedNoStep has no exact"):
         ns.simulate(game, law, X0, 1.0, plants=no_step, sample_period=0.1)

@@ -32,7 +32,7 @@ from ..core.solve import solve
 from ..domain.game import AbstractGame
 from ..errors import InputError, NashseekWarning
 from ..laws._law import SeekingLaw
-from .prepare import DEFAULTS, MAX_SEED, Run, prepare
+from .prepare import DEFAULTS, MAX_SEED, Run, check_frozen_velocities, prepare
 from .result import BatchResult, SimulationResult
 from .simulate import nonfinite_rhs, pack, with_communication
 
@@ -284,6 +284,7 @@ def simulate_batch(
         delay=delay, loss=loss, quantum=quantum, network=network,
     )  # fmt: skip
     _check_batch_options(run, seeds, stepping, progress)
+    check_frozen_velocities(run.loop, X0, V0, "v0s")  # (prepare saw member 0 alone)
     chunk_size = _chunk_size(run, size, chunk_size)
     all_gains = {
         k: np.broadcast_to(batched.get(k, v), (size,)).astype(float)

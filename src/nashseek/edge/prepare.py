@@ -333,15 +333,27 @@ def choose_solver(loop: ClosedLoop, t0: float, t1: float, coordinates: str) -> t
 
 def _check_frozen_velocity(loop: ClosedLoop, s0: State) -> None:
     """Refuse initial velocities of players whose plant has none (a first-order player)."""
-    frozen = np.asarray(loop.plant.frozen_velocity(s0.x, s0.v), dtype=bool)
-    moving = np.flatnonzero(frozen & (np.asarray(s0.v) != 0))
-    if moving.size:
-        owner = np.asarray(loop.game.owner)
-        players = sorted({int(owner[c]) for c in moving})
-        raise InputError(
-            f"v0: the plants of player(s) {players} have no velocity (coordinates "
-            f"{moving.tolist()}: first-order players, x' = u); their v0 entries must be 0"
-        )
+    check_frozen_velocities(loop, np.asarray(s0.x)[None], np.asarray(s0.v)[None], "v0")
+
+
+def check_frozen_velocities(loop: ClosedLoop, xs: Any, vs: Any, name: str) -> None:
+    """Refuse, in any of the ``(B, n)`` initial states, a velocity of a player whose plant
+    has none (a first-order player); ``name`` is the argument (``v0``, ``v0s``)."""
+    xs, vs = np.asarray(xs, dtype=float), np.asarray(vs, dtype=float)
+    for member in np.flatnonzero(np.any(vs != 0, axis=1)):  # (members at rest pass)
+        frozen = np.asarray(loop.plant.frozen_velocity(xs[member], vs[member]), dtype=bool)
+        moving = np.flatnonzero(frozen & (vs[member] != 0))
+        if moving.size:
+            break
+    else:
+        return
+    owner = np.asarray(loop.game.owner)
+    players = sorted({int(owner[c]) for c in moving})
+    where = name if xs.shape[0] == 1 and name == "v0" else f"{name}[{member}]"
+    raise InputError(
+        f"{where}: the plants of player(s) {players} have no velocity (coordinates "
+        f"{moving.tolist()}: first-order players, x' = u); their entries must be 0"
+    )
 
 
 def _check_switches(loop: ClosedLoop, graph: Any, max_steps: Any) -> None:
