@@ -230,3 +230,12 @@ def test_indefinite_game_reports_nonpositive_m():
     K = ns.analysis.game_constants(game)
     np.testing.assert_allclose(K.m, -1.0, rtol=1e-14)
     assert not K.is_monotone
+
+
+def test_a_box_where_the_game_is_not_finite_is_refused_not_answered_with_nan(nonquadratic):
+    # log cosh overflows past |x| ~ 710: m = h = NaN came back (by hand, H(1e200, .) has
+    # x2^2 = 1e400 = inf in it)
+    with pytest.raises(ns.errors.InputError, match="box: the Jacobian of the pseudo-gradient"):
+        ns.analysis.game_constants(nonquadratic, box=(-1e200, 1e200))
+    with pytest.raises(ns.errors.InputError, match="box is too wide"):
+        ns.analysis.game_constants(nonquadratic, box=(-1e308, 1e308))

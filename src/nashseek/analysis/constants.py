@@ -134,6 +134,9 @@ def _check_box(box: Any, n: int) -> tuple[np.ndarray, np.ndarray]:
         ) from None
     if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(lo < hi)):
         raise InputError("box must have finite bounds with lower < upper in every coordinate")
+    with np.errstate(over="ignore"):
+        if not np.all(np.isfinite(hi - lo)):
+            raise InputError("box is too wide: upper - lower overflows a float")
     return lo, hi
 
 
@@ -202,6 +205,14 @@ def game_constants(
         return jnp.stack(out)  # all to be minimised
 
     values = np.asarray(jax.jit(jax.vmap(objectives))(samples))  # (S, 2 + N)
+    broken = ~np.all(np.isfinite(values), axis=1)
+    if broken.any():
+        raise InputError(
+            f"box: the Jacobian of the pseudo-gradient is not finite at {int(broken.sum())} of "
+            f"the {len(values)} points sampled in the box (e.g. x = "
+            f"{np.array2string(samples[broken][0], precision=3, threshold=6)}); m, h and l_i "
+            "are estimated on a box where the costs are smooth and finite: take a smaller one"
+        )
     # one program for every constant: k is an argument, not a static choice
     value_and_grad = jax.jit(jax.value_and_grad(lambda z, k: objectives(z)[k]))
 
