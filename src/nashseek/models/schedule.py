@@ -35,6 +35,19 @@ __all__ = ["GraphSchedule", "SwitchingOperator"]
 #: Switches drawn at a time by :meth:`GraphSchedule.random` (fixed: the draws, and so the
 #: switches, are the same whatever the horizon).
 _BLOCK = 4096
+#: The most switches a schedule builds for one horizon (about a second of drawing, and more
+#: than any solver steps through: each switch costs it two steps at least).
+MAX_SWITCHES = 2_000_000
+
+
+def _bounded(horizon: float, shortest_dwell: float) -> None:
+    most = horizon / shortest_dwell
+    if most > MAX_SWITCHES:
+        raise InputError(
+            f"horizon: {horizon:g} s at dwell times from {shortest_dwell:g} s is up to "
+            f"{most:.3g} switches, more than {MAX_SWITCHES:,}; lengthen the dwell times or "
+            "shorten the horizon"
+        )
 
 
 class SwitchingOperator(AbstractTopology):
@@ -103,6 +116,7 @@ class GraphSchedule:
         m = len(graphs)
 
         def switches(horizon: float):
+            _bounded(horizon, dwell)
             count = int(np.floor(horizon / dwell))
             times = dwell * np.arange(1, count + 1)
             times = times[times < horizon]
@@ -129,6 +143,7 @@ class GraphSchedule:
         m = len(graphs)
 
         def switches(horizon: float):
+            _bounded(horizon, lo)
             dwells, steps = (
                 np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2)
             )
