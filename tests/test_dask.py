@@ -4,7 +4,7 @@ One cluster of two workers in this process (threads, ``processes=False``) serves
 failure tests, passed by its address as a user passes a remote scheduler's: what they
 test (chunks, retries, the failed chunk named, the rest kept, the command line's exit
 status) does not depend on where the workers run. One slow test starts the real thing,
-``scheduler="local"``, whose workers are processes that import JAX and compile.
+``scheduler="local"``, whose worker is a process that imports JAX and compiles.
 """
 
 from __future__ import annotations
@@ -105,8 +105,16 @@ def run_cli(*argv: str) -> tuple[int, str, str]:
     return rc, out.getvalue(), err.getvalue()
 
 
-@pytest.mark.slow  # worker processes: each imports JAX and compiles its batch
-def test_local_cluster_equals_the_in_process_sweep(tmp_path):
+def test_the_local_cluster_is_two_single_threaded_worker_processes():
+    assert cluster.LOCAL_CLUSTER == {"n_workers": 2, "threads_per_worker": 1}
+
+
+@pytest.mark.slow  # a worker process: it imports JAX and compiles its batches
+def test_local_cluster_equals_the_in_process_sweep(tmp_path, monkeypatch):
+    # the local cluster as configured by LOCAL_CLUSTER (checked above: two processes of one
+    # thread), here one process of two threads: the same two chunks, each one compiled
+    # batch, run in another process, which imports JAX once rather than twice
+    monkeypatch.setattr(cluster, "LOCAL_CLUSTER", {"n_workers": 1, "threads_per_worker": 2})
     _, exp = experiment(tmp_path, BATCHED, "batched")
     assert exp.batched
     here = config.run(exp)
@@ -114,8 +122,9 @@ def test_local_cluster_equals_the_in_process_sweep(tmp_path):
     there = config.run(exp, scheduler="local", progress=lines.append)
     assert_same(here, there)
     runtime = there.summary()["runtime"]
-    assert runtime["kind"] == "dask" and runtime["workers"] == 2
-    assert runtime["chunks"] == [[0, 1, 2], [3, 4, 5]]  # one compiled batch per worker
+    assert runtime["kind"] == "dask" and (runtime["workers"], runtime["threads"]) == (1, 2)
+    assert runtime["scheduler"].startswith("tcp://")  # worker processes, not in-process ones
+    assert runtime["chunks"] == [[0, 1, 2], [3, 4, 5]]  # one compiled batch per thread
     assert runtime["failed_chunks"] == []
     assert sum("done on the cluster" in line for line in lines) == 2
     assert there.mode == here.mode == "batch"
