@@ -1,4 +1,4 @@
-"""`nashseek reproduce --out DIR`, end to end (run once for the module: ~25 s)."""
+"""`nashseek reproduce --animate --out DIR`, end to end (run once for the module: ~25 s)."""
 
 from __future__ import annotations
 
@@ -11,9 +11,11 @@ import networkx as nx
 import numpy as np
 import pytest
 import scipy.integrate
+from PIL import Image
 
 import _reference as ref
 from nashseek import cli
+from nashseek.experiments import paper
 from nashseek.experiments.reference import ReferenceLaw
 from nashseek.laws import LAWS as REGISTRY
 
@@ -29,12 +31,20 @@ GAIN_NAMES = {
 HEADER = ["t"] + [f"x{c}" for c in range(1, 11)] + [f"v{c}" for c in range(1, 11)]
 
 
+#: The animations' most frames here (the default's, up to 120 frames each drawn alike,
+#: take a quarter of a minute)
+FRAMES = 3
+
+
 @pytest.fixture(scope="module")
 def reproduced(tmp_path_factory):
+    """``nashseek reproduce --animate --out OUT``: every file of the report, and the
+    animations (at most FRAMES frames each)."""
     out = tmp_path_factory.mktemp("reproduce") / "out"
     buf = io.StringIO()
-    with contextlib.redirect_stdout(buf):
-        rc = cli.main(["reproduce", "--out", str(out)])
+    with pytest.MonkeyPatch.context() as patch, contextlib.redirect_stdout(buf):
+        patch.setattr(paper, "ANIMATION_FRAMES", FRAMES)
+        rc = cli.main(["reproduce", "--animate", "--out", str(out)])
     return rc, out, buf.getvalue()
 
 
@@ -68,6 +78,18 @@ def test_figures(reproduced, stem):
     pdf = (out / f"{stem}.pdf").read_bytes()
     assert png.startswith(b"\x89PNG\r\n\x1a\n") and len(png) > 5000
     assert pdf.startswith(b"%PDF") and len(pdf) > 1000
+
+
+def test_animate_writes_a_gif_per_law_and_no_partial_file(reproduced):
+    _, out, _ = reproduced
+    assert paper.ANIMATION_FRAMES >= 30  # the default (the files here have at most FRAMES)
+    for law in LAWS:
+        with Image.open(out / f"{law}.gif") as im:
+            assert im.format == "GIF" and im.n_frames == FRAMES  # min(saved times, the cap)
+        assert (out / f"{law}_plane.png").read_bytes().startswith(b"\x89PNG")
+        assert (out / f"{law}_plane.pdf").read_bytes().startswith(b"%PDF")
+    assert not list(out.parent.glob(".*partial*"))
+    assert not list(out.glob(".*partial*"))
 
 
 @pytest.mark.parametrize("law", LAWS)
@@ -116,7 +138,8 @@ def test_summary_values(summary):
 @pytest.mark.parametrize("law", LAWS)
 def test_final_state_agrees_with_hand_integration(summary, law):
     """Rebuild each run from the gains and graph the summary reports, integrate the
-    paper's equations by hand (DOP853, 1e-12) and compare the final state."""
+    paper's equations by hand (DOP853, 1e-10: errors near 1e-9, far below the 1e-6
+    compared) and compare the final state."""
     run = summary["runs"][law]
     A = np.zeros((5, 5))
     for i, j in summary["graph_edges"]:
@@ -128,8 +151,8 @@ def test_final_state_agrees_with_hand_integration(summary, law):
         (0.0, run["t1"]),
         hand.initial(ref.PAPER_X0),
         method="DOP853",
-        rtol=1e-12,
-        atol=1e-12,
+        rtol=1e-10,
+        atol=1e-10,
     )
     final = hand.unpack(sol.y[:, -1])
     np.testing.assert_allclose(run["final_x"], final["x"], atol=1e-6)

@@ -1,15 +1,13 @@
-"""The sensors in their plane: plot_plane, animate and `nashseek reproduce --animate`.
+"""The sensors in their plane: plot_plane and animate (`nashseek reproduce --animate`, whose
+files test_cli_reproduce.py checks: its one reproduce run animates).
 
-Every test takes its runs from one ``paper.run()`` (the paper's example, t1 = 10),
-which shares its compiled solves with the reproduce test; animations are drawn
-at a small dpi to stay fast.
+Every test takes its runs from one ``paper.run()`` (the paper's example, t1 = 10);
+animations are drawn at a small dpi to stay fast.
 """
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
-import io
 
 import numpy as np
 import pytest
@@ -17,12 +15,9 @@ from matplotlib.collections import LineCollection
 from PIL import Image
 
 import nashseek as ns
-from nashseek import cli
 from nashseek.errors import InputError
 from nashseek.experiments import paper
 from nashseek.plotting import animate, plot_plane
-
-LAWS = ("observer", "filter", "distributed_observer", "distributed_filter")
 
 
 @pytest.fixture(scope="module")
@@ -203,22 +198,7 @@ def test_animate_failure_leaves_no_file(dist_res, tmp_path, monkeypatch):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.gif"]
 
 
-# -- nashseek reproduce --animate ----------------------------------------------------
-@pytest.mark.slow
-def test_reproduce_animate(example, tmp_path):
-    out = tmp_path / "out"
-    with contextlib.redirect_stdout(io.StringIO()):
-        rc = cli.main(["reproduce", "--animate", "--dpi", "30", "--out", str(out)])
-    assert rc == 0
-    for law in LAWS:
-        with Image.open(out / f"{law}.gif") as im:
-            assert im.n_frames >= 30
-        assert (out / f"{law}_plane.png").read_bytes().startswith(b"\x89PNG")
-        assert (out / f"{law}_plane.pdf").read_bytes().startswith(b"%PDF")
-    assert not list(tmp_path.glob(".*partial*"))
-    assert not list(out.glob(".*partial*"))
-
-
+# -- nashseek reproduce --animate: test_cli_reproduce.py (its one reproduce run animates)
 def test_save_validates_animate(example, tmp_path):
     with pytest.raises(InputError, match="animate must be True or False"):
         paper.save(example, tmp_path / "out", animate="yes")
