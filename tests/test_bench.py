@@ -47,6 +47,15 @@ def test_cournot_scale_problem_is_the_benchmark_market():
     assert law.gains() == {"k1": 1.0, "k2": 6.0, "k3": 80.0}
 
 
+def test_quick_mode_shortens_only_the_quick_runs():
+    # the full benchmark keeps its horizon and saved times (paper and batch: t1 = 30, 301)
+    t1, ts = bench._paper_times(False)
+    assert t1 == 30.0 and np.array_equal(ts, np.linspace(0.0, 30.0, 301))
+    t1, ts = bench._paper_times(True)
+    assert t1 == 3.0 and np.array_equal(ts, np.linspace(0.0, 3.0, 31))
+    assert bench.SCALE_SIZES == (10, 30, 100, 300, 1000) and bench.QUICK_SIZES == (10, 20)
+
+
 @pytest.mark.slow
 def test_bench_quick_writes_its_report(tmp_path, capsys):
     assert cli.main(["bench", "--quick", "--out", str(tmp_path / "b")]) == 0
@@ -56,10 +65,15 @@ def test_bench_quick_writes_its_report(tmp_path, capsys):
     for row in report["paper"]["laws"].values():
         assert row["speedup"] > 1 and row["max_abs_difference"] < 1e-6
     assert report["batch"]["failed"] == 0
+    # quick: the paper runs and the batch to the same short horizon, at the same saved times
+    assert report["paper"]["t1"] == bench.QUICK_PAPER_T1 and report["paper"]["saved_times"] == 31
+    assert report["batch"]["runs"] == 50 and report["batch"]["baseline_timed_runs"] == 2
+    assert set(report["scale"]["sizes"]) == {"10", "20"}
     for row in report["scale"]["sizes"].values():
         assert row["nashseek"]["relative_error"] < 1e-6
-    # the stiff 30-player network runs the structured IMEX solver, the 10-player one Tsit5
-    assert report["scale"]["sizes"]["30"]["nashseek"]["solver"] == "IMEX"
+    # the stiff 20-player network (the fewest players the automatic choice gives IMEX) runs
+    # the structured IMEX solver, the 10-player one Tsit5
+    assert report["scale"]["sizes"]["20"]["nashseek"]["solver"] == "IMEX"
     assert report["scale"]["sizes"]["10"]["nashseek"]["solver"] == "Tsit5"
     # the analysis says both are stable, and the runs converged at that rate or faster
     for row in report["scale"]["sizes"].values():

@@ -15,9 +15,10 @@ implementation of the same equations integrated by ``scipy.integrate.solve_ivp``
   zero state to ``t1 = 100``, with ``k1 = 1``, ``k2 = 6`` and a consensus gain
   ``4N``. Each size runs in its own process, so that its peak memory is its own.
 
-``quick=True`` (``nashseek bench --quick``) is a smoke run of the same report: the paper
-runs to ``t1 = 3``, a batch of 50 (the baseline timed on 2), the sizes 10 and 30 in this
-process without their baseline.
+``quick=True`` (``nashseek bench --quick``) is a smoke run of the same report, for tests: the
+paper runs and a batch of 50 (the baseline timed on 2) to ``t1 = 3`` at the same 31 saved
+times, the sizes 10 (explicit) and 20 (the smallest network the automatic choice runs
+with IMEX) in this process without their baseline.
 
 Compute (:func:`run`) is separate from writing files (:func:`save`).
 """
@@ -63,8 +64,10 @@ RTOL, ATOL = 1e-8, 1e-10
 #: error below 1e-6 at t1, which these reach (6e-7 at N = 1000; 1e-5 gives 6e-8 in 1.6x the time)
 SCALE_RTOL, SCALE_ATOL = 1e-4, 1e-6
 SCALE_SIZES = (10, 30, 100, 300, 1000)
-QUICK_SIZES = (10, 30)
-#: the horizon of the paper benchmark in quick mode (the full run's is 30)
+#: quick mode's sizes: one that runs Tsit5 and the smallest that runs IMEX (20 players,
+#: ``AUTO_IMEX_PLAYERS``), whose dense spectrum (460 states) is a tenth of 30 players' cost
+QUICK_SIZES = (10, 20)
+#: the horizon of the paper and batch benchmarks in quick mode (the full run's is 30)
 QUICK_PAPER_T1 = 3.0
 #: quick mode's batch: runs, and how many of them the scipy loop times
 QUICK_BATCH = (50, 2)
@@ -126,14 +129,19 @@ def _timed(fn: Callable[..., Any], repeats: int) -> tuple[float, Any]:
 # ---------------------------------------------------------------------------
 # the benchmarks
 # ---------------------------------------------------------------------------
+def _paper_times(quick: bool) -> tuple[float, np.ndarray]:
+    """The horizon and saved times of the paper and batch benchmarks (every 0.1)."""
+    t1 = QUICK_PAPER_T1 if quick else 30.0
+    return t1, np.linspace(0.0, t1, int(round(10 * t1)) + 1)
+
+
 def bench_paper(*, quick: bool, say: Callable[[str], None]) -> dict[str, Any]:
     game = connectivity_game_quadratic()
     graph = paper.default_graph()
     x0 = np.asarray(PAPER_X0)
-    # quick: a third of the horizon, for both programs (the scipy runs of the distributed
+    # quick: a tenth of the horizon, for both programs (the scipy runs of the distributed
     # laws are most of the cost of this benchmark); the figures are the same kind
-    t1 = QUICK_PAPER_T1 if quick else 30.0
-    ts = np.linspace(0.0, t1, int(round(10 * t1)) + 1)
+    t1, ts = _paper_times(quick)
     rows = {}
     for name, law in paper.default_laws().items():
         g = graph if law.requires_graph else None
@@ -176,7 +184,7 @@ def bench_batch(*, quick: bool, say: Callable[[str], None]) -> dict[str, Any]:
     law = LAWS["observer"].default()
     size, subset = QUICK_BATCH if quick else (1000, 20)
     x0s = np.random.default_rng(0).uniform(-2.0, 2.0, (size, game.n))
-    t1, ts = 30.0, np.linspace(0.0, 30.0, 301)
+    t1, ts = _paper_times(quick)  # (quick: the horizon and saved times of bench_paper)
     chunk = min(size, 1000)
 
     def run(stepping: str):
