@@ -373,3 +373,11 @@ def test_the_default_check_period_is_half_the_largest_stable_sample_period():
     assert "half of max_sample_period" in res.stats["period_source"]
     # the period named first is the one used (it read as if max_sample_period were it)
     assert res.stats["period_source"].startswith(f"{res.stats['check_period']:.6g} s, half")
+
+
+def test_a_delay_of_the_whole_run_is_refused_before_its_buffer_is_built():
+    # delay=10**7 allocated gigabytes of delayed messages before anything was checked
+    game, law, graph = _game(), _law(), _graph()
+    for delay in (10, 10**7):
+        with pytest.raises(InputError, match=f"delay: {delay} periods is at least the run's 10"):
+            ns.simulate(game, law, X0, 1.0, graph=graph, sample_period=0.1, delay=delay)

@@ -179,3 +179,20 @@ def _hearers(graph: Graph | GraphSchedule, samples: np.ndarray) -> np.ndarray:
     times, modes = graph.switches(max(float(samples[-1]), 0.0) + 1.0)  # (past the last)
     degrees = np.stack([np.count_nonzero(g.adjacency, axis=0) for g in graph.graphs])
     return degrees[np.asarray(modes)[np.searchsorted(times, samples, side="right")]]
+
+
+def check_delay(part: AbstractNetwork | None, sample_period: float | None, t0: float,
+                t1: float) -> None:  # fmt: skip
+    """Refuse a delay of at least the run's number of periods (no message would arrive
+    within it), before the delayed messages' buffer is allocated."""
+    delay = getattr(part, "delay", 0) if isinstance(part, Communication) else 0
+    if not delay or sample_period is None:
+        return
+    periods = int(np.ceil((t1 - t0) / sample_period - 1e-9))
+    if delay >= periods:
+        raise InputError(
+            f"delay: {delay} periods is at least the run's {periods} periods of "
+            f"{sample_period:g} s from t0 = {t0:g} to t1 = {t1:g}: no message would arrive "
+            "before the end; give a delay below the number of periods "
+            "(ns.analysis.max_delay gives the largest stable one)"
+        )

@@ -27,7 +27,7 @@ from ..laws._base import AbstractLinearGradientInformation
 from ..laws._law import check_sampled_form
 from ..models.measurement import MeasurementNoise
 from ..models.plant import check_sampled_plant, is_double_integrator
-from .communication import check_period, network_part
+from .communication import check_delay, check_period, network_part
 
 __all__ = [
     "Run",
@@ -223,6 +223,7 @@ def prepare(
         plants=plants,
     )
     sample_period, period_source = check_period(loop, sample_period)
+    check_delay(part, sample_period, t0, t1)
     s0 = loop.initial_state(x0, v0, init)
     _check_frozen_velocity(loop, s0)
     noisy = loop.brownian_dim() > 0
