@@ -339,3 +339,36 @@ def test_games_command_lists_the_constrained_examples(capsys):
     assert "returns (game, constraints)" in out
     for name in ns.games.CONSTRAINED:
         assert f"  {name}(" in out and name in ns.games.__all__
+
+
+# -- scale-free numerics --------------------------------------------------------------
+# Two players, f_i = (x_i - c_i)^2 / 2: P(x) = x - c, so with x0 + x1 <= s active the GNE is
+# by hand x = c - (c0 + c1 - s)/2 (1, 1), lambda = (c0 + c1 - s)/2.
+_C = np.array([2.0, 1.0])
+_SEPARABLE = ns.QuadraticGame(np.eye(2), -_C, dims=[1, 1])
+
+
+def test_a_row_written_at_another_scale_is_the_same_constraint():
+    by_hand = _C - 0.5 * (_C.sum() - 1.0)
+    for scale in (1.0, 1e-200, 1e200, 1e-8):
+        cons = ns.LinearConstraints([[scale, scale]], [scale * 1.0])
+        gne = ns.generalized_nash_equilibrium(_SEPARABLE, cons)
+        np.testing.assert_allclose(gne.x, by_hand, atol=1e-10, err_msg=str(scale))
+        # the multiplier of the row as written: A^T lambda is the same force
+        np.testing.assert_allclose(scale * gne.multipliers, [0.5 * (_C.sum() - 1.0)], rtol=1e-9)
+        assert gne.active.tolist() == [True], scale
+
+
+def test_a_row_is_active_by_its_own_slack_not_the_largest_b():
+    # row 1 is far from binding (b = 5e8); row 2 has slack 4.98, in a scale of its own
+    rows = [[1.0, 1.0], [1.0, 0.0], [0.0, 1.0]]
+    by_hand = _C - 0.5 * (_C.sum() - 1.0)
+    cons = ns.LinearConstraints(rows, [1.0, 5e8, by_hand[1] + 4.98])
+    gne = ns.generalized_nash_equilibrium(_SEPARABLE, cons)
+    np.testing.assert_allclose(gne.x, by_hand, atol=1e-10)
+    assert gne.active.tolist() == [True, False, False]  # (row 2 was marked active)
+
+
+def test_a_zero_row_is_refused_by_name():
+    with pytest.raises(InputError, match=r"constraints: row\(s\) \[1\] of A are zero"):
+        ns.LinearConstraints([[1.0, 1.0], [0.0, 0.0]], [1.0, 2.0])

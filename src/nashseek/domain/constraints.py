@@ -93,6 +93,12 @@ class LinearConstraints(eqx.Module):
                 f"constraints: b must have one entry per row of A ({A.shape[0]}), "
                 f"got shape {b.shape}"
             )
+        zero = np.flatnonzero(~np.any(A != 0, axis=1))
+        if zero.size:
+            raise InputError(
+                f"constraints: row(s) {zero.tolist()} of A are zero: such a row constrains "
+                "nothing (b >= 0) or leaves nothing feasible (b < 0); remove it"
+            )
         self.A, self.b = jnp.asarray(A), jnp.asarray(b)
 
     @property
@@ -170,10 +176,13 @@ class GNE:
     multipliers
         The shared multipliers ``λ``, shape ``(m,)``, ``λ ≥ 0``.
     active
-        Which constraints are active (``λ_k > 0`` or ``(A x - b)_k`` about zero), shape ``(m,)``.
+        Which constraints are active (``λ_k > 0`` or ``(A x - b)_k`` about zero, each row in
+        its own scale), shape ``(m,)``.
     kkt
         The KKT residuals at the solution: ``"stationarity"`` ``‖P + Aᵀλ‖∞``, ``"primal"``
-        ``max(A x - b)₊``, ``"dual"`` ``max(-λ)₊`` and ``"complementarity"`` ``|λᵀ(b - A x)|``.
+        ``max(A x - b)₊``, ``"dual"`` ``max(-λ)₊`` and ``"complementarity"`` ``|λᵀ(b - A x)|``,
+        of the rows scaled to a largest entry of 1 (so that they do not depend on how each
+        row was written).
     iterations
         Iterations of the method that solved it.
     method
@@ -270,6 +279,10 @@ def generalized_nash_equilibrium(
     max_iter = check_int("max_iter", max_iter, minimum=1)
     probe = np.zeros(game.n) if x0 is None else game.check_action("x0", x0)
     A, b = np.asarray(constraints.A), np.asarray(constraints.b)
+    # each row scaled to unit length: the solve, its certificate and the active set then
+    # do not depend on how a row was written (a row times 1e-200 is the same constraint)
+    row = np.max(np.abs(A), axis=1)
+    A, b = A / row[:, None], b / row
     _check_feasible(A, b)
     affine = bool(game.is_affine())
     _check_monotone(game, probe, "x0" if x0 is not None else "x = 0")
@@ -292,9 +305,9 @@ def generalized_nash_equilibrium(
     kkt, ok = _kkt(game, A, b, x, lam, tol)
     if not ok:  # the methods stop only once _kkt passes: a safeguard
         raise EquilibriumNotFoundError(f"the KKT conditions fail at the solution: {kkt}")
-    slack_tol = max(1e-8, 100 * tol) * (1.0 + float(np.max(np.abs(b))))
+    slack_tol = max(1e-8, 100 * tol) * (1.0 + np.abs(b))  # (per row, in its own scale)
     active = (lam > slack_tol) | (np.abs(A @ x - b) <= slack_tol)
-    return GNE(x, lam, active, kkt, iterations, method)
+    return GNE(x, lam / row, active, kkt, iterations, method)  # (λ of the rows as given)
 
 
 def _check_feasible(A: np.ndarray, b: np.ndarray) -> None:
