@@ -381,3 +381,10 @@ def test_a_delay_of_the_whole_run_is_refused_before_its_buffer_is_built():
     for delay in (10, 10**7):
         with pytest.raises(InputError, match=f"delay: {delay} periods is at least the run's 10"):
             ns.simulate(game, law, X0, 1.0, graph=graph, sample_period=0.1, delay=delay)
+
+
+def test_noise_with_a_trigger_is_refused_naming_the_trigger_not_sample_period():
+    game, law, graph = _game(), _law(), _graph()
+    with pytest.raises(InputError, match=r"noise cannot be combined with trigger=, loss= \(comm"):
+        ns.simulate(game, law, X0, 1.0, graph=graph, trigger=ns.EventTrigger(), loss=0.1,
+                    noise=ns.MeasurementNoise(0.01))  # fmt: skip

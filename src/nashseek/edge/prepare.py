@@ -222,6 +222,12 @@ def prepare(
         network=part,
         plants=plants,
     )
+    # what made the run sampled, for the messages that refuse a combination with it
+    sampled_by = "sample_period" if sample_period is not None else (
+        ", ".join(f"{k}=" for k, v in [("trigger", trigger), ("delay", delay), ("loss", loss),
+                                      ("quantum", quantum), ("network", network)]
+                  if v is not None) + " (communication runs in sampled data)"
+    )  # fmt: skip
     sample_period, period_source = check_period(loop, sample_period)
     check_delay(part, sample_period, t0, t1)
     s0 = loop.initial_state(x0, v0, init)
@@ -240,7 +246,7 @@ def prepare(
     period = None
     if sample_period is not None:
         period = _check_sampled(loop, s0, sample_period, t0, t1, max_steps)
-    key_arr, dt = noise_options(loop, s0, key, dt, t0, t1, max_steps, period)
+    key_arr, dt = noise_options(loop, s0, key, dt, t0, t1, max_steps, period, sampled_by)
     estimate_size = (
         sum(int(np.size(a)) for a in jax.tree_util.tree_leaves(s0._replace(network={})))
         - 2 * game.n
@@ -412,15 +418,17 @@ def noise_measurement(noise: Any, measurement: Any) -> Any:
     return None if noise.is_zero else noise
 
 
-def noise_options(loop, s0, key, dt, t0, t1, max_steps, sample_period=None):
-    """The Brownian key and the constant step of a noisy loop (None, None otherwise)."""
+def noise_options(loop, s0, key, dt, t0, t1, max_steps, sample_period=None,
+                  sampled_by="sample_period"):  # fmt: skip
+    """The Brownian key and the constant step of a noisy loop (None, None otherwise);
+    ``sampled_by`` names what made a sampled run sampled (for the message that refuses it)."""
     if loop.brownian_dim() == 0:
         if dt is not None:
             check_real("dt", dt, positive=True)
         return None, None
     if sample_period is not None:
         raise InputError(
-            "noise cannot be combined with sample_period: white noise has no value at a "
+            f"noise cannot be combined with {sampled_by}: white noise has no value at a "
             "sampling instant. Run the noisy loop in continuous time"
         )
     key_arr = as_key("key", key)
