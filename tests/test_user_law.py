@@ -33,10 +33,14 @@ X0 = np.asarray(ns.games.PAPER_X0)
 SCHEDULE = ns.GraphSchedule.periodic([RING, ns.Graph.complete(5)], dwell=0.3)
 
 
+#: The continuous runs, t1 = 30 here and 1 in the sampled-data test, share one program.
+CONTINUOUS = dict(graph=RING, n_points=101, save="all")
+
+
 def test_the_users_estimate_is_its_transfer_function_and_the_law_converges():
     law = user_law.make()
-    res = ns.simulate(PAPER, law, X0, 30.0, graph=RING, n_points=301, save="all")
-    assert set(res.states) == {"z", "q1", "q2"} and res.q2.shape == (301, 10)
+    res = ns.simulate(PAPER, law, X0, 30.0, **CONTINUOUS)
+    assert set(res.states) == {"z", "q1", "q2"} and res.q2.shape == (101, 10)
     assert res.distance_to(ns.nash_equilibrium(PAPER))[-1] < 1e-6
     assert ns.analysis.spectral_abscissa(PAPER, law, RING) < 0  # the analysis runs it too
     # the part's exact period against e^{F dt} of its matrix, with x held (scipy, not JAX)
@@ -72,30 +76,36 @@ def test_a_batch_on_a_switching_schedule_equals_simulate(stepping):
         np.testing.assert_allclose(batch.x[b], one.x, rtol=0, atol=1e-9)
 
 
-def _toml(tmp_path: Path, law_args: str = "") -> Path:
+@pytest.fixture(scope="module")
+def toml(tmp_path_factory) -> tuple[Path, config.ExperimentResult]:
+    """A TOML file that names the user's law by its factory (sampled data), its
+    single-process run, and that run's files (in ``single`` beside the file)."""
+    tmp_path = tmp_path_factory.mktemp("user-law")
     shutil.copy(Path(user_law.__file__), tmp_path / "user_law.py")
     path = tmp_path / "exp.toml"
     path.write_text(
         '[game]\nfactory = "nashseek.games:connectivity_game"\n'
         '[graph]\nkind = "ring"\n'
-        f'[law]\nfactory = "user_law:make"\n{law_args}'
+        '[law]\nfactory = "user_law:make"\n'
         f"[run]\nt1 = 1.0\nx0 = {X0.tolist()}\nsamples = 101\nsample_period = 0.005\n"
     )
-    return path
+    result = config.run(config.load(path))
+    config.save(result, tmp_path / "single", dpi=10)
+    return path, result
 
 
-def test_sampled_data_and_the_toml_factory_equal_simulate(tmp_path):
+def test_sampled_data_and_the_toml_factory_equal_simulate(toml):
     law = user_law.make()
     sampled = ns.simulate(PAPER, law, X0, 1.0, graph=RING, n_points=101, sample_period=0.005)
     batch = ns.simulate_batch(PAPER, law, np.stack([X0, X0]), 1.0, graph=RING, n_points=101,
                               sample_period=0.005)  # fmt: skip
     np.testing.assert_allclose(batch.x[1], sampled.x, rtol=0, atol=1e-9)
-    result = config.run(config.load(_toml(tmp_path)))
+    _, result = toml
     (record,) = result.runs
     assert record.ok and result.experiment.law.factory == "user_law:make"
     np.testing.assert_allclose(record.x, sampled.x, rtol=0, atol=1e-9)
     # the sampled loop tends to the continuous one as the period shrinks
-    continuous = ns.simulate(PAPER, law, X0, 1.0, graph=RING, n_points=101)
+    continuous = ns.simulate(PAPER, law, X0, 1.0, **CONTINUOUS)
     fine = ns.simulate(PAPER, law, X0, 1.0, graph=RING, n_points=101, sample_period=0.0005)
     coarse_gap = np.max(np.abs(sampled.x - continuous.x))
     assert np.max(np.abs(fine.x - continuous.x)) < 0.2 * coarse_gap
@@ -113,31 +123,29 @@ def _csv(path: Path) -> np.ndarray:
         return np.array(list(csv.reader(fh))[1:], dtype=float)
 
 
-def test_the_users_law_runs_on_the_mpi_runtime_and_equals_the_single_process(tmp_path):
+def test_the_users_law_runs_on_the_mpi_runtime_and_equals_the_single_process(toml, tmp_path):
     # the MPI runtime's own code, with its two ranks as threads (tests/_threaded_mpi.py)
-    path = _toml(tmp_path)
-    config.save(config.run(config.load(path)), tmp_path / "single", dpi=10)
+    path, _ = toml
     results, _ = _threaded_mpi.run_ranks(
         2, lambda MPI, rank: mpi.run(path, out=tmp_path / "mpi", timeout=60.0, dpi=10, mpi=MPI)
     )
     assert [status for status, _, _ in results.values()] == [0, 0]
     assert results[0][2].result.experiment.law.factory == "user_law:make"
     np.testing.assert_allclose(
-        _csv(tmp_path / "mpi" / "run-000.csv"), _csv(tmp_path / "single" / "run-000.csv"),
+        _csv(tmp_path / "mpi" / "run-000.csv"), _csv(path.parent / "single" / "run-000.csv"),
         rtol=0, atol=1e-12,
     )  # fmt: skip
 
 
 @pytest.mark.slow  # the process boundary: each mpiexec process imports the user's module
-def test_the_users_law_runs_under_mpi_and_equals_the_single_process(tmp_path):
-    path = _toml(tmp_path)
-    config.save(config.run(config.load(path)), tmp_path / "single", dpi=10)
+def test_the_users_law_runs_under_mpi_and_equals_the_single_process(toml, tmp_path):
+    path, _ = toml
     cmd = [_mpiexec(), "-n", "2", sys.executable, "-m", "nashseek.cli", "run", path.name,
-           "--runtime", "mpi", "--dpi", "10", "--out", "mpi"]  # fmt: skip
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, cwd=tmp_path)
+           "--runtime", "mpi", "--dpi", "10", "--out", os.fspath(tmp_path / "mpi")]  # fmt: skip
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, cwd=path.parent)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "the dirty_derivative law" in proc.stdout
     np.testing.assert_allclose(
-        _csv(tmp_path / "mpi" / "run-000.csv"), _csv(tmp_path / "single" / "run-000.csv"),
+        _csv(tmp_path / "mpi" / "run-000.csv"), _csv(path.parent / "single" / "run-000.csv"),
         rtol=0, atol=1e-12,
     )  # fmt: skip
