@@ -1,4 +1,5 @@
-"""``nashseek analyze`` end to end, run once (about 100 s) for the whole module.
+"""``nashseek analyze --quick`` end to end, run once in this process (about 30 s CPU) for
+the whole module.
 
 The JSON is checked against the paper's game worked out here by hand: its
 Jacobian from the costs of Section V, the ring graph's λ_min(L ⊗ I + A_0), and

@@ -58,13 +58,19 @@ __all__ = [
     "STIFF_TOLERANCES",
     "QUICK_TUNING",
     "QUICK_CERTIFIED_RUNS",
+    "QUICK_SAVED_TIMES",
 ]
 
 #: Tolerances used with the implicit solver for stiff (certified) gain sets.
 STIFF_TOLERANCES = {"rtol": 1e-5, "atol": 1e-7}
 #: The tuning budget of ``run(quick=True)`` (``nashseek analyze --quick``): a short search
 #: and polish (the full run's polish alone evaluates the filter law's spectrum ~1500 times).
-QUICK_TUNING = {"maxiter": 6, "popsize": 5, "polish": 40}
+QUICK_TUNING = {"maxiter": 3, "popsize": 4, "polish": 20}
+#: The saved times of each simulation of ``run(quick=True)`` (the full run's: 401). Its explicit
+#: runs also take :func:`~nashseek.simulate`'s default ``max_steps`` (the full run's and the
+#: stiff runs': 400 000), so that each is the program of a plain ``simulate(game, law, x0, t1,
+#: graph=graph, n_points=201)`` of its law, one that a test session compiles once for all.
+QUICK_SAVED_TIMES = 201
 #: The laws whose certified gains ``run(quick=True)`` simulates: the stiffest one (consensus
 #: gains near 1e13). Each certified run compiles an implicit solver (about 15 s); the other
 #: laws' certified runs are reported with the solver they would use, and "skipped".
@@ -217,9 +223,11 @@ def _solver_for(game, law, graph, t1) -> tuple[dict[str, Any], str]:
     return options, label
 
 
-def _simulate_gains(game, law, graph, x0, t1, ts) -> tuple[SimulationResult, str]:
+def _simulate_gains(game, law, graph, x0, t1, ts, quick=False) -> tuple[SimulationResult, str]:
     options, label = _solver_for(game, law, graph, t1)
-    res = simulate(game, law, x0, t1, graph=graph, ts=ts, max_steps=400_000, **options)
+    if not (quick and options["solver"] == "tsit5"):  # (quick: see QUICK_SAVED_TIMES)
+        options["max_steps"] = 400_000
+    res = simulate(game, law, x0, t1, graph=graph, ts=ts, **options)
     return res, label
 
 
@@ -263,7 +271,7 @@ def _analyse_law(
             solvers[label] = _solver_for(game, law, G, t1)[1]
             skipped[label] = f"--quick simulates the certified gains of {QUICK_CERTIFIED_RUNS}"
             continue
-        sims[label], solvers[label] = _simulate_gains(game, law, G, x0, t1, ts)
+        sims[label], solvers[label] = _simulate_gains(game, law, G, x0, t1, ts, quick)
     assert spec.theorem is not None  # (each of the paper's four laws has one)
     return LawAnalysis(
         kind=kind,
@@ -298,10 +306,10 @@ def run(
     """Analyse the four laws on the paper's example (see the module docstring).
 
     ``quick`` tunes with a smaller search (:data:`QUICK_TUNING` instead of
-    :func:`~nashseek.analysis.tune`'s defaults) and simulates the certified gains of
+    :func:`~nashseek.analysis.tune`'s defaults), simulates the certified gains of
     :data:`QUICK_CERTIFIED_RUNS` only (the others are reported with their solver and
-    ``"skipped"``): a smoke run whose tuned gains are still never worse than the
-    defaults, but may be further from the best.
+    ``"skipped"``) and saves :data:`QUICK_SAVED_TIMES` times of each run: a smoke run whose
+    tuned gains are still never worse than the defaults, but may be further from the best.
     """
     t1 = check_real("t1", t1, positive=True)
     if not isinstance(quick, bool):
@@ -319,7 +327,7 @@ def run(
     x0 = np.asarray(PAPER_X0)
     K = game_constants(game)
     lam = leader_follower_lambda(graph, game)
-    ts = np.linspace(0.0, t1, 401)
+    ts = np.linspace(0.0, t1, QUICK_SAVED_TIMES if quick else 401)
     laws: dict[str, LawAnalysis] = {}
     for kind in kinds:
         laws[kind] = _analyse_law(
