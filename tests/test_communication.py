@@ -388,3 +388,11 @@ def test_noise_with_a_trigger_is_refused_naming_the_trigger_not_sample_period():
     with pytest.raises(InputError, match=r"noise cannot be combined with trigger=, loss= \(comm"):
         ns.simulate(game, law, X0, 1.0, graph=graph, trigger=ns.EventTrigger(), loss=0.1,
                     noise=ns.MeasurementNoise(0.01))  # fmt: skip
+
+
+def test_a_quantum_too_fine_for_a_float_is_refused_naming_quantum():
+    # quantum=1e-310 (subnormal) overflowed every value, and the divergence was blamed on
+    # the sample period
+    with pytest.raises(InputError, match=r"quantum = 1e-310 is below 2e-292: a value over it"):
+        ns.Communication(ns.Periodic(), quantum=1e-310)
+    assert float(ns.Communication(ns.Periodic(), quantum=1e-200).quantum) == 1e-200

@@ -193,6 +193,11 @@ class PerfectNetwork(AbstractNetwork):
         return graph, state
 
 
+#: The finest quantum: ``a / quantum`` of a value ``a`` of order 1e-16 or more stays finite,
+#: and a float64 holds no step finer than ``tiny * 2**53`` apart from subnormals.
+SMALLEST_QUANTUM = float(np.finfo(np.float64).tiny) * 2.0**53
+
+
 class Communication(AbstractNetwork):
     """Triggered broadcasts over links with delay, loss and quantisation.
 
@@ -250,9 +255,15 @@ class Communication(AbstractNetwork):
                 f"loss must be a probability in [0, 1) (1 loses every message), got {p:g}"
             )
         self.loss = jnp.asarray(p)
-        self.quantum = (
-            None if quantum is None else jnp.asarray(check_real("quantum", quantum, positive=True))
-        )
+        if quantum is not None:
+            quantum = check_real("quantum", quantum, positive=True)
+            if quantum < SMALLEST_QUANTUM:
+                raise InputError(
+                    f"quantum = {quantum:g} is below {SMALLEST_QUANTUM:.3g}: a value over it "
+                    "overflows a float, and no value is that fine; leave quantum unset "
+                    "(None) to send exact values"
+                )
+        self.quantum = None if quantum is None else jnp.asarray(quantum)
         self.key_data = jax.random.key_data(as_key("key", key))
         self.communicates = True
 
