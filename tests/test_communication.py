@@ -396,3 +396,14 @@ def test_a_quantum_too_fine_for_a_float_is_refused_naming_quantum():
     with pytest.raises(InputError, match=r"quantum = 1e-310 is below 2e-292: a value over it"):
         ns.Communication(ns.Periodic(), quantum=1e-310)
     assert float(ns.Communication(ns.Periodic(), quantum=1e-200).quantum) == 1e-200
+
+
+def test_a_triggers_check_period_is_named_as_such_not_as_sample_period():
+    game, law, graph = _game(), _law(), _graph()
+    trigger = ns.EventTrigger(period=1e-3)
+    with pytest.raises(
+        InputError,
+        match=r"^the check period of trigger= \(trigger\.period\) = "
+        r"0\.001 over t1 - t0 = 10 runs 10000 periods, more than max_steps = 99",
+    ):
+        ns.simulate(game, law, X0, 10.0, graph=graph, trigger=trigger, max_steps=99)

@@ -245,7 +245,12 @@ def prepare(
     )
     period = None
     if sample_period is not None:
-        period = _check_sampled(loop, s0, sample_period, t0, t1, max_steps)
+        name = (
+            "sample_period"
+            if sampled_by == "sample_period"
+            else (f"the check period of {sampled_by.split(' (')[0]} ({period_source})")
+        )
+        period = _check_sampled(loop, s0, sample_period, t0, t1, max_steps, name)
     key_arr, dt = noise_options(loop, s0, key, dt, t0, t1, max_steps, period, sampled_by)
     estimate_size = (
         sum(int(np.size(a)) for a in jax.tree_util.tree_leaves(s0._replace(network={})))
@@ -376,25 +381,26 @@ def _check_switches(loop: ClosedLoop, graph: Any, max_steps: Any) -> None:
         )
 
 
-def _check_sampled(loop, s0, sample_period, t0, t1, max_steps) -> float:
-    """The sample period, checked against the loop and the number of periods it runs."""
-    period = check_real("sample_period", sample_period, positive=True)
+def _check_sampled(loop, s0, sample_period, t0, t1, max_steps, name="sample_period") -> float:
+    """The sample period, checked against the loop and the number of periods it runs;
+    ``name`` is where the period came from (``sample_period``, or a trigger's check period)."""
+    period = check_real(name, sample_period, positive=True)
     check_sampled_form(loop.law)
     check_sampled_plant(loop.plant)
     if jax.tree_util.tree_leaves(s0.measurement):
         raise InputError(
-            "sample_period needs a memoryless measurement model: this one has a state "
+            f"{name} needs a memoryless measurement model: this one has a state "
             f"({sorted(s0.measurement)}) that sampled-data control does not advance"
         )
     if period > t1 - t0:
         raise InputError(
-            f"sample_period = {period:g} is longer than the horizon t1 - t0 = {t1 - t0:g}: "
+            f"{name} = {period:g} is longer than the horizon t1 - t0 = {t1 - t0:g}: "
             "no period would run"
         )
     periods = (t1 - t0) / period
     if not periods <= max_steps:
         raise InputError(
-            f"sample_period = {period:g} over t1 - t0 = {t1 - t0:g} runs "
+            f"{name} = {period:g} over t1 - t0 = {t1 - t0:g} runs "
             f"{count_periods(t0, t1, period) if np.isfinite(periods) else periods:.0f} periods, "
             f"more than max_steps = {max_steps}: lengthen the period or raise max_steps"
         )
