@@ -232,8 +232,21 @@ def test_max_steps_hint_depends_on_the_solver():
             assert "try solver='kvaerno5'" not in str(info.value)
 
 
+#: A small non-quadratic game (two scalar players, each cost strictly convex in its own
+#: action: f_0'' = 2 + sech² x_0, f_1'' = 2 + 6 x_1²): its constants over a box compile
+#: programs of two coordinates, not the ten of the paper-sized log-cosh game.
+SMALL_NONQUADRATIC = ns.Game(
+    [
+        lambda x: x[0] ** 2 + jnp.log(jnp.cosh(x[0])) + 0.5 * x[0] * x[1],
+        lambda x: x[1] ** 2 + 0.5 * x[1] ** 4 - 0.5 * x[0] * x[1] + x[1],
+    ],
+    dims=[1, 1],
+)
+
+
 def test_stability_map_of_a_non_quadratic_game_takes_a_box():
-    game = _cases.game("logcosh")
+    game = SMALL_NONQUADRATIC
+    assert not game.is_affine()
     smap = ns.analysis.stability_map(game, "observer", n=2, box=(-1.0, 1.0))
     assert smap.certified is not None
 
