@@ -429,11 +429,15 @@ def test_quadratic_shortcut_agrees_with_differentiating_the_costs():
     slow = ns.ClusterGame(ns.Game(list(inner.costs), inner.dims), clusters)
     rng = np.random.default_rng(0)
     points, x = rng.normal(size=(4, 5)), rng.normal(size=5)
-    for name in ("player_gradients", "cluster_partials"):
-        run = eqx.filter_jit(lambda game, p, name=name: getattr(game, name)(p))
-        np.testing.assert_allclose(run(fast, points), run(slow, points), atol=1e-12)
-    jac = eqx.filter_jit(lambda game, x: game.jacobian(x))
-    np.testing.assert_allclose(fast.jacobian(), jac(slow, x), atol=1e-12)
+    # one program per game for both methods (and the costs' Jacobian with the slow one's)
+    run = eqx.filter_jit(
+        lambda game, p, x: (game.player_gradients(p), game.cluster_partials(p), game.jacobian(x))
+    )
+    ours, theirs = run(fast, points, x), run(slow, points, x)
+    for name, a, b in zip(("player_gradients", "cluster_partials"), ours, theirs, strict=False):
+        np.testing.assert_allclose(a, b, atol=1e-12, err_msg=name)
+    np.testing.assert_allclose(fast.jacobian(), theirs[2], atol=1e-12)
+    np.testing.assert_allclose(ours[2], theirs[2], atol=1e-12)
     with pytest.raises(InputError, match="x must be given"):
         slow.jacobian()
 
