@@ -23,6 +23,7 @@ import pytest
 import nashseek as ns
 from nashseek import cli
 from nashseek.errors import InputError
+from nashseek.experiments import _interrupt as _interrupt_module
 from nashseek.experiments import config, paper
 from nashseek.experiments._files import MARKER, WRITE_DELAY_ENV, output_directory
 from nashseek.experiments.config import runner
@@ -196,7 +197,7 @@ def test_a_factory_that_changes_directory_does_not_move_the_output(tmp_path, mon
     (tmp_path / "elsewhere").mkdir()
     write(tmp_path / "exp", experiment('factory = "user_game:wanders"'))
     monkeypatch.chdir(tmp_path)
-    rc, stdout, _ = run_cli("run", "exp/exp.toml", "--out", "results")
+    rc, stdout, _ = run_cli("run", "exp/exp.toml", "--out", "results", "--dpi", MIN_DPI)
     assert rc == 0 and Path.cwd() == tmp_path
     assert (tmp_path / "results" / "summary.json").is_file()
     assert not (tmp_path / "elsewhere" / "results").exists()
@@ -208,7 +209,7 @@ def test_a_factory_is_called_once_per_run_and_once_per_worker_process(tmp_path):
     game_module(tmp_path / "exp")
     sweep = '\n[sweep]\n"law.gains.k1" = [1.0, 2.0, 3.0]\n'
     path = write(tmp_path / "exp", experiment('factory = "user_game:make"', sweep))
-    rc, _, _ = run_cli("run", path, "--out", tmp_path / "out")
+    rc, _, _ = run_cli("run", path, "--out", tmp_path / "out", "--dpi", MIN_DPI)
     assert rc == 0 and calls(tmp_path / "exp") == 1
     # S1 (Dask): a worker process builds a run's game once, whatever its number of chunks
     exp = config.load(path)
@@ -255,7 +256,7 @@ def test_a_foreign_non_empty_out_is_refused_unless_forced(tmp_path):
     assert rc == 2 and stdout == ""  # before any work
     one_line(stderr, "--out", "is not an earlier nashseek output", "--force")
     assert sorted(p.name for p in out.iterdir()) == ["summary.json"]
-    rc, _, _ = run_cli("run", path, "--out", out, "--force")
+    rc, _, _ = run_cli("run", path, "--out", out, "--force", "--dpi", MIN_DPI)
     assert rc == 0 and (out / MARKER).is_file()
     assert json.loads((out / "summary.json").read_text())["runs"][0]["status"] == "ok"
 
@@ -283,7 +284,7 @@ def test_the_experiment_file_is_never_overwritten(tmp_path, monkeypatch):
         one_line(stderr, "holds the experiment file 'config.toml'", "write the output elsewhere")
     assert path.read_text() == text and sorted(os.listdir(tmp_path)) == ["config.toml"]
     # nor when rerunning an earlier output's config.toml into that output
-    assert run_cli("run", "config.toml", "--out", "first")[0] == 0
+    assert run_cli("run", "config.toml", "--out", "first", "--dpi", MIN_DPI)[0] == 0
     rc, _, stderr = run_cli("run", "first/config.toml", "--out", "first")
     assert rc == 2 and "holds the experiment file" in stderr
 
@@ -311,14 +312,13 @@ def test_an_error_while_writing_leaves_no_partial_directory(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
-SLOW_SWEEP = experiment(extra='\n[sweep]\n"law.gains.k1" = [1.0, 2.0, 3.0, 4.0]\n')
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("signum, status", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
 def test_a_signal_while_writing_leaves_nothing_partial(tmp_path, signum, status):
     # D3, R8: SIGTERM left .NAME.partial-* directories; Ctrl-C printed a long traceback
-    path = write(tmp_path / "exp", SLOW_SWEEP)
+    # one run (the program of this file's runs, in the suite's shared compilation cache):
+    # its five files, with the delay after each, leave seconds to signal it mid-write
+    path = write(tmp_path / "exp", experiment())
     out = tmp_path / "results"
     save_report(_Tiny(1), out)  # an earlier output: the partial directory is made inside it
     before = {p.name: p.read_bytes() for p in out.iterdir()}
@@ -394,7 +394,7 @@ def test_a_sweep_over_the_law_records_each_runs_gains(tmp_path):
     # W5: a law.name sweep recorded no gains in config.toml (nor per run)
     sweep = '\n[sweep]\n"law.name" = ["observer", "filter"]\n'
     path = write(tmp_path, experiment(extra=sweep))
-    rc, _, _ = run_cli("run", path, "--out", tmp_path / "out")
+    rc, _, _ = run_cli("run", path, "--out", tmp_path / "out", "--dpi", MIN_DPI)
     assert rc == 0
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     expected = [ns.laws.LAWS[n].default_gains for n in ("observer", "filter")]
@@ -535,9 +535,13 @@ def test_the_help_says_an_experiment_file_is_code():
     assert "--force" in text and "--max-runs N" in text
 
 
+#: (_interrupt.py imports only the standard library: loaded alone, from its file, the
+#: process starts in a fraction of a second rather than importing JAX)
 SWALLOWED = """
-import signal, sys, time
-from nashseek.experiments import _interrupt
+import importlib.util, signal, sys, time
+spec = importlib.util.spec_from_file_location("_interrupt", sys.argv[1])
+_interrupt = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(_interrupt)
 
 class Dying:
     def __del__(self):  # a signal handled here raises where Python only prints
@@ -557,8 +561,9 @@ except _interrupt.Interrupted as err:
 def test_a_signal_raised_inside_a_callback_is_not_lost_or_printed():
     # a signal whose handler ran inside a garbage-collection callback printed "Exception
     # ignored in: <function _xla_gc_callback ...>" with a traceback, and was lost
-    env = {**os.environ, "PYTHONPATH": os.fspath(ROOT / "src")}
-    done = subprocess.run([sys.executable, "-c", SWALLOWED], capture_output=True, text=True,
-                          env=env, timeout=60)  # fmt: skip
+    module = ROOT / "src" / "nashseek" / "experiments" / "_interrupt.py"
+    assert module.resolve() == Path(_interrupt_module.__file__).resolve()  # the one nashseek runs
+    done = subprocess.run([sys.executable, "-c", SWALLOWED, os.fspath(module)],
+                          capture_output=True, text=True, timeout=60)  # fmt: skip
     assert done.stdout.split() == ["interrupted", "130", "True"], done
     assert done.stderr == ""
