@@ -197,12 +197,13 @@ def test_a_batched_sweep_equals_the_runs_one_by_one(examples):
 
 
 def test_a_failed_run_is_recorded_and_the_others_kept(tmp_path):
-    # the structure of examples/cournot-sweep.toml, so the compiled batch is reused
+    # the structure of examples/cournot-sweep.toml, so the compiled batch is reused; k3 =
+    # 0.01 grows at the rate 0.16 (spectral abscissa) and diverges near t = 90, within t1
     text = (ROOT / "examples" / "cournot-sweep.toml").read_text()
-    text = text.replace("t1 = 8.0", "t1 = 400.0").replace("[50.0,", "[0.01,")
+    text = text.replace("t1 = 8.0", "t1 = 150.0").replace("[50.0,", "[0.01,")
     (tmp_path / "unstable.toml").write_text(text)
     out = tmp_path / "out"
-    rc, stdout, _ = run_cli(tmp_path / "unstable.toml", "--out", out)
+    rc, stdout, _ = run_cli(tmp_path / "unstable.toml", "--out", out, "--dpi", "10")
     assert rc == 1 and "1 of 3 runs failed: [0]" in stdout
     summary = json.loads((out / "summary.json").read_text())
     first, *rest = summary["runs"]
@@ -235,7 +236,7 @@ saturation = { bound = 3.0, kind = "tanh" }
 def test_a_sequential_sweep_runs_in_product_order(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     (tmp_path / "seq.toml").write_text(SEQUENTIAL)
-    rc, stdout, _ = run_cli("seq.toml")  # default output directory
+    rc, stdout, _ = run_cli("seq.toml", "--dpi", "10")  # default output directory
     assert rc == 0, stdout
     out = tmp_path / "nashseek-run-seq"
     summary = json.loads((out / "summary.json").read_text())
