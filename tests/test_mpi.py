@@ -240,10 +240,10 @@ def traffic_per_period(partition, edges, dims, consensus: bool) -> tuple[int, in
     return len(senders), size
 
 
-def assert_equals_single(out: Path, reference: Path, path: Path | None = None) -> dict:
+def assert_equals_single(out: Path, reference: Path, experiment: dict | None = None) -> dict:
     """The MPI run's CSV and final actions equal the single-process run's to 1e-12, and it
-    describes the same experiment (with ``path``: the one loaded from ``path``, whose game
-    is another factory of the same game); returns its summary."""
+    describes the same experiment (given: ``experiment``, whose game is another factory of
+    the same game); returns its summary."""
     head, want = read_csv(reference / "run-000.csv")
     head2, got = read_csv(out / "run-000.csv")
     assert head == head2
@@ -252,10 +252,10 @@ def assert_equals_single(out: Path, reference: Path, path: Path | None = None) -
     ref = json.loads((reference / "summary.json").read_text())
     np.testing.assert_allclose(summary["runs"][0]["final_x"], ref["runs"][0]["final_x"],
                                rtol=0, atol=1e-12)  # fmt: skip
-    if path is None:
+    if experiment is None:
         assert summary["experiment"] == ref["experiment"]
     else:
-        assert summary["experiment"] == config.load(path).to_dict(mode="json")
+        assert summary["experiment"] == experiment
         drop = {"game", "trust"}  # the rest (graph, law, run, sweep) is the reference's
         assert {k: v for k, v in summary["experiment"].items() if k not in drop} == {
             k: v for k, v in ref["experiment"].items() if k not in drop
@@ -402,9 +402,10 @@ def evaluations(directory: Path) -> dict[tuple[str, int], int]:
 
 
 @pytest.fixture(scope="module")
-def recording(tmp_path_factory) -> tuple[Path, dict[tuple[str, int], int]]:
-    """An experiment whose game records each cost evaluation, and what the checks before
-    the first period and the equilibrium of the summary cost (measured in this process)."""
+def recording(tmp_path_factory) -> tuple[Path, dict[tuple[str, int], int], dict]:
+    """An experiment whose game records each cost evaluation, what the checks before the
+    first period and the equilibrium of the summary cost (measured in this process), and
+    the experiment as its summary records it."""
     tmp_path = tmp_path_factory.mktemp("mpi-recording")
     (tmp_path / "recording_game.py").write_text(RECORDING_GAME)
     path = tmp_path / "exp.toml"
@@ -418,14 +419,15 @@ def recording(tmp_path_factory) -> tuple[Path, dict[tuple[str, int], int]]:
     os.environ["NASHSEEK_TEST_RECORD"] = os.fspath(setup_dir)
     try:
         with contextlib.chdir(tmp_path):
-            plan = config._prepare(config.load(path), path.name, tmp_path)
+            experiment = config.load(path)
+            plan = config._prepare(experiment, path.name, tmp_path)
             ns.nash_equilibrium(plan.points[0].game)
         jax.effects_barrier()
     finally:
         del os.environ["NASHSEEK_TEST_RECORD"]
     setup = evaluations(setup_dir)
     assert all(setup.get(("-", i), 0) < 100 for i in range(5))
-    return path, setup
+    return path, setup, experiment.to_dict(mode="json")
 
 
 def assert_own_costs_only(counts, parts, setup) -> None:
@@ -441,7 +443,7 @@ def assert_own_costs_only(counts, parts, setup) -> None:
 def test_each_rank_evaluates_only_its_own_players_costs_in_the_periods(
     recording, tmp_path, monkeypatch
 ):
-    path, setup = recording
+    path, setup, _ = recording
     record = tmp_path / "record"
     record.mkdir()
     monkeypatch.setenv("NASHSEEK_TEST_RECORD", os.fspath(record))
@@ -478,13 +480,13 @@ def test_mpiexec_runs_the_command_line_and_each_process_evaluates_only_its_own_c
     # the one real launch of a run: two processes, each its own JAX, the CLI's report; the
     # game (the paper's, with each cost evaluation recorded by the process that made it)
     # shows that each process evaluates only its own players' costs in the periods
-    path, setup = recording
+    path, setup, experiment = recording
     record = tmp_path / "record"
     record.mkdir()
     out = tmp_path / "out"
     proc = launch(2, path, "--out", str(out), env={"NASHSEEK_TEST_RECORD": os.fspath(record)})
     assert proc.returncode == 0, proc.stdout + proc.stderr
-    summary = assert_equals_single(out, single["distributed_filter"][1], path)
+    summary = assert_equals_single(out, single["distributed_filter"][1], experiment)
     assert summary["runtime"]["ranks"] == 2
     assert "messages" in proc.stdout and "between 2 ranks" in proc.stdout
     assert proc.stdout.startswith("nashseek ") and "(MPI: 2 ranks, 200 periods" in proc.stdout
