@@ -59,6 +59,7 @@ class _State:
         self.depth = 0  # of critical sections (in the main thread)
         self.pending: int | None = None
         self.raised = False
+        self.signum = 0  # of the signal raised, once one is
         self.reported = False
 
 
@@ -88,7 +89,7 @@ def critical() -> Iterator[None]:
             _state.depth -= 1
     if _state.depth == 0 and _state.pending is not None:
         signum, _state.pending = _state.pending, None
-        _state.raised = True
+        _state.raised, _state.signum = True, signum
         raise Interrupted(signum)
 
 
@@ -105,7 +106,7 @@ def _handler(signum: int, frame: object) -> None:
     if _state.depth:
         _state.pending = signum
         return
-    _state.raised = True
+    _state.raised, _state.signum = True, signum
     raise Interrupted(signum)
 
 
@@ -175,6 +176,14 @@ def handling() -> Iterator[None]:
     watchdog.start()
     try:
         yield
+    except Interrupted:
+        raise
+    except BaseException as err:
+        # the signal was raised inside code that turned it into an error of its own (a
+        # drawing library's ValueError, say): what leaves the block is the interruption
+        if _state.raised:
+            raise Interrupted(_state.signum) from err
+        raise
     finally:
         for s, handler in old.items():
             signal.signal(s, handler)
