@@ -19,6 +19,11 @@ place; ``nashseek study NAME`` runs one.
 - ``communication``: the distributed laws' broadcasts against their accuracy
   (event-triggered and periodic), and their error against delay, loss and
   quantisation (:mod:`.communication_study`).
+
+``quick`` (``nashseek study NAME --quick``, a first look) runs shorter horizons and two
+values per sweep, and compiles one program per law: the runs of a study share their
+structure (the noise studies run Euler-Maruyama, and every quick run keeps ``x`` and ``v``
+alone).
 """
 
 from __future__ import annotations
@@ -29,6 +34,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import diffrax
 import numpy as np
 
 from .._validation import check_choice
@@ -134,13 +140,26 @@ def _fmt(value: float) -> str:
     return "—" if value is None or not np.isfinite(value) else f"{value:.3g}"
 
 
+#: What the quick studies' runs keep: ``x`` and ``v`` alone, all that the studies read
+#: (the saved signals are then not computed: a smaller program, faster to build).
+QUICK_SAVE = "plant"
+
+
 # -- noise ---------------------------------------------------------------------
+#: The SDE solver of the quick noise studies (the full ones run ``simulate``'s default,
+#: ShARK): the strong order is not what a first look at the sweep needs.
+QUICK_SDE_SOLVER = diffrax.Euler()
+
+
 def _noise_study(name, signal, laws, quick, progress) -> StudyReport:
     game, x_star, x0, graph = _example()
     sigmas = np.geomspace(1e-3, 1.0, 2 if quick else 7)
     seeds = 2 if quick else 8
-    t1, window = (6.0, 2.0) if quick else (20.0, 10.0)
+    t1, window = (3.0, 1.0) if quick else (20.0, 10.0)
     ts = np.linspace(t1 - window, t1, 201)
+    # quick: Euler-Maruyama (a smaller program, a third of ShARK's work per step), x only
+    solver = QUICK_SDE_SOLVER if quick else None
+    save = QUICK_SAVE if quick else "trajectories"
     mean, low, high = {}, {}, {}
     kinds = set()
     for law_name in laws:
@@ -150,8 +169,8 @@ def _noise_study(name, signal, laws, quick, progress) -> StudyReport:
             intensity: dict[str, Any] = {signal: float(sigma)}
             noise = MeasurementNoise(**intensity)
             batch = simulate_batch(
-                game, law, x0, t1, ts=ts, noise=noise, seeds=np.arange(seeds),
-                graph=graph if law.requires_graph else None, progress=False,
+                game, law, x0, t1, ts=ts, noise=noise, seeds=np.arange(seeds), save=save,
+                graph=graph if law.requires_graph else None, progress=False, solver=solver,
             )  # fmt: skip
             kinds.add(batch.stats["noise"])
             dist = np.linalg.norm(batch.x - x_star, axis=2)  # (seeds, T); NaN if failed
@@ -198,6 +217,22 @@ def switching_graphs() -> list[Graph]:
     return [Graph.from_edges(5, [(0, 1), (2, 3)]), Graph.from_edges(5, [(1, 2), (3, 4), (4, 0)])]
 
 
+def _padded_schedule(dwell: float, size: int) -> GraphSchedule:
+    """:func:`switching_graphs` periodic at ``dwell``, its switch times padded past the
+    horizon to ``size`` (the quick study's: the solver never reaches the extra ones, so the
+    runs are those of the periodic schedule, and every dwell time runs one program)."""
+    base = GraphSchedule.periodic(switching_graphs(), dwell)
+
+    def switches(horizon: float):
+        times, modes = base.switches(horizon)
+        extra = max(size - times.size, 0)
+        times = np.concatenate([times, horizon + 1.0 + np.arange(extra)])
+        return times, np.concatenate([modes, np.full(extra, modes[-1])])
+
+    return GraphSchedule(base.graphs, name=base.name, dwell_fn=switches,
+                         horizon_hint=len(base.graphs) * dwell)  # fmt: skip
+
+
 def switching(*, quick: bool = False, progress: Progress = _quiet) -> StudyReport:
     """The distributed laws when the graph switches between two disconnected halves
     of the ring, against the dwell time on each."""
@@ -206,15 +241,19 @@ def switching(*, quick: bool = False, progress: Progress = _quiet) -> StudyRepor
     t1 = 4.0 if quick else 30.0
     ts = np.linspace(0.0, t1, 601)
     laws = DISTRIBUTED
+    save = QUICK_SAVE if quick else "signals"
     final = {k: np.full(dwells.size, np.nan) for k in laws}
     outcome: dict[str, list[str]] = {k: [] for k in laws}
     traces = {}
     for law_name in laws:
         law = _law(law_name)
         for k, dwell in enumerate(dwells):
-            schedule = GraphSchedule.periodic(switching_graphs(), float(dwell))
+            if quick:  # (the shortest dwell switches most: every run pads to its count)
+                schedule = _padded_schedule(float(dwell), int(t1 / dwells.min()) + 1)
+            else:
+                schedule = GraphSchedule.periodic(switching_graphs(), float(dwell))
             try:
-                res = simulate(game, law, x0, t1, graph=schedule, ts=ts, save="signals")
+                res = simulate(game, law, x0, t1, graph=schedule, ts=ts, save=save)
             except SimulationError as err:
                 outcome[law_name].append(f"diverged at t = {err.time:.3g}")
                 continue
@@ -281,14 +320,15 @@ def saturation_study(*, quick: bool = False, progress: Progress = _quiet) -> Stu
     # quick: the unbounded law runs as the clipped one with a bound it never reaches (the
     # same equations; one compiled program per law instead of two)
     unbounded = saturation(QUICK_NEVER_REACHED) if quick else None
+    save = QUICK_SAVE if quick else "signals"
     for law_name in FIVE_LAWS:
         law = _law(law_name)
         g = graph if law.requires_graph else None
-        res = simulate(game, law, x0, t1, graph=g, ts=ts, save="signals", actuator=unbounded)
+        res = simulate(game, law, x0, t1, graph=g, ts=ts, save=save, actuator=unbounded)
         free[law_name] = _first_below(ts, res.distance_to(x_star), level)
         for k, bound in enumerate(bounds):
             try:
-                res = simulate(game, law, x0, t1, graph=g, ts=ts, save="signals",
+                res = simulate(game, law, x0, t1, graph=g, ts=ts, save=save,
                                actuator=saturation(float(bound)))  # fmt: skip
             except SimulationError as err:
                 outcome[law_name].append(f"diverged at t = {err.time:.3g}")
@@ -322,6 +362,7 @@ def sampling(*, quick: bool = False, progress: Progress = _quiet) -> StudyReport
     game, x_star, x0, graph = _example()
     t1 = 8.0 if quick else 30.0
     ts = np.linspace(0.0, t1, 801 if quick else 1501)
+    save = QUICK_SAVE if quick else "auto"
     periods: dict[str, float] = {}
     finals: dict[str, dict[str, float]] = {}
     exact = True
@@ -334,7 +375,8 @@ def sampling(*, quick: bool = False, progress: Progress = _quiet) -> StudyReport
         exact = exact and bool(bound.exact)
         finals[law_name] = {}
         for frac, style in ((0.5, "-"), (0.95, "--")):
-            res = simulate(game, law, x0, t1, graph=g, ts=ts, sample_period=frac * bound.period)
+            res = simulate(game, law, x0, t1, graph=g, ts=ts, sample_period=frac * bound.period,
+                           save=save)  # fmt: skip
             d = res.distance_to(x_star)
             finals[law_name][str(frac)] = float(d[-1])
             label = f"{LAWS[law_name].title}, {frac:.0%}"
