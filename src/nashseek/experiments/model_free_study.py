@@ -47,23 +47,37 @@ MAX_STEPS = 1_000_000
 
 def grid(quick: bool) -> dict[str, Any]:
     """The horizon and the swept values (quick: shorter and coarser)."""
-    if quick:
-        return {"t1": 30.0, "n_points": 301, "amplitudes": [0.004, 0.008],
-                "sigmas": [1e-4, 1e-3], "noise_amplitudes": [0.008], "seed": 0}  # fmt: skip
+    if quick:  # (n_points: the tail's, so that every extremum-seeking run is one program)
+        return {"t1": 30.0, "n_points": TAIL_POINTS, "amplitudes": [0.004, 0.008],
+                "sigmas": [1e-4, 1e-3], "noise_amplitudes": [0.008], "seed": 0,
+                "quick": True}  # fmt: skip
     return {"t1": 300.0, "n_points": 3001,
             "amplitudes": [0.001, 0.002, 0.004, 0.008, 0.016, 0.032],
             "sigmas": [1e-5, 1e-4, 1e-3, 1e-2], "noise_amplitudes": [0.002, 0.016],
-            "seed": 0}  # fmt: skip
+            "seed": 0, "quick": False}  # fmt: skip
+
+
+#: The saved times of a run's last 10% (dense, for the time average).
+TAIL_POINTS = 2001
 
 
 def _tail(t1: float) -> np.ndarray:
     """The saved times of the last 10% of the horizon (dense, for its time average)."""
-    return np.linspace(0.9 * t1, t1, 2001)
+    return np.linspace(0.9 * t1, t1, TAIL_POINTS)
 
 
-def _residual(game, x_star, t1: float, **law_options: Any) -> dict[str, Any]:
+def _seeker(game, g, **law_options: Any):
+    """Extremum seeking with ``law_options``. Quick: a run without noise has noise of RMS
+    0 (``J + 0`` is ``J`` exactly: the same numbers), so that every run is one program."""
+    if g["quick"] and law_options.get("noise") is None:
+        law_options["noise"] = CostNoise(0.0, game.n_players, seed=g["seed"])
+    return extremum_seeking(**law_options)
+
+
+def _residual(game, x_star, g, **law_options: Any) -> dict[str, Any]:
     """Time-averaged ``‖x + D - x*‖`` and ``‖x - x*‖`` over the last 10% of one run."""
-    law = extremum_seeking(**law_options)
+    t1 = g["t1"]
+    law = _seeker(game, g, **law_options)
     try:
         res = simulate(game, law, PAPER_X0, t1, ts=_tail(t1), max_steps=MAX_STEPS)
     except SimulationError as err:
@@ -78,13 +92,14 @@ def _residual(game, x_star, t1: float, **law_options: Any) -> dict[str, Any]:
 def _distance(game, x_star, g) -> tuple[dict[str, Any], Any]:
     """The distance to ``x*`` over time, extremum seeking against the model-based laws."""
     ts = np.linspace(0.0, g["t1"], g["n_points"])
-    es = simulate(game, extremum_seeking(), PAPER_X0, g["t1"], ts=ts, max_steps=MAX_STEPS)
+    es = simulate(game, _seeker(game, g), PAPER_X0, g["t1"], ts=ts, max_steps=MAX_STEPS)
     curves = {
         "extremum seeking, x + D(t)": (ts, np.linalg.norm(es.dithered - x_star, axis=1)),
         "extremum seeking, dither-free x": (ts, es.distance_to(x_star)),
     }
+    save = "plant" if g["quick"] else "auto"  # (quick: x and v alone)
     for name in LAWS_OF_STUDY[1:]:
-        res = simulate(game, LAWS[name].default(), PAPER_X0, g["t1"], ts=ts)
+        res = simulate(game, LAWS[name].default(), PAPER_X0, g["t1"], ts=ts, save=save)
         curves[LAWS[name].title] = (ts, res.distance_to(x_star))
     fig, ax = new_axes()
     plot_distances(curves, ax, title="Model-free against model-based seeking",
@@ -99,7 +114,7 @@ def _amplitudes(game, x_star, g) -> tuple[dict[str, Any], Any]:
     t1 = g["t1"]
     avg = averaged_extremum_seeking(game, extremum_seeking(), x_star=x_star)
     rho = avg.dither_factor(0.9 * t1, t1)
-    runs = [_residual(game, x_star, t1, a=a) for a in g["amplitudes"]]
+    runs = [_residual(game, x_star, g, a=a) for a in g["amplitudes"]]
     a = np.asarray(g["amplitudes"])
     curves = {"measured, x + D(t)": _values(runs, "dithered"),
               "predicted, a ρ": a * rho,
@@ -117,7 +132,7 @@ def _noise(game, x_star, g) -> tuple[dict[str, Any], Any]:
     runs: dict[str, list[dict[str, Any]]] = {}
     for a in g["noise_amplitudes"]:
         noise = [CostNoise(float(s), game.n_players, seed=g["seed"]) for s in sigmas]
-        runs[f"{a:g}"] = [_residual(game, x_star, t1, a=a, noise=n) for n in noise]
+        runs[f"{a:g}"] = [_residual(game, x_star, g, a=a, noise=n) for n in noise]
     curves = {f"a = {a}": _values(r, "dithered") for a, r in runs.items()}
     fig, _ = plot_sweep(sigmas, curves, xlabel=r"RMS $\sigma$ of the noise on each measured cost",
                         ylabel=rf"mean $\|x + D - x^*\|$ over $t \in [{0.9 * t1:g}, {t1:g}]$",
