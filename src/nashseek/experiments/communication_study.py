@@ -60,12 +60,12 @@ def grid(quick: bool) -> dict[str, Any]:
 class _Runs:
     """One law's runs on the paper's example, each done once (by its options)."""
 
-    def __init__(self, law: Any, t1: float, n_points: int):
+    def __init__(self, law: Any, t1: float, n_points: int, save: str = "signals"):
         self.game = connectivity_game()
         self.x_star = nash_equilibrium(self.game)
         self.x0 = np.asarray(PAPER_X0, dtype=float)
         self.graph = default_graph()
-        self.law, self.t1 = law, t1
+        self.law, self.t1, self.save = law, t1, save
         self.ts = np.linspace(0.0, t1, n_points)
         self.done: dict[tuple, dict[str, Any]] = {}
 
@@ -87,7 +87,7 @@ class _Runs:
                 "delivered": None}  # fmt: skip
         try:
             res = simulate(self.game, self.law, self.x0, self.t1, graph=self.graph, ts=self.ts,
-                           sample_period=sample_period, save="signals", **options)  # fmt: skip
+                           sample_period=sample_period, save=self.save, **options)  # fmt: skip
         except SimulationDivergedError as err:
             return {**none, "outcome": f"diverged at t = {err.time:.3g}"}
         except SimulationError as err:
@@ -250,7 +250,8 @@ def compute(*, quick: bool = False, progress: Progress = lambda msg: None):
     g = grid(quick)
     results = {}
     for name in _variants(g["laws"], quick):
-        runs = _Runs(_law(name), g["t1"], g["n_points"])
+        # (quick: x and v alone, a smaller program; the broadcasts are counted all the same)
+        runs = _Runs(_law(name), g["t1"], g["n_points"], "plant" if quick else "signals")
         results[name] = _study_law(runs, g, quick)
         bound = results[name]["delay"]["max_delay"]["delay"]
         progress(f"{name}: Ts* = {results[name]['max_sample_period']:.4g}, max_delay = {bound}")
