@@ -108,8 +108,8 @@ def test_a_schedule_of_too_many_switches_is_refused_before_it_is_drawn():
     fast = ns.GraphSchedule.random([HALF_A, HALF_B], 1e-7, 2e-7, seed=0)
     with pytest.raises(InputError, match=r"horizon: 10 s at dwell times from 1e-07 s is up to"):
         fast.switches(10.0)
-    with pytest.raises(InputError, match="more than 2,000,000"):
-        ns.GraphSchedule.periodic([HALF_A, HALF_B], 1e-6).switches(10.0)
+    with pytest.raises(InputError, match="more than 10,000,000"):
+        ns.GraphSchedule.periodic([HALF_A, HALF_B], 1e-7).switches(10.0)
     times, _ = ns.GraphSchedule.periodic([HALF_A, HALF_B], 1e-5).switches(10.0)
     assert times.size == 999_999  # (a million switches still come)
 

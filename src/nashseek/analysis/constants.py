@@ -140,6 +140,18 @@ def _check_box(box: Any, n: int) -> tuple[np.ndarray, np.ndarray]:
     return lo, hi
 
 
+def _check_finite(values: np.ndarray, samples: np.ndarray) -> None:
+    """Refuse a box on which the Jacobian is not finite (m = h = NaN otherwise)."""
+    broken = ~np.all(np.isfinite(values), axis=1)
+    if broken.any():
+        raise InputError(
+            f"box: the Jacobian of the pseudo-gradient is not finite at {int(broken.sum())} of "
+            f"the {len(values)} points sampled in the box (e.g. x = "
+            f"{np.array2string(samples[broken][0], precision=3, threshold=6)}); m, h and l_i "
+            "are estimated on a box where the costs are smooth and finite: take a smaller one"
+        )
+
+
 def game_constants(
     game: AbstractGame,
     *,
@@ -205,14 +217,7 @@ def game_constants(
         return jnp.stack(out)  # all to be minimised
 
     values = np.asarray(jax.jit(jax.vmap(objectives))(samples))  # (S, 2 + N)
-    broken = ~np.all(np.isfinite(values), axis=1)
-    if broken.any():
-        raise InputError(
-            f"box: the Jacobian of the pseudo-gradient is not finite at {int(broken.sum())} of "
-            f"the {len(values)} points sampled in the box (e.g. x = "
-            f"{np.array2string(samples[broken][0], precision=3, threshold=6)}); m, h and l_i "
-            "are estimated on a box where the costs are smooth and finite: take a smaller one"
-        )
+    _check_finite(values, samples)
     # one program for every constant: k is an argument, not a static choice
     value_and_grad = jax.jit(jax.value_and_grad(lambda z, k: objectives(z)[k]))
 

@@ -283,8 +283,7 @@ def simulate_batch(
         key=0, dt=dt, members=size, auto_imex=False, plants=plants, trigger=trigger,
         delay=delay, loss=loss, quantum=quantum, network=network,
     )  # fmt: skip
-    _check_batch_options(run, seeds, stepping, progress)
-    check_frozen_velocities(run.loop, X0, V0, "v0s")  # (prepare saw member 0 alone)
+    _check_batch_options(run, seeds, stepping, progress, X0, V0)
     chunk_size = _chunk_size(run, size, chunk_size)
     all_gains = {
         k: np.broadcast_to(batched.get(k, v), (size,)).astype(float)
@@ -323,8 +322,11 @@ def _warn_failed(result: SimulationResult, t1: float) -> None:
     )
 
 
-def _check_batch_options(run: Run, seeds: Any, stepping: str, progress: Any) -> None:
+def _check_batch_options(
+    run: Run, seeds: Any, stepping: str, progress: Any, X0: np.ndarray, V0: np.ndarray
+) -> None:
     """What a batch cannot run, refused before anything is compiled."""
+    check_frozen_velocities(run.loop, X0, V0, "v0s")  # (prepare saw member 0 alone)
     if isinstance(run.solver, IMEX):
         raise InputError(
             "solver='imex' runs single simulations (ns.simulate) of large networks; "

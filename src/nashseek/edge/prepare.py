@@ -222,17 +222,11 @@ def prepare(
         network=part,
         plants=plants,
     )
-    # what made the run sampled, for the messages that refuse a combination with it
-    sampled_by = "sample_period" if sample_period is not None else (
-        ", ".join(f"{k}=" for k, v in [("trigger", trigger), ("delay", delay), ("loss", loss),
-                                      ("quantum", quantum), ("network", network)]
-                  if v is not None) + " (communication runs in sampled data)"
-    )  # fmt: skip
+    sampled_by = _sampled_by(sample_period, trigger, delay, loss, quantum, network)
     sample_period, period_source = check_period(loop, sample_period)
     check_delay(part, sample_period, t0, t1)
     s0 = loop.initial_state(x0, v0, init)
     _check_frozen_velocity(loop, s0)
-    noisy = loop.brownian_dim() > 0
     _check_switches(loop, graph, max_steps)
     max_steps = check_int("max_steps", max_steps, minimum=1)
     divergence_bound = check_real("divergence_bound", divergence_bound, positive=True)
@@ -241,15 +235,11 @@ def prepare(
     atol = check_real("atol", atol, positive=True)
     meter = progress_meter(progress)
     solver_obj, reason = _solver(
-        loop, solver, noisy, sample_period, t0, t1, coordinates, auto_imex
+        loop, solver, loop.brownian_dim() > 0, sample_period, t0, t1, coordinates, auto_imex
     )
     period = None
     if sample_period is not None:
-        name = (
-            "sample_period"
-            if sampled_by == "sample_period"
-            else (f"the check period of {sampled_by.split(' (')[0]} ({period_source})")
-        )
+        name = _period_name(sampled_by, period_source)
         period = _check_sampled(loop, s0, sample_period, t0, t1, max_steps, name)
     key_arr, dt = noise_options(loop, s0, key, dt, t0, t1, max_steps, period, sampled_by)
     estimate_size = (
@@ -379,6 +369,21 @@ def _check_switches(loop: ClosedLoop, graph: Any, max_steps: Any) -> None:
             f"steps at least per switch, more than max_steps = {max_steps}: lengthen the "
             "dwell times, shorten t1 or raise max_steps"
         )
+
+
+def _sampled_by(sample_period: Any, *communication: Any) -> str:
+    """What makes a run sampled, for the messages that refuse a combination with it."""
+    if sample_period is not None:
+        return "sample_period"
+    names = ("trigger", "delay", "loss", "quantum", "network")
+    given = ", ".join(f"{k}=" for k, v in zip(names, communication, strict=True) if v is not None)
+    return f"{given} (communication runs in sampled data)"
+
+
+def _period_name(sampled_by: str, period_source: Any) -> str:
+    if sampled_by == "sample_period":
+        return "sample_period"
+    return f"the check period of {sampled_by.split(' (')[0]} ({period_source})"
 
 
 def _check_sampled(loop, s0, sample_period, t0, t1, max_steps, name="sample_period") -> float:

@@ -35,9 +35,9 @@ __all__ = ["GraphSchedule", "SwitchingOperator"]
 #: Switches drawn at a time by :meth:`GraphSchedule.random` (fixed: the draws, and so the
 #: switches, are the same whatever the horizon).
 _BLOCK = 4096
-#: The most switches a schedule builds for one horizon (about a second of drawing, and more
+#: The most switches a schedule builds for one horizon (a few seconds of drawing, and more
 #: than any solver steps through: each switch costs it two steps at least).
-MAX_SWITCHES = 2_000_000
+MAX_SWITCHES = 10_000_000
 
 
 def _bounded(horizon: float, shortest_dwell: float) -> None:
