@@ -9,6 +9,7 @@ import pytest
 
 from nashseek import cli
 from nashseek.experiments import studies
+from nashseek.models.schedule import GraphSchedule
 
 FIGURES = {
     "velocity-noise": ["velocity_noise"],
@@ -92,6 +93,25 @@ def test_switching_study(tmp_path, capsys):
     assert data["each_connected"] == [False, False]
     assert set(data["final_error"]) == {"distributed_observer", "distributed_filter"}
     assert all(len(v) == len(data["dwell"]) for v in data["outcome"].values())
+
+
+def test_the_quick_switching_schedule_is_the_periodic_one_padded_past_the_horizon():
+    # the quick study pads every dwell's switch times to one count (one program for all):
+    # below the horizon it must switch exactly where, and to what, the periodic one does
+    t1 = 4.0
+    for dwell in (0.01, 0.7, 1.0):
+        periodic = GraphSchedule.periodic(studies.switching_graphs(), dwell)
+        padded = studies._padded_schedule(dwell, 401)
+        times, modes = periodic.switches(t1)
+        p_times, p_modes = padded.switches(t1)
+        assert p_times.size == p_modes.size - 1 == 401
+        np.testing.assert_array_equal(p_times[: times.size], times)
+        np.testing.assert_array_equal(p_modes[: modes.size], modes)
+        assert np.all(p_times[times.size :] > t1) and np.all(np.diff(p_times) > 0)
+        assert np.all(p_modes[modes.size :] == modes[-1])  # (never reached)
+        for t in np.linspace(0.0, t1, 23):
+            assert padded.graph_at(t, horizon=t1).edges == periodic.graph_at(t, horizon=t1).edges
+        assert padded.each_connected == periodic.each_connected == [False, False]
 
 
 @pytest.mark.slow
