@@ -12,7 +12,7 @@ for the command line: importing :mod:`nashseek` as a library changes nothing.
   (:mod:`nashseek.experiments._cache`).
 * ``nashseek reproduce`` spends most of its time compiling four programs that then run for
   milliseconds, so it asks XLA for a quick compile (:data:`QUICK_COMPILE_FLAGS`, see
-  :func:`quick_compile`): about half the compile time, the same numbers to about 1e-10.
+  :func:`quick_compile`): a quarter less compile time, the same numbers to about 1e-10.
   The test suite compiles the same way (``tests/conftest.py``); ``bench``, which measures
   run times, and every other command compile with XLA's defaults. It also draws its 14
   figures in two worker processes, forked here while the process has one thread
@@ -27,10 +27,13 @@ from collections.abc import MutableMapping
 from importlib import metadata
 
 #: XLA settings for the CPU that trade a program's speed for its compile time: no LLVM
-#: optimisation and XLA's classic fusion emitters. Measured on the paper's four laws
-#: (jaxlib 0.10, 2 cores): 6.0 s of compiling down to 2.7 s, runs 2.6x slower (0.1 s to
-#: 0.27 s for all four at t1 = 30), trajectories equal to 4e-11.
-QUICK_COMPILE_FLAGS = ("--xla_backend_optimization_level=0", "--xla_cpu_use_fusion_emitters=false")
+#: optimisation. Measured on the paper's four laws (jaxlib 0.10, 2 cores): about 6 s of
+#: compiling down to 4.5 s, runs about 1.5x slower (0.11 s to 0.19 s for all four at
+#: t1 = 30), trajectories equal to 2e-11. (XLA's classic fusion emitters,
+#: ``--xla_cpu_use_fusion_emitters=false``, would take it to 2.7 s, but then a vmapped
+#: program and its single runs round differently in the last bit, and the suite checks
+#: such runs for equality.)
+QUICK_COMPILE_FLAGS = ("--xla_backend_optimization_level=0",)
 
 #: The jaxlib releases (major, minor) on which these flags were checked. XLA aborts the
 #: process on a flag it does not know, so other releases compile with XLA's defaults.

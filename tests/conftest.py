@@ -27,7 +27,7 @@ os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.1")
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES", "0")
 os.environ.setdefault("EQX_ON_ERROR", "nan")
 #: XLA's quick compile (``_nashseek_launcher.QUICK_COMPILE_FLAGS``): the suite's programs run
-#: for milliseconds and take seconds to compile, and half of that goes.
+#: for milliseconds and take seconds to compile, and about a quarter of that goes.
 _nashseek_launcher.quick_compile()
 
 import matplotlib  # noqa: E402
