@@ -51,7 +51,7 @@ def test_another_processor_or_library_gets_another_directory(monkeypatch):
     older = _cache.fingerprint()
     assert len({here, elsewhere, older}) == 3
     monkeypatch.undo()
-    monkeypatch.setenv("XLA_FLAGS", "--xla_backend_optimization_level=0")
+    monkeypatch.setenv("XLA_FLAGS", "--xla_backend_optimization_level=1")  # (not the suite's)
     assert _cache.fingerprint() != here
 
 
