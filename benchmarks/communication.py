@@ -3,8 +3,10 @@
 The ring, the default gains, ``t1 = 30``, each distributed law as the paper writes it
 (``self_estimate="consensus"``) and with the player's own measured action in its gradient
 (``self_estimate="measured"``); the check period is half of ``max_sample_period`` of each,
-and the periodic baseline samples at the same period. Each row: the rule, ``‖x(30) - x*‖``, the first time the distance stays below
-``1e-4``, the broadcasts and their fraction of the baseline's. Prints one JSON line per row.
+and the periodic baseline samples at the same period. Each row: the rule, ``‖x(30) - x*‖``,
+the first time the distance stays below ``1e-4``, the broadcasts and their fraction of the
+baseline's. Prints one JSON line per row.
+
 Usage::
 
     python benchmarks/communication.py [c1,rate ...]

@@ -33,8 +33,8 @@ reference, ref_steps = run(1e-12)
 rows = []
 for rtol in (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9):
     x, steps = run(rtol)
-    rows.append({"rtol": rtol, "steps": steps,
-                 "error": float(np.max(np.abs(x - reference)) / np.max(np.abs(reference)))})  # fmt: skip
+    error = float(np.max(np.abs(x - reference)) / np.max(np.abs(reference)))
+    rows.append({"rtol": rtol, "steps": steps, "error": error})
 steps = np.log([r["steps"] for r in rows])
 errors = np.log([r["error"] for r in rows])
 order = float(-np.polyfit(steps, errors, 1)[0])
