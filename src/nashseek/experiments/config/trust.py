@@ -101,7 +101,7 @@ class Trust:
                      self.any or other.any)  # fmt: skip
 
     def allows_module(self, module: str) -> bool:
-        return self.any or any(module == m or module.startswith(m + ".") for m in self.modules)
+        return self.any or _under(module, self.modules)
 
     def allows_path(self, directory: Path) -> bool:
         return self.any or any(directory == p or directory.is_relative_to(p) for p in self.paths)
@@ -311,17 +311,13 @@ def _check_home(table: str, factory: str, make: Any, base_dir: Path, trust: Trus
             return
     top = home.split(".")[0]
     what = "the Python standard library" if top in sys.stdlib_module_names else "elsewhere"
+    name = getattr(make, "__qualname__", None) or type(make).__name__
     raise Bad(
         f"{table}.factory",
-        f"{factory!r} is {_home_name(make)} from {home!r} ({what}), not nashseek's nor the "
+        f"{factory!r} is {name!r}, defined from {home!r} ({what}), not nashseek's nor the "
         f"experiment's own; a factory runs as code, so it must be trusted: pass "
         f'--trust-factory {top} or write [trust] factories = ["{top}"] in the file',
     )
-
-
-def _home_name(make: Any) -> str:
-    name = getattr(make, "__qualname__", None) or type(make).__name__
-    return f"{name!r}, defined"
 
 
 def _user_error(err: BaseException, doing: str) -> str:
