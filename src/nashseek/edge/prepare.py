@@ -351,7 +351,7 @@ def check_frozen_velocities(loop: ClosedLoop, xs: Any, vs: Any, name: str) -> No
         return
     owner = np.asarray(loop.game.owner)
     players = sorted({int(owner[c]) for c in moving})
-    where = name if xs.shape[0] == 1 and name == "v0" else f"{name}[{member}]"
+    where = name if name == "v0" else f"{name}[{member}]"
     raise InputError(
         f"{where}: the plants of player(s) {players} have no velocity (coordinates "
         f"{moving.tolist()}: first-order players, x' = u); their entries must be 0"
