@@ -225,9 +225,6 @@ def test_bad_input_gets_clear_errors() -> None:
     wide = ns.LinearConstraints(np.ones((1, 4)), [1.0])
     with pytest.raises(InputError, match="4 columns"):
         ns.simulate(game, ns.with_constraints(base, wide), x0=np.zeros(3), t1=1.0)
-    law = ns.with_constraints(base, constraints)
-    with pytest.raises(InputError, match="sampled-data form"):
-        ns.simulate(game, law, x0=np.zeros(3), t1=1.0, sample_period=0.01)
 
 
 def test_copies_need_one_fixed_graph() -> None:

@@ -160,8 +160,6 @@ def test_bad_arguments_are_named():
     game = ns.QuadraticGame(A2, C2)
     with pytest.raises(InputError, match="frequencies has 3 entries but the game has 2"):
         ns.simulate(game, ns.extremum_seeking(frequencies=[40, 45, 50]), [0.0, 0.0], 1.0)
-    with pytest.raises(InputError, match="ExtremumSeekingEstimate has a state .* no sampled"):
-        ns.simulate(game, ns.extremum_seeking(), [0.0, 0.0], 1.0, sample_period=0.01)
     with pytest.raises(InputError, match="averaged_extremum_seeking"):
         ns.analysis.linearize(game, ns.extremum_seeking())
     with pytest.raises(InputError, match="extremum-seeking law"):

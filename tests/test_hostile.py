@@ -315,8 +315,10 @@ def test_huge_consensus_gains_raise_precision_error(law):
 
 def test_moderate_consensus_gain_is_resolved():
     law = ns.distributed_observer_based(k1=4.0, k2=10.0, k3=20.0, k4=1e10)
-    # as k4 grows the slow modes approach the centralized law's (rate 2 here)
-    assert ns.analysis.spectral_abscissa(PAPER, law, RING) == pytest.approx(-2.0, abs=1e-6)
+    # as k4 grows the slow modes approach the centralized law's (rate 2 here); the matrix
+    # has entries of 1e10, so its eigenvalues are known to about 1e10 * 1e-16 = 1e-6 (jax
+    # 0.10 gives -2 + 2e-7, jax 0.12 -2 + 1.6e-6)
+    assert ns.analysis.spectral_abscissa(PAPER, law, RING) == pytest.approx(-2.0, abs=5e-6)
 
 
 def test_theorem_and_rate_with_overflowing_gains():

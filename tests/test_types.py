@@ -18,7 +18,7 @@ import pytest
 import _cases
 import _reference as ref
 import nashseek as ns
-from nashseek.errors import GraphError, InputError
+from nashseek.errors import GraphError, InputError, NumericalError
 from nashseek.laws import (
     AbstractGradientInformation,
     AbstractLinearGradientInformation,
@@ -223,7 +223,8 @@ def test_from_indexed_cost_builds_an_indexed_game(rng):
     (pg_i, own_i, cost_i), (pg_l, own_l, cost_l) = evaluate(indexed, Z), evaluate(listed, Z)
     np.testing.assert_allclose(pg_i, pg_l, rtol=0, atol=1e-15)
     np.testing.assert_allclose(own_i, own_l, atol=1e-15)
-    assert float(cost_i) == float(cost_l)
+    # (two programs: XLA may order the sum differently, to the last bit on some releases)
+    np.testing.assert_allclose(float(cost_i), float(cost_l), rtol=1e-15)
     with pytest.raises(InputError, match="cost must be callable"):
         ns.IndexedGame(3, [1])
 
@@ -279,7 +280,7 @@ def test_choose_solver_asks_the_part_for_its_stiffness():
 
 
 class _Hold(AbstractVelocityEstimate):
-    """ŵ = 0 with a state that never moves and no sampled-data form."""
+    """ŵ = 0 with a state that never moves and no sampled-data form of its own."""
 
     state_names = ("held",)
 
@@ -293,13 +294,20 @@ class _Hold(AbstractVelocityEstimate):
         return {"held": jnp.zeros_like(x)}
 
 
-def test_sampled_data_control_refuses_a_stateful_part_without_a_sampled_form():
+def test_sampled_data_control_runs_a_stateful_part_without_a_sampled_form():
+    # (this was refused before the default sampled-data form: nashseek.laws._held)
     law = ns.SeekingLaw(2.0, FullInformation(), _Hold(), name="hold")
-    with pytest.raises(InputError, match=r"_Hold has a state \(held\) but no sampled-data form"):
-        ns.simulate(QUARTIC, law, [1.0], 1.0, sample_period=0.1)
-    with pytest.raises(InputError, match="_Hold has a state"):
+    sampled = ns.simulate(QUARTIC, law, [1.0], 1.0, sample_period=0.1, n_points=3)
+    assert sampled.x.shape == (3, 1) and np.all(np.isfinite(sampled.x))
+    # u = -2 P(x) held over each period: the plant's exact step, period by period
+    x, v = 1.0, 0.0
+    for _ in range(10):
+        u = -2.0 * (x**3 + x)
+        x, v = x + 0.1 * v + 0.005 * u, v + 0.1 * u
+    np.testing.assert_allclose(sampled.x[-1, 0], x, rtol=1e-12)
+    # the analysis runs it too, and finds what is true: with ŵ = 0 nothing damps the loop
+    with pytest.raises(NumericalError, match="continuous closed loop is not stable"):
         ns.analysis.max_sample_period(QUARTIC, law)
-    assert ns.simulate(QUARTIC, law, [1.0], 1.0, n_points=3).x.shape == (3, 1)
 
 
 # ---------------------------------------------------------------------------

@@ -25,7 +25,6 @@ from ..domain.game import AbstractGame
 from ..domain.graph import Graph
 from ..errors import InputError, NumericalError
 from ..laws import SeekingLaw
-from ..laws._law import check_sampled_form
 from ..models.network import Communication
 from .constants import as_quadratic
 
@@ -129,7 +128,6 @@ def max_delay(
         )
     if not isinstance(graph, Graph):
         raise InputError(f"graph must be one fixed ns.Graph, got {type(graph).__name__}")
-    check_sampled_form(law)
     x_star = nash_equilibrium(game) if x_star is None else game.check_action("x_star", x_star)
     exact = as_quadratic(game) is not None
     how = "exact: the pseudo-gradient is affine" if exact else (

@@ -26,7 +26,6 @@ from ..domain.game import AbstractGame
 from ..domain.graph import Graph
 from ..errors import InputError, NumericalError
 from ..laws import SeekingLaw
-from ..laws._law import check_sampled_form
 from ..models.plant import check_sampled_plant
 from ..models.schedule import GraphSchedule
 from .constants import as_quadratic
@@ -46,7 +45,8 @@ class SamplePeriodBound:
         True for an affine pseudo-gradient (the map is affine); False when it
         holds for the linearisation at the equilibrium.
     grid : ndarray
-        The periods scanned; ``spectral_radius`` is ``ρ(M)`` at each.
+        The periods scanned, shortest first, up to the first unstable one (the scan stops
+        there); ``spectral_radius`` is ``ρ(M)`` at each.
     spectral_radius : ndarray
     note : str
     """
@@ -120,7 +120,6 @@ def max_sample_period(
             "(max_sample_period(..., graph=g) for g in schedule.graphs) or simulate the schedule"
         )
     loop = closed_loop(game, law, graph, plants=plants)
-    check_sampled_form(law)
     check_sampled_plant(loop.plant, "plants")
     rest = loop.rest_state(x_star)
     exact = as_quadratic(game) is not None

@@ -35,6 +35,7 @@ from ..domain.values import require_gradients
 from ..errors import GraphError, InputError
 from ..laws._base import AbstractLinearGradientInformation
 from ..laws._binding import AbstractBindingGradientInformation
+from ..laws._held import broadcast_rows
 from ..laws._law import SeekingLaw
 from ..models.actuator import AbstractActuator, IdealActuator
 from ..models.measurement import AbstractMeasurement, ExactMeasurement
@@ -183,24 +184,27 @@ class ClosedLoop(AbstractLoop):
 
         At the sample each player measures its position, computes
         ``u = -k1 (∂_i f_i(ξ_i) + ŵ_i)`` from its estimator states and holds the
-        applied input; then every part advances by the exact zero-order-hold
-        solution of its own linear dynamics with its outside inputs held (the
-        sampled positions, the held input, the neighbours' last estimates), and
-        the plant by its exact step. ``hold["u"]`` is the
+        applied input; then every part advances its own states with its outside
+        inputs held (the sampled positions, the held input, the neighbours' last
+        estimates): by its exact zero-order-hold step, or by the default form of
+        :meth:`~nashseek.laws.AbstractGradientInformation.held_step`; and the plant
+        by its exact step. ``hold["u"]`` is the
         commanded input, held.
         """
         graph = None if self.graph is None else self.graph.at(t)
         xm, vm = self.measure(t, s)
         # the network part says what each player holds of its neighbours at this sample
-        graph, network = self.network.exchange(t, xm, s.gradient, s.network, graph)
+        graph, network = self.network.exchange(
+            t, xm, broadcast_rows(self.law.gradient_info, s.gradient), s.network, graph
+        )
         u = self._command(t, s, xm, vm)
         u_applied = self.actuator(t, u)
         x, v = self.plant.step(s.x, s.v, u_applied, dt)
         return State(
             x=x,
             v=v,
-            gradient=self.law.gradient_info.sampled_step(s.gradient, xm, self.game, graph, dt),
-            velocity=self.law.velocity_estimate.sampled_step(s.velocity, xm, vm, u_applied, dt),
+            gradient=self.law.gradient_info.held_step(t, s.gradient, xm, self.game, graph, dt),
+            velocity=self.law.velocity_estimate.held_step(t, s.velocity, xm, vm, u_applied, dt),
             measurement=s.measurement,
             hold={"u": u},
             network=network,
@@ -313,7 +317,9 @@ class ClosedLoop(AbstractLoop):
             velocity=vel_state,
             measurement=self.measurement.init(x0, v0),
             hold={},
-            network=self.network.init(x0, grad_state, self.graph),
+            network=self.network.init(
+                x0, broadcast_rows(self.law.gradient_info, grad_state), self.graph
+            ),
         )
 
     def rest_actions(self) -> np.ndarray:
@@ -360,7 +366,9 @@ class ClosedLoop(AbstractLoop):
             velocity=self.law.velocity_estimate.equilibrium(x_star),
             measurement=self.measurement.init(x_star, v),
             hold={},
-            network=self.network.init(x_star, gradient, self.graph),
+            network=self.network.init(
+                x_star, broadcast_rows(self.law.gradient_info, gradient), self.graph
+            ),
         )
 
 

@@ -83,15 +83,24 @@ def stable_period(
     rtol: float = 1e-6,
     points: int = 60,
 ) -> tuple[np.ndarray, np.ndarray, float | None]:
-    """The scan of ``ρ`` over a geometric grid of periods from ``shortest`` to ``longest``
-    and the bisected first crossing of ``ρ = 1`` (None where every period is stable; see
+    """The scan of ``ρ`` over a geometric grid of periods from ``shortest`` towards
+    ``longest``, up to its first unstable period, and the bisected first crossing of
+    ``ρ = 1`` (None where every period is stable; see
     :func:`~nashseek.analysis.max_sample_period`, which explains the result)."""
     grid = np.geomspace(shortest, longest, points)
-    rho = np.array([period_spectral_radius(loop, at, T) for T in grid])
-    unstable = np.flatnonzero(rho >= 1)
-    if unstable.size == 0 or unstable[0] == 0:
-        return grid, rho, None if unstable.size == 0 else 0.0
-    lo, hi = grid[unstable[0] - 1], grid[unstable[0]]
+    # shortest first, up to the first unstable period: the bound needs no more, and the
+    # longest periods cost the most where a part's step integrates in substeps
+    rho_list: list[float] = []
+    for T in grid:
+        rho_list.append(period_spectral_radius(loop, at, T))
+        if rho_list[-1] >= 1:
+            break
+    rho, grid = np.array(rho_list), grid[: len(rho_list)]
+    if rho[-1] < 1:
+        return grid, rho, None
+    if len(rho) == 1:
+        return grid, rho, 0.0
+    lo, hi = grid[-2], grid[-1]
     while hi - lo > rtol * hi:
         mid = 0.5 * (lo + hi)
         if period_spectral_radius(loop, at, mid) < 1:

@@ -24,7 +24,6 @@ from ..core.solve import stiffness
 from ..core.state import State
 from ..errors import InputError
 from ..laws._base import AbstractLinearGradientInformation
-from ..laws._law import check_sampled_form
 from ..models.measurement import MeasurementNoise
 from ..models.plant import check_sampled_plant, is_double_integrator
 from .communication import check_delay, check_period, network_part
@@ -134,7 +133,7 @@ class Run:
         num, accepted, rejected = (np.asarray(s).tolist() for s in steps)
         if self.sample_period is not None:
             return {
-                "solver": "sampled-data (exact zero-order hold)",
+                "solver": "sampled-data (zero-order hold)",
                 "sample_period": self.sample_period,
                 **({} if self.period_source is None else {"period_source": self.period_source}),
                 "num_steps": num,
@@ -390,7 +389,6 @@ def _check_sampled(loop, s0, sample_period, t0, t1, max_steps, name="sample_peri
     """The sample period, checked against the loop and the number of periods it runs;
     ``name`` is where the period came from (``sample_period``, or a trigger's check period)."""
     period = check_real(name, sample_period, positive=True)
-    check_sampled_form(loop.law)
     check_sampled_plant(loop.plant)
     if jax.tree_util.tree_leaves(s0.measurement):
         raise InputError(

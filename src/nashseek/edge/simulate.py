@@ -28,7 +28,7 @@ from ..core.solve import solve
 from ..core.state import State
 from ..domain.game import AbstractGame
 from ..domain.graph import Graph
-from ..errors import InputError, SimulationDivergedError, SimulationError
+from ..errors import SimulationDivergedError, SimulationError
 from ..laws._law import SeekingLaw
 from ..models.actuator import AbstractActuator
 from ..models.measurement import AbstractMeasurement, MeasurementNoise
@@ -248,12 +248,9 @@ def simulate(
     )  # fmt: skip
     ts_run = run.ts if run.save.trajectories else np.asarray([run.t1])
     start = time.perf_counter()
-    try:
-        sol: Solution = jax.block_until_ready(
-            solve(run.loop, run.state0, ts_run, **run.solve_options())
-        )
-    except NotImplementedError as err:  # a part with no sampled-data form
-        raise InputError(f"the {law.name} law cannot run with sample_period: {err}") from None
+    sol: Solution = jax.block_until_ready(
+        solve(run.loop, run.state0, ts_run, **run.solve_options())
+    )
     wall = time.perf_counter() - start
     raise_for_outcome(sol, run)
     steps = (sol.num_steps, sol.num_accepted_steps, sol.num_rejected_steps)

@@ -8,6 +8,8 @@ k2=10, k3=20)`` builds the law.
 import importlib as _importlib
 import pkgutil as _pkgutil
 
+from ._base import AbstractAffineGradientInformation as AbstractAffineGradientInformation
+from ._base import AbstractAffineVelocityEstimate as AbstractAffineVelocityEstimate
 from ._base import AbstractGradientInformation as AbstractGradientInformation
 from ._base import AbstractLinearGradientInformation as AbstractLinearGradientInformation
 from ._base import AbstractPart as AbstractPart
@@ -16,6 +18,7 @@ from ._base import AbstractSampledVelocityEstimate as AbstractSampledVelocityEst
 from ._base import AbstractStructuredVelocityEstimate as AbstractStructuredVelocityEstimate
 from ._base import AbstractVelocityEstimate as AbstractVelocityEstimate
 from ._binding import AbstractBindingGradientInformation as AbstractBindingGradientInformation
+from ._held import COORDINATOR as COORDINATOR
 from ._law import SeekingLaw as SeekingLaw
 from ._spec import LAWS as LAWS
 from ._spec import Constants as Constants

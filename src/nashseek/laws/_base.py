@@ -20,7 +20,11 @@ stiff linear part, which the IMEX solver treats implicitly),
 :class:`AbstractStructuredVelocityEstimate` (characteristic polynomials, the
 structured spectrum of a centralized law), and
 :class:`AbstractSampledGradientInformation` /
-:class:`AbstractSampledVelocityEstimate` (an exact sampled-data step).
+:class:`AbstractSampledVelocityEstimate` (an exact sampled-data step of its own) and
+:class:`AbstractAffineGradientInformation` / :class:`AbstractAffineVelocityEstimate` (a
+field affine in the part's own states, so that the default sampled-data form is exact).
+Every part runs in sampled data: without an exact step of its own it gets the default
+form of :mod:`nashseek.laws._held` (its own rows advance with the outside inputs held).
 
 Both are abstract :class:`equinox.Module` classes: a new part subclasses one
 and implements its abstract methods. Gains are array leaves (a change of gain
@@ -42,6 +46,7 @@ import numpy as np
 
 from .._validation import check_gain
 from ._deprecated import AdoptsOldParts, adopt_old_api
+from ._held import check_row_owners, held_step
 
 __all__ = [
     "AbstractPart",
@@ -51,6 +56,8 @@ __all__ = [
     "AbstractVelocityEstimate",
     "AbstractStructuredVelocityEstimate",
     "AbstractSampledVelocityEstimate",
+    "AbstractAffineGradientInformation",
+    "AbstractAffineVelocityEstimate",
     "Gains",
 ]
 
@@ -71,6 +78,9 @@ class AbstractPart(eqx.Module):
 
     state_names: ClassVar[tuple[str, ...]] = ()
     signal_names: ClassVar[tuple[str, ...]] = ()
+    #: the longest Runge-Kutta substep of the default sampled-data form (seconds; see
+    #: :mod:`nashseek.laws._held`): a subclass sets its own
+    sampled_substep: ClassVar[float] = 1e-3
 
     def gains(self) -> Gains:
         """This part's gains, keyed by the paper's names."""
@@ -132,23 +142,67 @@ class AbstractGradientInformation(AbstractPart):
         """Named derived signals worth recording (e.g. the consensus error)."""
         return {}
 
+    def row_owners(self, game: Any) -> dict[str, np.ndarray]:
+        """Which player holds each row (first axis) of each state, by state name: an
+        integer array per state, of player indices or
+        :data:`~nashseek.laws.COORDINATOR` for rows that no player holds.
+
+        The default is the common case, one row per player (``z_i`` of the consensus).
+        A part whose states are laid out otherwise overrides it (the multiplier copies'
+        tree edges belong to their child player). The default sampled-data form holds
+        every other owner's rows at the sample (:meth:`held_step`).
+        """
+        return {name: np.arange(game.n_players) for name in self.state_names}
+
+    def broadcasts(self) -> tuple[str, ...]:
+        """The states whose rows (one per player) each player sends its neighbours at a
+        sample; a network part (:class:`~nashseek.Communication`) carries these, and the
+        part reads them through ``graph.neighbour_sum(Z, name)``. By default every state.
+        A state left out is read by the neighbours as it is at the sample (a perfect link):
+        the multiplier copies' tree integrators and the cluster tracking's are such."""
+        return tuple(self.state_names)
+
+    def held_step(
+        self, t: Any, state: dict[str, jax.Array], x: jax.Array, game: Any, graph: Any, dt: Any
+    ) -> dict[str, jax.Array]:
+        """The state ``dt`` after a sample at ``t`` of sampled-data control (zero-order hold).
+
+        Every input from outside a player (the sampled actions ``x``, what it holds of
+        its neighbours, read through ``graph``) is held at its value at the sample. A
+        part with an exact step (:class:`AbstractSampledGradientInformation`) takes it;
+        any other part gets the default form of :mod:`nashseek.laws._held`: a part that
+        reads its neighbours (``requires_graph``) advances each player's own rows
+        (:meth:`row_owners`) with the others held; the step is exact for an
+        :class:`AbstractAffineGradientInformation`, else Runge-Kutta substeps of at most
+        ``sampled_substep``.
+        """
+        if isinstance(self, AbstractSampledGradientInformation):
+            return self.sampled_step(state, x, game, graph, dt)
+        if not self.state_names:
+            return {}
+        owners = None
+        if self.requires_graph:
+            owners = check_row_owners(
+                type(self).__name__, self.row_owners(game), state, game.n_players
+            )
+        return held_step(
+            lambda tau, s: self.rhs(tau, s, x, game, graph),
+            t,
+            state,
+            dt,
+            owners=owners,
+            affine=isinstance(self, AbstractAffineGradientInformation),
+            substep=self.sampled_substep,
+        )
+
     def sampled_step(
         self, state: dict[str, jax.Array], x: jax.Array, game: Any, graph: Any, dt: Any
     ) -> dict[str, jax.Array]:
-        """The state after ``dt`` of sampled-data control (zero-order hold).
-
-        Every input from outside the part (the sampled actions ``x``, the
-        neighbours' estimates read through ``graph``) is held at its value at
-        the sample; the part's own linear dynamics are integrated exactly.
-        Stateless parts keep the default; a stateful part with a sampled-data form
-        subclasses :class:`AbstractSampledGradientInformation`.
-        """
-        if self.state_names:
-            raise NotImplementedError(
-                f"{type(self).__name__} has no sampled-data form: subclass "
-                "nashseek.laws.AbstractSampledGradientInformation and implement sampled_step"
-            )
-        return {}
+        """The state after ``dt`` of sampled-data control from a sample at ``t = 0``
+        (:meth:`held_step`, which the loop calls with the sample's time). A part with an
+        exact, time-invariant step subclasses :class:`AbstractSampledGradientInformation`
+        and implements this method."""
+        return self.held_step(0.0, state, x, game, graph, dt)
 
     def rest_actions(self, game: Any) -> Any:
         """The actions at which the closed loop rests, or None: the Nash equilibrium.
@@ -232,20 +286,39 @@ class AbstractVelocityEstimate(AbstractPart):
         """Inverse of :meth:`to_errors`."""
         return dict(errors)
 
+    def held_step(
+        self,
+        t: Any,
+        state: dict[str, jax.Array],
+        x: jax.Array,
+        v: jax.Array,
+        u: jax.Array,
+        dt: Any,
+    ) -> dict[str, jax.Array]:
+        """The state ``dt`` after a sample at ``t``, with ``x``, ``v`` and the applied ``u``
+        held (zero-order hold). A part with an exact step
+        (:class:`AbstractSampledVelocityEstimate`) takes it; any other part gets the
+        default form of :mod:`nashseek.laws._held` (all its states together: an estimate
+        reads no neighbour), exact for an :class:`AbstractAffineVelocityEstimate`."""
+        if isinstance(self, AbstractSampledVelocityEstimate):
+            return self.sampled_step(state, x, v, u, dt)
+        return held_step(
+            lambda tau, s: self.rhs(tau, s, x, v, u),
+            t,
+            state,
+            dt,
+            owners=None,
+            affine=isinstance(self, AbstractAffineVelocityEstimate),
+            substep=self.sampled_substep,
+        )
+
     def sampled_step(
         self, state: dict[str, jax.Array], x: jax.Array, v: jax.Array, u: jax.Array, dt: Any
     ) -> dict[str, jax.Array]:
-        """The state after ``dt`` with ``x``, ``v`` and the applied ``u`` held (exact ZOH).
-
-        Stateless estimates keep the default; a stateful estimate with a sampled-data
-        form subclasses :class:`AbstractSampledVelocityEstimate`.
-        """
-        if self.state_names:
-            raise NotImplementedError(
-                f"{type(self).__name__} has no sampled-data form: subclass "
-                "nashseek.laws.AbstractSampledVelocityEstimate and implement sampled_step"
-            )
-        return {}
+        """The state after ``dt`` with ``x``, ``v`` and the applied ``u`` held, from a sample
+        at ``t = 0`` (:meth:`held_step`). A part with an exact, time-invariant step
+        subclasses :class:`AbstractSampledVelocityEstimate` and implements this method."""
+        return self.held_step(0.0, state, x, v, u, dt)
 
 
 # ---------------------------------------------------------------------------
@@ -322,9 +395,9 @@ class AbstractLinearGradientInformation(AdoptsOldParts, AbstractGradientInformat
 
 
 class AbstractSampledGradientInformation(AdoptsOldParts, AbstractGradientInformation):
-    """A stateful gradient part with an exact sampled-data step (zero-order hold):
-    implement :meth:`sampled_step`. ``simulate(..., sample_period=)`` refuses a
-    stateful part without it."""
+    """A stateful gradient part with an exact sampled-data step (zero-order hold) of its
+    own: implement :meth:`sampled_step`. (A part without it runs in sampled data too, by
+    the default form of :meth:`AbstractGradientInformation.held_step`.)"""
 
     @abc.abstractmethod
     def sampled_step(
@@ -355,14 +428,30 @@ class AbstractStructuredVelocityEstimate(AdoptsOldParts, AbstractVelocityEstimat
 
 
 class AbstractSampledVelocityEstimate(AdoptsOldParts, AbstractVelocityEstimate):
-    """A stateful velocity estimate with an exact sampled-data step (zero-order hold):
-    implement :meth:`sampled_step`."""
+    """A stateful velocity estimate with an exact sampled-data step (zero-order hold) of
+    its own: implement :meth:`sampled_step` (else the default form of
+    :meth:`AbstractVelocityEstimate.held_step` runs)."""
 
     @abc.abstractmethod
     def sampled_step(
         self, state: dict[str, jax.Array], x: jax.Array, v: jax.Array, u: jax.Array, dt: Any
     ) -> dict[str, jax.Array]:
         """The state after ``dt`` with ``x``, ``v`` and the applied ``u`` held (exact ZOH)."""
+
+
+class AbstractAffineGradientInformation(AbstractGradientInformation):
+    """A stateful gradient part whose :meth:`rhs` is affine in its own states and does not
+    depend on ``t``, with the actions and the neighbours' rows held. Nothing to implement:
+    the default sampled-data form (:meth:`held_step`) is then the exact zero-order-hold
+    step, from a matrix exponential of the held field's Jacobian (its cost is cubic in
+    the size of the state: a large part writes its own step instead,
+    :class:`AbstractSampledGradientInformation`)."""
+
+
+class AbstractAffineVelocityEstimate(AbstractVelocityEstimate):
+    """A stateful velocity estimate whose :meth:`rhs` is affine in its own states and does
+    not depend on ``t``, with ``x``, ``v`` and ``u`` held: its default sampled-data form is
+    exact (see :class:`AbstractAffineGradientInformation`)."""
 
 
 #: (ability, the method of the old API that marks it, defaults a part of the old API lacks)

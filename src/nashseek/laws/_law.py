@@ -17,15 +17,13 @@ from ..errors import InputError
 from ._base import (
     AbstractGradientInformation,
     AbstractPart,
-    AbstractSampledGradientInformation,
-    AbstractSampledVelocityEstimate,
     AbstractStructuredVelocityEstimate,
     AbstractVelocityEstimate,
 )
 from ._roots import polynomial_roots
 from ._spec import LawSpec
 
-__all__ = ["SeekingLaw", "check_sampled_form"]
+__all__ = ["SeekingLaw"]
 
 
 def _gain_repr(value: Any) -> str:
@@ -217,21 +215,6 @@ class SeekingLaw(eqx.Module):
     def __repr__(self) -> str:
         g = ", ".join(f"{k}={_gain_repr(v)}" for k, v in self.gains().items())
         return f"SeekingLaw({self.kind}: {g})"
-
-
-def check_sampled_form(law: SeekingLaw) -> None:
-    """Raise :class:`~nashseek.errors.InputError` unless each part of ``law`` can run
-    sampled-data control: it has no state, or it subclasses
-    :class:`AbstractSampledGradientInformation` / :class:`AbstractSampledVelocityEstimate`."""
-    sampled = (AbstractSampledGradientInformation, AbstractSampledVelocityEstimate)
-    for part in (law.gradient_info, law.velocity_estimate):
-        if part.state_names and not isinstance(part, sampled):
-            raise InputError(
-                f"sample_period: the {law.kind} law's {type(part).__name__} has a state "
-                f"({', '.join(part.state_names)}) but no sampled-data form; subclass "
-                "nashseek.laws.AbstractSampledGradientInformation (or "
-                "AbstractSampledVelocityEstimate) and implement sampled_step"
-            )
 
 
 def _check_disjoint(gradient_info: AbstractPart, velocity_estimate: AbstractPart) -> None:

@@ -35,6 +35,7 @@ from ..domain.graph import Graph
 from ..errors import GraphError, InputError
 from ._base import replace_gain
 from ._binding import AbstractBindingGradientInformation, Tree, spanning_tree
+from ._held import check_row_owners, held_step
 from ._law import SeekingLaw
 from .filter import HighPassFilter
 from .gradient import ConsensusEstimate
@@ -201,6 +202,31 @@ class ClusterConsensus(AbstractBindingGradientInformation):
     def init(self, x0, game):
         size = self._layout(game)[0].size
         return {**self.consensus.init(x0, game), "zeta": jnp.zeros(size, dtype=x0.dtype)}
+
+    def held_step(self, t, state, x, game, graph, dt):
+        # on an affine game the tracked gradients are affine in (z, ζ): the default form's
+        # exact step; otherwise its Runge-Kutta substeps
+        owners = check_row_owners(
+            type(self).__name__, self.row_owners(game), state, game.n_players
+        )
+        return held_step(
+            lambda tau, s: self.rhs(tau, s, x, game, graph),
+            t,
+            state,
+            dt,
+            owners=owners,
+            affine=bool(game.is_affine()),
+            substep=self.sampled_substep,
+        )
+
+    def broadcasts(self):
+        # z_j goes to the neighbours; a tree edge's ζ_e is read by its parent as it is at
+        # the sample (not through a network part)
+        return ("z",)
+
+    def row_owners(self, game):
+        # z_i per player; each tree edge's integrators ζ_e held by the edge's child
+        return {"z": np.arange(game.n_players), "zeta": np.asarray(self._layout(game)[0])}
 
     def equilibrium(self, x_star, game):
         # z = 1 ⊗ x*; ζ solves B ζ = φ - 1 mean(φ) on each tree (least squares, exact)

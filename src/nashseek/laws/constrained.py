@@ -45,8 +45,9 @@ projected argument and stays there under small perturbations: the analysis remov
 (:meth:`~AbstractMultipliers.frozen`), so that :func:`~nashseek.analysis.spectral_abscissa`
 is the exact local rate on the active set (exact for quadratic games, as long as the
 active constraints' multipliers are positive). No theorem of the paper covers these laws;
-their gains are checked with the analysis. Sampled-data control of the projected dynamics
-is not built (the part has no exact zero-order-hold step).
+their gains are checked with the analysis. In sampled-data control the inner part takes its
+own step and the multipliers the default form of :mod:`nashseek.laws._held` (Runge-Kutta
+substeps of the projected dynamics, each player's copy with its neighbours' held).
 """
 
 from __future__ import annotations
@@ -66,6 +67,7 @@ from ..domain.graph import Graph
 from ..errors import GraphError, InputError
 from ._base import AbstractGradientInformation, replace_gain
 from ._binding import AbstractBindingGradientInformation, Tree, spanning_tree
+from ._held import COORDINATOR, check_row_owners, held_step
 from ._law import SeekingLaw
 
 __all__ = [
@@ -114,6 +116,9 @@ class AbstractMultipliers(AbstractBindingGradientInformation):
     def own_states(self) -> tuple[str, ...]:
         return ("lam",)
 
+    #: the multipliers' states that a player sends its neighbours (see ``broadcasts``)
+    dual_broadcasts: ClassVar[tuple[str, ...]] = ()
+
     @property
     def state_names(self) -> tuple[str, ...]:  # type: ignore[override]
         return self.inner.state_names + self.own_states
@@ -146,6 +151,33 @@ class AbstractMultipliers(AbstractBindingGradientInformation):
 
     def init(self, x0, game):
         return {**self.inner.init(x0, game), **self.dual_init(x0, game)}
+
+    def row_owners(self, game):
+        return {**self.inner.row_owners(game), **self.dual_owners(game)}
+
+    def broadcasts(self):
+        return self.inner.broadcasts() + self.dual_broadcasts
+
+    def held_step(self, t, state, x, game, graph, dt):
+        # the multipliers read the held actions and their own states, never the inner
+        # part's: the inner part takes its own step (exact for the consensus of eq. dd3)
+        # and the multipliers the default form, each player's rows with the others held
+        own = self._own(state)
+        owners = None
+        if self.requires_graph:
+            owners = check_row_owners(
+                type(self).__name__, self.dual_owners(game), own, game.n_players
+            )
+        moved = held_step(
+            lambda tau, s: self.dual_rhs(s, x, game, graph),
+            t,
+            own,
+            dt,
+            owners=owners,
+            affine=False,
+            substep=self.sampled_substep,
+        )
+        return {**self.inner.held_step(t, self._inner(state), x, game, graph, dt), **moved}
 
     def equilibrium(self, x_star, game):
         lam = _rest_multipliers(game, self.constraints, np.asarray(x_star, dtype=float))
@@ -194,6 +226,11 @@ class AbstractMultipliers(AbstractBindingGradientInformation):
         """The multipliers' initial state (zeros)."""
 
     @abc.abstractmethod
+    def dual_owners(self, game: Any) -> dict[str, np.ndarray]:
+        """Who holds each row of the multipliers' states (see
+        :meth:`~nashseek.laws.AbstractGradientInformation.row_owners`)."""
+
+    @abc.abstractmethod
     def dual_rhs(self, own: dict, x: Any, game: Any, graph: Any) -> dict[str, jax.Array]:
         """The multipliers' projected dynamics."""
 
@@ -232,6 +269,10 @@ class SharedMultipliers(AbstractMultipliers):
 
     def dual_init(self, x0, game):
         return {"lam": jnp.zeros(self.constraints.n_constraints, dtype=x0.dtype)}
+
+    def dual_owners(self, game):
+        # the coordinator's, no player's
+        return {"lam": np.full(self.constraints.n_constraints, COORDINATOR)}
 
     def dual_rhs(self, own, x, game, graph):
         g = self.constraints.residual(x)
@@ -350,6 +391,14 @@ class MultiplierConsensus(AbstractMultipliers):
             "sigma": jnp.zeros((self._edges()[0].size, m), dtype=x0.dtype),
         }
 
+    #: each copy λ_i goes to the neighbours; a tree edge's σ_e is read by its parent as it
+    #: is at the sample (not through a network part)
+    dual_broadcasts: ClassVar[tuple[str, ...]] = ("lam",)
+
+    def dual_owners(self, game):
+        # each player's copy λ_i, and each tree edge's σ_e held by its child
+        return {"lam": np.arange(game.n_players), "sigma": self._edges()[0]}
+
     def _b_sigma(self, sigma: jax.Array, n_players: int) -> jax.Array:
         child, parent = self._edges()
         out = jnp.zeros((n_players, sigma.shape[1]), dtype=sigma.dtype)
@@ -360,7 +409,7 @@ class MultiplierConsensus(AbstractMultipliers):
         child, parent = self._edges()
         g = (
             self._shares(x, game)
-            - self.consensus_gain * graph.laplacian_apply(lam)
+            - self.consensus_gain * (_degree(graph, lam) * lam - graph.neighbour_sum(lam, "lam"))
             - self._b_sigma(sigma, game.n_players)
         )
         return {
@@ -385,6 +434,11 @@ class MultiplierConsensus(AbstractMultipliers):
             "lam": np.broadcast_to(inactive, lam).copy(),
             "sigma": np.broadcast_to(inactive, sigma).copy(),
         }
+
+
+def _degree(graph: Any, Z: jax.Array) -> jax.Array:
+    """The graph's degrees shaped to scale the rows of ``Z``."""
+    return graph.degree.reshape((-1,) + (1,) * (Z.ndim - 1))
 
 
 def _check_parts(inner: Any, constraints: Any) -> None:

@@ -300,6 +300,10 @@ class ExtremumSeekingEstimate(AbstractGradientInformation):
         # the washout starts at the first measurement, so that J - η starts at zero
         return {"eta": cost_values(game, x0), "ghat": jnp.zeros_like(x0)}
 
+    def row_owners(self, game):
+        # the washout per player, the gradient estimate per coordinate (its owner's)
+        return {"eta": np.arange(game.n_players), "ghat": np.asarray(game.owner)}
+
     def equilibrium(self, x_star, game):
         raise InputError(
             "the extremum-seeking loop is periodic in time (its dither) and has no rest "
@@ -349,6 +353,9 @@ class AveragedDemodulation(AbstractGradientInformation):
 
     def init(self, x0, game):
         return {"ghat": jnp.zeros_like(jnp.asarray(x0))}
+
+    def row_owners(self, game):
+        return {"ghat": np.asarray(game.owner)}
 
     def equilibrium(self, x_star, game):
         return {"ghat": self.beta * game.pseudo_gradient(x_star)}
