@@ -31,6 +31,7 @@ import nashseek as ns
 from nashseek.analysis import max_sample_period
 from nashseek.errors import InputError
 from nashseek.experiments import config, mpi
+from nashseek.experiments.config import records
 from nashseek.laws import LAWS
 
 X0 = [-0.5, 0.5, -1.0, 0.0, 1.0, 0.0, 0.0, -1.0, -1.0, -1.5]
@@ -345,6 +346,33 @@ def test_mpi_sends_only_what_is_triggered_and_equals_the_single_process(
         assert 0 < runtime["bytes"] < 200 * full
     else:
         assert runtime["messages"] == runtime["bytes"] == 0
+
+
+def test_the_loss_seed_and_a_trigger_without_sample_period_run_under_mpi(tmp_path):
+    """The MPI runtime takes the run's options from the one list the single process uses:
+    ``loss_seed`` picks the lost messages there too, and a trigger without
+    ``sample_period`` samples at its check period (both were dropped or refused)."""
+    path = tmp_path / "seeded.toml"
+    path.write_text(
+        experiment_text("distributed_observer", sample_period=None)
+        + "trigger = {}\nloss = 0.3\nloss_seed = 7\n"
+    )
+    result = config.run(config.load(path))
+    reference = tmp_path / "single"
+    config.save(result, reference, dpi=10)
+    outcomes = threaded(2, path, tmp_path / "out")
+    assert [status for status, _, _ in outcomes.values()] == [0, 0]
+    _, want = read_csv(reference / "run-000.csv")
+    _, got = read_csv(tmp_path / "out" / "run-000.csv")
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+    runtime = json.loads((tmp_path / "out" / "summary.json").read_text())["runtime"]
+    ref = json.loads((reference / "summary.json").read_text())["runs"][0]["communication"]
+    assert runtime["delivered"] == ref["delivered"]
+    # seed 7 loses other messages than seed 0 (which every MPI run used before)
+    seed0 = tmp_path / "seed0.toml"
+    seed0.write_text(path.read_text().replace("loss_seed = 7\n", ""))
+    other = records.communication(config.run(config.load(seed0)).runs[0])
+    assert other is not None and other["delivered"] != ref["delivered"]
 
 
 def test_the_traffic_formula_gives_the_documented_example():

@@ -4,7 +4,8 @@
 
     mpiexec -n R nashseek run EXPERIMENT.toml --runtime mpi [--out DIR] [--mpi-timeout S]
 
-The experiment must be sampled-data (``[run] sample_period = Ts``) and a single run (no
+The experiment must be sampled-data (``[run] sample_period = Ts``, or a trigger, delay, loss
+or quantum, which sample at their check period) and a single run (no
 ``[sweep]``); its law may be any law whose parts have a sampled-data form, a law of the
 user's own (``[law] factory``) included. Every rank loads and validates the whole file
 (:func:`load_job`) before any message is sent; :func:`nashseek.runtime.mpi.run` then runs
@@ -56,25 +57,23 @@ def load_job(
             "[sweep] (a sweep runs on a cluster with --scheduler)"
         )
     cfg = experiment.run
-    if cfg.sample_period is None:
-        raise InputError(
-            f"{source}: run.sample_period: required with --runtime mpi (it runs sampled-data "
-            "control, one exchange per period); add e.g. sample_period = 0.005 to [run]"
-        )
     plan = config.plan_for(experiment, source)  # what load built and checked
     point = plan.points[0]
-    prepared = prepare(
-        point.game, point.law, point.x0, cfg.t1, graph=point.graph, v0=point.v0,
-        n_points=cfg.samples, actuator=point.actuator, sample_period=cfg.sample_period,
-        plants=point.plants,
-        **point.communication(),
-    )  # fmt: skip
+    # the same options as the run in one process (Point.simulate_options: the seed of the
+    # message losses included)
+    prepared = prepare(point.game, point.law, point.x0, cfg.t1, **point.simulate_options())
+    if prepared.sample_period is None:
+        raise InputError(
+            f"{source}: run.sample_period: required with --runtime mpi (it runs sampled-data "
+            "control, one exchange per period); add e.g. sample_period = 0.005 to [run], or "
+            "a trigger, delay, loss or quantum (which sample at their check period)"
+        )
     job = MPIJob(
         loop=prepared.loop,
         state0=prepared.state0,
         graph=point.graph if point.law.requires_graph else None,
         ts=prepared.ts,
-        period=float(cfg.sample_period),
+        period=float(prepared.sample_period),
         t1=float(cfg.t1),
         timeout=float(timeout),
         divergence_bound=prepared.divergence_bound,

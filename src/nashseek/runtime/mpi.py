@@ -410,6 +410,10 @@ class _Rank:
         setup_s = time.perf_counter() - start
         tick = time.perf_counter()
         j = 0
+        # the rest of the horizon after the last whole period: a sample there acts (sends,
+        # counts its broadcasts and deliveries), as in one process; a sample at t1 does not
+        rest = np.float64(job.t1 - n_periods * period)
+        acts = bool(rest > 1e-9 * period)
         for k in range(n_periods + 1):
             period_k[0] = k
             last = k == n_periods
@@ -418,7 +422,8 @@ class _Rank:
                     os._exit(3)  # the process dies
                 time.sleep(10 * job.timeout + 3600)  # this rank stops answering
             clock = time.perf_counter()
-            if layout.peers and not (last and job.consensus):  # the last sample: only u
+            # the last sample: only u, unless a network part sends there (within the horizon)
+            if layout.peers and not (last and job.consensus and not (acts and self.net)):
                 if self.net:
                     halo = self.exchange_fired(topo, s, k, counts)
                 else:
@@ -431,6 +436,9 @@ class _Rank:
                                       np.float64(tau[j]), coords)  # fmt: skip
                 j += 1
             if last:
+                if acts and self.net:  # what the last sample sends and delivers
+                    s, _ = _period(self.loop, s, start_state, halo, heard, self.heard_at, t,
+                                   rest, bound, coords)  # fmt: skip
                 break
             s, ok = _period(self.loop, s, start_state, halo, heard, self.heard_at, t,
                             np.float64(period), bound, coords)  # fmt: skip

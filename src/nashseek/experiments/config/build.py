@@ -73,6 +73,24 @@ class Point:
                  "quantum": cfg.quantum}  # fmt: skip
         return {k: v for k, v in given.items() if v is not None}
 
+    def simulate_options(self) -> dict[str, Any]:
+        """Every keyword argument of :func:`~nashseek.simulate` that the experiment sets
+        for this run (but the game, the law, ``x0`` and ``t1``): the one list of the run
+        options, which the checks, the runs in one process and the MPI runtime all use."""
+        cfg = self.config.run
+        return {
+            "graph": self.graph,
+            "v0": self.v0,
+            "n_points": cfg.samples,
+            "solver": cfg.solver,
+            "sample_period": cfg.sample_period,
+            "noise": self.noise,
+            "key": cfg.key,
+            "actuator": self.actuator,
+            "plants": self.plants,
+            **self.communication(),
+        }
+
 
 # -- factories -----------------------------------------------------------------
 
@@ -308,12 +326,7 @@ def _check_loop(point: Point) -> None:
     and default in one place), without solving anything."""
     run_cfg = point.config.run
     try:
-        prepare(
-            point.game, point.law, point.x0, run_cfg.t1, graph=point.graph, v0=point.v0,
-            n_points=run_cfg.samples, solver=run_cfg.solver, noise=point.noise,
-            key=run_cfg.key, actuator=point.actuator,
-            sample_period=run_cfg.sample_period, plants=point.plants, **point.communication(),
-        )  # fmt: skip
+        prepare(point.game, point.law, point.x0, run_cfg.t1, **point.simulate_options())
     except GraphError as err:
         raise Bad("graph", str(err)) from None
     except InputError as err:

@@ -215,22 +215,6 @@ def _run_on_worker(resolved, items, where, batched):
     ]
 
 
-def _simulate_options(point: Point) -> dict[str, Any]:
-    cfg = point.config.run
-    return {
-        "graph": point.graph,
-        "v0": point.v0,
-        "n_points": cfg.samples,
-        "solver": cfg.solver,
-        "sample_period": cfg.sample_period,
-        "noise": point.noise,
-        "key": cfg.key,
-        "actuator": point.actuator,
-        "plants": point.plants,
-        **point.communication(),
-    }
-
-
 def _run_each(plan: Plan, ts, stars, say: Progress) -> list[RunRecord]:
     records = []
     n = len(plan.points)
@@ -239,7 +223,7 @@ def _run_each(plan: Plan, ts, stars, say: Progress) -> list[RunRecord]:
         x_star = stars[_rest_key(point)]
         tick = time.perf_counter()
         try:
-            res = simulate(point.game, point.law, point.x0, cfg.t1, **_simulate_options(point))
+            res = simulate(point.game, point.law, point.x0, cfg.t1, **point.simulate_options())
         except NumericalError as err:  # the solver failed: record it, run the rest
             records.append(
                 RunRecord(i, point.params, ts, None, None, str(err), x_star, cfg.tolerance)
@@ -266,24 +250,12 @@ def _run_batch(plan: Plan, ts, stars, say: Progress) -> list[RunRecord]:
     tick = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", NashseekWarning)  # failures are recorded per run
+        # the run's own options, the batch's per-member ones (v0s, seeds) in place of v0, key
+        options = {k: v for k, v in first.simulate_options().items() if k not in ("v0", "key")}
         batch = simulate_batch(
-            first.game,
-            first.law,
-            x0s,
-            cfg.t1,
-            gains=gains,
-            graph=first.graph,
-            v0s=v0s,
-            n_points=cfg.samples,
-            solver=cfg.solver,
-            noise=first.noise,
-            seeds=seeds,
-            actuator=first.actuator,
-            plants=first.plants,
-            sample_period=cfg.sample_period,
-            progress=False,
-            **first.communication(),
-        )
+            first.game, first.law, x0s, cfg.t1, gains=gains, v0s=v0s, seeds=seeds,
+            progress=False, **options,
+        )  # fmt: skip
     assert batch.x is not None and batch.v is not None  # (save="trajectories", the default)
     failures = batch.failures()
     x_star = stars[_rest_key(first)]
