@@ -19,6 +19,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import ClassVar
 
 import equinox as eqx
 import jax
@@ -226,8 +227,9 @@ def single(tmp_path_factory) -> dict[str, tuple[Path, Path]]:
     return done
 
 
-def traffic_per_period(partition, edges, dims, consensus: bool) -> tuple[int, int]:
-    """Messages and bytes per period by docs/distributed.md's formulas."""
+def traffic_per_period(partition, edges, dims, consensus: bool, row=None) -> tuple[int, int]:
+    """Messages and bytes per period by docs/distributed.md's formulas (``row``: the numbers
+    of a player's broadcast rows, ``n`` for the paper's ``z_i``)."""
     rank = {i: r for r, part in enumerate(partition) for i in part}
     n, ranks = sum(dims), len(partition)
     if not consensus:  # the allgather of x: every rank's coordinates to every other rank
@@ -237,7 +239,8 @@ def traffic_per_period(partition, edges, dims, consensus: bool) -> tuple[int, in
         if rank[i] != rank[j]:
             senders.setdefault((rank[i], rank[j]), set()).add(i)
             senders.setdefault((rank[j], rank[i]), set()).add(j)
-    size = sum(8 * (n + dims[i]) for players in senders.values() for i in players)
+    row = n if row is None else row
+    size = sum(8 * (row + dims[i]) for players in senders.values() for i in players)
     return len(senders), size
 
 
@@ -277,6 +280,7 @@ MPI_CASES = [
 ]
 
 
+@pytest.mark.fast_cases(1)
 @pytest.mark.parametrize(("law", "ranks"), MPI_CASES)
 def test_mpi_equals_the_single_process_run(single, law, ranks, tmp_path):
     path, reference = single[law]
@@ -321,6 +325,7 @@ def triggered(tmp_path_factory) -> tuple[Path, Path]:
     return path, out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("ranks", [1, 3])  # (one player per rank: the R = 5 case above)
 def test_mpi_sends_only_what_is_triggered_and_equals_the_single_process(
     triggered, ranks, tmp_path
@@ -348,6 +353,7 @@ def test_mpi_sends_only_what_is_triggered_and_equals_the_single_process(
         assert runtime["messages"] == runtime["bytes"] == 0
 
 
+@pytest.mark.slow
 def test_the_loss_seed_and_a_trigger_without_sample_period_run_under_mpi(tmp_path):
     """The MPI runtime takes the run's options from the one list the single process uses:
     ``loss_seed`` picks the lost messages there too, and a trigger without
@@ -564,3 +570,97 @@ def test_a_killed_rank_ends_the_job_within_the_timeout(single, tmp_path, cleanup
     assert not (tmp_path / "never").exists()
     if not cleanup:  # the survivor names the dead rank and the period
         assert "rank 0: no data from rank 1 for period 50 (t = 0.25)" in proc.stderr
+
+
+# -- parts laid out by what they declare ------------------------------------------------
+
+
+class _TwoRowConsensus(ns.laws.AbstractAffineGradientInformation):
+    """The paper's consensus ``z`` and a second per-player state ``s`` that the neighbours
+    also read (``s_i`` tracks ``z_i`` and agrees with the neighbours' ``s_j``): two
+    broadcast states, no exact sampled step (the default form steps it)."""
+
+    gain: float = 200.0
+    agree: float = 5.0
+    requires_graph: ClassVar[bool] = True
+    state_names: ClassVar[tuple[str, ...]] = ("z", "s")
+
+    def init(self, x0, game):
+        zeros = jnp.zeros((game.n_players, game.n), dtype=x0.dtype)
+        return {"z": zeros, "s": zeros}
+
+    def equilibrium(self, x_star, game):
+        rows = jnp.broadcast_to(x_star, (game.n_players, game.n))
+        return {"z": rows, "s": rows}
+
+    def gradient(self, t, state, x, game):
+        return game.player_gradients(state["z"])
+
+    def rhs(self, t, state, x, game, graph):
+        z, s = state["z"], state["s"]
+        degree = graph.degree[:, None]
+        anchored = graph.anchor_apply(game.owner, z - x[None, :])
+        return {
+            "z": -self.gain * (degree * z - graph.neighbour_sum(z, "z") + anchored),
+            "s": -(s - z) - self.agree * self.disagreement(s, degree, graph),
+        }
+
+    def disagreement(self, s, degree, graph):
+        return degree * s - graph.neighbour_sum(s, "s")
+
+
+class _LocalOnly(_TwoRowConsensus):
+    """The same, with ``s`` kept to each player (not broadcast)."""
+
+    def broadcasts(self):
+        return ("z",)
+
+    def disagreement(self, s, degree, graph):
+        return jnp.zeros_like(s)
+
+
+def _direct(ranks: int, job) -> dict:
+    """``nashseek.runtime.mpi.run`` of ``job`` on ``ranks`` threads: rank 0's result."""
+    from nashseek.runtime import mpi as runtime
+
+    results, _ = _threaded_mpi.run_ranks(
+        ranks, lambda MPI, rank: runtime.run(lambda size: job, timeout=60.0, mpi=MPI)
+    )
+    assert [results[r].status for r in range(ranks)] == [0] * ranks
+    return results[0].result
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("part", [_TwoRowConsensus, _LocalOnly], ids=["both-sent", "one-sent"])
+def test_a_part_with_several_row_states_runs_split_by_its_declared_layout(part):
+    """Every state one row per player (the default ``row_owners``): each rank holds its
+    players' rows of both, sends the broadcast ones, and the run equals one process."""
+    from nashseek.edge.prepare import prepare
+    from nashseek.runtime.mpi import MPIJob
+
+    game, graph = ns.games.connectivity_game(), ns.Graph.ring(5)
+    law = ns.SeekingLaw(4.0, part(), ns.laws.Observer(k2=4.0, k3=4.0))
+    options = dict(graph=graph, n_points=11, sample_period=TS)
+    single = ns.simulate(game, law, X0, 0.5, **options)
+    run = prepare(game, law, X0, 0.5, **options)
+    job = MPIJob(run.loop, run.state0, graph, run.ts, TS, 0.5)
+    got = _direct(3, job)
+    np.testing.assert_allclose(got.x, single.x, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(got.v, single.v, rtol=0, atol=1e-12)
+    # what is exchanged: the broadcast rows of each boundary player, then its action
+    width = 10 * len(part().broadcasts())
+    per_period = traffic_per_period(got.runtime["partition"], graph.edges, [2] * 5, True, width)
+    assert got.runtime["messages"] == 100 * per_period[0]
+    assert got.runtime["bytes"] == 100 * per_period[1]
+
+
+def test_a_layout_a_rank_cannot_split_is_refused_before_any_message():
+    from nashseek.edge.prepare import prepare
+    from nashseek.runtime.mpi import MPIJob
+
+    game = ns.games.cournot_firms()
+    graph = ns.Graph.complete(game.n_players)
+    law = ns.distributed_cluster_filter_based(k1=4, k2=40, k3=200, k4=50)
+    run = prepare(game, law, np.zeros(game.n), 0.2, graph=graph, sample_period=0.01)
+    with pytest.raises(InputError, match=r"state 'zeta' declares rows owned by players \["):
+        MPIJob(run.loop, run.state0, graph, run.ts, 0.01, 0.2)

@@ -36,7 +36,15 @@ from ..core.sampled import count_periods
 from ..core.state import State, within_bound
 from ..domain.graph import Graph
 from ..errors import InputError, NashseekError
-from .partition import RankCommunication, RankLayout, keep_own, own_part, partition, rank_loop
+from .partition import (
+    RankCommunication,
+    RankLayout,
+    keep_own,
+    own_part,
+    partition,
+    rank_loop,
+    row_shapes,
+)
 
 __all__ = ["MPIJob", "MPIResult", "RankOutcome", "run", "partition", "FAULT_ENV", "STARTUP_S"]
 
@@ -70,6 +78,10 @@ class MPIJob:
     timeout: float = 30.0
     divergence_bound: float = 1e8
     info: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.consensus:  # a layout a rank can split (before any message is sent)
+            row_shapes(self.loop)
 
     @property
     def n_periods(self) -> int:
@@ -225,7 +237,7 @@ def _abort(world: Any, rank: int, message: str) -> None:
 def _heard(loop, s, halo, heard, heard_at):
     """The rank's loop and state with what arrived put in: the halo's rows and actions, or
     (with a network part) the halo's messages of this period."""
-    if isinstance(halo, dict):
+    if isinstance(loop.network, RankCommunication):
         return eqx.tree_at(lambda lp: lp.network.halo, loop, halo), s
     if halo is not None:
         loop = eqx.tree_at(lambda lp: lp.graph.halo, loop, halo)
@@ -271,8 +283,14 @@ class _Rank:
         game = job.loop.game
         self.parts = partition(job.graph if job.consensus else None, game.n_players, size)
         graph = job.graph if job.consensus else None
-        self.layout = layout = RankLayout.build(game, graph, self.parts, rank)
-        self.loop = rank_loop(job.loop, layout, graph)
+        # the broadcast states, by name, and the shape of one player's row of each (the
+        # layout the gradient part declares; checked there)
+        self.shapes = row_shapes(job.loop) if graph is not None else {}
+        self.widths = {k: int(np.prod(shape)) for k, shape in self.shapes.items()}
+        self.layout = layout = RankLayout.build(
+            game, graph, self.parts, rank, sum(self.widths.values())
+        )
+        self.loop = rank_loop(job.loop, layout, graph, self.shapes)
         self.state = self.loop.initial_state(job.state0.x, job.state0.v)
         self.halo = self.loop.graph.halo if layout.rows else None  # type: ignore[union-attr]
         n = game.n
@@ -290,7 +308,6 @@ class _Rank:
         self.net = isinstance(self.loop.network, RankCommunication)
         if self.net:
             self.halo = self.loop.network.halo  # type: ignore[attr-defined]
-            self.row_name = next(iter(self.state.gradient))
             flags = [len(layout.recv_players[q]) for q in layout.peers]
             self.recv_sizes = [f + size for f, size in zip(flags, self.recv_sizes, strict=True)]
 
@@ -299,36 +316,54 @@ class _Rank:
         actions (a distributed law), or this rank's actions (a centralized law)."""
         layout, x = self.layout, np.asarray(s.x)
         out = []
-        rows = np.asarray(next(iter(s.gradient.values()))) if layout.rows else None
         for q in layout.peers:
             players = layout.send_players[q]
-            pieces = [rows[[self.rows[i] for i in players]].ravel()] if rows is not None else []
+            pieces = [self.own_rows(s.gradient, players)] if layout.rows else []
             pieces += [x[self.blocks[i]] for i in players]
             out.append(np.concatenate(pieces) if pieces else np.zeros(0))
         return out
 
+    def own_rows(self, states: dict[str, Any], players: list[int]) -> np.ndarray:
+        """The broadcast rows of the rank's ``players``, player by player (each player's
+        rows of every broadcast state, in the order of the states)."""
+        arrays = {k: np.asarray(states[k]) for k in self.shapes}
+        return np.concatenate(
+            [arrays[k][self.rows[i]].ravel() for i in players for k in self.shapes] or [[]]
+        )
+
+    def halo_rows(self, flat: np.ndarray) -> dict[str, Any]:
+        """The halo's rows by state from their numbers, player by player (as
+        :meth:`own_rows` packs them)."""
+        per_player = flat.reshape(-1, self.layout.row_size)
+        out, at = {}, 0
+        for k, shape in self.shapes.items():
+            w = self.widths[k]
+            out[k] = jnp.asarray(per_player[:, at : at + w].reshape((-1, *shape)))
+            at += w
+        return out
+
     def unpack(self, buffers: list[np.ndarray]) -> tuple[Any, np.ndarray]:
         """The halo rows and the actions heard of, from what each peer sent."""
-        n, layout = self.job.loop.game.n, self.layout
+        layout = self.layout
         rows, actions = [], []
         for q, buf in zip(layout.peers, buffers, strict=True):
-            k = len(layout.recv_players[q]) * n if layout.rows else 0
-            rows.append(buf[:k].reshape(-1, n))
+            k = len(layout.recv_players[q]) * layout.row_size if layout.rows else 0
+            rows.append(buf[:k])
             actions.append(buf[k:])
-        halo = np.concatenate(rows) if layout.rows and rows else self.halo
+        halo = self.halo_rows(np.concatenate(rows)) if layout.rows and rows else self.halo
         heard = np.concatenate(actions) if actions else np.zeros(0)
-        return (None if halo is None else jnp.asarray(halo)), heard
+        return halo, heard
 
     def pack_fired(self, message: dict[str, Any]) -> list[np.ndarray]:
         """What goes to each peer with a network part: nothing where none of the players
         it listens to broadcast; else one flag per such player, then the row and action of
         each that did."""
         sent, x = np.asarray(message["sent"]), np.asarray(message["x"])
-        rows, out = np.asarray(message[self.row_name]), []
+        out = []
         for q in self.layout.peers:
             players = self.layout.send_players[q]
             flags = np.array([sent[self.rows[i]] for i in players], dtype=float)
-            pieces = [flags] + [np.concatenate([rows[self.rows[i]], x[self.blocks[i]]])
+            pieces = [flags] + [np.concatenate([self.own_rows(message, [i]), x[self.blocks[i]]])
                                 for i in players if sent[self.rows[i]]]  # fmt: skip
             out.append(np.concatenate(pieces) if flags.any() else np.zeros(0))
         return out
@@ -336,8 +371,8 @@ class _Rank:
     def unpack_fired(self, buffers: list[np.ndarray]) -> dict[str, Any]:
         """The halo's messages of this period (a buffer still NaN at 0: nothing came)."""
         n, layout = self.job.loop.game.n, self.layout
-        h = len(layout.halo)
-        sent, x, rows = np.zeros(h, dtype=bool), np.zeros(n), np.zeros((h, n))
+        h, w = len(layout.halo), layout.row_size
+        sent, x, rows = np.zeros(h, dtype=bool), np.zeros(n), np.zeros((h, w))
         at = 0
         for q, buf in zip(layout.peers, buffers, strict=True):
             players = layout.recv_players[q]
@@ -346,12 +381,12 @@ class _Rank:
                 for k, j in enumerate(players):
                     if buf[k] > 0.5:
                         sent[at + k] = True
-                        rows[at + k] = buf[pos : pos + n]
+                        rows[at + k] = buf[pos : pos + w]
                         block = self.blocks[j]
-                        x[block] = buf[pos + n : pos + n + block.size]
-                        pos += n + block.size
+                        x[block] = buf[pos + w : pos + w + block.size]
+                        pos += w + block.size
             at += len(players)
-        return {"sent": jnp.asarray(sent), "x": jnp.asarray(x), self.row_name: jnp.asarray(rows)}
+        return {"sent": jnp.asarray(sent), "x": jnp.asarray(x), **self.halo_rows(rows.ravel())}
 
     def exchange_fired(self, topo: Any, s: State, k: int, counts: list[int]) -> dict[str, Any]:
         """Send this period's broadcasts of the rank's players to the peers that hear them,

@@ -18,9 +18,15 @@ ones true, a neighbour's the value it last broadcast, the others held at their s
 rank's own. Every number of the period is then computed by the parts themselves, with the
 same arithmetic as in one process: nothing of a law is copied here.
 
-What a part must be to run this way (every built-in part is): its velocity estimate acts
-per action coordinate (its state leaves of shape ``(n,)``, like ``x``), and a distributed
-gradient part keeps one state of rows, one per player (``z``, shape ``(N, n)``).
+What a part must be to run this way, read from what it declares: its velocity estimate acts
+per action coordinate (its state leaves of shape ``(n,)``, like ``x``), and every state of a
+distributed gradient part has one row per player
+(:meth:`~nashseek.laws.AbstractGradientInformation.row_owners`, the default layout). The
+states it broadcasts (:meth:`~nashseek.laws.AbstractGradientInformation.broadcasts`, by
+default all) are the rows a rank sends its neighbouring ranks, one buffer per peer; the
+others stay on the rank. The paper's parts and a user's part with any number of such states
+run; the multiplier copies (rows on a tree's edges) and shared multipliers (a coordinator's
+rows) are refused with the layout they declare.
 """
 
 from __future__ import annotations
@@ -41,9 +47,14 @@ from ..domain.game import AbstractGame
 from ..domain.graph import Graph
 from ..domain.topology import AbstractTopology, AnchorPattern, incoming_sum, laplacian_over_edges
 from ..errors import InputError
+from ..laws import COORDINATOR
+from ..laws._held import broadcast_rows
 from ..models.network import AbstractNetwork, Communication
 
-__all__ = ["partition", "LocalGame", "HaloGraph", "RankCommunication", "RankLayout", "rank_loop"]
+__all__ = [
+    "partition", "LocalGame", "HaloGraph", "RankCommunication", "RankLayout", "rank_loop",
+    "row_shapes",
+]  # fmt: skip
 
 
 # -- the partition ---------------------------------------------------------------------------
@@ -147,7 +158,8 @@ class LocalGame(AbstractGame):
 
 class HaloGraph(AbstractTopology):
     """The graph as a rank's players hear it: receivers are its rows, senders its rows
-    and then the halo's (``halo``: the neighbours' last broadcast rows, a leaf).
+    and then the halo's (``halo``: the neighbours' last broadcast rows, by state name, a
+    leaf).
 
     Its edges are the whole graph's edges into the rank's players, in the same order, so
     every sum over neighbours adds the same terms in the same order as in one process.
@@ -157,7 +169,7 @@ class HaloGraph(AbstractTopology):
     receivers: jax.Array
     weights: jax.Array
     anchor: jax.Array  # a_{i, owner(c)} for the rank's players i, shape (m, n)
-    halo: jax.Array  # the halo players' rows, shape (h, n)
+    halo: dict[str, jax.Array]  # the halo players' broadcast rows by state, (h, ...) each
     n_players: int = eqx.field(static=True)
     # for a network part: where the anchors sit (senders indexed as above; coordinates of
     # players the rank does not hear are owned by a sender with no edge), and the edges'
@@ -173,13 +185,25 @@ class HaloGraph(AbstractTopology):
     def degree(self) -> jax.Array:
         return jax.ops.segment_sum(self.weights, self.receivers, num_segments=self.n_players)
 
+    def _heard(self, Z: jax.Array, name: str | None) -> jax.Array:
+        """The rank's rows ``Z`` and then the halo's rows of the state ``name`` (the only
+        one broadcast, where ``name`` is None)."""
+        if name is None:
+            if len(self.halo) != 1:
+                raise InputError(
+                    "HaloGraph.laplacian_apply: a part that broadcasts several states must "
+                    "call neighbour_sum(Z, name) to say which heard rows it reads"
+                )
+            (halo,) = self.halo.values()
+        else:
+            halo = self.halo[name]
+        return jnp.concatenate([Z, halo.reshape((-1,) + Z.shape[1:])])
+
     def laplacian_apply(self, Z: jax.Array) -> jax.Array:
-        rows = jnp.concatenate([Z, self.halo.reshape((-1,) + Z.shape[1:])])
-        return laplacian_over_edges(self, Z, rows)
+        return laplacian_over_edges(self, Z, self._heard(Z, None))
 
     def neighbour_sum(self, Z: jax.Array, name: str | None = None) -> jax.Array:
-        rows = jnp.concatenate([Z, self.halo.reshape((-1,) + Z.shape[1:])])
-        return incoming_sum(self, rows[self.senders])
+        return incoming_sum(self, self._heard(Z, name)[self.senders])
 
     def heard_actions(self, owner: Any, x: jax.Array) -> jax.Array:
         # the rank's x holds its neighbours' last broadcast actions
@@ -213,9 +237,18 @@ class RankLayout:
     recv_players: dict[int, list[int]]
     weights: list[int]
     rows: bool  # whether the exchange carries the gradient part's rows (a distributed law)
+    #: numbers per player of the broadcast rows (all states together; 0: none exchanged)
+    row_size: int = 0
 
     @classmethod
-    def build(cls, game: AbstractGame, graph: Graph | None, parts: list[list[int]], rank: int):
+    def build(
+        cls,
+        game: AbstractGame,
+        graph: Graph | None,
+        parts: list[list[int]],
+        rank: int,
+        row_size: int = 0,
+    ):
         own = parts[rank]
         owner_rank = np.empty(game.n_players, dtype=int)
         for q, part in enumerate(parts):
@@ -239,7 +272,7 @@ class RankLayout:
         peers = sorted(sends)
         weights = [int(np.count_nonzero(A[np.ix_(own, parts[q])])) for q in peers]
         return cls(own, coords, peers, {q: sorted(sends[q]) for q in peers},
-                   {q: sorted(recvs[q]) for q in peers}, weights, True)  # fmt: skip
+                   {q: sorted(recvs[q]) for q in peers}, weights, True, row_size)  # fmt: skip
 
     @property
     def halo(self) -> list[int]:
@@ -249,11 +282,14 @@ class RankLayout:
     def sizes(self, game: AbstractGame, which: str) -> list[int]:
         """Numbers sent to (``"send"``) or received from (``"recv"``) each peer."""
         players = self.send_players if which == "send" else self.recv_players
-        row = game.n if self.rows else 0
+        row = self.row_size if self.rows else 0
         return [sum(row + game.dims[i] for i in players[q]) for q in self.peers]
 
-    def halo_graph(self, graph: Graph, game: AbstractGame) -> HaloGraph:
-        """The rank's :class:`HaloGraph` (edges in the whole graph's order)."""
+    def halo_graph(
+        self, graph: Graph, game: AbstractGame, rows: dict[str, tuple[int, ...]]
+    ) -> HaloGraph:
+        """The rank's :class:`HaloGraph` (edges in the whole graph's order); ``rows`` the
+        shape of one player's row of each broadcast state."""
         A = graph.adjacency
         own = np.asarray(self.own)
         index = {i: k for k, i in enumerate(self.own)}
@@ -269,7 +305,7 @@ class RankLayout:
             receivers=jnp.asarray(recv_e, dtype=jnp.int32),
             weights=jnp.asarray(A[own[recv_e], send_e]),
             anchor=jnp.asarray(A[own][:, np.asarray(game.owner)]),
-            halo=jnp.zeros((len(self.halo), game.n)),
+            halo={k: jnp.zeros((len(self.halo), *shape)) for k, shape in rows.items()},
             n_players=len(self.own),
             pattern=AnchorPattern.build(senders, recv_e, owners),
             edge_ids=jnp.asarray(
@@ -324,18 +360,45 @@ class RankCommunication(AbstractNetwork):
         return self.part.counts(state)
 
 
-def rank_loop(loop: ClosedLoop, layout: RankLayout, graph: Graph | None) -> ClosedLoop:
+def row_shapes(loop: ClosedLoop) -> dict[str, tuple[int, ...]]:
+    """The shape of one player's row of each state the loop's gradient part broadcasts,
+    after checking that its layout is one a rank can split: every state one row per
+    player (:meth:`~nashseek.laws.AbstractGradientInformation.row_owners`)."""
+    game, gradient = loop.game, loop.law.gradient_info
+    state = loop.initial_state(np.zeros(game.n)).gradient
+    owners = gradient.row_owners(game)
+    for name in state:
+        rows = np.asarray(owners.get(name, ()))
+        if rows.shape != (game.n_players,) or np.any(rows != np.arange(game.n_players)):
+            raise InputError(
+                f"law: --runtime mpi splits a distributed law's states by player, one row "
+                f"each; the {type(gradient).__name__} part's state {name!r} declares rows "
+                f"owned by {_owners_text(rows)} (its row_owners), which a rank cannot hold "
+                "alone: run it in one process (sample_period=, trigger=, ...)"
+            )
+    rows = broadcast_rows(gradient, state)
+    return {k: tuple(np.shape(v)[1:]) for k, v in rows.items()}
+
+
+def _owners_text(rows: np.ndarray) -> str:
+    if rows.ndim == 1 and rows.size and np.all(rows == COORDINATOR):
+        return "no player (a coordinator's)"
+    shown = ", ".join(map(str, rows.ravel()[:8].tolist())) + (", ..." if rows.size > 8 else "")
+    return f"players [{shown}] ({rows.size} rows)"
+
+
+def rank_loop(
+    loop: ClosedLoop, layout: RankLayout, graph: Graph | None,
+    rows: dict[str, tuple[int, ...]] | None = None,
+) -> ClosedLoop:  # fmt: skip
     """The rank's view of ``loop`` (the whole closed loop): the same law, measurement and
     actuator on its :class:`LocalGame` and :class:`HaloGraph` (and, where the loop has a
-    :class:`~nashseek.Communication` part, its :class:`RankCommunication`)."""
+    :class:`~nashseek.Communication` part, its :class:`RankCommunication`); ``rows`` the
+    broadcast rows' shapes (:func:`row_shapes`)."""
     game = loop.game
-    gradient = loop.law.gradient_info
-    if layout.rows and len(gradient.state_names) != 1:
-        raise InputError(
-            f"law: --runtime mpi exchanges one state of rows per player for a distributed "
-            f"law; the {type(gradient).__name__} part keeps {list(gradient.state_names)}"
-        )
-    view = None if graph is None or not layout.rows else layout.halo_graph(graph, game)
+    if layout.rows and rows is None:
+        rows = row_shapes(loop)
+    view = None if graph is None or not layout.rows else layout.halo_graph(graph, game, rows)
     network: AbstractNetwork = loop.network
     if network.communicates:
         if not isinstance(network, Communication) or view is None:
@@ -344,7 +407,8 @@ def rank_loop(loop: ClosedLoop, layout: RankLayout, graph: Graph | None) -> Clos
                 f"distributed law, got {type(network).__name__}"
             )
         halo = np.asarray(layout.halo, dtype=int)
-        rows0 = loop.initial_state(np.zeros(game.n)).gradient
+        start = loop.initial_state(np.zeros(game.n)).gradient
+        rows0 = broadcast_rows(loop.law.gradient_info, start)
         mine = np.zeros(game.n, dtype=bool)
         mine[layout.coords] = True
         network = RankCommunication(network, {k: v[halo] for k, v in rows0.items()}, mine)
