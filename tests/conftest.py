@@ -101,8 +101,26 @@ LONGEST_FIRST = {
 }
 
 
+@pytest.hookimpl(tryfirst=True)  # before ``-m`` deselects by the marks added here
 def pytest_collection_modifyitems(config, items):
+    _mark_fast_cases(items)
     items.sort(key=lambda item: -LONGEST_FIRST.get(item.path.name, 0))  # (stable)
+
+
+def _mark_fast_cases(items) -> None:
+    """``@pytest.mark.fast_cases(n)`` on a parametrized test: its first ``n`` cases (in
+    collection order) run in the fast tier, and every other case is marked ``slow`` (it
+    runs in the full tier). For tests whose cases each compile their own programs and
+    check the same code on other games, laws or gains."""
+    seen: dict[tuple[str, str], int] = {}
+    for item in items:
+        mark = item.get_closest_marker("fast_cases")
+        if mark is None:
+            continue
+        key = (str(item.path), item.originalname)
+        seen[key] = seen.get(key, 0) + 1
+        if seen[key] > (mark.args[0] if mark.args else 1):
+            item.add_marker(pytest.mark.slow)
 
 
 settings.register_profile(

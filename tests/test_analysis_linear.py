@@ -329,6 +329,7 @@ def decay_cases(g3, gvec, g4, graph4, paper):
     }
 
 
+@pytest.mark.fast_cases(1)
 @pytest.mark.parametrize(
     "kind",
     # (two laws in the fast tier, a centralized one and a distributed one whose program the

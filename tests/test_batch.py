@@ -41,6 +41,7 @@ def _shared(kind):
                              graph=graph, n_points=N, **TIGHT)  # fmt: skip
 
 
+@pytest.mark.slow
 def test_batch_over_initial_conditions_matches_single_runs():
     law = _cases.make_law("observer")
     batch = _observer_batch()
@@ -52,6 +53,7 @@ def test_batch_over_initial_conditions_matches_single_runs():
         assert batch.num_steps[b] == one.stats["num_steps"]
 
 
+@pytest.mark.slow
 def test_batch_over_gains_and_initial_conditions_at_once():
     law = _cases.make_law("distributed_filter")
     k3s = np.linspace(100.0, 400.0, 7)
@@ -63,6 +65,7 @@ def test_batch_over_gains_and_initial_conditions_at_once():
         np.testing.assert_allclose(batch.x[b], one.x, rtol=0, atol=1e-9)
 
 
+@pytest.mark.slow
 def test_chunks_give_the_same_results():
     law = _cases.make_law("observer")
     whole = _observer_batch()  # (one chunk of 7)
@@ -86,6 +89,7 @@ K3S_ONE_UNSTABLE = np.array([200.0, 5.0, 200.0, 200.0, 200.0, 200.0, 200.0])
 STABLE = [0, 2, 3, 4, 5, 6]
 
 
+@pytest.mark.slow
 def test_failed_member_is_reported_by_index():
     law = _cases.make_law("distributed_filter")
     with pytest.warns(NashseekWarning, match="1 of 7 batch members"):
@@ -101,6 +105,7 @@ def test_failed_member_is_reported_by_index():
     assert np.all(batch.final_distance_to(x_star)[STABLE] < 1e-6)
 
 
+@pytest.mark.fast_cases(1)
 @pytest.mark.parametrize("kind", ["observer", "distributed_filter"])
 def test_shared_steps_match_single_runs(kind):
     law = _cases.make_law(kind)
@@ -178,6 +183,7 @@ def cournot_costs(a, b, c, d):
     return [cost(i) for i in range(len(c))]
 
 
+@pytest.mark.slow
 def test_cournot_matches_the_list_of_costs_and_its_closed_form(rng):
     game = ns.games.Cournot.random(6, seed=2)
     a, b = float(game.a), float(game.b)

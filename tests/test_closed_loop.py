@@ -49,6 +49,7 @@ CASES = [
 ]
 
 
+@pytest.mark.fast_cases(4)
 @pytest.mark.parametrize("game_name,kind,graph_name,self_estimate", CASES)
 def test_vector_field_matches_paper_equations(game_name, kind, graph_name, self_estimate, rng):
     g = _cases.game(game_name)

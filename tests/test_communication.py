@@ -165,6 +165,7 @@ def _simulate(law=None, period=H, **kw):
                        **kw)  # fmt: skip
 
 
+@pytest.mark.fast_cases(1)
 @pytest.mark.parametrize(
     "options",
     [

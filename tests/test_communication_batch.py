@@ -87,6 +87,7 @@ def test_the_default_seeds_give_each_member_its_own_losses():
     np.testing.assert_allclose(same.x[0], first.x, rtol=0, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_a_periodic_batch_reports_its_broadcasts():
     res = _batch(gains={"k4": [10.0, 20.0, 30.0]}, x0s=X0)
     assert res.broadcasts.tolist() == [[PERIODS] * 3] * 3

@@ -46,6 +46,7 @@ def _hearers():
     return np.stack([np.count_nonzero(_graph_at(k * H), axis=0) for k in range(PERIODS)])
 
 
+@pytest.mark.fast_cases(1)
 @pytest.mark.parametrize(
     "options",
     [

@@ -196,6 +196,7 @@ def test_a_batched_sweep_equals_the_runs_one_by_one(examples):
         np.testing.assert_allclose(data[:, 1 + game.n :], one.v, rtol=0, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_a_failed_run_is_recorded_and_the_others_kept(tmp_path):
     # the structure of examples/cournot-sweep.toml, so the compiled batch is reused; k3 =
     # 0.01 grows at the rate 0.16 (spectral abscissa) and diverges near t = 90, within t1

@@ -160,6 +160,7 @@ def run_cli(*argv) -> tuple[int, str, str]:
     return rc, out.getvalue(), err.getvalue()
 
 
+@pytest.mark.slow
 def test_a_law_of_ones_own_runs_and_equals_simulate(module):
     name, imported = module.name, module.imported
     law = f'factory = "{name}:make"\nargs = {{ a = 30.0 }}\ngains = {{ k1 = 3.0 }}'

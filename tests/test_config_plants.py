@@ -30,6 +30,7 @@ samples = 7
 PLANTS = '[plants]\nkinds = ["double", "single", "double", "single"]'
 
 
+@pytest.mark.slow
 def test_plants_run_as_simulate_runs_them():
     experiment = config.loads(BASE.format(run="", plants=PLANTS))
     assert experiment.plants is not None and experiment.plants.kinds == list(
@@ -93,6 +94,7 @@ kinds = ["double", "single", "double", "single"]
 """
 
 
+@pytest.mark.slow
 def test_mixed_plants_run_under_mpi_as_in_one_process(tmp_path):
     # the MPI runtime's own code, with its two ranks as threads (tests/_threaded_mpi.py)
     path = tmp_path / "exp.toml"

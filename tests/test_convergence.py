@@ -156,6 +156,7 @@ def _path(case):
     return t, x, v, np.linalg.norm(x - x_star, axis=1)
 
 
+@pytest.mark.fast_cases(2)
 @pytest.mark.parametrize("case", CASES, ids=case_id)
 def test_law_converges_to_nash_equilibrium(case):
     game_name = case[0]
@@ -173,6 +174,7 @@ def test_law_converges_to_nash_equilibrium(case):
     assert tail.max() < 5e-2 * d0
 
 
+@pytest.mark.fast_cases(4)
 @pytest.mark.parametrize("case", [c for c in CASES if c[0] in QUADRATIC], ids=case_id)
 def test_quadratic_closed_loop_matches_matrix_exponential(case):
     """For a quadratic game every closed loop is affine, s' = M s + f0, with M built

@@ -8,6 +8,7 @@ import re
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 import nashseek as ns
 
@@ -57,6 +58,7 @@ def test_docstring_examples():
         assert failures == 0
 
 
+@pytest.mark.slow
 def test_readme_solve_example_batches_and_matches_simulate():
     blocks = _python_blocks(ROOT / "README.md")
     namespace: dict = {}

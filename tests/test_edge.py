@@ -69,6 +69,7 @@ def _loop(b=0):
     return ns.closed_loop(PAPER, LAW.with_gains(k1=K1S[b]), **PARTS)
 
 
+@pytest.mark.slow
 def test_a_batch_takes_every_option_of_simulate_and_each_member_equals_simulate():
     batch = _batch()
     assert isinstance(batch, ns.SimulationResult) and batch.is_batch and len(batch) == 3
@@ -84,6 +85,7 @@ def test_a_batch_takes_every_option_of_simulate_and_each_member_equals_simulate(
         np.testing.assert_allclose(member.xhat[0], X0S[0], rtol=0, atol=0)  # init= applied
 
 
+@pytest.mark.slow
 def test_a_sampled_batch_equals_sampled_simulations():
     for stepping in ("independent", "shared"):
         batch = _sampled(stepping)
@@ -93,6 +95,7 @@ def test_a_sampled_batch_equals_sampled_simulations():
             np.testing.assert_array_equal(batch.x[b], one.x, err_msg=stepping)  # exact periods
 
 
+@pytest.mark.slow
 def test_save_is_one_specification_everywhere():
     assert ns.Save.of("final") == ns.Save(states=False, trajectories=False)
     assert ns.Save.of("all") == ns.Save(states=True) and ns.Save.of(None) == ns.Save()
@@ -158,6 +161,7 @@ def test_old_keyword_names_work_for_one_release_with_a_deprecation_warning():
 SEEDS = [2**32 + 5, 5, 2**62]  # a seed of 2**32 + 5 used to wrap to 5 in a batch
 
 
+@pytest.mark.slow
 def test_seeds_are_int64_end_to_end_alone_and_in_a_batch():
     # the seed of a member becomes its key (jax.random.key) as simulate's key= does, for
     # the noise and the lost messages alike: the losses of sampled-data runs show it here

@@ -27,6 +27,7 @@ from _cases import N_POINTS, T1
 # ---------------------------------------------------------------------------
 # observer error
 # ---------------------------------------------------------------------------
+@pytest.mark.fast_cases(1)
 @pytest.mark.parametrize(
     "game_name,kind,graph_name",
     [
@@ -161,6 +162,7 @@ def test_high_pass_filter_closed_form_for_a_sinusoid(omega):
 # ---------------------------------------------------------------------------
 # consensus estimates
 # ---------------------------------------------------------------------------
+@pytest.mark.fast_cases(2)
 @pytest.mark.parametrize("kind", _cases.DISTRIBUTED)
 @pytest.mark.parametrize("graph_name", _cases.GRAPH_NAMES)
 def test_consensus_estimates_converge_to_x(kind, graph_name):

@@ -457,6 +457,7 @@ def test_bad_flag_is_one_line_and_exit_2(command, flag, data):
 log_gain = st.floats(-6.0, 300.0).map(lambda e: 10.0**e)
 
 
+@pytest.mark.fast_cases(1)
 @pytest.mark.parametrize("kind", sorted(ns.laws.LAWS))
 @given(data=st.data())
 def test_extreme_gains_give_a_finite_abscissa_or_an_error(kind, data):
@@ -488,6 +489,7 @@ def _char_polys(kind, gains, mu):
     return [[1, k2, k1 * (k2 + mu), k1 * k2 * mu]]
 
 
+@pytest.mark.fast_cases(1)
 @pytest.mark.parametrize("kind", ["velocity_feedback", "observer", "filter"])
 @given(data=st.data())
 def test_extreme_gains_of_a_centralized_law_give_the_true_abscissa_or_an_error(kind, data):

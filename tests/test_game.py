@@ -317,6 +317,7 @@ def test_games_are_pytrees_with_numbers_as_leaves():
     )
 
 
+@pytest.mark.slow
 def test_user_subclass_of_abstract_game():
     class Spring(ns.AbstractGame):
         """f_i = ½ w_i x_i² - x_i (x_{i+1 mod N} / 4 + 1), with weights as leaves."""

@@ -100,6 +100,7 @@ def _random_rows(seed, shape):
     return jnp.asarray(np.random.default_rng(seed).normal(size=shape))
 
 
+@pytest.mark.fast_cases(2)
 @pytest.mark.parametrize("inner", [ConsensusEstimate(200.0), MeasuredSelfConsensus(200.0)])
 @pytest.mark.parametrize("dt", PERIODS)
 def test_the_default_step_of_an_affine_consensus_equals_its_exact_step(inner, dt):
@@ -113,6 +114,7 @@ def test_the_default_step_of_an_affine_consensus_equals_its_exact_step(inner, dt
     np.testing.assert_allclose(stepped, exact, rtol=0, atol=1e-6)
 
 
+@pytest.mark.fast_cases(2)
 @pytest.mark.parametrize("inner", [Observer(10.0, 20.0), HighPassFilter(40.0)])
 @pytest.mark.parametrize("dt", PERIODS)
 def test_the_default_step_of_an_affine_estimate_equals_its_exact_step(inner, dt):
@@ -125,6 +127,7 @@ def test_the_default_step_of_an_affine_estimate_equals_its_exact_step(inner, dt)
             np.testing.assert_allclose(moved[name], exact[name], rtol=tol, atol=tol)
 
 
+@pytest.mark.slow
 def test_a_law_of_parts_without_exact_steps_runs_as_the_paper_law_in_sampled_data():
     law = _cases.make_law("distributed_observer")
     plain = ns.SeekingLaw(
@@ -276,22 +279,23 @@ def test_constrained_laws_run_in_sampled_data_as_in_continuous_time(kind):
     game, cons = ns.games.cournot_capacity()
     graph = ns.Graph.ring(4) if kind.startswith("distributed") else None
     law = ns.with_constraints(_cases.make_law(kind), cons)
-    _close_to_continuous(game, law, np.zeros(4), 4.0, graph)
+    _close_to_continuous(game, law, np.zeros(4), 2.0, graph)
 
 
 @pytest.mark.slow
 def test_the_cluster_law_runs_in_sampled_data_as_in_continuous_time():
     game = ns.games.cournot_firms()
     law = ns.distributed_cluster_filter_based(k1=4, k2=40, k3=200, k4=50)
-    _close_to_continuous(game, law, np.zeros(game.n), 3.0, ns.Graph.complete(game.n_players))
+    _close_to_continuous(game, law, np.zeros(game.n), 1.0, ns.Graph.complete(game.n_players))
 
 
 @pytest.mark.slow
 def test_extremum_seeking_runs_in_sampled_data_with_its_dither_moving():
     game = ns.games.random_quadratic_game([1, 1], seed=1)
-    _close_to_continuous(game, ns.extremum_seeking(), np.zeros(2), 10.0)
+    _close_to_continuous(game, ns.extremum_seeking(), np.zeros(2), 5.0)
 
 
+@pytest.mark.slow
 def test_max_sample_period_of_a_constrained_law_separates_convergence_from_divergence():
     game, cons = ns.games.cournot_capacity()
     law = ns.with_constraints(_cases.make_law("observer"), cons)

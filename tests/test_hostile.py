@@ -219,6 +219,7 @@ def test_non_finite_gradient_mid_run_is_named(solver):
     assert 0.1 < info.value.time < 10.0
 
 
+@pytest.mark.slow
 def test_max_steps_hint_depends_on_the_solver():
     # the hint reads the solver only, so a small game serves (two small programs, instead
     # of the paper's under the distributed filter law); the explicit run is test_errors'

@@ -90,6 +90,7 @@ def test_seeds_without_noise_are_refused():
         ns.simulate_batch(PAPER, law, np.stack([X0, X0]), 1.0, seeds=[1, 2])
 
 
+@pytest.mark.slow
 def test_plots_of_unsaved_or_batched_trajectories_say_what_to_do():
     game, law = _cases.game("paper"), _cases.make_law("observer")
     x0 = _cases.x0("paper")

@@ -191,6 +191,7 @@ def _split_parts(loop, split, s, sigma):
     }
 
 
+@pytest.mark.fast_cases(2)
 @pytest.mark.parametrize("case", sorted(CASES))
 @pytest.mark.parametrize("law_id", sorted(LAWS))
 def test_split_is_exact_and_its_solve_inverts_it(case, law_id):
@@ -229,6 +230,7 @@ def test_split_is_exact_and_its_solve_inverts_it(case, law_id):
         )
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "case, law_id",
     [
@@ -332,6 +334,7 @@ def test_imex_refuses_what_it_cannot_run():
         ns.simulate(game, law, np.zeros(8), 1.0, graph=graph, solver="imx")
 
 
+@pytest.mark.slow
 def test_solve_with_a_prebuilt_split_jits_and_vmaps_over_gains():
     # the "cournot" case of the agreement test, whose Tsit5 program the reference shares
     game, graph = _case("cournot")

@@ -46,6 +46,7 @@ def _run(law, **kw):
     )
 
 
+@pytest.mark.fast_cases(1)
 @pytest.mark.parametrize("law", LAWS)
 def test_zero_noise_is_the_noiseless_simulation_exactly(law):
     # the noiseless run is the suite's cached one (_cases.run: t1 = T1, N_POINTS saved
@@ -109,6 +110,7 @@ def _kick(law, noise, game=PAPER):
 END_TO_END = ("distributed_filter",)
 
 
+@pytest.mark.fast_cases(1)
 @pytest.mark.parametrize("law", LAWS[1:])
 def test_velocity_noise_never_reaches_a_velocity_free_law(law):
     # white noise moves the state only through G dW (the drift is the noiseless field): a
@@ -365,6 +367,7 @@ def test_more_bad_noise_options_get_clear_errors():
         ns.simulate_batch(SCALAR, law, [[1.0], [2.0]], 1.0, noise=noise, seeds=[0, 1, 2])
 
 
+@pytest.mark.slow
 def test_a_noisy_run_that_diverges_says_the_step_may_be_too_long():
     # through _run (t1 = 4, 41 saved times on the ring), so that it reuses the program
     # compiled for test_velocity_noise_never_reaches_a_velocity_free_law[distributed_filter]

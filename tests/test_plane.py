@@ -43,6 +43,7 @@ def _blocks(res):
 
 
 # -- plot_plane ----------------------------------------------------------------
+@pytest.mark.slow
 def test_plane_paths_markers_and_nash(dist_res, example, tmp_path):
     fig, ax = plot_plane(dist_res, x_star=example.x_star)
     blocks = _blocks(dist_res)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import jax
 import networkx as nx
 import numpy as np
+import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -14,6 +15,7 @@ import nashseek as ns
 dims_st = st.lists(st.integers(1, 3), min_size=1, max_size=4)
 
 
+@pytest.mark.slow
 @given(
     dims=dims_st,
     seed=st.integers(0, 2**16),

@@ -121,6 +121,7 @@ def test_plot_distances_draws_each_curve_in_its_style():
     assert plot_distances(many)[1].get_legend() is None  # no legend of 13 entries
 
 
+@pytest.mark.slow
 def test_plot_distance_is_plot_distances_of_results():
     game = ns.games.connectivity_game()
     res = ns.simulate(game, ns.laws.LAWS["observer"].default(), ns.games.PAPER_X0, 1.0)

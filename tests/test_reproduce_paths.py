@@ -16,6 +16,7 @@ from nashseek.errors import InputError
 from nashseek.experiments import paper
 
 
+@pytest.mark.slow
 def test_two_threads_solve_the_four_laws_exactly_as_one():
     order = []
     one = paper.run()  # (the programs of test_plane and test_cli_reproduce: the same shapes)
@@ -66,6 +67,7 @@ POOLED = textwrap.dedent(
 )
 
 
+@pytest.mark.slow
 def test_the_drawing_processes_write_what_this_process_writes(tmp_path):
     env = {k: v for k, v in os.environ.items() if k != "NASHSEEK_FIGURE_WORKERS"}
     done = subprocess.run([sys.executable, "-c", POOLED, os.fspath(tmp_path)], env=env,

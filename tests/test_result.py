@@ -43,6 +43,7 @@ def test_ts_are_returned_exactly(paper_game):
         np.testing.assert_allclose(res.x[k_uneven], base.x[k_uniform], atol=1e-7)
 
 
+@pytest.mark.slow
 def test_shapes(obs_res, dist_res):
     T = N_POINTS
     assert obs_res.t.shape == (T,)

@@ -124,6 +124,7 @@ def test_one_period_is_the_exact_zero_order_hold(kind, rng):
         np.testing.assert_allclose(flat, want, rtol=1e-11, atol=1e-11)
 
 
+@pytest.mark.slow
 def test_short_periods_approach_the_continuous_loop_at_first_order():
     # on [0, 1.25] (the horizons PERIODS * Ts run on, saving nothing later)
     law = _cases.make_law("observer")
@@ -137,6 +138,7 @@ def test_short_periods_approach_the_continuous_loop_at_first_order():
     assert np.all((1.8 < ratios) & (ratios < 2.2)), ratios  # error ∝ Ts
 
 
+@pytest.mark.fast_cases(1)
 @pytest.mark.parametrize("kind", _cases.ALL_LAWS)
 def test_max_sample_period_agrees_with_simulation(kind):
     bound = _bound(kind)

@@ -18,6 +18,7 @@ PAPER = _cases.game("paper")
 N_POINTS = 601
 
 
+@pytest.mark.fast_cases(1)
 @pytest.mark.parametrize(
     "law, kind",
     # (each law and each kind in the fast tier; the other two pairs are slow-marked)

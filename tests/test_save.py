@@ -25,6 +25,7 @@ def _same_plant(lean, full):
     assert full.u is not None and "z" in full.estimates
 
 
+@pytest.mark.fast_cases(1)
 @pytest.mark.parametrize("path", ["continuous", "sampled"])
 def test_plant_keeps_the_same_x_and_v_and_nothing_else(path):
     options = {"sample_period": 0.01} if path == "sampled" else {}
@@ -35,6 +36,7 @@ def test_plant_keeps_the_same_x_and_v_and_nothing_else(path):
     assert list(lean.columns()) == list(full.columns())  # (t, x1..xn, v1..vn)
 
 
+@pytest.mark.slow
 def test_a_batch_keeps_x_and_v_alone():
     x0s = np.stack([X0, 0.5 * X0])
     full = ns.simulate_batch(GAME, LAW, x0s, 1.0, save="all", **KW)

@@ -51,6 +51,7 @@ def test_default_gains_are_the_shared_test_gains():
         assert DEFAULT_GAINS[kind] == _cases.GAINS[kind]
 
 
+@pytest.mark.fast_cases(1)
 @pytest.mark.parametrize("kind", PAPER_LAWS)
 def test_simulate_matches_high_accuracy_reference(kind, ring_adjacency):
     # the session's cached run (_cases.run: the same gains, x0 = PAPER_X0, T1, N_POINTS, on

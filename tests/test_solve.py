@@ -64,6 +64,7 @@ def _gain_batch(law, loop, x0, **ranges):
     return laws, jax.vmap(run)(stack(laws))
 
 
+@pytest.mark.slow
 def test_vmap_over_16_gain_sets_matches_simulate_loop():
     x0 = np.linspace(-1.0, 1.0, GAME3.n)
     rng = np.random.default_rng(0)
@@ -132,6 +133,7 @@ def test_vmap_over_16_quadratic_games_matches_simulate_loop():
         np.testing.assert_allclose(sols.estimates["vbar"][b], res.vbar, rtol=0, atol=1e-11)
 
 
+@pytest.mark.slow
 def test_vmap_over_graph_weights_on_a_fixed_edge_set():
     law = ns.distributed_observer_based(k1=1.0, k2=4.0, k3=4.0, k4=30.0)
     x0 = np.array([1.0, -1.0, 0.5, 0.0])
@@ -271,6 +273,7 @@ LAW_PARAMS = [
 ]
 
 
+@pytest.mark.fast_cases(1)
 @pytest.mark.parametrize("kind", LAW_PARAMS)
 def test_every_law_reproduces_the_plain_equations_step_for_step(kind):
     """On the same fixed steps, ns.solve equals a plain diffrax run of the typed-out
@@ -292,6 +295,7 @@ def test_every_law_reproduces_the_plain_equations_step_for_step(kind):
     np.testing.assert_array_equal(sol.u_applied, sol.u)
 
 
+@pytest.mark.fast_cases(1)
 @pytest.mark.parametrize("kind", LAW_PARAMS)
 def test_every_law_reproduces_the_plain_equations_adaptively(kind):
     """With adaptive steps the two programs' last-bit differences move the step

@@ -53,6 +53,7 @@ def test_joint_connectivity():
     assert not apart.union_connected and not apart.is_jointly_connected(10.0)
 
 
+@pytest.mark.fast_cases(1)
 @pytest.mark.parametrize("kind", _cases.DISTRIBUTED)
 def test_vector_field_uses_the_graph_active_at_t(kind, rng):
     graphs = [HALF_A, HALF_B, _cases.graph("weighted", 5)]

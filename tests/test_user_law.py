@@ -64,6 +64,7 @@ def test_the_users_estimate_is_its_transfer_function_and_the_law_converges():
         assert response == pytest.approx(wc**2 * s_ / (s_**2 + 2 * zeta * wc * s_ + wc**2))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("stepping", ["independent", "shared"])
 def test_a_batch_on_a_switching_schedule_equals_simulate(stepping):
     law = user_law.make()
@@ -94,6 +95,7 @@ def toml(tmp_path_factory) -> tuple[Path, config.ExperimentResult]:
     return path, result
 
 
+@pytest.mark.slow
 def test_sampled_data_and_the_toml_factory_equal_simulate(toml):
     law = user_law.make()
     sampled = ns.simulate(PAPER, law, X0, 1.0, graph=RING, n_points=101, sample_period=0.005)
@@ -123,6 +125,7 @@ def _csv(path: Path) -> np.ndarray:
         return np.array(list(csv.reader(fh))[1:], dtype=float)
 
 
+@pytest.mark.slow
 def test_the_users_law_runs_on_the_mpi_runtime_and_equals_the_single_process(toml, tmp_path):
     # the MPI runtime's own code, with its two ranks as threads (tests/_threaded_mpi.py)
     path, _ = toml
