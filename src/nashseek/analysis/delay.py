@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from .._validation import check_int, check_real
-from ..core.closed_loop import closed_loop
+from ..core.closed_loop import ClosedLoop
 from ..core.sampled import period_spectral_radius
 from ..domain.equilibrium import nash_equilibrium
 from ..domain.game import AbstractGame
@@ -26,6 +26,7 @@ from ..domain.graph import Graph
 from ..errors import InputError, NumericalError
 from ..laws import SeekingLaw
 from ..models.network import Communication
+from ._loop import analysis_loop
 from .constants import as_quadratic
 
 __all__ = ["DelayBound", "max_delay", "delayed_spectral_radius"]
@@ -72,13 +73,18 @@ class DelayBound:
 
 
 def delayed_spectral_radius(
-    game: AbstractGame, law: SeekingLaw, graph: Graph, delay: int, sample_period: float,
-    x_star: Any = None,
+    game: AbstractGame | ClosedLoop, law: SeekingLaw | None = None, graph: Graph | None = None,
+    delay: int = 0, sample_period: float = 0.0, x_star: Any = None, *, plants: Any = None,
+    measurement: Any = None, actuator: Any = None,
 ) -> float:  # fmt: skip
     """``ρ`` of one period of sampled-data control with messages ``delay`` periods late,
-    at the Nash equilibrium (every player broadcasting at every sample)."""
-    loop = closed_loop(game, law, graph, network=Communication(delay=delay))
-    x_star = nash_equilibrium(game) if x_star is None else x_star
+    at the Nash equilibrium (every player broadcasting at every sample). The loop is
+    :func:`max_delay`'s, with the delay as its network part."""
+    loop = analysis_loop(
+        game, law, graph, plants=plants, measurement=measurement, actuator=actuator,
+        network=Communication(delay=delay),
+    )  # fmt: skip
+    x_star = nash_equilibrium(loop.game) if x_star is None else x_star
     rest = loop.equilibrium_state(x_star)
     if delay > 0:  # in the steady regime every message in flight was sent
         queue = dict(rest.network["queue"])
@@ -88,13 +94,16 @@ def delayed_spectral_radius(
 
 
 def max_delay(
-    game: AbstractGame,
-    law: SeekingLaw,
-    graph: Graph,
+    game: AbstractGame | ClosedLoop,
+    law: SeekingLaw | None = None,
+    graph: Graph | None = None,
     *,
     sample_period: float,
     x_star: Any = None,
     longest: int = 100,
+    plants: Any = None,
+    measurement: Any = None,
+    actuator: Any = None,
 ) -> DelayBound:
     """The largest delay, in sample periods, for which sampled-data control stays stable.
 
@@ -106,13 +115,18 @@ def max_delay(
     Parameters
     ----------
     game, law, graph
-        As for :func:`nashseek.simulate`: a distributed law on a fixed graph.
+        As for :func:`nashseek.simulate`: a distributed law on a fixed graph; or a
+        prebuilt :class:`~nashseek.ClosedLoop` alone in place of the game (its network
+        part, if any, is replaced by the delay studied).
     sample_period
         The sample period ``Ts`` (a delay of ``d`` periods is ``d Ts`` seconds).
     x_star
         The Nash equilibrium (computed if not given).
     longest
         The longest delay scanned.
+    plants, measurement, actuator
+        The loop's parts, as for :func:`nashseek.simulate` (what each does to the
+        linearisation: :mod:`nashseek.analysis._loop`).
 
     Returns
     -------
@@ -121,20 +135,24 @@ def max_delay(
     """
     period = check_real("sample_period", sample_period, positive=True)
     longest = check_int("longest", longest, minimum=0)
-    if not law.requires_graph:
+    base = analysis_loop(
+        game, law, graph, plants=plants, measurement=measurement, actuator=actuator
+    )
+    if not base.law.requires_graph:
         raise InputError(
             f"law: max_delay is for the distributed laws, whose players hear their "
-            f"neighbours; the {law.kind} law is centralized"
+            f"neighbours; the {base.law.kind} law is centralized"
         )
-    if not isinstance(graph, Graph):
+    if not isinstance(game, ClosedLoop) and not isinstance(graph, Graph):
         raise InputError(f"graph must be one fixed ns.Graph, got {type(graph).__name__}")
+    game = base.game
     x_star = nash_equilibrium(game) if x_star is None else game.check_action("x_star", x_star)
     exact = as_quadratic(game) is not None
     how = "exact: the pseudo-gradient is affine" if exact else (
         "at the linearisation about the Nash equilibrium (local)")  # fmt: skip
     rho: list[float] = []
     for d in range(longest + 1):
-        rho.append(delayed_spectral_radius(game, law, graph, d, period, x_star))
+        rho.append(delayed_spectral_radius(base, delay=d, sample_period=period, x_star=x_star))
         if rho[-1] >= 1:
             break
     if rho[0] >= 1:

@@ -47,7 +47,7 @@ from jax.flatten_util import ravel_pytree
 from jaxtyping import Complex, Float
 
 from .._validation import check_choice, check_int, check_real, renamed
-from ..core.closed_loop import ClosedLoop, closed_loop
+from ..core.closed_loop import ClosedLoop
 from ..core.state import State
 from ..domain.game import AbstractGame
 from ..domain.graph import Graph
@@ -55,6 +55,7 @@ from ..errors import InputError, NumericalError, PrecisionError
 from ..laws import SeekingLaw
 from ..laws._roots import polynomial_roots
 from ..models.plant import is_double_integrator
+from ._loop import analysis_loop, is_plain
 
 __all__ = [
     "Linearization",
@@ -226,29 +227,35 @@ def free_entries(loop: ClosedLoop, rest: State) -> np.ndarray | None:
 
 @renamed(strategy="law", at="x_star")
 def linearize(
-    game: AbstractGame,
-    law: SeekingLaw,
+    game: AbstractGame | ClosedLoop,
+    law: SeekingLaw | None = None,
     graph: Graph | None = None,
     x_star: Any = None,
     *,
     plants: Any = None,
+    measurement: Any = None,
+    actuator: Any = None,
 ) -> Linearization:
     """Linearise the closed loop at its rest point.
 
     Parameters
     ----------
     game, law, graph
-        As for :func:`nashseek.simulate`.
+        As for :func:`nashseek.simulate`; or a prebuilt :class:`~nashseek.ClosedLoop`
+        (``ns.closed_loop(...)``) alone in place of the game.
     x_star
         The rest point: ``None`` (the Nash equilibrium, computed), an action
         vector ``x*``, or a full :class:`~nashseek.State`. (Its old name ``at=``, and
         ``strategy=`` for ``law``, work for one more release.)
-    plants
-        The players' plants, as for :func:`nashseek.simulate`. The velocity entries of
+    plants, measurement, actuator
+        The loop's parts, as for :func:`nashseek.simulate` (what each does to the
+        linearisation: :mod:`nashseek.analysis._loop`). The velocity entries of
         first-order players are no state: they are frozen and left out of the spectrum
         (:attr:`Linearization.free`).
     """
-    loop = closed_loop(game, law, graph, plants=plants)
+    loop = analysis_loop(
+        game, law, graph, plants=plants, measurement=measurement, actuator=actuator
+    )
     rest = _rest_point(loop, x_star)
     size = int(ravel_pytree(rest)[0].size)
     return Linearization(loop=loop, at=rest, size=size, free=free_entries(loop, rest))
@@ -272,15 +279,18 @@ def structured_spectrum(
 
 
 def _has_structure(law: SeekingLaw, loop: ClosedLoop | None = None) -> bool:
-    """Whether the structured spectrum applies: the law has one, and every player is the
-    paper's double integrator (its polynomials are those of eq. d1)."""
-    return law.has_structured_spectrum and (loop is None or is_double_integrator(loop.plant))
+    """Whether the structured spectrum applies: the law has one, every player is the
+    paper's double integrator (its polynomials are those of eq. d1), and the measurement
+    and actuator add nothing to the linearisation."""
+    if loop is None:
+        return law.has_structured_spectrum
+    return law.has_structured_spectrum and is_double_integrator(loop.plant) and is_plain(loop)
 
 
 @renamed(strategy="law", at="x_star")
 def eigenvalues(
-    game: AbstractGame,
-    law: SeekingLaw,
+    game: AbstractGame | ClosedLoop,
+    law: SeekingLaw | None = None,
     graph: Graph | None = None,
     *,
     x_star: Any = None,
@@ -288,25 +298,32 @@ def eigenvalues(
     dense_limit: int = DENSE_LIMIT,
     k: int = 6,
     plants: Any = None,
+    measurement: Any = None,
+    actuator: Any = None,
 ) -> Complex[np.ndarray, " k"]:
     """Eigenvalues of the closed-loop Jacobian at the rest point.
 
     All ``D`` eigenvalues for ``"structured"`` and ``"dense"``; the ``k``
-    rightmost for ``"arnoldi"``. See the module docstring for the methods. With
-    ``plants`` (as for :func:`nashseek.simulate`) other than double integrators the
-    structured method does not apply (``"auto"`` is dense or Arnoldi), and the frozen
-    velocity entries of first-order players are left out.
+    rightmost for ``"arnoldi"``. See the module docstring for the methods. The loop is
+    :func:`linearize`'s (``plants``, ``measurement``, ``actuator`` as for
+    :func:`nashseek.simulate`, or a prebuilt loop). The structured method needs the
+    paper's loop: double integrators, an exact (or white-noise) measurement and an ideal
+    actuator; elsewhere ``"auto"`` is dense or Arnoldi, and the frozen velocity entries
+    of first-order players are left out.
     """
-    return _spectrum(game, law, graph, x_star, method, dense_limit, k, plants)[0]
+    lin = linearize(game, law, graph, x_star, plants=plants, measurement=measurement,
+                    actuator=actuator)  # fmt: skip
+    return _spectrum(lin, method, dense_limit, k)[0]
 
 
-def _spectrum(game, law, graph, x_star, method, dense_limit, k, plants=None):
-    """``(eigenvalues, method used, what they came from)``: the eigenvalues of ``H``
-    for the structured method, the error-coordinate Jacobian for the dense one."""
+def _spectrum(lin, method, dense_limit, k):
+    """``(eigenvalues, method used, what they came from)`` of the linearisation ``lin``:
+    the eigenvalues of ``H`` for the structured method, the error-coordinate Jacobian for
+    the dense one."""
     method = check_choice("method", method, ("auto", "structured", "dense", "arnoldi"))
     dense_limit = check_int("dense_limit", dense_limit, minimum=1)
     k = check_int("k", k, minimum=1)
-    lin = linearize(game, law, graph, x_star, plants=plants)
+    law, game = lin.loop.law, lin.loop.game
     if method == "auto":
         if _has_structure(law, lin.loop):
             method = "structured"
@@ -319,8 +336,9 @@ def _spectrum(game, law, graph, x_star, method, dense_limit, k, plants=None):
             )
         if not _has_structure(law, lin.loop):
             raise InputError(
-                "method='structured' assumes every player is a double integrator (eq. d1); "
-                f"plants are {lin.loop.plant.label}: use method='dense' or 'auto'"
+                "method='structured' assumes the paper's loop: every player a double "
+                f"integrator (eq. d1; plants are {lin.loop.plant.label}), an exact or "
+                "white-noise measurement and an ideal actuator: use method='dense' or 'auto'"
             )
         mus = np.linalg.eigvals(np.asarray(game.jacobian(jnp.asarray(lin.at.x))))
         return structured_spectrum(law, mus, game.n), method, mus
@@ -348,11 +366,21 @@ def _spectrum(game, law, graph, x_star, method, dense_limit, k, plants=None):
 
 @renamed(strategy="law", at="x_star")
 def spectral_abscissa(
-    game: AbstractGame, law: SeekingLaw, graph: Graph | None = None, **kwargs: Any
+    game: AbstractGame | ClosedLoop,
+    law: SeekingLaw | None = None,
+    graph: Graph | None = None,
+    *,
+    x_star: Any = None,
+    method: str = "auto",
+    dense_limit: int = DENSE_LIMIT,
+    k: int = 6,
+    plants: Any = None,
+    measurement: Any = None,
+    actuator: Any = None,
 ) -> float:
     """``α = max Re λ(J)``: negative iff the rest point is exponentially stable.
 
-    Keyword arguments go to :func:`eigenvalues`. The value is checked against
+    The arguments are :func:`eigenvalues`'. The value is checked against
     rounding: the eigenvalues are recomputed from matrices (or polynomial
     coefficients) perturbed at the level of double-precision rounding, and if
     ``α`` moves by more than a quarter of its own size, or across zero, the
@@ -364,7 +392,10 @@ def spectral_abscissa(
     PrecisionError
         If double precision cannot resolve ``α`` for these gains.
     """
-    vals, perturbed = _eigenvalues_with_rounding(game, law, graph, **kwargs)
+    lin = linearize(game, law, graph, x_star, plants=plants, measurement=measurement,
+                    actuator=actuator)  # fmt: skip
+    law = lin.loop.law
+    vals, perturbed = _eigenvalues_with_rounding(lin, method, dense_limit, k)
     alpha = float(np.max(vals.real))
     if not np.isfinite(alpha):
         raise PrecisionError(
@@ -388,12 +419,10 @@ def spectral_abscissa(
     return alpha
 
 
-def _eigenvalues_with_rounding(
-    game, law, graph=None, *, x_star=None, method="auto", dense_limit=DENSE_LIMIT, k=6,
-    plants=None,
-):  # fmt: skip
+def _eigenvalues_with_rounding(lin, method, dense_limit, k):
     """The eigenvalues, and those of two rounding-level perturbations (or None)."""
-    vals, method, source = _spectrum(game, law, graph, x_star, method, dense_limit, k, plants)
+    law, game = lin.loop.law, lin.loop.game
+    vals, method, source = _spectrum(lin, method, dense_limit, k)
     rng = np.random.default_rng(0)
     eps = 8 * np.finfo(float).eps
     if method == "structured":
@@ -416,27 +445,52 @@ def _eigenvalues_with_rounding(
 
 @renamed(strategy="law", at="x_star")
 def is_stable(
-    game: AbstractGame,
-    law: SeekingLaw,
+    game: AbstractGame | ClosedLoop,
+    law: SeekingLaw | None = None,
     graph: Graph | None = None,
     *,
     tol: float = 1e-9,
-    **kwargs: Any,
+    x_star: Any = None,
+    method: str = "auto",
+    dense_limit: int = DENSE_LIMIT,
+    k: int = 6,
+    plants: Any = None,
+    measurement: Any = None,
+    actuator: Any = None,
 ) -> bool:
-    """Whether the rest point is (locally) exponentially stable: ``α < -tol``."""
+    """Whether the rest point is (locally) exponentially stable: ``α < -tol`` (the other
+    arguments are :func:`spectral_abscissa`'s)."""
     tol = check_real("tol", tol, minimum=0.0)
-    return spectral_abscissa(game, law, graph, **kwargs) < -tol
+    alpha = spectral_abscissa(
+        game, law, graph, x_star=x_star, method=method, dense_limit=dense_limit, k=k,
+        plants=plants, measurement=measurement, actuator=actuator,
+    )  # fmt: skip
+    return alpha < -tol
 
 
 @renamed(strategy="law", at="x_star")
 def convergence_rate(
-    game: AbstractGame, law: SeekingLaw, graph: Graph | None = None, **kwargs: Any
+    game: AbstractGame | ClosedLoop,
+    law: SeekingLaw | None = None,
+    graph: Graph | None = None,
+    *,
+    x_star: Any = None,
+    method: str = "auto",
+    dense_limit: int = DENSE_LIMIT,
+    k: int = 6,
+    plants: Any = None,
+    measurement: Any = None,
+    actuator: Any = None,
 ) -> float:
-    """The asymptotic exponential rate ``-α``: ``‖x(t) - x*‖ ~ e^{-rate·t}``.
+    """The asymptotic exponential rate ``-α``: ``‖x(t) - x*‖ ~ e^{-rate·t}`` (the
+    arguments are :func:`spectral_abscissa`'s).
 
     Negative when the rest point is unstable.
     """
-    return -spectral_abscissa(game, law, graph, **kwargs)
+    return -spectral_abscissa(
+        game, law, graph, x_star=x_star, method=method, dense_limit=dense_limit, k=k,
+        plants=plants, measurement=measurement, actuator=actuator,
+    )  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -452,23 +506,33 @@ class Stiffness:
 
 @renamed(strategy="law", at="x_star")
 def stiffness(
-    game: AbstractGame,
-    law: SeekingLaw,
+    game: AbstractGame | ClosedLoop,
+    law: SeekingLaw | None = None,
     graph: Graph | None = None,
     *,
     t1: float,
     max_explicit_steps: float = 1e5,
-    **kwargs: Any,
+    x_star: Any = None,
+    method: str = "auto",
+    dense_limit: int = DENSE_LIMIT,
+    k: int = 6,
+    plants: Any = None,
+    measurement: Any = None,
+    actuator: Any = None,
 ) -> Stiffness:
     """Estimate the steps an explicit solver would need and pick a solver.
 
     An explicit Runge-Kutta method needs ``dt ≲ 3.5/ρ`` for stability, where
     ``ρ`` is the spectral radius of the Jacobian, so about ``ρ t1 / 3.5``
-    steps. Above ``max_explicit_steps`` the implicit ``Kvaerno5`` is chosen.
+    steps. Above ``max_explicit_steps`` the implicit ``Kvaerno5`` is chosen. The other
+    arguments are :func:`eigenvalues`'.
     """
     t1 = check_real("t1", t1, positive=True)
     max_explicit_steps = check_real("max_explicit_steps", max_explicit_steps, positive=True)
-    lam = eigenvalues(game, law, graph, **kwargs)
+    lam = eigenvalues(
+        game, law, graph, x_star=x_star, method=method, dense_limit=dense_limit, k=k,
+        plants=plants, measurement=measurement, actuator=actuator,
+    )  # fmt: skip
     rho = float(np.max(np.abs(lam)))
     steps = rho * t1 / 3.5
     if steps > max_explicit_steps:
@@ -489,17 +553,16 @@ def stiffness(
     )
 
 
-def abscissa_function(
-    game: AbstractGame, law: SeekingLaw, graph: Graph | None, x_star: Any, plants: Any = None
-) -> Callable[[dict[str, float]], float]:
-    """A fast ``gains -> α`` for one law structure, for sweeps and tuning.
+def abscissa_function(loop0: ClosedLoop, x_star: Any) -> Callable[[dict[str, float]], float]:
+    """A fast ``gains -> α`` for the structure of ``loop0`` (an :func:`analysis_loop`), for
+    sweeps and tuning.
 
     Centralized laws use the structured spectrum (eigenvalues of ``H``
     computed once); distributed laws a dense Jacobian compiled once, with the
     gains as traced inputs, and a dense eigen-solve. Non-finite Jacobians
     give ``inf``.
     """
-    loop0 = closed_loop(game, law, graph, plants=plants)
+    law, game = loop0.law, loop0.game
     if _has_structure(law, loop0):
         mus = np.linalg.eigvals(np.asarray(game.jacobian(x_star)))
 

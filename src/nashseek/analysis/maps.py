@@ -14,6 +14,8 @@ from ..domain.game import AbstractGame
 from ..domain.graph import Graph
 from ..errors import InputError
 from ..laws import LAWS, law_spec
+from ..models.plant import is_double_integrator
+from ._loop import gains_loop, is_plain
 from .constants import GameConstants, game_constants
 from .linear import abscissa_function
 from .theorems import graph_lambda
@@ -98,6 +100,9 @@ def stability_map(
     points: Mapping[str, Mapping[str, float]] | None = None,
     tied: Mapping[str, tuple[str, float]] | None = None,
     box: Any = None,
+    plants: Any = None,
+    measurement: Any = None,
+    actuator: Any = None,
 ) -> StabilityMap:
     """Compute the spectral abscissa over a log grid of two gains.
 
@@ -126,6 +131,12 @@ def stability_map(
         ``(lower, upper)`` box over which :func:`game_constants` estimates the
         constants of a game whose pseudo-gradient is not affine (for the
         certified region).
+    plants, measurement, actuator
+        The loop's parts, as for :func:`nashseek.simulate` (what each does to the
+        linearisation: :mod:`nashseek.analysis._loop`). The theorems certify the paper's
+        loop only (double integrators, exact measurement, ideal actuator): for another
+        loop ``certified`` is None. A prebuilt ``ClosedLoop`` is not taken: its law's
+        gains are fixed, and the map varies them.
     """
     spec = law_spec(law, name="law")
     kind = spec.name
@@ -150,12 +161,15 @@ def stability_map(
     xs = np.geomspace(*x_range, n)
     ys = np.geomspace(*y_range, n)
     law = spec(**base)
+    loop = gains_loop(game, law, graph, plants=plants, measurement=measurement,
+                      actuator=actuator, name="stability_map")  # fmt: skip
     x_star = nash_equilibrium(game) if x_star is None else game.check_action("x_star", x_star)
-    alpha = abscissa_function(game, law, graph, x_star)
+    alpha = abscissa_function(loop, x_star)
     A = np.empty((n, n))
     certified = None
     theorem = spec.theorem
-    if theorem is not None:
+    paper_loop = is_double_integrator(loop.plant) and is_plain(loop)
+    if theorem is not None and paper_loop:
         K = constants if constants is not None else game_constants(game, box=box)
         lam = graph_lambda(graph, game, kind) if spec.requires_graph else None
         certified = np.zeros((n, n), dtype=bool)

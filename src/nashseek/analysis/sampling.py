@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from .._validation import check_real, renamed
-from ..core.closed_loop import closed_loop
+from ..core.closed_loop import ClosedLoop
 from ..core.sampled import period_spectral_radius, stable_period
 from ..domain.game import AbstractGame
 from ..domain.graph import Graph
@@ -28,6 +28,7 @@ from ..errors import InputError, NumericalError
 from ..laws import SeekingLaw
 from ..models.plant import check_sampled_plant
 from ..models.schedule import GraphSchedule
+from ._loop import analysis_loop
 from .constants import as_quadratic
 
 __all__ = ["SamplePeriodBound", "max_sample_period", "period_spectral_radius"]
@@ -76,8 +77,8 @@ class SamplePeriodBound:
 
 @renamed(strategy="law", at="x_star")
 def max_sample_period(
-    game: AbstractGame,
-    law: SeekingLaw,
+    game: AbstractGame | ClosedLoop,
+    law: SeekingLaw | None = None,
     graph: Graph | None = None,
     *,
     x_star: Any = None,
@@ -85,13 +86,16 @@ def max_sample_period(
     longest: float = 10.0,
     rtol: float = 1e-6,
     plants: Any = None,
+    measurement: Any = None,
+    actuator: Any = None,
 ) -> SamplePeriodBound:
     """The largest ``Ts`` such that sampled-data control is stable for all ``Ts`` below it.
 
     Parameters
     ----------
     game, law, graph
-        As for :func:`nashseek.simulate` (a fixed graph).
+        As for :func:`nashseek.simulate` (a fixed graph); or a prebuilt
+        :class:`~nashseek.ClosedLoop` alone in place of the game.
     x_star
         The equilibrium ``x*`` (computed if not given; its old name ``at=`` works for
         one more release).
@@ -101,10 +105,11 @@ def max_sample_period(
         it is stable up to ``longest``, ``period = longest`` with a note.
     rtol
         Relative accuracy of the bisection.
-    plants
-        The players' plants, as for :func:`nashseek.simulate` (each needs an exact
-        ``step``); the frozen velocity entries of first-order players are left out of the
-        period map.
+    plants, measurement, actuator
+        The loop's parts, as for :func:`nashseek.simulate` (each plant needs an exact
+        ``step``; the frozen velocity entries of first-order players are left out of the
+        period map). The period map is linearised at the rest point, where a saturation
+        is the identity and white noise has no drift (:mod:`nashseek.analysis._loop`).
     """
     shortest = check_real("shortest", shortest, positive=True)
     longest = check_real("longest", longest, positive=True)
@@ -119,10 +124,12 @@ def max_sample_period(
             "GraphSchedule switches between several; analyse each of its graphs "
             "(max_sample_period(..., graph=g) for g in schedule.graphs) or simulate the schedule"
         )
-    loop = closed_loop(game, law, graph, plants=plants)
+    loop = analysis_loop(
+        game, law, graph, plants=plants, measurement=measurement, actuator=actuator
+    )
     check_sampled_plant(loop.plant, "plants")
     rest = loop.rest_state(x_star)
-    exact = as_quadratic(game) is not None
+    exact = as_quadratic(loop.game) is not None
     grid, rho, period = stable_period(loop, rest, shortest=shortest, longest=longest, rtol=rtol)
     how = "exact: the pseudo-gradient is affine" if exact else (
         "at the linearisation about the Nash equilibrium (local)")  # fmt: skip

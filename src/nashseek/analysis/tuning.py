@@ -16,6 +16,7 @@ from ..domain.game import AbstractGame
 from ..domain.graph import Graph
 from ..errors import InputError
 from ..laws import SeekingLaw, law_spec
+from ._loop import gains_loop
 from .linear import abscissa_function
 
 __all__ = ["TuneResult", "tune", "DEFAULT_BOUNDS"]
@@ -77,6 +78,15 @@ class TuneResult:
         }
 
 
+def _gain_box(bounds: Any, names: list[str], kind: str) -> list[tuple[float, float]]:
+    """The checked ``(low, high)`` of each gain in ``names`` (defaults for those not given)."""
+    bounds = check_mapping("bounds", bounds, what="(low, high) ranges")
+    unknown = set(bounds) - set(names)
+    if unknown:
+        raise InputError(f"bounds names unknown gain(s) {sorted(unknown)}; {kind} has {names}")
+    return [check_range(f"bounds[{n!r}]", bounds.get(n, DEFAULT_BOUNDS[n])) for n in names]
+
+
 @renamed(kind="law")
 def tune(
     game: AbstractGame,
@@ -91,6 +101,8 @@ def tune(
     polish: int | None = None,
     x_star: Any = None,
     plants: Any = None,
+    measurement: Any = None,
+    actuator: Any = None,
 ) -> TuneResult:
     """Find gains that minimise the spectral abscissa within bounds.
 
@@ -115,35 +127,32 @@ def tune(
     start
         Starting gains (default: the ``nashseek reproduce`` defaults), clipped
         into the bounds.
-    seed
-        Random seed of the search.
-    maxiter, popsize
-        Differential-evolution budget.
+    seed, maxiter, popsize
+        The random seed and the budget of the differential evolution.
     polish
         The most iterations of the Nelder-Mead polish that follows it (default ``400`` per
         gain; ``0`` keeps the differential evolution's best).
     x_star
-        The Nash equilibrium, if already known.
-    plants
-        The players' plants, as for :func:`nashseek.simulate` (mixed orders: the dense
-        abscissa of the loop, without its frozen velocity entries).
+        The Nash equilibrium, if known.
+    plants, measurement, actuator
+        The loop's parts, as for :func:`nashseek.simulate` (what each does to the
+        linearisation: :mod:`nashseek.analysis._loop`); not a prebuilt ``ClosedLoop``,
+        whose law's gains are fixed (``tune`` varies them).
     """
     spec = law_spec(law, name="law")
     kind = spec.name
     start_g = spec.gains(start, name="start")
     names = sorted(start_g)
-    bounds = check_mapping("bounds", bounds, what="(low, high) ranges")
-    unknown = set(bounds) - set(names)
-    if unknown:
-        raise InputError(f"bounds names unknown gain(s) {sorted(unknown)}; {kind} has {names}")
-    box = [check_range(f"bounds[{n!r}]", bounds.get(n, DEFAULT_BOUNDS[n])) for n in names]
+    box = _gain_box(bounds, names, kind)
     seed = check_int("seed", seed, minimum=0)
     maxiter = check_int("maxiter", maxiter, minimum=1)
     popsize = check_int("popsize", popsize, minimum=1)
     polish = 400 * len(names) if polish is None else check_int("polish", polish, minimum=0)
     law = spec(**start_g)
+    loop = gains_loop(game, law, graph, plants=plants, measurement=measurement,
+                      actuator=actuator, name="tune")  # fmt: skip
     x_star = nash_equilibrium(game) if x_star is None else game.check_action("x_star", x_star)
-    alpha = abscissa_function(game, law, graph, x_star, plants)
+    alpha = abscissa_function(loop, x_star)
     log_box = [(np.log(lo), np.log(hi)) for lo, hi in box]
     start_vec = np.clip(np.log([start_g[n] for n in names]), *np.array(log_box).T)
 

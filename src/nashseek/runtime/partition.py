@@ -368,16 +368,16 @@ def row_shapes(loop: ClosedLoop) -> dict[str, tuple[int, ...]]:
     state = loop.initial_state(np.zeros(game.n)).gradient
     owners = gradient.row_owners(game)
     for name in state:
-        rows = np.asarray(owners.get(name, ()))
-        if rows.shape != (game.n_players,) or np.any(rows != np.arange(game.n_players)):
+        held = np.asarray(owners.get(name, ()))
+        if held.shape != (game.n_players,) or np.any(held != np.arange(game.n_players)):
             raise InputError(
                 f"law: --runtime mpi splits a distributed law's states by player, one row "
                 f"each; the {type(gradient).__name__} part's state {name!r} declares rows "
-                f"owned by {_owners_text(rows)} (its row_owners), which a rank cannot hold "
+                f"owned by {_owners_text(held)} (its row_owners), which a rank cannot hold "
                 "alone: run it in one process (sample_period=, trigger=, ...)"
             )
-    rows = broadcast_rows(gradient, state)
-    return {k: tuple(np.shape(v)[1:]) for k, v in rows.items()}
+    sent = broadcast_rows(gradient, state)
+    return {k: tuple(np.shape(v)[1:]) for k, v in sent.items()}
 
 
 def _owners_text(rows: np.ndarray) -> str:
@@ -396,9 +396,9 @@ def rank_loop(
     :class:`~nashseek.Communication` part, its :class:`RankCommunication`); ``rows`` the
     broadcast rows' shapes (:func:`row_shapes`)."""
     game = loop.game
-    if layout.rows and rows is None:
-        rows = row_shapes(loop)
-    view = None if graph is None or not layout.rows else layout.halo_graph(graph, game, rows)
+    view = None
+    if graph is not None and layout.rows:
+        view = layout.halo_graph(graph, game, row_shapes(loop) if rows is None else rows)
     network: AbstractNetwork = loop.network
     if network.communicates:
         if not isinstance(network, Communication) or view is None:

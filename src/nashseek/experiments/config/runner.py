@@ -16,7 +16,7 @@ from ...domain.equilibrium import nash_equilibrium
 from ...edge.batch import simulate_batch
 from ...edge.simulate import simulate
 from ...errors import InputError, NashseekError, NashseekWarning, NumericalError
-from .build import Context, Point, build_point
+from .build import Context, build_point
 from .plan import Plan, describe_run, plan_for
 from .records import ExperimentResult, RunRecord, communication, result_communication
 from .schema import Experiment
