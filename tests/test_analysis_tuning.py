@@ -92,6 +92,7 @@ def test_tune_default_bounds_and_start(g3):
     assert res.abscissa <= res.start_abscissa
 
 
+@pytest.mark.fast_cases(1)
 @pytest.mark.parametrize("which", ["observer", "distributed_filter"])
 def test_tuned_gains_converge_in_simulation(which, tuned_observer, tuned_dfilter, g3, g4, graph4):
     res, game, graph = (

@@ -139,6 +139,7 @@ def test_shared_steps_on_a_switching_schedule_match_single_runs():
         assert shared.num_steps[b] <= 1.1 * one.stats["num_steps"]
 
 
+@pytest.mark.slow
 def test_shared_steps_freeze_a_diverging_member_and_go_on():
     law = _cases.make_law("distributed_filter")
     kw = dict(gains={"k3": K3S_ONE_UNSTABLE}, graph=RING, n_points=N, divergence_bound=1e3)

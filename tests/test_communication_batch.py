@@ -59,6 +59,7 @@ def test_each_member_of_a_lossy_triggered_batch_equals_the_numpy_reference(lossy
     assert (lossy.stats["delivered"] < lossy.stats["messages"]).all()  # and some were lost
 
 
+@pytest.mark.slow
 def test_a_member_equals_simulate_with_its_seed(lossy):
     for b in (0, 2):
         alone = ns.simulate(

@@ -102,6 +102,7 @@ def test_a_trigger_on_a_schedule_checks_every_5_ms_by_default():
     assert "switches" in res.stats["period_source"]
 
 
+@pytest.mark.slow
 def test_a_schedule_with_communication_in_a_batch_equals_its_single_runs():
     x0s = np.stack([X0, -X0])
     kw = dict(graph=SCHEDULE, ts=TS, sample_period=H, trigger=ns.EventTrigger(0.0, 0.02, 0.3))

@@ -67,6 +67,7 @@ def test_an_empty_trigger_table_is_the_defaults_of_ns_event_trigger():
         assert getattr(table, name) == defaults[name].default
 
 
+@pytest.mark.slow
 def test_a_triggered_run_writes_its_broadcasts(tmp_path):
     (tmp_path / "exp.toml").write_text(experiment("trigger = {}"))
     rc, stdout, stderr = run_cli(tmp_path / "exp.toml", "--out", tmp_path / "out")
@@ -183,6 +184,7 @@ def test_a_sweep_of_trigger_keys_and_tables_is_checked_and_never_batched():
         config.loads(experiment(sweep='"run.delay" = [0, -2]'), source="exp.toml")
 
 
+@pytest.mark.slow
 def test_a_gain_and_initial_state_sweep_with_communication_is_one_batch():
     """Members of a lossy, triggered batch equal ns.simulate of their runs, seed and all."""
     x0 = "[0.4, 0.0, -0.2, 0.1, 0.3, 0.0, 0.0, -0.5, -1.0, -1.0]"

@@ -119,6 +119,7 @@ def test_save_is_one_specification_everywhere():
         ns.solve(loop, loop.initial_state(X0S[0]), np.linspace(0, 1, N), save="final")
 
 
+@pytest.mark.slow
 def test_progress_is_one_type_everywhere():
     meter = diffrax.TextProgressMeter(minimum_increase=0.5)
     res = ns.simulate(PAPER, LAW, X0S[0], 0.5, n_points=N, progress=meter, **PARTS)

@@ -100,7 +100,7 @@ def _random_rows(seed, shape):
     return jnp.asarray(np.random.default_rng(seed).normal(size=shape))
 
 
-@pytest.mark.fast_cases(2)
+@pytest.mark.fast_cases(1)
 @pytest.mark.parametrize("inner", [ConsensusEstimate(200.0), MeasuredSelfConsensus(200.0)])
 @pytest.mark.parametrize("dt", PERIODS)
 def test_the_default_step_of_an_affine_consensus_equals_its_exact_step(inner, dt):
@@ -114,7 +114,7 @@ def test_the_default_step_of_an_affine_consensus_equals_its_exact_step(inner, dt
     np.testing.assert_allclose(stepped, exact, rtol=0, atol=1e-6)
 
 
-@pytest.mark.fast_cases(2)
+@pytest.mark.fast_cases(1)
 @pytest.mark.parametrize("inner", [Observer(10.0, 20.0), HighPassFilter(40.0)])
 @pytest.mark.parametrize("dt", PERIODS)
 def test_the_default_step_of_an_affine_estimate_equals_its_exact_step(inner, dt):

@@ -182,6 +182,7 @@ def test_bad_argument_is_named(name, call):
     assert name in str(info.value)
 
 
+@pytest.mark.slow
 def test_numpy_scalars_are_numbers():
     # two saved times of x and v (save="plant", as paper.run saves): the program of the
     # observer's run in short_example (t1 and rtol are numbers, not structure), so in the

@@ -122,6 +122,7 @@ GAMES = {
 }
 
 
+@pytest.mark.fast_cases(2)
 @pytest.mark.parametrize("name", GAMES)
 def test_own_gradient_is_the_own_entries_of_player_gradients(name):
     game = GAMES[name]()

@@ -70,6 +70,7 @@ def test_plane_paths_markers_and_nash(dist_res, example, tmp_path):
     assert (tmp_path / "plane.png").read_bytes().startswith(b"\x89PNG")
 
 
+@pytest.mark.slow
 def test_plane_links(dist_res):
     ring = dist_res.graph
     _, ax = plot_plane(dist_res)  # result.graph (the ring), at the final positions

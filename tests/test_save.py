@@ -25,7 +25,7 @@ def _same_plant(lean, full):
     assert full.u is not None and "z" in full.estimates
 
 
-@pytest.mark.fast_cases(1)
+@pytest.mark.slow
 @pytest.mark.parametrize("path", ["continuous", "sampled"])
 def test_plant_keeps_the_same_x_and_v_and_nothing_else(path):
     options = {"sample_period": 0.01} if path == "sampled" else {}

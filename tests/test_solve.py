@@ -102,6 +102,7 @@ def test_vmap_over_gains_of_a_distributed_law():
         np.testing.assert_allclose(sols.estimates["z"][b], res.z, rtol=0, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_vmap_over_16_initial_conditions_matches_simulate_loop():
     law = OBSERVER
     loop = ns.closed_loop(GAME3, law)
