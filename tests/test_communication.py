@@ -16,6 +16,7 @@ from __future__ import annotations
 import functools
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 import scipy.linalg
@@ -408,3 +409,32 @@ def test_a_triggers_check_period_is_named_as_such_not_as_sample_period():
         r"0\.001 over t1 - t0 = 10 runs 10000 periods, more than max_steps = 99",
     ):
         ns.simulate(game, law, X0, 10.0, graph=graph, trigger=trigger, max_steps=99)
+
+
+@pytest.mark.fast_cases(1)
+@pytest.mark.parametrize(
+    "case", ["paper-observer", "random-filter", "mixed-plants"], ids=lambda c: c
+)
+def test_the_delay_map_from_three_jacobians_is_the_augmented_map(case):
+    """max_delay's map (the period's Jacobians once, the delay line from them) against
+    the loop's own delayed network part (the queue of messages in the state), delay by
+    delay."""
+    from nashseek.analysis._delay_map import DelayMap
+    from nashseek.analysis.delay import delayed_spectral_radius
+
+    plants = None
+    if case == "paper-observer":
+        game, graph, period = ns.games.connectivity_game(), ns.Graph.ring(5), 0.005
+        law = ns.distributed_observer_based(k1=4, k2=10, k3=21, k4=200)
+    else:
+        game, graph, period = ns.games.random_quadratic_game([1, 1, 1, 1], seed=4), None, 0.01
+        graph = ns.Graph.ring(4)
+        law = ns.distributed_filter_based(k1=2, k2=20, k3=50)
+        plants = list(ns.games.MIXED_ORDER_PLANTS) if case == "mixed-plants" else None
+    loop = ns.closed_loop(game, law, graph, plants=plants)
+    x_star = ns.nash_equilibrium(game)
+    fast = DelayMap.build(loop, loop.equilibrium_state(jnp.asarray(x_star)), period)
+    assert fast.U.shape[1] < fast.A.shape[0]  # the links carry fewer numbers than the states
+    for d in range(4):
+        want = delayed_spectral_radius(game, law, graph, d, period, x_star, plants=plants)
+        assert fast.spectral_radius(d) == pytest.approx(want, rel=1e-10, abs=1e-12), d

@@ -3,11 +3,14 @@
 With ``ns.simulate(..., sample_period=Ts, delay=d)`` each player's broadcast reaches
 its neighbours ``d`` periods late. One period is then a map of the *augmented* state:
 the closed loop's state, what each player last sent, the ``d`` broadcasts in flight and
-what each receiver holds. :func:`max_delay` builds exactly that map, as the loop's own
-network part (:class:`~nashseek.Communication`) computes it, and takes its Jacobian at
-the Nash equilibrium: the loop is exponentially stable iff its spectral radius is below
-one. For games with an affine pseudo-gradient the map is affine, so this is exact;
-otherwise it holds for the linearisation at the equilibrium (locally).
+what each receiver holds. :func:`delayed_spectral_radius` builds exactly that map, as the
+loop's own network part (:class:`~nashseek.Communication`) computes it, and takes its
+Jacobian at the Nash equilibrium: the loop is exponentially stable iff its spectral radius
+is below one. :func:`max_delay` takes the same map for every delay from three Jacobians
+of one period, computed once (:mod:`nashseek.analysis._delay_map`: ``s_{k+1} = A s_k +
+M s_{k-d}``), so that a scan over a hundred delays compiles one program. For games with
+an affine pseudo-gradient the map is affine, so this is exact; otherwise it holds for the
+linearisation at the equilibrium (locally).
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+import jax.numpy as jnp
 import numpy as np
 
 from .._validation import check_int, check_real
@@ -26,6 +30,7 @@ from ..domain.graph import Graph
 from ..errors import InputError, NumericalError
 from ..laws import SeekingLaw
 from ..models.network import Communication
+from ._delay_map import DelayMap
 from ._loop import analysis_loop
 from .constants import as_quadratic
 
@@ -150,9 +155,11 @@ def max_delay(
     exact = as_quadratic(game) is not None
     how = "exact: the pseudo-gradient is affine" if exact else (
         "at the linearisation about the Nash equilibrium (local)")  # fmt: skip
+    # the period map's blocks once, then every delay from them (_delay_map)
+    delayed = DelayMap.build(base, base.equilibrium_state(jnp.asarray(x_star)), period)
     rho: list[float] = []
     for d in range(longest + 1):
-        rho.append(delayed_spectral_radius(base, delay=d, sample_period=period, x_star=x_star))
+        rho.append(delayed.spectral_radius(d))
         if rho[-1] >= 1:
             break
     if rho[0] >= 1:
