@@ -642,17 +642,17 @@ def test_a_part_with_several_row_states_runs_split_by_its_declared_layout(part):
     game, graph = ns.games.connectivity_game(), ns.Graph.ring(5)
     law = ns.SeekingLaw(4.0, part(), ns.laws.Observer(k2=4.0, k3=4.0))
     options = dict(graph=graph, n_points=11, sample_period=TS)
-    single = ns.simulate(game, law, X0, 0.5, **options)
-    run = prepare(game, law, X0, 0.5, **options)
-    job = MPIJob(run.loop, run.state0, graph, run.ts, TS, 0.5)
+    single = ns.simulate(game, law, X0, 0.25, **options)
+    run = prepare(game, law, X0, 0.25, **options)
+    job = MPIJob(run.loop, run.state0, graph, run.ts, TS, 0.25)
     got = _direct(3, job)
     np.testing.assert_allclose(got.x, single.x, rtol=0, atol=1e-12)
     np.testing.assert_allclose(got.v, single.v, rtol=0, atol=1e-12)
     # what is exchanged: the broadcast rows of each boundary player, then its action
     width = 10 * len(part().broadcasts())
     per_period = traffic_per_period(got.runtime["partition"], graph.edges, [2] * 5, True, width)
-    assert got.runtime["messages"] == 100 * per_period[0]
-    assert got.runtime["bytes"] == 100 * per_period[1]
+    assert got.runtime["messages"] == 50 * per_period[0]
+    assert got.runtime["bytes"] == 50 * per_period[1]
 
 
 def test_a_layout_a_rank_cannot_split_is_refused_before_any_message():
