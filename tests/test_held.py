@@ -330,3 +330,15 @@ def test_the_default_step_traces_under_jit_and_vmap_over_periods():
     out = step(jnp.asarray([0.0, 1e-3, 0.02]))
     np.testing.assert_allclose(out[0], s0.x, rtol=0, atol=0)
     assert np.all(np.isfinite(out))
+
+
+@pytest.mark.slow
+def test_a_constrained_law_with_a_trigger_alone_runs_at_the_default_check_period():
+    # (this combination raised NotImplementedError before the default sampled form)
+    game, cons = ns.games.cournot_capacity()
+    law = ns.with_constraints(_cases.make_law("distributed_filter"), cons)
+    graph = ns.Graph.ring(4)
+    run = ns.simulate(game, law, np.zeros(4), 1.0, graph=graph, trigger=ns.EventTrigger())
+    bound = ns.analysis.max_sample_period(game, law, graph).period
+    assert run.stats["sample_period"] == pytest.approx(bound / 2, rel=2e-3)  # (its rtol)
+    assert 0 < int(np.sum(run.stats["broadcasts"])) and np.all(np.isfinite(run.x))
