@@ -339,8 +339,10 @@ def test_mpi_sends_only_what_is_triggered_and_equals_the_single_process(
     head2, got = read_csv(out / "run-000.csv")
     assert head == head2
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
-    runtime = json.loads((out / "summary.json").read_text())["runtime"]
+    summary = json.loads((out / "summary.json").read_text())
+    runtime = summary["runtime"]
     ref = json.loads((reference / "summary.json").read_text())["runs"][0]["communication"]
+    assert summary["runs"][0]["communication"] == ref
     # the same broadcasts, and the same messages lost (the same seed) in both runtimes
     assert runtime["broadcasts"] == ref["broadcasts"]
     assert runtime["delivered"] == ref["delivered"] < ref["messages"]
@@ -372,9 +374,11 @@ def test_the_loss_seed_and_a_trigger_without_sample_period_run_under_mpi(tmp_pat
     _, want = read_csv(reference / "run-000.csv")
     _, got = read_csv(tmp_path / "out" / "run-000.csv")
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
-    runtime = json.loads((tmp_path / "out" / "summary.json").read_text())["runtime"]
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     ref = json.loads((reference / "summary.json").read_text())["runs"][0]["communication"]
-    assert runtime["delivered"] == ref["delivered"]
+    assert summary["runtime"]["delivered"] == ref["delivered"]
+    # the communication block one process writes, from the ranks' counts
+    assert summary["runs"][0]["communication"] == ref
     # seed 7 loses other messages than seed 0 (which every MPI run used before)
     seed0 = tmp_path / "seed0.toml"
     seed0.write_text(path.read_text().replace("loss_seed = 7\n", ""))

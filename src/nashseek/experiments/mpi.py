@@ -24,6 +24,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from ..domain.equilibrium import nash_equilibrium
 from ..edge.prepare import prepare
 from ..errors import InputError, NashseekError
@@ -156,8 +158,25 @@ def _save(plan: Any, job: MPIJob, mpi: Any, out: Path, dpi: int, **save_options:
             "sent its players' actions to every other rank"
         )
     record.gains = {k: float(v) for k, v in plan.points[0].law.gains().items()}
+    record.communication = _communication(job, mpi.runtime)
     result = config.ExperimentResult(
         experiment, [record], x_star, mpi.runtime["wall_s"], "mpi", notes, False, mpi.runtime
     )
     written = config.save(result, out, dpi=dpi, **save_options)
     return MPIRun(result, written, mpi.diverged_at is not None)
+
+
+def _communication(job: MPIJob, runtime: dict[str, Any]) -> dict[str, Any] | None:
+    """The ``communication`` block of ``summary.json``, as one process writes it, from the
+    ranks' counts: every player's broadcasts reach each neighbour that hears it."""
+    per_player = runtime.get("per_player")
+    if per_player is None or job.graph is None:
+        return None
+    hearers = np.count_nonzero(job.graph.adjacency, axis=0)
+    return {
+        "broadcasts": int(runtime["broadcasts"]),
+        "per_player": list(per_player),
+        "messages": int(np.dot(per_player, hearers)),
+        "delivered": int(runtime["delivered"]),
+        "check_period": float(job.period),
+    }

@@ -484,8 +484,10 @@ class _Rank:
             if k > 0:  # (the first compiles)
                 self.slowest = max(self.slowest, spent)
         period_k[0] = n_periods
+        self.own_broadcasts = np.zeros(0)
         if self.net:
-            counts[3] = int(np.asarray(s.network["broadcasts"]).sum())
+            self.own_broadcasts = np.asarray(s.network["broadcasts"], dtype=float)
+            counts[3] = int(self.own_broadcasts.sum())
             counts[4] = int(s.network["delivered"])
         return self._collect(topo, X, V, first_bad, counts, clocks, time.perf_counter() - tick,
                              setup_s)  # fmt: skip
@@ -494,10 +496,14 @@ class _Rank:
         """Every rank's trajectories to rank 0, and one reduce of the counters."""
         job, MPI, world, size = self.job, self.MPI, self.world, self.size
         deadline = time.monotonic() + job.timeout
-        mine = np.concatenate([X.ravel(), V.ravel(), [float(first_bad)]])
+        # the trajectories, the first bad period and (a network part) each player's
+        # broadcasts
+        mine = np.concatenate([X.ravel(), V.ravel(), [float(first_bad)], self.own_broadcasts])
         coords = [np.concatenate([self.blocks[i] for i in p]) for p in self.parts]
+        extra = [1 + (len(p) if self.net else 0) for p in self.parts]
         if self.rank == 0:
-            bufs = {q: np.empty(2 * job.ts.size * coords[q].size + 1) for q in range(1, size)}
+            bufs = {q: np.empty(2 * job.ts.size * coords[q].size + extra[q])
+                    for q in range(1, size)}  # fmt: skip
             pending = [(world.Irecv([bufs[q], MPI.DOUBLE], source=q, tag=_TAG_RESULT), q, "recv")
                        for q in bufs]  # fmt: skip
             _wait(pending, deadline, "the results")
@@ -518,15 +524,20 @@ class _Rank:
         T = job.ts.size
         x_all, v_all = np.empty((T, n)), np.empty((T, n))
         worst = first_bad
+        per_player = np.zeros(job.loop.game.n_players, dtype=np.int64)
         for q in range(size):
             data, w = (mine if q == 0 else bufs[q]), coords[q].size
             x_all[:, coords[q]] = data[: T * w].reshape(T, w)
             v_all[:, coords[q]] = data[T * w : 2 * T * w].reshape(T, w)
-            worst = min(worst, int(data[-1]))
+            worst = min(worst, int(data[2 * T * w]))
+            if self.net:
+                per_player[self.parts[q]] = np.rint(data[2 * T * w + 1 :]).astype(np.int64)
+        runtime = self._runtime(total, wall, setup_s)
+        if self.net:
+            runtime["per_player"] = per_player.tolist()
         return MPIResult(
-            x_all, v_all, None if worst > job.n_periods else worst * job.period,
-            self._runtime(total, wall, setup_s),
-        )  # fmt: skip
+            x_all, v_all, None if worst > job.n_periods else worst * job.period, runtime
+        )
 
     def _runtime(self, total: np.ndarray, wall: float, setup_s: float) -> dict[str, Any]:
         job, size = self.job, self.size
