@@ -14,6 +14,7 @@ only differ in numbers share theirs), and so are the other runs of :func:`_simul
 from __future__ import annotations
 
 import functools
+import warnings
 
 import jax
 import jax.numpy as jnp
@@ -398,6 +399,17 @@ def test_a_quantum_too_fine_for_a_float_is_refused_naming_quantum():
     with pytest.raises(InputError, match=r"quantum = 1e-310 is below 2e-292: a value over it"):
         ns.Communication(ns.Periodic(), quantum=1e-310)
     assert float(ns.Communication(ns.Periodic(), quantum=1e-200).quantum) == 1e-200
+
+
+def test_a_quantum_above_every_action_is_warned_of():
+    # quantum=1e300 rounds every broadcast action to 0: the run went on with no word
+    game, law, graph = _game(), _law(), _graph()
+    options = dict(graph=graph, sample_period=0.005, n_points=3)
+    with pytest.warns(ns.errors.NashseekWarning, match=r"quantum = 1e\+300 is more than twice"):
+        ns.simulate(game, law, [1.0, -1.0, 0.5], 0.5, quantum=1e300, **options)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ns.errors.NashseekWarning)
+        ns.simulate(game, law, [1.0, -1.0, 0.5], 0.5, quantum=0.1, **options)  # (no word)
 
 
 def test_a_triggers_check_period_is_named_as_such_not_as_sample_period():

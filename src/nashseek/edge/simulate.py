@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+import warnings
 from collections.abc import Sequence
 from typing import Any
 
@@ -28,7 +29,7 @@ from ..core.solve import solve
 from ..core.state import State
 from ..domain.game import AbstractGame
 from ..domain.graph import Graph
-from ..errors import SimulationDivergedError, SimulationError
+from ..errors import NashseekWarning, SimulationDivergedError, SimulationError
 from ..laws._law import SeekingLaw
 from ..models.actuator import AbstractActuator
 from ..models.measurement import AbstractMeasurement, MeasurementNoise
@@ -278,6 +279,7 @@ def with_communication(
         return result
     if not result.is_batch:
         (one,) = fields
+        _warn_coarse_quantum(run.loop.network, result)
         result.stats.update(one["stats"])
         return dataclasses.replace(
             result, broadcasts=one["broadcasts"], broadcast_times=one["broadcast_times"]
@@ -291,6 +293,23 @@ def with_communication(
         broadcasts=np.stack([f["broadcasts"] for f in fields]),
         broadcast_times=[f["broadcast_times"] for f in fields],
     )
+
+
+def _warn_coarse_quantum(part: Any, result: SimulationResult) -> None:
+    """Warn where a network part's quantum exceeds twice every action of the run: each
+    broadcast action then rounds to zero, and the neighbours heard nothing of them."""
+    quantum = getattr(part, "quantum", None)
+    if quantum is None or result.x is None or result.x.size == 0:
+        return
+    largest = float(np.max(np.abs(result.x)))
+    if largest < 0.5 * float(quantum):
+        warnings.warn(
+            f"quantum = {float(quantum):g} is more than twice every action of the run "
+            f"(max |x| = {largest:.3g}): each broadcast action rounds to 0, so the "
+            "neighbours heard nothing of them; give a quantum below the actions' scale",
+            NashseekWarning,
+            stacklevel=4,
+        )
 
 
 def pack(sol: Solution, run: Run, graph: Any, stats: dict[str, Any]) -> SimulationResult:
