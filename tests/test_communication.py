@@ -423,7 +423,7 @@ def test_a_triggers_check_period_is_named_as_such_not_as_sample_period():
         ns.simulate(game, law, X0, 10.0, graph=graph, trigger=trigger, max_steps=99)
 
 
-@pytest.mark.fast_cases(1)
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "case", ["paper-observer", "random-filter", "mixed-plants"], ids=lambda c: c
 )

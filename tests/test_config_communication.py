@@ -148,6 +148,7 @@ def test_a_bad_value_names_the_file_and_its_key(extra, base, key, words):
     assert words in message and "\n" not in message
 
 
+@pytest.mark.slow
 def test_a_sweep_over_the_loss_runs_each_value():
     text = experiment("trigger = {}", sweep='"run.loss" = [0.0, 0.5]')
     experiment_ = config.loads(text)

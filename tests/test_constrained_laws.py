@@ -156,7 +156,7 @@ def test_distributed_linearisation_on_the_active_set_equals_the_hand_written_mat
 
 
 # -- convergence and feasibility -------------------------------------------------
-@pytest.mark.fast_cases(1)
+@pytest.mark.slow
 @pytest.mark.parametrize("active", [1, 2, 0], ids=["one", "two", "none"])
 def test_constrained_laws_converge_to_the_gne_and_end_feasible(active) -> None:
     game, constraints, _, x_g, _ = _problem(11, 3, active=active, slack=2 - active)

@@ -130,6 +130,7 @@ def test_local_cluster_equals_the_in_process_sweep(tmp_path, monkeypatch):
     assert there.mode == here.mode == "batch"
 
 
+@pytest.mark.slow
 def test_a_failed_chunk_is_retried_reported_and_the_rest_kept(tmp_path, address, monkeypatch):
     # by address, one run per chunk (a sweep of the horizon does not batch); run 1 always fails
     path, exp = experiment(tmp_path, SEQUENTIAL, "faulty")

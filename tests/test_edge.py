@@ -135,6 +135,7 @@ def test_progress_is_one_type_everywhere():
             call()
 
 
+@pytest.mark.slow
 def test_old_keyword_names_work_for_one_release_with_a_deprecation_warning():
     law = LAW
     kw = dict(save="signals", **OPTIONS)  # (the program of _single)
@@ -217,6 +218,7 @@ def test_sample_periods_that_run_no_period_or_too_many_are_refused_before_runnin
         ns.simulate(PAPER, law, X0S[0], 1.0, max_steps=999, **{**SAMPLED, "sample_period": 1e-3})
 
 
+@pytest.mark.slow
 def test_results_name_every_state_and_signal_of_any_part():
     res = _batch()[0]  # save=Save(states=True)
     assert set(res.states) == {"xhat", "z"}

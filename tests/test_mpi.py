@@ -200,6 +200,7 @@ def test_mpi4py_and_dask_are_imported_only_when_asked_for():
     subprocess.run([sys.executable, "-c", code], check=True, timeout=300)
 
 
+@pytest.mark.slow
 def test_the_default_gains_are_stable_at_the_tested_sample_period():
     game = ns.games.connectivity_game()
     for law in LAWS_TESTED:  # bounds 0.012, 0.0086 and 0.11

@@ -66,6 +66,7 @@ def _scalar_run(noise, key):
     return ns.simulate(SCALAR, law, [0.3], 2.0, noise=noise, key=key, ts=SHORT_TS)
 
 
+@pytest.mark.slow
 def test_same_key_same_path_and_different_keys_differ():
     noise = ns.MeasurementNoise(sigma_x=0.01)
     a, b = _scalar_run(noise, key=3), _scalar_run(noise, key=3)

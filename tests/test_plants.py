@@ -267,6 +267,7 @@ def test_all_double_plants_run_the_paper_loop_exactly(game):
     assert np.array_equal(plain.u, again.u)
 
 
+@pytest.mark.slow
 def test_simulate_batch_takes_plants(game):
     law = ns.observer_based(k1=2.0, k2=3.0, k3=4.0)
     batch = ns.simulate_batch(game, law, [X0, [0.0, 0.0, 0.0]], 12.0, plants=MIXED, n_points=5)

@@ -72,6 +72,7 @@ def test_simulate_matches_high_accuracy_reference(kind, ring_adjacency):
         np.testing.assert_allclose(got, stack(want, name), atol=1e-5, rtol=1e-7, err_msg=name)
 
 
+@pytest.mark.slow
 def test_nonquadratic_game_matches_reference_with_nonzero_v0():
     g = _cases.game("logcosh")
     rng = np.random.default_rng(3)

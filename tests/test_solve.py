@@ -122,6 +122,7 @@ def test_vmap_over_16_initial_conditions_matches_simulate_loop():
         np.testing.assert_allclose(sols.estimates["vbar"][b], res.vbar, rtol=0, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_vmap_over_16_quadratic_games_matches_simulate_loop():
     games = [ns.games.random_quadratic_game([1, 2, 1], seed=s) for s in range(N_BATCH)]
     law = OBSERVER
