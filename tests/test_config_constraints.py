@@ -112,3 +112,21 @@ def test_bad_constraint_tables_name_their_key(table, key, fragment):
     with pytest.raises(InputError) as err:
         config.loads(head + "[constraints]\n" + table + "\n")
     assert key in str(err.value) and fragment in str(err.value)
+
+
+def test_infeasible_constraints_are_refused_when_the_file_is_loaded():
+    # x1 + x2 + x3 <= -1 and -(x1 + x2 + x3) <= -1 (that is, >= 1): no action satisfies both
+    head = MATRIX.split("[constraints]")[0]
+    table = "A = [[1.0, 1.0, 1.0], [-1.0, -1.0, -1.0]]\nb = [-1.0, -1.0]"
+    with pytest.raises(InputError, match=r"constraints: .*no x satisfies A x ≤ b"):
+        config.loads(head + "[constraints]\n" + table + "\n")
+
+
+def test_a_table_that_would_replace_the_game_factorys_constraints_is_refused():
+    table = "\n[constraints]\nA = [[1.0, 1.0, 1.0, 1.0]]\nb = [1.0]\n"
+    with pytest.raises(InputError, match=r"constraints: the game factory returns constraints"):
+        config.loads(PROBLEM + table)
+    # the table's gains alone apply to the game's own constraints
+    experiment = config.loads(PROBLEM + "\n[constraints]\ndual_gain = 0.5\n")
+    (point,) = config.plan_for(experiment, "<text>").points
+    assert float(point.law.gains()["k_dual"]) == 0.5

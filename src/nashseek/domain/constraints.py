@@ -122,6 +122,11 @@ class LinearConstraints(eqx.Module):
             raise InputError(f"x must have shape ({self.n},) like A's columns, got {x.shape}")
         return float(max(0.0, np.max(np.asarray(self.A) @ x - np.asarray(self.b))))
 
+    def check_feasible(self) -> None:
+        """Raise :class:`~nashseek.errors.InfeasibleConstraintsError` unless some ``x`` has
+        ``A x <= b`` (a linear program)."""
+        _check_feasible(np.asarray(self.A, dtype=np.float64), np.asarray(self.b, dtype=np.float64))
+
     def check_game(self, game: AbstractGame) -> None:
         """Raise :class:`~nashseek.errors.InputError` unless ``A`` has one column per
         coordinate of ``game``'s action vector."""

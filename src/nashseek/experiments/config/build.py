@@ -23,7 +23,7 @@ from ...domain.constraints import ConstrainedProblem, LinearConstraints
 from ...domain.game import AbstractGame
 from ...domain.graph import Graph
 from ...edge.prepare import prepare
-from ...errors import GraphError, InputError
+from ...errors import GraphError, InfeasibleConstraintsError, InputError
 from ...laws import LAWS, SeekingLaw, with_constraints
 from ...models.actuator import saturation
 from ...models.measurement import MeasurementNoise
@@ -130,9 +130,31 @@ def _build_game(
 def _build_constraints(
     config: ConstraintsConfig | None, given: LinearConstraints | None, ctx: Context
 ) -> LinearConstraints | None:
-    """The shared constraints of ``[constraints]``, else those the game factory gave."""
+    """The shared constraints of ``[constraints]``, else those the game factory gave;
+    checked feasible (a file whose constraints no action satisfies is refused)."""
+    made = _table_constraints(config, given, ctx)
+    if made is not None:
+        try:
+            made.check_feasible()
+        except InfeasibleConstraintsError as err:
+            where = "constraints" if config is not None else "game.factory"
+            raise Bad(where, str(err)) from None
+    return made
+
+
+def _table_constraints(
+    config: ConstraintsConfig | None, given: LinearConstraints | None, ctx: Context
+) -> LinearConstraints | None:
     if config is None:
         return given
+    if given is not None and (config.factory is not None or config.A is not None):
+        raise Bad(
+            "constraints",
+            "the game factory returns constraints of its own, and [constraints] gives "
+            f"{'a factory' if config.factory is not None else 'A and b'} too: one would "
+            "replace the other unseen. Keep only the table's gains (they apply to the "
+            "game's constraints), or use a game factory without constraints",
+        )
     if config.factory is not None:
         call = Factory("constraints", config.factory, config.args, config.path)
         made, _ = call_factory(call, ctx.base_dir, ctx.trust, "constraints")
