@@ -64,6 +64,7 @@ def _sent(loop: ClosedLoop, s: State, graph: Any) -> tuple[dict[str, jax.Array],
 def _blocks(loop: ClosedLoop, rest: State, dt: Any):
     floats, ints = eqx.partition(rest, eqx.is_inexact_array)
     flat, unravel = ravel_pytree(floats)
+    assert loop.graph is not None  # (max_delay takes distributed laws only)
     graph = loop.graph.at(0.0)
     heard, unravel_heard = ravel_pytree(_sent(loop, rest, graph))
 
