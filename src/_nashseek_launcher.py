@@ -12,7 +12,7 @@ for the command line: importing :mod:`nashseek` as a library changes nothing.
   (:mod:`nashseek.experiments._cache`).
 * ``nashseek reproduce`` spends most of its time compiling four programs that then run for
   milliseconds, so it asks XLA for a quick compile (:data:`QUICK_COMPILE_FLAGS`, see
-  :func:`quick_compile`): a quarter less compile time, the same numbers to about 1e-10.
+  :func:`quick_compile`): half the compile time, the same numbers to about 1e-10.
   The test suite compiles the same way (``tests/conftest.py``); ``bench``, which measures
   run times, and every other command compile with XLA's defaults. It also draws its 14
   figures in two worker processes, forked here while the process has one thread
@@ -27,13 +27,14 @@ from collections.abc import MutableMapping
 from importlib import metadata
 
 #: XLA settings for the CPU that trade a program's speed for its compile time: no LLVM
-#: optimisation. Measured on the paper's four laws (jaxlib 0.10, 2 cores): about 6 s of
-#: compiling down to 4.5 s, runs about 1.5x slower (0.11 s to 0.19 s for all four at
-#: t1 = 30), trajectories equal to 2e-11. (XLA's classic fusion emitters,
-#: ``--xla_cpu_use_fusion_emitters=false``, would take it to 2.7 s, but then a vmapped
-#: program and its single runs round differently in the last bit, and the suite checks
-#: such runs for equality.)
-QUICK_COMPILE_FLAGS = ("--xla_backend_optimization_level=0",)
+#: optimisation, and XLA's classic fusion emitters instead of the newer ones. Measured on the
+#: paper's four laws (jaxlib 0.10, 2 cores, 2026-12-22): 5.1 s of compiling down to 2.3 s
+#: (3.8 s with the first flag alone), the distributed laws' runs about 1.4x slower (0.07 s to
+#: 0.10 s at t1 = 10), trajectories equal to 4e-11; the fast test tier took 2:39, not 3:30.
+#: A program compiled so rounds in the last bit otherwise than one compiled with XLA's
+#: defaults, and two programs of one computation (a sum written two ways) can differ by
+#: their rounding: the suite's checks allow that.
+QUICK_COMPILE_FLAGS = ("--xla_backend_optimization_level=0", "--xla_cpu_use_fusion_emitters=false")
 
 #: The jaxlib releases (major, minor) on which these flags were checked. XLA aborts the
 #: process on a flag it does not know, so other releases compile with XLA's defaults.

@@ -51,6 +51,23 @@ CONSTRUCTORS = {
 }
 
 
+#: How far two compiled programs of one computation may differ: a few units in the last place
+#: of the values' scale. A batch and its single runs, or two save modes, fuse the same
+#: arithmetic into different kernels, and with the suite's quick compile
+#: (``_nashseek_launcher.QUICK_COMPILE_FLAGS``, XLA's classic fusion emitters) those round
+#: otherwise in the last bit (seen: 1.4e-14 on values of 100).
+ROUNDING_ULPS = 16
+
+
+def assert_equal_to_rounding(actual, desired, err_msg=""):
+    """``actual == desired`` but for the rounding of two compilations of one computation:
+    within :data:`ROUNDING_ULPS` units in the last place of ``max |desired|``."""
+    desired = np.asarray(desired)
+    scale = max(1.0, float(np.max(np.abs(desired), initial=0.0)))
+    atol = ROUNDING_ULPS * np.finfo(np.float64).eps * scale
+    np.testing.assert_allclose(actual, desired, rtol=0, atol=atol, err_msg=err_msg)
+
+
 def make_law(kind, self_estimate=None, **overrides):
     gains = {**GAINS[kind], **overrides}
     if self_estimate is not None:

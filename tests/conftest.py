@@ -123,6 +123,27 @@ def _mark_fast_cases(items) -> None:
             item.add_marker(pytest.mark.slow)
 
 
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_call(item):
+    """``@pytest.mark.covered_elsewhere``: the test's call runs with coverage's tracer off
+    (its setup is still measured). For the heaviest numerical checks whose every line faster
+    tests also run (docs/development.md): the tracer slows JAX's tracing by about a quarter.
+    (pytest-cov's own ``no_cover`` marker fails under ``--no-cov``, the fast tier.)"""
+    cov = None
+    if item.get_closest_marker("covered_elsewhere") is not None:
+        import coverage
+
+        cov = coverage.Coverage.current()
+    if cov is None:
+        yield
+        return
+    cov.stop()
+    try:
+        yield
+    finally:
+        cov.start()
+
+
 settings.register_profile(
     "nashseek",
     max_examples=15,

@@ -122,6 +122,7 @@ def test_shared_steps_match_single_runs(kind):
 
 
 @pytest.mark.slow
+@pytest.mark.covered_elsewhere  # (measured without coverage: docs/development.md)
 def test_shared_steps_on_a_switching_schedule_match_single_runs():
     # the batch is one loop solved by ns.solve, so it steps on every switch as simulate does
     # (slow: the shared steps on a fixed graph are test_shared_steps_match_single_runs, and

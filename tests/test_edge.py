@@ -70,6 +70,7 @@ def _loop(b=0):
 
 
 @pytest.mark.slow
+@pytest.mark.covered_elsewhere  # (measured without coverage: docs/development.md)
 def test_a_batch_takes_every_option_of_simulate_and_each_member_equals_simulate():
     batch = _batch()
     assert isinstance(batch, ns.SimulationResult) and batch.is_batch and len(batch) == 3
@@ -92,7 +93,7 @@ def test_a_sampled_batch_equals_sampled_simulations():
         assert batch.stats["solver"].startswith("sampled-data")
         for b in range(3):
             one = ns.simulate(PAPER, LAW.with_gains(k1=K1S[b]), X0S[b], 2.0, **SAMPLED)
-            np.testing.assert_array_equal(batch.x[b], one.x, err_msg=stepping)  # exact periods
+            _cases.assert_equal_to_rounding(batch.x[b], one.x, err_msg=stepping)  # exact periods
 
 
 @pytest.mark.slow
@@ -173,7 +174,7 @@ def test_seeds_are_int64_end_to_end_alone_and_in_a_batch():
     assert batch.stats["seeds"] == SEEDS
     for b, seed in enumerate(SEEDS):
         one = ns.simulate(PAPER, LAW, X0S[0], 2.0, key=seed, **kw)
-        np.testing.assert_array_equal(batch.x[b], one.x, err_msg=str(seed))
+        _cases.assert_equal_to_rounding(batch.x[b], one.x, err_msg=str(seed))
         assert batch.stats["delivered"][b] == one.stats["delivered"]
     assert not np.allclose(batch.x[0], batch.x[1])  # 2**32 + 5 is not 5
     assert batch.stats["delivered"][0] != batch.stats["delivered"][1]
@@ -185,6 +186,7 @@ def test_seeds_are_int64_end_to_end_alone_and_in_a_batch():
 
 
 @pytest.mark.slow
+@pytest.mark.covered_elsewhere  # (measured without coverage: docs/development.md)
 def test_noise_seeds_are_int64_end_to_end_alone_and_in_a_batch():
     noise = ns.MeasurementNoise(sigma_x=0.05)
     kw = dict(graph=RING, n_points=N, noise=noise, dt=1e-3)

@@ -88,9 +88,10 @@ def test_filter_output_definition_and_initial_value(kind):
     # y(0) = k2 x(0) because x̂(0) = 0 (NOTES.md), not y(0) = 0
     np.testing.assert_allclose(res.y[0], k2 * ref.PAPER_X0, rtol=1e-14)
     np.testing.assert_array_equal(res.xhat[0], 0.0)
-    # y = -x̂ + k2 x (eq2), and it is what the law feeds back
+    # y = -x̂ + k2 x (eq2), and it is what the law feeds back (the same difference of terms
+    # of size k2 |x| ~ 60, so equal to their rounding, 1e-14, wherever XLA fuses it apart)
     np.testing.assert_allclose(res.y, -res.xhat + k2 * res.x, rtol=1e-13, atol=1e-12)
-    np.testing.assert_allclose(res.w_hat, res.y, atol=0)
+    np.testing.assert_allclose(res.w_hat, res.y, rtol=1e-13, atol=1e-12)
     # at rest the high-pass output vanishes (no DC gain)
     assert np.max(np.abs(res.y[-1])) < 1e-4
 

@@ -242,6 +242,7 @@ def test_split_is_exact_and_its_solve_inverts_it(case, law_id):
     ],
     ids=["filter-cournot", "observer-vector"],
 )
+@pytest.mark.covered_elsewhere  # (measured without coverage: docs/development.md)
 def test_imex_agrees_with_the_plain_path_on_small_networks(case, law_id):
     game, graph = _case(case)
     law = LAWS[law_id]
@@ -268,6 +269,7 @@ def _auto_choice(N, t1=100.0):
 
 
 @pytest.mark.slow
+@pytest.mark.covered_elsewhere  # (measured without coverage: docs/development.md)
 def test_auto_picks_imex_for_the_scale_problem_and_matches_a_tight_reference():
     # the automatic choice on the 100-player scale problem (NumPy only, no run)
     solver, reason = _auto_choice(100)

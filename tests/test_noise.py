@@ -113,6 +113,7 @@ END_TO_END = ("distributed_filter",)
 
 @pytest.mark.fast_cases(1)
 @pytest.mark.parametrize("law", LAWS[1:])
+@pytest.mark.covered_elsewhere  # (measured without coverage: docs/development.md)
 def test_velocity_noise_never_reaches_a_velocity_free_law(law):
     # white noise moves the state only through G dW (the drift is the noiseless field): a
     # velocity-free law's G has no velocity column, while position noise does reach it
@@ -172,6 +173,7 @@ def _check_covariance(samples, P, *, rtol=0.35):
 
 
 @pytest.mark.slow
+@pytest.mark.covered_elsewhere  # (measured without coverage: docs/development.md)
 def test_white_velocity_noise_matches_the_lyapunov_covariance():
     # u = -k1 (a x + c + v + σ ξ): states (x, v), G = (0, -k1 σ)
     k1, sigma = 3.0, 0.2
@@ -185,6 +187,7 @@ def test_white_velocity_noise_matches_the_lyapunov_covariance():
 
 
 @pytest.mark.slow
+@pytest.mark.covered_elsewhere  # (measured without coverage: docs/development.md)
 def test_white_position_noise_through_the_observer_matches_the_lyapunov_covariance():
     # the gradient and the observer both read x + σ ξ (eqs. d2, d3):
     # u = -k1 a (x + n) - k1 c - k1 v̄, x̄' = -k2 (x̄ - x - n) + v̄, v̄' = -k3 (x̄ - x - n) + u
@@ -205,6 +208,7 @@ def test_white_position_noise_through_the_observer_matches_the_lyapunov_covarian
 
 
 @pytest.mark.slow
+@pytest.mark.covered_elsewhere  # (measured without coverage: docs/development.md)
 def test_coloured_velocity_noise_matches_the_lyapunov_covariance_of_the_augmented_loop():
     # an Ornstein-Uhlenbeck state η: η' = -η/τ + (σ/τ) ξ, u = -k1 (a x + c + v + η)
     k1, sigma, tau = 3.0, 0.2, 0.25
@@ -242,6 +246,7 @@ def test_kind_is_white_where_the_loop_reads_the_measurement_affinely():
 
 
 @pytest.mark.slow
+@pytest.mark.covered_elsewhere  # (measured without coverage: docs/development.md)
 def test_velocity_noise_alone_is_white_on_any_game():
     # the velocity is only read affinely (by the baseline), so its noise is white even
     # where the game's gradient is not affine; position noise there is coloured
@@ -335,6 +340,7 @@ def test_sde_step_converges_strongly_on_one_brownian_path():
 
 
 @pytest.mark.slow
+@pytest.mark.covered_elsewhere  # (measured without coverage: docs/development.md)
 def test_noise_on_a_switching_schedule_steps_on_every_switch():
     # no graph of the schedule is connected; their union is. With a tiny noise the
     # run must follow the noiseless one, which needs every switch stepped on

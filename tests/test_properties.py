@@ -23,6 +23,7 @@ dims_st = st.lists(st.integers(1, 3), min_size=1, max_size=4)
     coupling=st.floats(0.0, 2.0),
     data=st.data(),
 )
+@pytest.mark.covered_elsewhere  # (measured without coverage: docs/development.md)
 def test_quadratic_game_costs_autodiff_to_Ax_plus_c(dims, seed, monotonicity, coupling, data):
     q = ns.games.random_quadratic_game(
         dims, seed=seed, monotonicity=monotonicity, coupling=coupling

@@ -18,8 +18,8 @@ KW = dict(graph=RING, n_points=21)
 
 
 def _same_plant(lean, full):
-    np.testing.assert_array_equal(lean.x, full.x)
-    np.testing.assert_array_equal(lean.v, full.v)
+    _cases.assert_equal_to_rounding(lean.x, full.x)
+    _cases.assert_equal_to_rounding(lean.v, full.v)
     assert lean.u is None and lean.u_applied is None and lean.w_hat is None
     assert lean.estimates == {} and lean.stats["save"] == "plant"
     assert full.u is not None and "z" in full.estimates

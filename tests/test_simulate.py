@@ -129,6 +129,7 @@ def test_changing_gains_changes_the_run(paper_game):
     # change of coordinates in the fast tier)
     ["filter", pytest.param("distributed_observer", marks=pytest.mark.slow)],
 )
+@pytest.mark.covered_elsewhere  # (measured without coverage: docs/development.md)
 def test_error_coordinates_integrate_the_same_dynamics(kind, paper_game, ring_adjacency):
     # coordinates="errors" integrates T F(T^-1 e) and maps back; both must match the
     # independent DOP853 reference (the dynamics are the same, only the coordinates differ)

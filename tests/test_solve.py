@@ -65,6 +65,7 @@ def _gain_batch(law, loop, x0, **ranges):
 
 
 @pytest.mark.slow
+@pytest.mark.covered_elsewhere  # (measured without coverage: docs/development.md)
 def test_vmap_over_16_gain_sets_matches_simulate_loop():
     x0 = np.linspace(-1.0, 1.0, GAME3.n)
     rng = np.random.default_rng(0)
@@ -83,6 +84,7 @@ def test_vmap_over_16_gain_sets_matches_simulate_loop():
 
 @pytest.mark.slow  # (the fast tier vmaps gains of the observer law, and a distributed law's
 # graph weights, below)
+@pytest.mark.covered_elsewhere  # (measured without coverage: docs/development.md)
 def test_vmap_over_gains_of_a_distributed_law():
     """Batched and looped runs are two compiled programs whose last bits differ;
     the adaptive step controller amplifies that. Measured on this problem: a
@@ -136,6 +138,7 @@ def test_vmap_over_16_quadratic_games_matches_simulate_loop():
 
 
 @pytest.mark.slow
+@pytest.mark.covered_elsewhere  # (measured without coverage: docs/development.md)
 def test_vmap_over_graph_weights_on_a_fixed_edge_set():
     law = ns.distributed_observer_based(k1=1.0, k2=4.0, k3=4.0, k4=30.0)
     x0 = np.array([1.0, -1.0, 0.5, 0.0])
@@ -277,6 +280,7 @@ LAW_PARAMS = [
 
 @pytest.mark.fast_cases(1)
 @pytest.mark.parametrize("kind", LAW_PARAMS)
+@pytest.mark.covered_elsewhere  # (measured without coverage: docs/development.md)
 def test_every_law_reproduces_the_plain_equations_step_for_step(kind):
     """On the same fixed steps, ns.solve equals a plain diffrax run of the typed-out
     equations to rounding: the parts, seams and state layout add nothing."""
@@ -294,7 +298,7 @@ def test_every_law_reproduces_the_plain_equations_step_for_step(kind):
     for name in plain_reference(kind).states:
         np.testing.assert_allclose(sol.estimates[name], want[name], rtol=0, atol=1e-12)
     # the default models are exact: applied input = commanded input
-    np.testing.assert_array_equal(sol.u_applied, sol.u)
+    _cases.assert_equal_to_rounding(sol.u_applied, sol.u)
 
 
 @pytest.mark.fast_cases(1)

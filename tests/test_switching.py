@@ -73,6 +73,7 @@ def test_vector_field_uses_the_graph_active_at_t(kind, rng):
 @pytest.mark.slow  # three runs at rtol 1e-10; in the fast tier the field's switching is
 # test_vector_field_uses_the_graph_active_at_t and a switching run is
 # test_jointly_connected_schedule_still_seeks_the_equilibrium
+@pytest.mark.covered_elsewhere  # (measured without coverage: docs/development.md)
 def test_switching_run_equals_piecewise_fixed_runs():
     """The solver steps on each switch: the run equals fixed-graph runs chained
     from switch to switch."""

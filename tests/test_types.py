@@ -368,6 +368,7 @@ def test_an_old_linear_and_sampled_gradient_part_is_adopted_with_a_warning():
 
 @pytest.mark.slow  # four compiled runs, two of them IMEX; the fast test above checks the
 # adoption that routes the part to the IMEX split and to sampled-data control (isinstance)
+@pytest.mark.covered_elsewhere  # (measured without coverage: docs/development.md)
 def test_the_adopted_old_part_runs_like_the_built_in_one():
     """The adopted 0.2 consensus runs as before: under the IMEX solver (its linear split)
     and under sampled-data control (its ``sampled_step``), equal to the built-in part's.

@@ -66,6 +66,7 @@ def test_the_users_estimate_is_its_transfer_function_and_the_law_converges():
 
 @pytest.mark.slow
 @pytest.mark.parametrize("stepping", ["independent", "shared"])
+@pytest.mark.covered_elsewhere  # (measured without coverage: docs/development.md)
 def test_a_batch_on_a_switching_schedule_equals_simulate(stepping):
     law = user_law.make()
     k1s = np.array([3.0, 4.0, 5.0])

@@ -420,6 +420,10 @@ def _solve(loop, state0, ts, times, solver, controller, meter, max_steps, coordi
         max_steps=max_steps,
         throw=False,
         progress_meter=meter,
+        # nothing differentiates a solve in reverse mode: a plain while loop, which traces
+        # and compiles faster than the checkpointed one, takes the same steps (and jvp and
+        # jacfwd still differentiate it)
+        adjoint=diffrax.ForwardMode(),
     )
     out, y_final = sol.ys
     final_state = back(unravel(jax.tree_util.tree_map(lambda leaf: leaf[0], y_final)))
