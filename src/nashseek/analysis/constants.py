@@ -107,13 +107,11 @@ def as_quadratic(game: AbstractGame, *, seed: int = 0, n_checks: int = 3) -> Qua
     the costs) vanishing at ``n_checks`` random points, which for polynomial
     costs means degree at most two.
     """
-    if isinstance(game, QuadraticGame):
-        return game
     require_gradients(game, "as_quadratic")
-    if not game.is_affine(seed=seed, n_checks=n_checks):
+    form = game.affine_form(seed=seed, n_checks=n_checks)
+    if form is None:
         return None
-    H = np.asarray(game.jacobian(np.zeros(game.n)))
-    c = np.asarray(game.pseudo_gradient(np.zeros(game.n)))
+    H, c, _ = form
     return QuadraticGame(H, c, dims=game.dims)
 
 
@@ -189,14 +187,10 @@ def game_constants(
     n_refine = check_int("n_refine", n_refine, minimum=0)
     seed = check_int("seed", seed, minimum=0)
     checked_box = None if box is None else _check_box(box, game.n)  # checked even where unused
-    quad = as_quadratic(game, seed=seed)
-    if quad is not None:
-        m, h, l = _from_matrix(np.asarray(quad.A), game)
-        method = (
-            "exact: P(x) = A x + c"
-            if isinstance(game, QuadraticGame)
-            else "exact: H(x) is constant (its derivative vanishes at random points)"
-        )
+    form = game.affine_form(seed=seed)
+    if form is not None:
+        m, h, l = _from_matrix(form[0], game)
+        method = form[2]
         return GameConstants(m=m, h=h, l=l, n_players=game.n_players, exact=True, method=method)
     if checked_box is None:
         raise InputError(

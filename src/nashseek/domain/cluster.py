@@ -234,6 +234,15 @@ class ClusterGame(AbstractGame):
         return tuple((lambda x, _c=c: self.cluster_cost(_c, x)) for c in range(self.n_clusters))
 
     # -- gradients ---------------------------------------------------------
+    def cost_values(self, x: Float[ArrayLike, " n"]) -> Float[Array, " N"]:
+        """What each player measures and minimises: its cluster's total ``F_{c(i)}(x)``."""
+        totals = jnp.stack([F(jnp.asarray(x)) for F in self.cluster_costs])
+        return totals[jnp.asarray(self.cluster_index)]
+
+    @property
+    def has_cost_functions(self) -> bool:
+        return True
+
     def _mates(self) -> np.ndarray:
         """``S[r, s] = 1`` where coordinates ``r, s`` belong to two players of one cluster."""
         owner = self.owner

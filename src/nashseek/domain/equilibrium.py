@@ -28,8 +28,7 @@ from jaxtyping import Float
 
 from .._validation import check_int, check_real
 from ..errors import EquilibriumNotFoundError, InputError, NashseekWarning
-from .cluster import ClusterGame
-from .game import AbstractGame, Game
+from .abstract import AbstractGame
 from .values import require_gradients
 
 __all__ = ["nash_equilibrium", "check_equilibrium"]
@@ -198,7 +197,7 @@ def check_equilibrium(game: AbstractGame, x: Any, *, rtol: float = 1e-9) -> None
         raise EquilibriumNotFoundError(
             f"the pseudo-gradient or its Jacobian is not finite at x = {shown}"
         )
-    if isinstance(game, Game | ClusterGame):
+    if game.has_cost_functions:
         values = np.asarray([float(v) for v in _costs(game, x)])
         bad = np.flatnonzero(~np.isfinite(values))
         if bad.size:

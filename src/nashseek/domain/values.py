@@ -24,10 +24,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from .._validation import is_traced
 from ..errors import InputError
-from .cluster import ClusterGame
-from .game import _VALUE_GAME, AbstractGame, QuadraticGame, check_costs, check_dims
+from .abstract import AbstractGame, check_costs, check_dims
 
 __all__ = ["ValueGame", "cost_values", "require_gradients", "MODEL_FREE_LAWS"]
 
@@ -50,44 +48,16 @@ def require_gradients(game: Any, what: str) -> None:
     )
 
 
-def cost_values(game: Any, x: Any) -> Float[Array, " N"]:
-    """``[f_1(x), ..., f_N(x)]``: every player's cost at the action profile ``x``.
+def cost_values(game: AbstractGame, x: Any) -> Float[Array, " N"]:
+    """``[f_1(x), ..., f_N(x)]``: every player's cost at the action profile ``x``
+    (:meth:`AbstractGame.cost_values <nashseek.AbstractGame.cost_values>`).
 
     A :class:`ValueGame` evaluates all of them in one host callback; any other game
     through its ``costs`` (:class:`~nashseek.Game`, :class:`~nashseek.QuadraticGame`). In a
     :class:`~nashseek.ClusterGame` each player measures what it minimises, its cluster's
     total ``F_{c(i)}(x)``.
     """
-    if isinstance(game, ClusterGame):
-        totals = jnp.stack([F(jnp.asarray(x)) for F in game.cluster_costs])
-        return totals[jnp.asarray(game.cluster_index)]
-    if isinstance(game, ValueGame):
-        return game.cost_values(x)
-    if isinstance(game, QuadraticGame):
-        return _quadratic_values(game, jnp.asarray(x))
-    try:
-        costs = game.costs
-    except AttributeError:
-        raise InputError(
-            f"a model-free law needs the values of the players' costs, but "
-            f"{type(game).__name__} has no 'costs'; give the game a 'costs' property (one "
-            "callable f_i(x) per player) or build it with ns.Game.from_values"
-        ) from None
-    x = jnp.asarray(x)
-    return jnp.stack([jnp.asarray(f(x), dtype=x.dtype).reshape(()) for f in costs])
-
-
-def _quadratic_values(game: QuadraticGame, x: jax.Array) -> jax.Array:
-    """The costs of :attr:`QuadraticGame.costs`, written so that they trace (the check
-    that each diagonal block of ``A`` is symmetric runs where ``A`` is concrete)."""
-    if not is_traced(game.A):
-        game.costs  # noqa: B018 (raises where no cost has this pseudo-gradient)
-    out = []
-    for i in range(game.n_players):
-        b = game.block(i)
-        xi, Aii = x[b], game.A[b, b]
-        out.append(0.5 * xi @ Aii @ xi + xi @ (game.A[b] @ x - Aii @ xi + game.c[b]))
-    return jnp.stack(out)
+    return game.cost_values(x)
 
 
 def _evaluate(costs: tuple[Callable[..., Any], ...], x: np.ndarray) -> np.ndarray:
@@ -209,6 +179,3 @@ def _check_value(i: int, f: Callable[..., Any], point: np.ndarray) -> None:
             f"cost of player {i} (costs[{i}]) returned {value} {where}; each cost must "
             "return a finite number"
         )
-
-
-_VALUE_GAME.append(ValueGame)  # (what Game.from_values builds)
