@@ -220,11 +220,12 @@ class AbstractGame(eqx.Module):
         c = np.asarray(self.pseudo_gradient(zero))
         return H, c, "exact: H(x) is constant (its derivative vanishes at random points)"
 
-    def cost_values(self, x: Float[ArrayLike, " n"]) -> Float[Array, " N"]:
+    def cost_values(self, x: Float[ArrayLike, " n"], t: Any = None) -> Float[Array, " N"]:
         """``[f_1(x), ..., f_N(x)]``: every player's cost at the action profile ``x``, what
-        a model-free law measures. By default through the game's ``costs`` (one callable
-        ``f_i(x)`` per player); a game given by values, a quadratic game and a cluster game
-        answer in their own way."""
+        a model-free law measures at time ``t`` (where known: a game given by values names
+        it when a cost fails there; the others ignore it). By default through the game's
+        ``costs`` (one callable ``f_i(x)`` per player); a game given by values, a quadratic
+        game and a cluster game answer in their own way."""
         costs = getattr(self, "costs", None)
         if costs is None:
             raise InputError(

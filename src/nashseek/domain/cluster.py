@@ -234,7 +234,7 @@ class ClusterGame(AbstractGame):
         return tuple((lambda x, _c=c: self.cluster_cost(_c, x)) for c in range(self.n_clusters))
 
     # -- gradients ---------------------------------------------------------
-    def cost_values(self, x: Float[ArrayLike, " n"]) -> Float[Array, " N"]:
+    def cost_values(self, x: Float[ArrayLike, " n"], t: Any = None) -> Float[Array, " N"]:
         """What each player measures and minimises: its cluster's total ``F_{c(i)}(x)``."""
         totals = jnp.stack([F(jnp.asarray(x)) for F in self.cluster_costs])
         return totals[jnp.asarray(self.cluster_index)]

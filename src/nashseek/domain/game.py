@@ -367,7 +367,7 @@ class QuadraticGame(AbstractGame):
     ) -> tuple[Float[np.ndarray, "n n"], Float[np.ndarray, " n"], str]:
         return np.asarray(self.A), np.asarray(self.c), "exact: P(x) = A x + c"
 
-    def cost_values(self, x: Float[ArrayLike, " n"]) -> Float[Array, " N"]:
+    def cost_values(self, x: Float[ArrayLike, " n"], t: Any = None) -> Float[Array, " N"]:
         """The costs of :attr:`costs`, written so that they trace (the check that each
         diagonal block of ``A`` is symmetric runs where ``A`` is concrete)."""
         if not is_traced(self.A):

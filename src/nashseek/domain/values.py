@@ -15,8 +15,10 @@ through :func:`cost_values`.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
-from typing import Any, ClassVar
+import contextlib
+import threading
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any, ClassVar, NamedTuple, NoReturn
 
 import equinox as eqx
 import jax
@@ -24,7 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from ..errors import InputError
+from ..errors import InputError, SimulationError
 from .abstract import AbstractGame, check_costs, check_dims
 
 __all__ = ["ValueGame", "cost_values", "require_gradients", "MODEL_FREE_LAWS"]
@@ -48,26 +50,113 @@ def require_gradients(game: Any, what: str) -> None:
     )
 
 
-def cost_values(game: AbstractGame, x: Any) -> Float[Array, " N"]:
+def cost_values(game: AbstractGame, x: Any, t: Any = None) -> Float[Array, " N"]:
     """``[f_1(x), ..., f_N(x)]``: every player's cost at the action profile ``x``
     (:meth:`AbstractGame.cost_values <nashseek.AbstractGame.cost_values>`).
 
     A :class:`ValueGame` evaluates all of them in one host callback; any other game
     through its ``costs`` (:class:`~nashseek.Game`, :class:`~nashseek.QuadraticGame`). In a
     :class:`~nashseek.ClusterGame` each player measures what it minimises, its cluster's
-    total ``F_{c(i)}(x)``.
+    total ``F_{c(i)}(x)``. ``t``, where known, is the time of the measurement.
     """
-    return game.cost_values(x)
+    return game.cost_values(x, t)
 
 
-def _evaluate(costs: tuple[Callable[..., Any], ...], x: np.ndarray) -> np.ndarray:
-    """The host side of the callback: each cost on its own copy of the point."""
+def _evaluate(
+    costs: tuple[Callable[..., Any], ...], x: np.ndarray, t: np.ndarray, first: int = 0
+) -> np.ndarray:
+    """The host side of the callback: each cost on its own copy of the point, each value
+    checked (:func:`_value_or_failure`); ``first`` is the index of ``costs[0]``."""
     x = np.asarray(x, dtype=np.float64)
-    if x.ndim == 1:
-        return np.array([float(f(x.copy())) for f in costs], dtype=np.float64)
     flat = x.reshape(-1, x.shape[-1])  # (a batch, from vmap with vmap_method="expand_dims")
-    out = np.array([[float(f(p.copy())) for f in costs] for p in flat], dtype=np.float64)
+    when = np.broadcast_to(np.asarray(t, dtype=np.float64), x.shape[:-1]).reshape(-1)
+    out = np.empty((flat.shape[0], len(costs)))
+    for k, p in enumerate(flat):
+        for j, f in enumerate(costs):
+            out[k, j] = _value_or_failure(first + j, f, p, float(when[k]))
     return out.reshape(*x.shape[:-1], len(costs))
+
+
+class CostFailure(NamedTuple):
+    """What a cost did wrong during a run: whose, where, when, and the exception it raised."""
+
+    player: int
+    point: np.ndarray
+    t: float
+    what: str
+    cause: BaseException | None
+
+    def message(self) -> str:
+        when = "" if np.isnan(self.t) else f"t = {self.t:.6g}, "
+        point = np.array2string(self.point, precision=4)
+        return (
+            f"the cost of player {self.player} (costs[{self.player}]) {self.what} at "
+            f"{when}x = {point}: the run stopped there; each cost must return one finite "
+            "number wherever the run takes the players"
+        )
+
+
+#: The failures the host callbacks saw, latest last (read by :func:`cost_failures_named`).
+_FAILURES: list[CostFailure] = []
+_FAILURES_LOCK = threading.Lock()
+
+
+class _CostFailed(Exception):
+    """Raised inside the host callback, to stop the compiled computation at once."""
+
+
+def _problem(out: Any) -> tuple[str | None, float]:
+    """What is wrong with a cost's output (None if nothing), and its value."""
+    shape = np.shape(out)
+    if shape != ():
+        return f"returned shape {shape}, not one number", np.nan
+    try:
+        value = float(out)
+    except (TypeError, ValueError):
+        return f"returned a {type(out).__name__}, not a number", np.nan
+    if not np.isfinite(value):
+        return f"returned {value}", value
+    return None, value
+
+
+def _value_or_failure(i: int, f: Callable[..., Any], p: np.ndarray, t: float) -> float:
+    try:
+        out = f(p.copy())
+    except Exception as err:  # user code: record whose cost failed, and keep the cause
+        _fail(CostFailure(i, p.copy(), t, f"raised {type(err).__name__}: {err}", err))
+    what, value = _problem(out)
+    if what is not None:
+        _fail(CostFailure(i, p.copy(), t, what, None))
+    return value
+
+
+def _fail(failure: CostFailure) -> NoReturn:
+    with _FAILURES_LOCK:
+        _FAILURES.append(failure)
+    raise _CostFailed(failure.message()) from failure.cause
+
+
+def take_failure() -> CostFailure | None:
+    """The latest failure the host callbacks recorded (and forget them all)."""
+    with _FAILURES_LOCK:
+        latest = _FAILURES[-1] if _FAILURES else None
+        _FAILURES.clear()
+    return latest
+
+
+@contextlib.contextmanager
+def cost_failures_named() -> Iterator[None]:
+    """Turn a computation stopped by a failing cost of a :class:`ValueGame` into a
+    :class:`~nashseek.errors.SimulationError` that names the player, the point and the time,
+    chained to the exception the cost raised (if it raised one)."""
+    take_failure()  # (a stale one, from a computation that did not end here)
+    try:
+        yield
+    except jax.errors.JaxRuntimeError as err:
+        failure = take_failure()
+        if failure is None:
+            raise
+        raise SimulationError(failure.message()) from (failure.cause or err)
 
 
 class ValueGame(AbstractGame):
@@ -120,13 +209,16 @@ class ValueGame(AbstractGame):
         for i in range(len(costs)):
             _check_value(i, costs[i], point)
 
-    def cost_values(self, x: Any) -> Float[Array, " N"]:
-        """Every player's cost at ``x`` (shape ``(N,)``), in one host callback."""
+    def cost_values(self, x: Any, t: Any = None) -> Float[Array, " N"]:
+        """Every player's cost at ``x`` (shape ``(N,)``), in one host callback. A cost that
+        raises, or returns anything but one finite number, stops the computation at once;
+        :func:`cost_failures_named` then names the player, the point and the time ``t``."""
         x = jnp.asarray(x, dtype=jnp.float64)
+        when = jnp.broadcast_to(jnp.asarray(np.nan if t is None else t, jnp.float64), x.shape[:-1])
         shape = jax.ShapeDtypeStruct((*x.shape[:-1], self.n_players), jnp.float64)
         costs = self.cost_functions
         return jax.pure_callback(
-            lambda p: _evaluate(costs, p), shape, x, vmap_method="expand_dims"
+            lambda p, s: _evaluate(costs, p, s), shape, x, when, vmap_method="expand_dims"
         )
 
     @property
@@ -138,9 +230,11 @@ class ValueGame(AbstractGame):
         x = jnp.asarray(x, dtype=jnp.float64)
         f = self.cost_functions[i]
         shape = jax.ShapeDtypeStruct(x.shape[:-1], jnp.float64)
+        when = jnp.full(x.shape[:-1], np.nan)
         return jax.pure_callback(
-            lambda p: _evaluate((f,), p)[..., 0], shape, x, vmap_method="expand_dims"
-        )
+            lambda p, s: _evaluate((f,), p, s, first=i)[..., 0],
+            shape, x, when, vmap_method="expand_dims",
+        )  # fmt: skip
 
     def player_gradients(self, points: Float[Array, "N n"]) -> Float[Array, " n"]:
         require_gradients(self, "player_gradients")
@@ -161,21 +255,9 @@ def _check_value(i: int, f: Callable[..., Any], point: np.ndarray) -> None:
             f"cost of player {i} (costs[{i}]) raised {type(err).__name__}: {err} {where}; "
             "pass test_point= inside the costs' domain if they are not defined there"
         ) from err
-    shape = np.shape(out)
-    if shape != ():
+    what, _ = _problem(out)
+    if what is not None:
         raise InputError(
-            f"cost of player {i} (costs[{i}]) returned shape {shape} {where}; each cost "
-            "must return a single number (sum or index the output)"
-        )
-    try:
-        value = float(out)
-    except (TypeError, ValueError) as err:
-        raise InputError(
-            f"cost of player {i} (costs[{i}]) returned a {type(out).__name__} {where}, "
-            "not a number"
-        ) from err
-    if not np.isfinite(value):
-        raise InputError(
-            f"cost of player {i} (costs[{i}]) returned {value} {where}; each cost must "
-            "return a finite number"
+            f"cost of player {i} (costs[{i}]) {what} {where}; each cost must return one "
+            "finite number (sum or index an array output)"
         )

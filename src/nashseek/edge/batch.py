@@ -30,6 +30,7 @@ from ..core.options import Save
 from ..core.solution import Outcome
 from ..core.solve import solve
 from ..domain.game import AbstractGame
+from ..domain.values import cost_failures_named
 from ..errors import InputError, NashseekWarning
 from ..laws._law import SeekingLaw
 from .prepare import DEFAULTS, MAX_SEED, Run, check_frozen_velocities, prepare
@@ -162,6 +163,7 @@ def _static_options(run: Run) -> tuple:
 
 
 @renamed(strategy="law")
+@cost_failures_named()
 def simulate_batch(
     game: AbstractGame,
     law: SeekingLaw,

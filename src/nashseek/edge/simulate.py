@@ -29,6 +29,7 @@ from ..core.solve import solve
 from ..core.state import State
 from ..domain.game import AbstractGame
 from ..domain.graph import Graph
+from ..domain.values import cost_failures_named
 from ..errors import NashseekWarning, SimulationDivergedError, SimulationError
 from ..laws._law import SeekingLaw
 from ..models.actuator import AbstractActuator
@@ -62,6 +63,7 @@ __all__ = [
 
 
 @renamed(strategy="law")
+@cost_failures_named()
 def simulate(
     game: AbstractGame,
     law: SeekingLaw,

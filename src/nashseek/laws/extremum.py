@@ -285,7 +285,7 @@ class ExtremumSeekingEstimate(AbstractGradientInformation):
 
     def measured_costs(self, t: Any, x: jax.Array, game: Any) -> jax.Array:
         """``J(t) = f(x + D(t))`` (plus the noise), shape ``(N,)``."""
-        J = cost_values(game, x + self.dither(t, x.shape[-1]))
+        J = cost_values(game, x + self.dither(t, x.shape[-1]), t)
         return J if self.noise is None else J + self.noise(t)
 
     # -- the part ----------------------------------------------------------------------

@@ -252,10 +252,18 @@ def _run_batch(plan: Plan, ts, stars, say: Progress) -> list[RunRecord]:
         warnings.simplefilter("ignore", NashseekWarning)  # failures are recorded per run
         # the run's own options, the batch's per-member ones (v0s, seeds) in place of v0, key
         options = {k: v for k, v in first.simulate_options().items() if k not in ("v0", "key")}
-        batch = simulate_batch(
-            first.game, first.law, x0s, cfg.t1, gains=gains, v0s=v0s, seeds=seeds,
-            progress=False, **options,
-        )  # fmt: skip
+        try:
+            batch = simulate_batch(
+                first.game, first.law, x0s, cfg.t1, gains=gains, v0s=v0s, seeds=seeds,
+                progress=False, **options,
+            )  # fmt: skip
+        except NumericalError as err:  # the compiled batch stopped (a game's cost failed)
+            say(f"batch of {len(plan.points)} runs failed: {err}")
+            x_star = stars[_rest_key(first)]
+            return [
+                RunRecord(i, p.params, ts, None, None, str(err), x_star, cfg.tolerance)
+                for i, p in enumerate(plan.points)
+            ]
     assert batch.x is not None and batch.v is not None  # (save="trajectories", the default)
     failures = batch.failures()
     x_star = stars[_rest_key(first)]
