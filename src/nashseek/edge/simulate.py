@@ -37,6 +37,7 @@ from ..models.measurement import AbstractMeasurement, MeasurementNoise
 from ..models.network import AbstractNetwork, AbstractTrigger
 from ..models.schedule import GraphSchedule
 from .communication import communication_fields
+from .growth import check_growth
 from .prepare import (
     DEFAULTS,
     SOLVERS,
@@ -257,7 +258,21 @@ def simulate(
     wall = time.perf_counter() - start
     raise_for_outcome(sol, run)
     steps = (sol.num_steps, sol.num_accepted_steps, sol.num_rejected_steps)
-    return with_communication(pack(sol, run, graph, run.stats(steps, wall)), run, sol, graph)
+    result = with_communication(pack(sol, run, graph, run.stats(steps, wall)), run, sol, graph)
+    growing = check_growth(run.loop, result.t, result.x, _likely_cause(run, delay))
+    if growing is not None:
+        result.stats["growing"] = growing
+    return result
+
+
+def _likely_cause(run: Run, delay: int | None) -> str:
+    """The analysis that checks what most likely makes a run grow."""
+    if delay:
+        periods = "period" if delay == 1 else "periods"
+        return f"ns.analysis.max_delay (this run delays messages by {delay} {periods})"
+    if run.sample_period is not None:
+        return f"ns.analysis.max_sample_period (this run samples every {run.sample_period:g})"
+    return "ns.analysis.is_stable and ns.analysis.spectral_abscissa (the gains)"
 
 
 def with_communication(
