@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from ..core.closed_loop import ClosedLoop
-from ..errors import NashseekError, NashseekWarning
+from ..errors import NashseekWarning
 
 __all__ = ["check_growth", "GROWTH", "WINDOWS"]
 
@@ -69,7 +69,7 @@ def check_growth(
     try:
         x_star = loop.rest_actions()
         loop.rest_state(x_star)  # (a loop periodic in time has none: InputError)
-    except NashseekError:
+    except Exception:  # no rest point found (a user's part may raise anything): no check
         return None
     distance = np.linalg.norm(x - x_star, axis=-1)
     peaks = [float(np.max(w)) for w in _windows(distance)]
