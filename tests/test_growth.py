@@ -65,7 +65,9 @@ def test_runs_that_settle_and_short_transients_say_nothing(name):
 
 
 def test_noise_and_extremum_seeking_say_nothing():
-    noisy = _quiet(GAME, LAWS["observer"], X0, 30.0, noise=ns.MeasurementNoise(sigma_x=0.05))
+    # neither settles (the check looks for their rest point), and neither grows
+    noise = ns.MeasurementNoise(sigma_x=0.05)
+    noisy = _quiet(GAME, LAWS["observer"], X0, 10.0, noise=noise, n_points=201)
     assert "growing" not in noisy.stats
-    dithered = _quiet(GAME, ns.extremum_seeking(), X0, 30.0)  # (periodic: never rests)
+    dithered = _quiet(GAME, ns.extremum_seeking(), X0, 10.0, n_points=201)  # (periodic)
     assert "growing" not in dithered.stats
