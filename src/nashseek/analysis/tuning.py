@@ -11,7 +11,6 @@ import scipy.optimize
 
 from .._validation import check_int, check_mapping, check_range, renamed
 from .._validation import deprecated_method as _deprecated_method
-from ..domain.equilibrium import nash_equilibrium
 from ..domain.game import AbstractGame
 from ..domain.graph import Graph
 from ..errors import InputError
@@ -46,6 +45,9 @@ class TuneResult:
     bounds: dict[str, tuple[float, float]]
     n_evaluations: int
     seed: int
+    #: the law whose gains were tuned, where it is no named law (a composition of one's own,
+    #: such as ``ns.with_constraints(...)``): :meth:`law` rebuilds it with the tuned gains
+    base: SeekingLaw | None = None
 
     @property
     def rate(self) -> float:
@@ -57,6 +59,8 @@ class TuneResult:
 
     def law(self) -> SeekingLaw:
         """The tuned law."""
+        if self.base is not None:
+            return self.base.with_gains(**self.gains)
         return law_spec(self.kind)(**self.gains)
 
     def strategy(self) -> SeekingLaw:
@@ -78,13 +82,47 @@ class TuneResult:
         }
 
 
-def _gain_box(bounds: Any, names: list[str], kind: str) -> list[tuple[float, float]]:
+#: A gain without a box in :data:`DEFAULT_BOUNDS` (a constrained law's ``k_dual``, a gain of
+#: a law of one's own) is searched this factor either side of its starting value.
+DEFAULT_SPAN = 100.0
+
+
+def _gain_box(
+    bounds: Any, names: list[str], kind: str, start: Mapping[str, float]
+) -> list[tuple[float, float]]:
     """The checked ``(low, high)`` of each gain in ``names`` (defaults for those not given)."""
     bounds = check_mapping("bounds", bounds, what="(low, high) ranges")
     unknown = set(bounds) - set(names)
     if unknown:
         raise InputError(f"bounds names unknown gain(s) {sorted(unknown)}; {kind} has {names}")
-    return [check_range(f"bounds[{n!r}]", bounds.get(n, DEFAULT_BOUNDS[n])) for n in names]
+
+    def default(n: str) -> tuple[float, float]:
+        return DEFAULT_BOUNDS.get(n, (start[n] / DEFAULT_SPAN, start[n] * DEFAULT_SPAN))
+
+    return [check_range(f"bounds[{n!r}]", bounds.get(n, default(n))) for n in names]
+
+
+def _start(
+    law: Any, start: Mapping[str, float] | None
+) -> tuple[Any, str, dict[str, float], SeekingLaw | None]:
+    """``(build, kind, starting gains, base)``: ``build(**gains)`` makes the law with other
+    gains, and ``base`` is the law of one's own composition (None for a named law).
+    A named law (or its name) starts at its ``nashseek reproduce`` gains; a law of one's own
+    composition (``ns.with_constraints(...)``) at its own gains."""
+    if isinstance(law, SeekingLaw) and getattr(law, "spec", None) is None:
+        gains = {k: float(v) for k, v in law.gains().items()}
+        given = check_mapping("start", start, what="gains")
+        unknown = set(given) - set(gains)
+        if unknown:
+            raise InputError(
+                f"start names unknown gain(s) {sorted(unknown)}; the {law.kind} law's gains "
+                f"are {sorted(gains)}"
+            )
+        law.with_gains(**given)  # (checks each value)
+        start_g = {**gains, **{k: float(v) for k, v in given.items()}}
+        return law.with_gains, law.kind, start_g, law
+    spec = law_spec(law, name="law")
+    return spec, spec.name, spec.gains(start, name="start"), None
 
 
 @renamed(kind="law")
@@ -139,19 +177,18 @@ def tune(
         linearisation: :mod:`nashseek.analysis._loop`); not a prebuilt ``ClosedLoop``,
         whose law's gains are fixed (``tune`` varies them).
     """
-    spec = law_spec(law, name="law")
-    kind = spec.name
-    start_g = spec.gains(start, name="start")
+    build, kind, start_g, base = _start(law, start)
     names = sorted(start_g)
-    box = _gain_box(bounds, names, kind)
+    box = _gain_box(bounds, names, kind, start_g)
     seed = check_int("seed", seed, minimum=0)
     maxiter = check_int("maxiter", maxiter, minimum=1)
     popsize = check_int("popsize", popsize, minimum=1)
     polish = 400 * len(names) if polish is None else check_int("polish", polish, minimum=0)
-    law = spec(**start_g)
+    law = build(**start_g)
     loop = gains_loop(game, law, graph, plants=plants, measurement=measurement,
                       actuator=actuator, name="tune")  # fmt: skip
-    x_star = nash_equilibrium(game) if x_star is None else game.check_action("x_star", x_star)
+    # (the loop's rest point: the Nash equilibrium, or the GNE of a constrained law)
+    x_star = loop.rest_actions() if x_star is None else game.check_action("x_star", x_star)
     alpha = abscissa_function(loop, x_star)
     log_box = [(np.log(lo), np.log(hi)) for lo, hi in box]
     start_vec = np.clip(np.log([start_g[n] for n in names]), *np.array(log_box).T)
@@ -199,4 +236,5 @@ def tune(
         bounds=dict(zip(names, box, strict=True)),
         n_evaluations=count,
         seed=seed,
+        base=base,
     )
