@@ -28,6 +28,7 @@ from ...laws import LAWS, SeekingLaw, with_constraints
 from ...models.actuator import saturation
 from ...models.measurement import MeasurementNoise
 from ...models.network import EventTrigger
+from ...models.plant import AbstractPlant
 from .messages import Bad, options
 from .schema import (
     COMMUNICATION_KEYS,
@@ -36,6 +37,7 @@ from .schema import (
     GameConfig,
     GraphConfig,
     LawConfig,
+    PlantsConfig,
     RunConfig,
 )
 from .trust import Factory, Trust, call_factory
@@ -60,8 +62,9 @@ class Point:
     actuator: Any
     #: the ``ns.EventTrigger`` of ``run.trigger`` (None where there is none)
     trigger: EventTrigger | None = None
-    #: the players' plants by name, from ``[plants] kinds`` (None: double integrators)
-    plants: list[str] | None = None
+    #: the players' plants, from ``[plants]``: names (``kinds``) or what its factory returned
+    #: (None: double integrators)
+    plants: Any = None
     #: the shared constraints of ``[constraints]`` (or of the game factory's problem)
     constraints: LinearConstraints | None = None
 
@@ -178,6 +181,25 @@ def _table_constraints(
         return LinearConstraints(config.A, config.b)
     except InputError as err:
         raise Bad("constraints.A", str(err)) from None
+
+
+def _build_plants(config: PlantsConfig | None, ctx: Context) -> tuple[Any, str | None]:
+    """The players' plants of ``[plants]`` (its names, or what its factory returns), and
+    the directory the factory's module came from; None for double integrators."""
+    if config is None:
+        return None, None
+    if config.factory is None:
+        return list(config.kinds or ()), None
+    call = Factory("plants", config.factory, config.args, config.path)
+    made, used = call_factory(call, ctx.base_dir, ctx.trust, "plants")
+    entries = made if isinstance(made, list | tuple) else [made]
+    if not entries or not all(isinstance(e, AbstractPlant | str) for e in entries):
+        raise Bad(
+            "plants.factory",
+            f"{config.factory} returned a {type(made).__name__}, not a plant: an "
+            "ns.AbstractPlant (for every player) or a list of one plant or name per player",
+        )
+    return (list(made) if isinstance(made, list | tuple) else made), used
 
 
 def _constrained(law: SeekingLaw, constraints: LinearConstraints | None, config: Experiment):
@@ -361,7 +383,8 @@ def _run_key(text: str, point: Point) -> str:
         if text.startswith(name):
             return f"run.{name}"
     if text.startswith("plants"):
-        return "plants.kinds"
+        table = point.config.plants
+        return "plants.factory" if table is not None and table.factory else "plants.kinds"
     if text.startswith("constraints"):
         return "constraints.A"
     if point.noise is not None and "nois" in text:
@@ -391,11 +414,19 @@ def build_point(
     x0 = _vector("run.x0", run_cfg.x0, game)
     v0 = _vector("run.v0", run_cfg.v0, game)
     noise, actuator = _signal_models(run_cfg)
-    plants = None if config.plants is None else list(config.plants.kinds)
+    plants, plants_dir = cached(
+        ctx.cache,
+        ["plants", _dump_plants(config.plants)],
+        lambda: _build_plants(config.plants, ctx),
+    )
     point = Point(params, config, game, law, graph, x0, v0, noise, actuator, _trigger(run_cfg),
                   plants, constraints)  # fmt: skip
     _check_loop(point)
-    return point, {"game": game_dir, "law": law_dir}
+    return point, {"game": game_dir, "law": law_dir, "plants": plants_dir}
+
+
+def _dump_plants(config: PlantsConfig | None) -> Any:
+    return None if config is None else config.model_dump()
 
 
 def _dump(config: ConstraintsConfig | None) -> Any:

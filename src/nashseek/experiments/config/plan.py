@@ -335,8 +335,8 @@ def _resolved(experiment: Experiment, found, ctx: Context) -> Experiment:
         resolved["law"]["gains"] = LAWS[law.name].gains(law.gains, name="law.gains")
     elif law.factory is not None and not _swept_law(experiment):
         resolved["law"]["gains"] = {**factory_law(law, ctx)[0].gains(), **law.gains}
-    for table in ("game", "law"):
-        where = {f[table] for f in found} - {None}
+    for table in ("game", "law", "plants"):
+        where = {f.get(table) for f in found} - {None}
         if len(where) == 1 and f"{table}.path" not in experiment.sweep:
             resolved[table]["path"] = where.pop()
     used = {d for f in found for d in f.values() if d is not None}

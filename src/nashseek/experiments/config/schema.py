@@ -316,17 +316,39 @@ class RunConfig(_Table):
 
 class PlantsConfig(_Table):
     """``[plants]``: the players' plants, one name per player (``kinds = ["double",
-    "single", ...]``: a double integrator, eq. d1, or a first-order player ``x' = u``)."""
+    "single", ...]``: a double integrator, eq. d1, or a first-order player ``x' = u``), or
+    a factory that returns a plant of one's own (an ``ns.AbstractPlant``, for every player)
+    or a list of one plant or name per player."""
 
-    kinds: list[str]
+    kinds: list[str] | None = None
+    factory: str | None = None
+    args: dict[str, Any] = Field(default_factory=dict)
+    path: str | None = None
 
     @field_validator("kinds")
     @classmethod
-    def _known_kinds(cls, value: list[str]) -> list[str]:
-        for kind in value:
+    def _known_kinds(cls, value: list[str] | None) -> list[str] | None:
+        for kind in value or ():
             if kind not in PLANT_KINDS:
                 raise custom(f"expected plant names among {options(PLANT_KINDS)}, got {kind!r}")
         return value
+
+    @field_validator("factory")
+    @classmethod
+    def _module_colon_callable(cls, value: str | None) -> str | None:
+        return None if value is None else _factory_name(value, "my_plants:make")
+
+    @model_validator(mode="after")
+    def _kinds_or_factory(self) -> PlantsConfig:
+        if self.kinds is None and self.factory is None:
+            raise bad_value(
+                "kinds",
+                "give kinds = [one name per player] or factory = 'module:callable' (a "
+                "function that returns an ns.AbstractPlant or a list of one per player)",
+            )
+        if self.kinds is not None and self.factory is not None:
+            raise bad_value("factory", "give either kinds or a factory, not both")
+        return self
 
 
 class ConstraintsConfig(_Table):
