@@ -321,8 +321,13 @@ def test_imex_refuses_what_it_cannot_run():
     with pytest.raises(InputError, match="solver='imex' needs a law with a stiff linear part"):
         ns.simulate(game, ns.filter_based(k1=1.0, k2=5.0), np.zeros(8), 1.0, solver="imex")
     schedule = ns.GraphSchedule.periodic([graph, ns.Graph.ring(8)], dwell=0.5)
-    with pytest.raises(InputError, match="switching schedule"):
+    with pytest.raises(InputError, match=r"\(it runs on a switching schedule\)"):
         ns.simulate(game, law, np.zeros(8), 1.0, graph=schedule, solver="imex")
+    # a constrained law on a fixed graph: no switching schedule is blamed
+    box = ns.LinearConstraints(np.ones((1, 8)), [4.0])
+    with pytest.raises(InputError, match=r"has none here \(its gradient part declares no"):
+        ns.simulate(game, ns.with_constraints(law, box), np.zeros(8), 1.0, graph=graph,
+                    solver="imex")  # fmt: skip
     with pytest.raises(InputError, match="coordinates='state'"):
         ns.simulate(game, law, np.zeros(8), 1.0, graph=graph, solver="imex", coordinates="errors")
     with pytest.raises(InputError, match="deterministic"):

@@ -251,11 +251,15 @@ class ClosedLoop(AbstractLoop):
                 "(default ShARK)"
             )
         if not isinstance(self.graph, GraphOperator) or not _has_split(self):
+            fixed = self.graph is None or isinstance(self.graph, GraphOperator)
+            why = (
+                "its gradient part declares no linear_factors" if fixed
+                else "it runs on a switching schedule"
+            )  # fmt: skip
             return (
                 f"solver='imex' needs a law with a stiff linear part on a fixed graph (the "
-                f"consensus of the distributed laws); the {self.law.kind} law "
-                + ("on a switching schedule " if self.graph is not None else "")
-                + "has none: use solver='tsit5' or an implicit solver such as 'kvaerno5'"
+                f"consensus of the distributed laws); the {self.law.kind} law has none here "
+                f"({why}): use solver='tsit5' or an implicit solver such as 'kvaerno5'"
             )
         return None
 
