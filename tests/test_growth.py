@@ -71,3 +71,17 @@ def test_noise_and_extremum_seeking_say_nothing():
     assert "growing" not in noisy.stats
     dithered = _quiet(GAME, ns.extremum_seeking(), X0, 10.0, n_points=201)  # (periodic)
     assert "growing" not in dithered.stats
+
+
+def test_a_batch_names_the_members_that_grow_where_the_spectrum_says_so():
+    gains = [20.0, 200.0, 25.0]
+    unstable = {
+        k for k, g in enumerate(gains)
+        if ns.analysis.spectral_abscissa(GAME, LAWS["distributed_observer"].with_gains(k4=g),
+                                         RING) > 0
+    }  # fmt: skip
+    assert unstable == {0, 2}
+    with pytest.warns(NashseekWarning, match=r"2 batch member\(s\) grew .* members \[0, 2\]"):
+        batch = ns.simulate_batch(GAME, LAWS["distributed_observer"], X0, 10.0, graph=RING,
+                                  gains={"k4": gains})  # fmt: skip
+    assert set(batch.stats["growing"]) == unstable

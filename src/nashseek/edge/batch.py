@@ -33,9 +33,10 @@ from ..domain.game import AbstractGame
 from ..domain.values import cost_failures_named
 from ..errors import InputError, NashseekWarning
 from ..laws._law import SeekingLaw
+from .growth import check_batch_growth
 from .prepare import DEFAULTS, MAX_SEED, Run, check_frozen_velocities, prepare
 from .result import BatchResult, SimulationResult
-from .simulate import nonfinite_rhs, pack, with_communication
+from .simulate import likely_cause, nonfinite_rhs, pack, with_communication
 
 __all__ = ["BatchResult", "simulate_batch"]
 
@@ -308,6 +309,9 @@ def simulate_batch(
     result = _failed_as_nan(pack(sol, run, graph, stats), all_gains, X0)
     result = with_communication(result, run, sol, graph)
     _warn_failed(result, run.t1)
+    growing = check_batch_growth(run.loop, result.t, result.x, likely_cause(run, delay))
+    if growing:
+        result.stats["growing"] = growing
     return result
 
 

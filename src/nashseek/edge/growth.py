@@ -29,7 +29,7 @@ import numpy as np
 from ..core.closed_loop import ClosedLoop
 from ..errors import NashseekWarning
 
-__all__ = ["check_growth", "GROWTH", "WINDOWS"]
+__all__ = ["check_growth", "check_batch_growth", "growth_of", "GROWTH", "WINDOWS"]
 
 #: The last half of a run is cut into this many windows of saved times.
 WINDOWS = 4
@@ -55,22 +55,18 @@ def _settles(x: np.ndarray) -> bool:
     return last < 0.1 * first or last == 0.0
 
 
-def check_growth(
-    loop: ClosedLoop, t: np.ndarray, x: np.ndarray | None, cause: str
-) -> dict[str, Any] | None:
-    """Warn, and return what ``stats["growing"]`` records, if the distance of the recorded
-    ``x`` (at the times ``t``) to the loop's rest point grows over the last half of the
-    run; None otherwise. ``cause`` names the analysis that checks the likely cause (e.g.
-    ``"ns.analysis.max_delay"``)."""
-    if x is None or x.ndim != 2 or len(t) < 4 * WINDOWS or not loop.game.has_gradients:
-        return None
-    if _settles(x):
-        return None
+def _rest_point(loop: ClosedLoop) -> np.ndarray | None:
+    """The loop's rest actions, or None where it has none (or none is found)."""
     try:
         x_star = loop.rest_actions()
         loop.rest_state(x_star)  # (a loop periodic in time has none: InputError)
     except Exception:  # no rest point found (a user's part may raise anything): no check
         return None
+    return np.asarray(x_star)
+
+
+def _growth(t: np.ndarray, x: np.ndarray, x_star: np.ndarray) -> dict[str, Any] | None:
+    """What ``stats["growing"]`` records of one run growing away from ``x_star``, or None."""
     distance = np.linalg.norm(x - x_star, axis=-1)
     peaks = [float(np.max(w)) for w in _windows(distance)]
     floor = FLOOR * (1.0 + float(np.linalg.norm(x_star)))
@@ -79,7 +75,40 @@ def check_growth(
         return None
     if peaks[-1] <= float(np.max(distance[: len(distance) // 2])):
         return None  # (farther than ever before: a transient that moves out and back is not)
-    since = float(_windows(t)[0][0])
+    return {"since": float(_windows(t)[0][0]), "peaks": peaks}
+
+
+def growth_of(loop: ClosedLoop, t: np.ndarray, xs: np.ndarray | None) -> list[Any]:
+    """Per run of ``xs`` (``(T, n)``, or ``(B, T, n)`` for a batch of one loop's structure,
+    whose members share its rest point), what ``stats["growing"]`` records, or None."""
+    if xs is None or xs.ndim not in (2, 3) or len(t) < 4 * WINDOWS:
+        return [None] * (1 if xs is None or xs.ndim != 3 else len(xs))
+    runs = xs[None] if xs.ndim == 2 else xs
+    moving = [
+        k for k, x in enumerate(runs) if np.all(np.isfinite(x)) and not _settles(x)
+    ]  # fmt: skip
+    out: list[Any] = [None] * len(runs)
+    if not moving or not loop.game.has_gradients:
+        return out
+    x_star = _rest_point(loop)
+    if x_star is None:
+        return out
+    for k in moving:
+        out[k] = _growth(t, runs[k], x_star)
+    return out
+
+
+def check_growth(
+    loop: ClosedLoop, t: np.ndarray, x: np.ndarray | None, cause: str
+) -> dict[str, Any] | None:
+    """Warn, and return what ``stats["growing"]`` records, if the distance of the recorded
+    ``x`` (at the times ``t``) to the loop's rest point grows over the last half of the
+    run; None otherwise. ``cause`` names the analysis that checks the likely cause (e.g.
+    ``"ns.analysis.max_delay"``)."""
+    (found,) = growth_of(loop, t, x if x is None or x.ndim == 2 else None)
+    if found is None:
+        return None
+    peaks, since = found["peaks"], found["since"]
     warnings.warn(
         f"the distance to the rest point x* grew over the last half of the run, from "
         f"{peaks[0]:.3g} (largest after t = {since:.4g}) to {peaks[-1]:.3g} (largest before "
@@ -88,4 +117,22 @@ def check_growth(
         NashseekWarning,
         stacklevel=5,  # (the caller of simulate)
     )
-    return {"since": since, "peaks": peaks, "check": cause}
+    return {**found, "check": cause}
+
+
+def check_batch_growth(
+    loop: ClosedLoop, t: np.ndarray, xs: np.ndarray | None, cause: str
+) -> dict[int, Any]:
+    """:func:`check_growth` for the members of a batch: one warning that names the members
+    whose distance grows, and what ``stats["growing"]`` records of each, by member."""
+    found = {k: {**g, "check": cause} for k, g in enumerate(growth_of(loop, t, xs)) if g}
+    if found:
+        shown = sorted(found)[:10]
+        warnings.warn(
+            f"{len(found)} batch member(s) grew away from the rest point x* over the last "
+            f"half of the run (e.g. members {shown}): the loop looks unstable with their "
+            f"gains or options, though the solver followed it; check them with {cause}",
+            NashseekWarning,
+            stacklevel=5,  # (the caller of simulate_batch)
+        )
+    return found

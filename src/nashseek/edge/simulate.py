@@ -259,13 +259,13 @@ def simulate(
     raise_for_outcome(sol, run)
     steps = (sol.num_steps, sol.num_accepted_steps, sol.num_rejected_steps)
     result = with_communication(pack(sol, run, graph, run.stats(steps, wall)), run, sol, graph)
-    growing = check_growth(run.loop, result.t, result.x, _likely_cause(run, delay))
+    growing = check_growth(run.loop, result.t, result.x, likely_cause(run, delay))
     if growing is not None:
         result.stats["growing"] = growing
     return result
 
 
-def _likely_cause(run: Run, delay: int | None) -> str:
+def likely_cause(run: Run, delay: int | None) -> str:
     """The analysis that checks what most likely makes a run grow."""
     if delay:
         periods = "period" if delay == 1 else "periods"
