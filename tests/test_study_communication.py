@@ -61,3 +61,21 @@ def test_a_diverged_run_is_recorded_not_raised(monkeypatch):
         "max": [None, 3.0],
     }
     assert "communication" in studies.STUDIES
+
+
+def test_a_log_axis_within_a_decade_is_drawn_linear_with_labels():
+    from matplotlib.figure import Figure
+
+    fig = Figure()
+    narrow, wide = fig.subplots(1, 2)
+    narrow.plot([1e-3, 1e-2], [0.148, 0.151])
+    narrow.set(xscale="log", yscale="log")
+    wide.plot([1.0, 2.0], [1e-3, 1.0])
+    wide.set(yscale="log")
+    for ax in (narrow, wide):
+        communication_study._linear_within_a_decade(ax)
+    # 0.148..0.151 has no power of ten nor minor tick inside: linear, with labelled ticks
+    assert narrow.get_yscale() == "linear" and narrow.get_xscale() == "log"  # (a decade: kept)
+    inside = [t for t in narrow.get_yticks() if 0.148 <= t <= 0.151]
+    assert len(inside) >= 2
+    assert wide.get_yscale() == "log"  # (three decades: kept)

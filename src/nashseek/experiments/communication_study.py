@@ -48,7 +48,7 @@ Progress = Callable[[str], None]
 def grid(quick: bool) -> dict[str, Any]:
     """The horizon and the swept values (quick: shorter, coarser, one law)."""
     if quick:
-        return {"t1": 3.0, "n_points": 301, "laws": LAWS_OF_STUDY[:1],
+        return {"t1": 10.0, "n_points": 501, "laws": LAWS_OF_STUDY[:1],
                 "c1": [0.01, 0.1], "fractions": [0.5], "extra_delays": 1,
                 "loss": [0.0, 0.5], "seeds": [0, 1], "quantum": [1e-3, 1e-2]}  # fmt: skip
     return {"t1": 30.0, "n_points": 3001, "laws": LAWS_OF_STUDY,
@@ -169,11 +169,12 @@ def _figure(results: dict[str, Any], t1: float):
     err = rf"$\|x(t_1) - x^*\|$ at $t_1 = {t1:g}$"
     for k, (name, r) in enumerate(results.items()):
         mva = r["messages_vs_accuracy"]
-        for kind, ls in (("trigger", "-"), ("periodic", "--")):
+        for j, (kind, ls, marker) in enumerate((("trigger", "-", "o"), ("periodic", "--", "s"))):
             runs = mva[kind]["runs"]
             x, y = _values(runs, "broadcasts"), _values(runs, "final")
             ok = np.isfinite(x) & np.isfinite(y)
-            a.plot(x[ok], y[ok], ls=ls, marker="o", ms=3, color=f"C{k}", label=f"{name}, {kind}")
+            a.plot(x[ok], y[ok], ls=ls, marker=marker, ms=5, color=f"C{2 * k + j}",
+                   label=f"{name}, {kind}")  # fmt: skip
         plot_sweep(r["delay"]["delay"], {name: _values(r["delay"]["runs"], "final")}, b,
                    logx=False)  # fmt: skip
         bound = r["delay"]["max_delay"]["delay"]
@@ -193,7 +194,20 @@ def _figure(results: dict[str, Any], t1: float):
     c.set(xlabel="loss probability", ylabel=err, title="Message loss (mean, min-max of seeds)")
     d.set(xlabel="quantum", ylabel=r"mean $\|x - x^*\|$ over the last 10%",
           title="Quantisation")  # fmt: skip
+    for ax in (a, b, c, d):
+        _linear_within_a_decade(ax)
     return fig
+
+
+def _linear_within_a_decade(ax: Any) -> None:
+    """A log axis whose data span less than a decade has no tick labels to read (at most one
+    power of ten, and no minor tick between the values): draw it linear instead."""
+    for axis, scale, limits in (("x", ax.get_xscale(), ax.dataLim.intervalx),
+                                ("y", ax.get_yscale(), ax.dataLim.intervaly)):  # fmt: skip
+        low, high = float(np.min(limits)), float(np.max(limits))
+        if scale == "log" and low > 0 and np.isfinite(high) and high < 10 * low:
+            (ax.set_xscale if axis == "x" else ax.set_yscale)("linear")
+            ax.margins(**{axis: 0.1})
 
 
 def _fmt(value: float | None) -> str:
