@@ -73,6 +73,19 @@ def test_noise_and_extremum_seeking_say_nothing():
     assert "growing" not in dithered.stats
 
 
+def test_a_growing_path_is_growth_except_for_a_loop_without_a_rest_point():
+    from nashseek.edge.growth import growth_of
+
+    t = np.linspace(0.0, 10.0, 201)
+    x_star = ns.nash_equilibrium(GAME)
+    wobble = np.outer(np.exp(0.3 * t) * np.sin(3.0 * t), np.ones(GAME.n))
+    path = x_star + 0.1 * wobble  # (a growing oscillation about x*)
+    (found,) = growth_of(ns.closed_loop(GAME, LAWS["observer"]), t, path)
+    assert found is not None and found["since"] == pytest.approx(5.0)
+    assert growth_of(ns.closed_loop(GAME, ns.extremum_seeking()), t, path) == [None]
+    assert growth_of(ns.closed_loop(GAME, LAWS["observer"]), t, x_star + 0 * path) == [None]
+
+
 def test_a_batch_names_the_members_that_grow_where_the_spectrum_says_so():
     gains = [20.0, 200.0, 25.0]
     unstable = {

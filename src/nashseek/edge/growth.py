@@ -15,8 +15,8 @@ that starts at the rest point and is stopped while its first excursion still gro
 reported too: run it longer to tell.
 
 The check costs nothing on a run that settles: the distance to the rest point is only
-computed where the motion over the last half does not die out (its largest step between
-saved times in the last quarter is at least a tenth of that in the first quarter).
+computed where the motion over the last half does not slow down (its largest step between
+saved times in the last quarter is at least nine tenths of that in the first quarter).
 """
 
 from __future__ import annotations
@@ -47,12 +47,14 @@ def _windows(values: np.ndarray) -> list[np.ndarray]:
 
 
 def _settles(x: np.ndarray) -> bool:
-    """Whether the motion over the last half dies out: its largest step between saved times
-    in the last window is below a tenth of that in the first (no rest point needed)."""
+    """Whether the motion over the last half slows down: its largest step between saved
+    times in the last window is below nine tenths of that in the first (no rest point
+    needed). A distance that grows by :data:`GROWTH` per window moves faster as it grows
+    (a growing oscillation, an exponential drift) or as fast (a steady drift)."""
     steps = np.linalg.norm(np.diff(x[len(x) // 2 :], axis=0), axis=-1)
     parts = np.array_split(steps, WINDOWS)
     first, last = float(np.max(parts[0])), float(np.max(parts[-1]))
-    return last < 0.1 * first or last == 0.0
+    return last < 0.9 * first or last == 0.0
 
 
 def _rest_point(loop: ClosedLoop) -> np.ndarray | None:
