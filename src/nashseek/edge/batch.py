@@ -307,7 +307,12 @@ def simulate_batch(
         stats.pop(name)  # (per member, in the result)
     stats.update(_why_failed(run, sol, all_gains))
     result = _failed_as_nan(pack(sol, run, graph, stats), all_gains, X0)
-    result = with_communication(result, run, sol, graph)
+    return _reported(with_communication(result, run, sol, graph), run, delay)
+
+
+def _reported(result: SimulationResult, run: Run, delay: Any) -> SimulationResult:
+    """The result, its failed members and those that grow away from the rest point warned
+    of (:func:`~nashseek.edge.growth.check_batch_growth`, recorded in ``stats["growing"]``)."""
     _warn_failed(result, run.t1)
     growing = check_batch_growth(run.loop, result.t, result.x, likely_cause(run, delay))
     if growing:

@@ -135,6 +135,6 @@ def check_batch_growth(
             f"half of the run (e.g. members {shown}): the loop looks unstable with their "
             f"gains or options, though the solver followed it; check them with {cause}",
             NashseekWarning,
-            stacklevel=5,  # (the caller of simulate_batch)
+            stacklevel=6,  # (the caller of simulate_batch)
         )
     return found
