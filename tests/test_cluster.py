@@ -411,7 +411,7 @@ def test_cluster_law_needs_a_cluster_game_and_a_fixed_graph(small_cluster_game):
     with pytest.raises(InputError, match="game must be a ns.ClusterGame"):
         ns.closed_loop(game.game, law, ns.Graph.ring(5))
     schedule = ns.GraphSchedule.periodic([ns.Graph.ring(5), ns.Graph.path(5)], 1.0)
-    with pytest.raises(GraphError, match="one fixed ns.Graph"):
+    with pytest.raises(GraphError, match="one fixed ns.Graph.*no form for a switching schedule"):
         ns.closed_loop(game, law, schedule, horizon=2.0)
     with pytest.raises(InputError, match="not bound to a graph"):
         law.gradient_info.init(jnp.zeros(5), game)

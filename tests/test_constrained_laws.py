@@ -232,8 +232,13 @@ def test_copies_need_one_fixed_graph() -> None:
     game, constraints, *_ = _problem(0, 3, active=1, slack=0)
     law = ns.with_constraints(ns.distributed_filter_based(**DIST), constraints)
     schedule = ns.GraphSchedule.periodic([ns.Graph.path(3), ns.Graph.ring(3)], dwell=1.0)
-    with pytest.raises(GraphError, match="spanning tree"):
+    with pytest.raises(
+        GraphError, match=r"spanning tree.*use ns.with_constraints\(\.\.\., copies"
+    ):
         ns.closed_loop(game, law, schedule, horizon=2.0)
+    # what the message offers does build on the schedule
+    shared = ns.with_constraints(ns.distributed_filter_based(**DIST), constraints, copies=False)
+    ns.closed_loop(game, shared, schedule, horizon=2.0)
     with pytest.raises(GraphError, match="needs a communication graph"):
         ns.closed_loop(game, law)
 

@@ -164,7 +164,8 @@ class ClusterConsensus(AbstractBindingGradientInformation):
         if not isinstance(graph, Graph):
             raise GraphError(
                 "ClusterConsensus keeps its tracking on a spanning tree of each cluster, so it "
-                f"needs one fixed ns.Graph, got {type(graph).__name__}"
+                f"needs one fixed ns.Graph, got {type(graph).__name__}; the cluster laws have "
+                "no form for a switching schedule: run them on one fixed graph"
             )
         return ClusterConsensus(
             self.consensus.gain,

@@ -353,7 +353,9 @@ class MultiplierConsensus(AbstractMultipliers):
             raise GraphError(
                 "MultiplierConsensus keeps its agreement integrators on a spanning tree of "
                 f"the communication graph, so it needs one fixed ns.Graph, got "
-                f"{type(graph).__name__}"
+                f"{type(graph).__name__}. On a switching schedule, use "
+                "ns.with_constraints(..., copies=False): one multiplier per constraint, shared "
+                "by all players, which runs on a schedule"
             )
         tree, _ = spanning_tree(graph.adjacency, range(game.n_players))
         return MultiplierConsensus(
