@@ -83,14 +83,14 @@ def _growth(t: np.ndarray, x: np.ndarray, x_star: np.ndarray) -> dict[str, Any] 
 def growth_of(loop: ClosedLoop, t: np.ndarray, xs: np.ndarray | None) -> list[Any]:
     """Per run of ``xs`` (``(T, n)``, or ``(B, T, n)`` for a batch of one loop's structure,
     whose members share its rest point), what ``stats["growing"]`` records, or None."""
-    if xs is None or xs.ndim not in (2, 3) or len(t) < 4 * WINDOWS:
-        return [None] * (1 if xs is None or xs.ndim != 3 else len(xs))
+    if xs is None:
+        return [None]
     runs = xs[None] if xs.ndim == 2 else xs
-    moving = [
-        k for k, x in enumerate(runs) if np.all(np.isfinite(x)) and not _settles(x)
-    ]  # fmt: skip
     out: list[Any] = [None] * len(runs)
-    if not moving or not loop.game.has_gradients:
+    if runs.ndim != 3 or len(t) < 4 * WINDOWS or not loop.game.has_gradients:
+        return out
+    moving = [k for k, x in enumerate(runs) if np.all(np.isfinite(x)) and not _settles(x)]
+    if not moving:
         return out
     x_star = _rest_point(loop)
     if x_star is None:
@@ -107,7 +107,7 @@ def check_growth(
     ``x`` (at the times ``t``) to the loop's rest point grows over the last half of the
     run; None otherwise. ``cause`` names the analysis that checks the likely cause (e.g.
     ``"ns.analysis.max_delay"``)."""
-    (found,) = growth_of(loop, t, x if x is None or x.ndim == 2 else None)
+    (found,) = growth_of(loop, t, x)
     if found is None:
         return None
     peaks, since = found["peaks"], found["since"]
