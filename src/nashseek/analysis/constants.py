@@ -25,7 +25,6 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 import numpy as np
-import scipy.optimize
 
 from .._validation import check_int
 from ..domain.game import AbstractGame, QuadraticGame
@@ -222,6 +221,8 @@ def game_constants(
     best = values.min(axis=0)
     for k in range(values.shape[1]):
         for idx in np.argsort(values[:, k])[:n_refine]:
+            import scipy.optimize  # (on first use: its import costs 0.35 s)
+
             res = scipy.optimize.minimize(
                 fun,
                 samples[idx],

@@ -7,7 +7,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import scipy.optimize
 
 from .._validation import check_int, check_mapping, check_range, renamed
 from .._validation import deprecated_method as _deprecated_method
@@ -202,6 +201,8 @@ def tune(
         return value if np.isfinite(value) else 1e6
 
     start_value = objective(start_vec)
+    import scipy.optimize  # (on first use: its import costs 0.35 s)
+
     de = scipy.optimize.differential_evolution(
         objective,
         log_box,

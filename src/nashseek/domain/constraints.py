@@ -24,7 +24,6 @@ from typing import Any, NamedTuple
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
-import scipy.optimize
 from jaxtyping import Array, ArrayLike, Float
 
 from .._validation import as_real_array, check_int, check_real, is_traced
@@ -318,6 +317,8 @@ def generalized_nash_equilibrium(
 def _check_feasible(A: np.ndarray, b: np.ndarray) -> None:
     """Raise :class:`InfeasibleConstraintsError` unless some ``x`` has ``A x ≤ b``."""
     n = A.shape[1]
+    import scipy.optimize  # (on first use: its import costs 0.35 s)
+
     lp = scipy.optimize.linprog(
         np.zeros(n), A_ub=A, b_ub=b, bounds=[(None, None)] * n, method="highs"
     )

@@ -23,7 +23,6 @@ from typing import Any
 
 import equinox as eqx
 import numpy as np
-import scipy.optimize
 from jaxtyping import Float
 
 from .._validation import check_int, check_real
@@ -151,6 +150,8 @@ def _find_root(game, x, tol, max_iter, xtol) -> np.ndarray:
 
     attempts = [f"damped Newton: best ‖P‖∞ = {best_res:.3g}"]
     for method in ("hybr", "lm"):
+        import scipy.optimize  # (on first use: its import costs 0.35 s)
+
         sol = scipy.optimize.root(p, best, jac=h, method=method, tol=tol * 1e-2)
         if np.all(np.isfinite(sol.x)):
             r = p(sol.x)

@@ -41,7 +41,6 @@ from typing import Any
 
 import networkx as nx
 import numpy as np
-import scipy.integrate
 
 from ..analysis import spectral_abscissa
 from ..core.closed_loop import closed_loop
@@ -106,6 +105,8 @@ def _baseline_solve(law, game, graph, x0, t1, ts):
         law, law.gains(), np.asarray(game.A), np.asarray(game.c),
         graph.adjacency if graph else None, game.dims,
     )  # fmt: skip
+    import scipy.integrate  # (on first use: it imports scipy.optimize, 0.35 s)
+
     return scipy.integrate.solve_ivp(
         rhs, (0.0, t1), initial(x0), t_eval=ts, rtol=RTOL, atol=ATOL, method="RK45"
     )
@@ -276,6 +277,8 @@ def _baseline_child(N: int, t1: float, queue) -> None:
     c = np.asarray(game.c) - float(game.a)
     rhs, initial = baseline_field(law, law.gains(), A, c, graph.adjacency)
     start = time.perf_counter()
+    import scipy.integrate  # (on first use: it imports scipy.optimize, 0.35 s)
+
     sol = scipy.integrate.solve_ivp(
         rhs, (0.0, t1), initial(np.zeros(N)), rtol=SCALE_RTOL, atol=SCALE_ATOL
     )

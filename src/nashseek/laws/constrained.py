@@ -59,7 +59,6 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-import scipy.optimize
 
 from .._validation import check_gain
 from ..domain.constraints import LinearConstraints, generalized_nash_equilibrium
@@ -487,6 +486,8 @@ def _rest_multipliers(game: Any, constraints: LinearConstraints, x: np.ndarray) 
     tight = ~_slack(constraints, x)
     lam = np.zeros(constraints.n_constraints)
     if tight.any():
+        import scipy.optimize  # (on first use: its import costs 0.35 s)
+
         lam[tight], _ = scipy.optimize.nnls(np.asarray(constraints.A)[tight].T, -p)
     return lam
 
