@@ -7,7 +7,8 @@ Prints one JSON line of wall seconds, each a new process with a new output direc
   compiled), and ``warm_s``: twice more with the cache that run filled;
 - ``no_cache_s``: ``nashseek --no-cache reproduce`` (what a run costs without the cache);
 - ``stages_cold`` and ``stages_warm``: the same command's three stages timed inside one
-  process, imports, the four solves (``paper.run``) and the 33 files (``paper.save``).
+  process, imports, the four solves (``paper.run``, during which the drawing processes
+  draw each solved law's figures) and the 33 files (``paper.save``: what is left to draw).
 
 The console script's own entry (``_nashseek_launcher.main``) runs each command, so the
 environment is what a user's ``nashseek`` sees; the cache lives in a temporary directory
@@ -38,11 +39,13 @@ _nashseek_launcher.quick_compile()             # XLA's quick compile
 _nashseek_figures.start_pool()                 # the drawing processes, before JAX
 import nashseek.cli
 from nashseek.experiments import _cache, paper
+from nashseek.experiments.report import DrawingAhead
 _cache.enable()
 imported = time.perf_counter()
-example = paper.run(threads=2)
+ahead = DrawingAhead()                         # each law's figures drawn as it is solved
+example = paper.run(threads=2, ahead=ahead)
 solved = time.perf_counter()
-paper.save(example, os.environ["OUT"])
+paper.save(example, os.environ["OUT"], ahead=ahead)
 done = time.perf_counter()
 print(json.dumps({"imports": imported - start, "solves": solved - imported,
                   "files": done - solved}))

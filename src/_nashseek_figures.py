@@ -7,7 +7,10 @@ reproduce`` before JAX is imported, while the process has one thread and nothing
 the workers are forked then, import matplotlib alone, and wait.
 :func:`~nashseek.experiments.report.save_report` then hands each figure, pickled, to
 :func:`render` in the pool (:func:`pool`), and draws every figure itself where there is
-none: importing nashseek as a library never starts a process.
+none: importing nashseek as a library never starts a process. ``nashseek reproduce`` hands
+each law's figures over as soon as that law is solved
+(:class:`~nashseek.experiments.report.DrawingAhead`), so that they are drawn on the second
+core while the next laws are traced.
 """
 
 from __future__ import annotations
@@ -73,15 +76,22 @@ def forget() -> None:
     _pool = None
 
 
-def render(figure: bytes, paths: Sequence[str], dpi: int, rc: Mapping[str, Any]) -> None:
-    """Save the pickled ``figure`` at each of ``paths`` (the format from the suffix), with the
-    parent process's matplotlib settings ``rc``. The first save lays the figure out, and the
-    others reuse its layout, as the parent does."""
+def render(figure: bytes, formats: Sequence[str], dpi: int, rc: Mapping[str, Any]) -> list[bytes]:
+    """The pickled ``figure`` saved in each of ``formats`` (``"png"``, ``"pdf"``), with the
+    parent process's matplotlib settings ``rc``: the files' contents, which the parent writes
+    (a worker never writes a file, so nothing is left behind when the parent stops). The
+    first save lays the figure out, and the others reuse its layout, as the parent does."""
+    import io
+
     import matplotlib
 
+    contents = []
     with matplotlib.rc_context(dict(rc)):
         fig = pickle.loads(figure)
-        for k, path in enumerate(paths):
-            fig.savefig(path, dpi=dpi)
+        for k, fmt in enumerate(formats):
+            buffer = io.BytesIO()
+            fig.savefig(buffer, format=fmt, dpi=dpi)
+            contents.append(buffer.getvalue())
             if k == 0:
                 fig.set_layout_engine("none")
+    return contents

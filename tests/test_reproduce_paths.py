@@ -40,7 +40,7 @@ POOLED = textwrap.dedent(
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from nashseek.experiments.report import _write_figures
+    from nashseek.experiments.report import DrawingAhead, _write_figures
 
     matplotlib.rcParams["pdf.fonttype"] = 42  # the caller's settings reach the workers
     def figures():
@@ -56,13 +56,21 @@ POOLED = textwrap.dedent(
         out["local"].unpicklable = (lambda: None)
         return out
     base = Path(sys.argv[1])
-    for sub, pooled in (("pool", True), ("here", False)):
+    for sub, pooled in (("ahead", True), ("pool", True), ("here", False)):
         if not pooled:
             _nashseek_figures.forget()
         (base / sub).mkdir()
-        written = []
-        _write_figures(figures(), base / sub, 40, written)
+        written, figs = [], figures()
+        if sub == "ahead":  # two figures handed over before the others (as reproduce does)
+            ahead = DrawingAhead(40)
+            ahead.draw(lambda: {"f0": figs.pop("f0"), "f1": figs.pop("f1")})
+            assert list(ahead.drawn(40)) == ["f0", "f1"] and ahead.drawn(41) == {}
+            figs = {**ahead.drawn(40), **figs}
+        _write_figures(figs, base / sub, 40, written)
         print(sub, [p.name for p in written])
+    ahead = DrawingAhead(40)  # without drawing processes, nothing is built ahead
+    ahead.draw(lambda: 1 / 0)
+    assert ahead.drawn(40) == {}
     """
 )
 
@@ -74,16 +82,15 @@ def test_the_drawing_processes_write_what_this_process_writes(tmp_path):
                           capture_output=True, text=True, timeout=300)  # fmt: skip
     assert done.returncode == 0, done.stderr
     names = [f"{s}.{e}" for s in ["f0", "f1", "f2", "f3", "f4", "local"] for e in ("png", "pdf")]
-    assert done.stdout.split("\n")[:2] == [f"pool {names}", f"here {names}"]
+    assert done.stdout.split("\n")[:3] == [f"ahead {names}", f"pool {names}", f"here {names}"]
     for name in names:
-        pooled, here = (
-            (tmp_path / "pool" / name).read_bytes(),
-            (tmp_path / "here" / name).read_bytes(),
-        )
-        if name.endswith(".png"):
-            assert pooled == here, name
-        else:  # (a PDF holds its creation date)
-            assert b"/FontFile2" in pooled and b"/FontFile2" in here, name  # TrueType (42)
+        here = (tmp_path / "here" / name).read_bytes()
+        for sub in ("pool", "ahead"):
+            pooled = (tmp_path / sub / name).read_bytes()
+            if name.endswith(".png"):
+                assert pooled == here, (sub, name)
+            else:  # (a PDF holds its creation date)
+                assert b"/FontFile2" in pooled and b"/FontFile2" in here, name  # TrueType (42)
 
 
 @pytest.mark.slow  # a fresh process that imports JAX and compiles the four laws

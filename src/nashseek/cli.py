@@ -28,7 +28,7 @@ from .errors import InputError, NashseekError
 from .experiments import _cache, _interrupt, analyze, bench, config, paper, studies
 from .experiments._files import check_out_dir
 from .experiments.config import plan as config_plan
-from .experiments.report import MAX_DPI, MIN_DPI
+from .experiments.report import MAX_DPI, MIN_DPI, DrawingAhead
 
 GRAPHS = ("ring", "path", "complete", "star")
 
@@ -141,10 +141,12 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
                 f"({res.stats['num_steps']} {res.stats['solver']} steps)"
             )
 
-        example = paper.run(graph=graph, t1=args.t1, on_result=report, threads=2)
+        ahead = DrawingAhead(args.dpi)  # (each law's figures drawn while the next is solved)
+        example = paper.run(graph=graph, t1=args.t1, on_result=report, threads=2, ahead=ahead)
     if args.animate:
         print("  writing the animations (one GIF per law)", flush=True)
-    written = paper.save(example, out, dpi=args.dpi, animate=args.animate, force=args.force)
+    written = paper.save(example, out, dpi=args.dpi, animate=args.animate, force=args.force,
+                         ahead=ahead)  # fmt: skip
     print()
     print(example.table())
     print()

@@ -22,7 +22,7 @@ Compute (:func:`run`) is separate from writing files (:func:`save`).
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -46,7 +46,7 @@ from ..plotting import (
     plot_positions,
     plot_velocities,
 )
-from .report import MAX_DPI, MIN_DPI, Report, save_report
+from .report import MAX_DPI, MIN_DPI, DrawingAhead, Report, save_report
 
 __all__ = [
     "DEFAULT_GAINS",
@@ -149,24 +149,22 @@ class PaperExample(Report):
 
     def figures(self) -> dict[str, Any]:
         """Per law its actions, velocities and the sensors' plane; the graph; the distances."""
+        return self.figures_except(())
+
+    def figures_except(self, stems: Iterable[str]) -> dict[str, Any]:
+        """:meth:`figures` but those of ``stems``, which are not drawn."""
+        skip = set(stems)
         figs = {}
         for name, res in self.results.items():
-            title = LAWS[name].title
-            figs[f"{name}_positions"], _ = plot_positions(
-                res, x_star=self.x_star, title=f"Actions: {title}"
+            if not skip.issuperset(law_figure_stems(name)):
+                figs.update(law_figures(name, res, self.x_star))
+        if "graph" not in skip:
+            figs["graph"] = graph_figure(self.graph)
+        if "distance" not in skip:
+            figs["distance"], _ = plot_distance(
+                self.results, self.x_star, title="Distance to the Nash equilibrium"
             )
-            figs[f"{name}_velocities"], _ = plot_velocities(res, title=f"Velocities: {title}")
-            # links only where the law uses the graph (the centralised laws do not), drawn at
-            # the start, where they can be told apart (the sensors end in a tight cluster)
-            links = "start" if LAWS[name].requires_graph else None
-            figs[f"{name}_plane"], _ = plot_plane(
-                res, x_star=self.x_star, title=f"Sensors in the plane: {title}", links=links
-            )
-        figs["graph"], _ = plot_graph(self.graph, title=f"Communication graph: {self.graph.name}")
-        figs["distance"], _ = plot_distance(
-            self.results, self.x_star, title="Distance to the Nash equilibrium"
-        )
-        return figs
+        return {stem: fig for stem, fig in figs.items() if stem not in skip}
 
     def table(self) -> str:
         """A plain-text table of final errors against both equilibria."""
@@ -193,6 +191,31 @@ class PaperExample(Report):
         return "\n".join(lines)
 
 
+def law_figure_stems(name: str) -> tuple[str, ...]:
+    """The stems of one law's figures in the report (:func:`law_figures`)."""
+    return (f"{name}_positions", f"{name}_velocities", f"{name}_plane")
+
+
+def law_figures(name: str, res: SimulationResult, x_star: np.ndarray) -> dict[str, Any]:
+    """One law's figures by stem: its actions, velocities and the sensors' plane."""
+    title = LAWS[name].title
+    positions, velocities, plane = law_figure_stems(name)
+    # links only where the law uses the graph (the centralised laws do not), drawn at the
+    # start, where they can be told apart (the sensors end in a tight cluster)
+    links = "start" if LAWS[name].requires_graph else None
+    plane_title = f"Sensors in the plane: {title}"
+    return {
+        positions: plot_positions(res, x_star=x_star, title=f"Actions: {title}")[0],
+        velocities: plot_velocities(res, title=f"Velocities: {title}")[0],
+        plane: plot_plane(res, x_star=x_star, title=plane_title, links=links)[0],
+    }
+
+
+def graph_figure(graph: Graph) -> Any:
+    """The communication graph's figure."""
+    return plot_graph(graph, title=f"Communication graph: {graph.name}")[0]
+
+
 def run(
     *,
     graph: Graph | None = None,
@@ -202,6 +225,7 @@ def run(
     on_result: Callable[[str, SimulationResult], None] | None = None,
     save: Any = "plant",
     threads: int = 1,
+    ahead: DrawingAhead | None = None,
     **simulate_options: Any,
 ) -> PaperExample:
     """Simulate the paper's example with all four laws.
@@ -226,6 +250,11 @@ def run(
         law's program while Python traces the next one's, so two threads take about a fifth
         off the solves on two cores. The results are the same; ``on_result`` is still called
         in the order of the laws, from the calling thread.
+    ahead
+        Figures drawn while the next laws are solved (``nashseek reproduce``): each law's
+        figures, and then the graph's, are handed to ``ahead``
+        (:class:`~nashseek.experiments.report.DrawingAhead`) as soon as that law is solved;
+        pass the same object to :func:`save`.
     simulate_options
         Passed on to :func:`nashseek.simulate` (``solver``, ``rtol``, ...).
     """
@@ -250,11 +279,17 @@ def run(
         try:
             for name, future in futures.items():
                 results[name] = future.result()
+                if ahead is not None:
+                    ahead.draw(lambda name=name: law_figures(name, results[name], x_star))
                 if on_result is not None:
                     on_result(name, results[name])
+            if ahead is not None:
+                ahead.draw(lambda: {"graph": graph_figure(graph)})
         except BaseException:
             for future in futures.values():
                 future.cancel()
+            if ahead is not None:
+                ahead.cancel()
             raise
     return PaperExample(x_star=x_star, x0=x0, graph=graph, t1=float(t1), results=results)
 
@@ -271,6 +306,7 @@ def save(
     dpi: int = 200,
     animate: bool = False,
     force: bool = False,
+    ahead: DrawingAhead | None = None,
 ) -> list[Path]:
     """Write figures (PNG and PDF), one CSV per law and ``summary.json``.
 
@@ -279,7 +315,8 @@ def save(
     ``graph`` and ``distance``. ``animate=True`` also writes ``<law>.gif``, the
     sensors moving with their links (up to 120 frames, at ``min(dpi, 100)``
     dpi). All files appear together or not at all
-    (:func:`~nashseek.experiments.report.save_report`). Returns the paths written.
+    (:func:`~nashseek.experiments.report.save_report`); the figures drawn ``ahead`` (given
+    to :func:`run`) are not drawn again. Returns the paths written.
     """
     if not isinstance(example, PaperExample):
         raise InputError(f"example must be a PaperExample, got {type(example).__name__}")
@@ -287,7 +324,7 @@ def save(
     if not isinstance(animate, bool | np.bool_):
         raise InputError(f"animate must be True or False, got {animate!r}")
     report = _Animated(example, min(dpi, ANIMATION_DPI)) if animate else example
-    return save_report(report, out_dir, dpi=dpi, force=force)
+    return save_report(report, out_dir, dpi=dpi, force=force, ahead=ahead)
 
 
 class _Animated(Report):
@@ -312,6 +349,9 @@ class _Animated(Report):
 
     def figures(self) -> dict[str, Any]:
         return self.example.figures()
+
+    def figures_except(self, stems: Iterable[str]) -> dict[str, Any]:
+        return self.example.figures_except(stems)
 
     def table(self) -> str:
         return self.example.table()

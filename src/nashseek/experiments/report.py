@@ -18,7 +18,7 @@ import json
 import os
 import pickle
 from collections.abc import Callable, Iterable
-from concurrent.futures import Future, wait
+from concurrent.futures import Future
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -32,7 +32,7 @@ from ._files import output_directory, written_one
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-__all__ = ["FIGURE_FORMATS", "MAX_DPI", "MIN_DPI", "Report", "save_report"]
+__all__ = ["FIGURE_FORMATS", "MAX_DPI", "MIN_DPI", "DrawingAhead", "Report", "save_report"]
 
 #: The formats every figure is written in.
 FIGURE_FORMATS = ("png", "pdf")
@@ -68,6 +68,13 @@ class Report(abc.ABC):
     def figures(self) -> dict[str, Figure]:
         """The figures by file stem (drawn by :mod:`nashseek.plotting`)."""
 
+    def figures_except(self, stems: Iterable[str]) -> dict[str, Figure]:
+        """The figures but those of ``stems`` (drawn already, :class:`DrawingAhead`): by
+        default :meth:`figures` without them; a report whose figures cost time to build
+        overrides it to build only the others."""
+        skip = set(stems)
+        return {stem: fig for stem, fig in self.figures().items() if stem not in skip}
+
     @abc.abstractmethod
     def table(self) -> str:
         """A plain-text table of what was found, for the terminal."""
@@ -83,6 +90,7 @@ def save_report(
     dpi: int = 200,
     force: bool = False,
     keep: Iterable[str | os.PathLike] = (),
+    ahead: DrawingAhead | None = None,
 ) -> list[Path]:
     """Write ``report``'s figures (``STEM.png`` and ``STEM.pdf`` at ``dpi``) and data files.
 
@@ -92,21 +100,25 @@ def save_report(
     ``out_dir`` as it was. ``out_dir`` must be new, empty or an earlier nashseek output
     (whose files the new ones replace: its other files are removed), unless ``force``;
     it must not hold a file of ``keep`` (the experiment file being run). Returns the
-    paths written: the figures in the order of :meth:`Report.figures`, then the data
-    files in the order of :meth:`Report.data`.
+    paths written: the figures in the order of :meth:`Report.figures` (those drawn
+    ``ahead``, :class:`DrawingAhead`, first, in the order they were handed over), then the
+    data files in the order of :meth:`Report.data`.
     """
     if not isinstance(report, Report):
         raise InputError(f"report must be an experiment report, got {type(report).__name__}")
     dpi = check_int("dpi", dpi, minimum=MIN_DPI, maximum=MAX_DPI)
     written: list[Path] = []
     with output_directory(out_dir, written, force=force, keep=keep) as out:
-        _write(report, out, dpi, written)
+        _write(report, out, dpi, written, ahead)
     return written
 
 
-def _write(report: Report, out: Path, dpi: int, written: list[Path]) -> None:
+def _write(report: Report, out: Path, dpi: int, written: list[Path],
+           ahead: DrawingAhead | None = None) -> None:  # fmt: skip
     """Every file of ``report`` into the directory ``out``; each path is added to ``written``."""
-    _write_figures(report.figures(), out, dpi, written)
+    drawn = {} if ahead is None else ahead.drawn(dpi)
+    figures = report.figures_except(drawn) if drawn else report.figures()
+    _write_figures({**drawn, **figures}, out, dpi, written)
     for name, payload in report.data().items():
         path = out / name
         _write_file(path, payload)
@@ -114,39 +126,81 @@ def _write(report: Report, out: Path, dpi: int, written: list[Path]) -> None:
         written_one()
 
 
-def _write_figures(figures: dict[str, Figure], out: Path, dpi: int, written: list[Path]) -> None:
+class DrawingAhead:
+    """Figures handed to the command line's drawing processes before the report is saved.
+
+    ``nashseek reproduce`` hands each law's figures over as soon as the law is solved
+    (:meth:`draw`), so that they are drawn on the second core while the next laws are traced;
+    :func:`save_report` (``ahead=``) then writes what was drawn, and asks the report only for
+    its other figures (:meth:`Report.figures_except`). Where there are no drawing processes
+    (a library call, one core, ``NASHSEEK_FIGURE_WORKERS=0``) :meth:`draw` keeps nothing and
+    the report draws every figure when it is saved, as without this object.
+    """
+
+    def __init__(self, dpi: int = 200) -> None:
+        self.dpi = check_int("dpi", dpi, minimum=MIN_DPI, maximum=MAX_DPI)
+        self._jobs: dict[str, tuple[Figure, Future]] = {}
+
+    def draw(self, figures: Callable[[], dict[str, Figure]]) -> None:
+        """Start drawing each figure that ``figures()`` builds (by stem) in the drawing
+        processes; a figure that cannot be handed over is left to the report. Without drawing
+        processes ``figures`` is not called."""
+        executor = _nashseek_figures.pool()
+        if executor is None:
+            return
+        for stem, fig in figures().items():
+            job = _submit(executor, fig, self.dpi)
+            if job is not None:
+                self._jobs[stem] = (fig, job)
+
+    def drawn(self, dpi: int) -> dict[str, tuple[Figure, Future]]:
+        """The figures started so far at ``dpi``, by stem (none at another resolution)."""
+        return dict(self._jobs) if dpi == self.dpi else {}
+
+    def cancel(self) -> None:
+        """Stop the drawings not started yet (an error or a signal before the report is saved)."""
+        for _, job in self._jobs.values():
+            job.cancel()
+
+
+def _write_figures(figures: dict[str, Any], out: Path, dpi: int, written: list[Path]) -> None:
     """Each figure in every format: by the command line's drawing processes where it started
-    them (:mod:`_nashseek_figures`), else here; ``written`` in the order of ``figures``."""
+    them (:mod:`_nashseek_figures`), else here; ``written`` in the order of ``figures``. A
+    figure may be drawing already (:class:`DrawingAhead`): a pair of the figure and the
+    future that gives its files."""
     executor = _nashseek_figures.pool() if len(figures) >= MIN_POOLED else None
     jobs = []
     for stem, fig in figures.items():
         paths = [out / f"{stem}.{ext}" for ext in FIGURE_FORMATS]
-        jobs.append((fig, paths, _submit(executor, fig, paths, dpi)))
+        fig, job = fig if isinstance(fig, tuple) else (fig, _submit(executor, fig, dpi))
+        jobs.append((fig, paths, job))
     try:
         for fig, paths, job in jobs:
-            if job is None:
-                _draw(fig, paths, dpi)
-            else:
+            contents = None
+            if job is not None:
                 try:
-                    job.result()
+                    contents = job.result()
                 except BrokenProcessPool:  # a worker died: draw the rest here
                     _nashseek_figures.forget()
-                    _draw(fig, paths, dpi)
+            if contents is None:
+                _draw(fig, paths, dpi)
+            else:
+                for path, content in zip(paths, contents, strict=True):
+                    path.write_bytes(content)
             for path in paths:
                 written.append(path)
                 written_one()
     except BaseException:
-        # an error or a signal: let no worker write into the directory once it is removed
-        pending = [job for _, _, job in jobs if job is not None]
-        for job in pending:
-            job.cancel()
-        wait(pending)
+        for _, _, job in jobs:  # an error or a signal: stop what has not started
+            if job is not None:
+                job.cancel()
         raise
 
 
-def _submit(executor: Any, fig: Figure, paths: list[Path], dpi: int) -> Future | None:
-    """``fig`` handed to a drawing process; None where it is drawn here (no processes, a
-    broken pool, or a figure that cannot be pickled)."""
+def _submit(executor: Any, fig: Figure, dpi: int) -> Future | None:
+    """``fig`` handed to a drawing process, whose future gives each format's contents; None
+    where it is drawn here (no processes, a broken pool, or a figure that cannot be
+    pickled)."""
     if executor is None:
         return None
     import matplotlib
@@ -154,8 +208,7 @@ def _submit(executor: Any, fig: Figure, paths: list[Path], dpi: int) -> Future |
     try:
         blob = pickle.dumps(fig)
         rc: dict[str, Any] = {k: v for k, v in matplotlib.rcParams.items() if k != "backend"}
-        return executor.submit(_nashseek_figures.render, blob, [os.fspath(p) for p in paths],
-                               dpi, rc)  # fmt: skip
+        return executor.submit(_nashseek_figures.render, blob, FIGURE_FORMATS, dpi, rc)
     except (pickle.PicklingError, TypeError, AttributeError, BrokenProcessPool, RuntimeError):
         return None
 
