@@ -346,14 +346,26 @@ def test_other_refusals(game):
     v0s = [[0.0, 0.0, 0.0], [0.0, 1.0, 0.0]]
     with pytest.raises(InputError, match=r"v0s\[1\]: the plants of player\(s\) \[1\] have no"):
         ns.simulate_batch(game, law, [X0, X0], 1.0, plants=MIXED, v0s=v0s, n_points=5)
-    no_step = [user_plant.DampedNoStep(0.5), "single", "double"]
-    with pytest.raises(InputError, match="sample_period: the plant DampedNoStep has no exact"):
-        ns.simulate(game, law, X0, 1.0, plants=no_step, sample_period=0.1)
-    with pytest.raises(InputError, match="plants: the plant DampedNoStep has no exact"):
-        ns.analysis.max_sample_period(game, law, plants=no_step)
     built = closed_loop(game, law, plants=MIXED).plant
     two = ns.QuadraticGame(np.eye(2), np.ones(2), dims=[1, 1])
     with pytest.raises(InputError, match="plants was built for 3 players"):
         closed_loop(two, law, plants=built)
     with pytest.raises(TypeError):
         ns.AbstractPlant()  # abstract: __call__ must be implemented
+
+
+def test_a_plant_without_an_exact_step_runs_in_sampled_data_by_its_default_form(game):
+    # the same damped plant with and without its exact zero-order hold (user_plant.py): the
+    # default form (Runge-Kutta substeps with u held) gives the exact step's run to 1e-9,
+    # and the period map's analysis of both agrees
+    law = ns.observer_based(k1=2.0, k2=3.0, k3=4.0)
+    exact = [user_plant.DampedDoubleIntegrator(0.5), "single", "double"]
+    default = [user_plant.DampedNoStep(0.5), "single", "double"]
+    runs = [ns.simulate(game, law, X0, 4.0, plants=p, sample_period=0.1, n_points=41)
+            for p in (exact, default)]  # fmt: skip
+    np.testing.assert_allclose(runs[1].x, runs[0].x, atol=1e-9)
+    np.testing.assert_allclose(runs[1].v, runs[0].v, atol=1e-9)
+    assert not user_plant.DampedNoStep(0.5).has_step
+    periods = [ns.analysis.max_sample_period(game, law, plants=p, longest=2.0).period
+               for p in (exact, default)]  # fmt: skip
+    np.testing.assert_allclose(periods[1], periods[0], rtol=1e-6)

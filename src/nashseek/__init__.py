@@ -61,6 +61,8 @@ from .laws import filter_based as filter_based  # noqa: E402
 from .laws import observer_based as observer_based  # noqa: E402
 from .laws import velocity_feedback as velocity_feedback  # noqa: E402
 from .laws import with_constraints as with_constraints  # noqa: E402
+from .laws.input_map import computed_torque as computed_torque  # noqa: E402
+from .laws.input_map import passivity_based as passivity_based  # noqa: E402
 from .models.actuator import AbstractActuator as AbstractActuator  # noqa: E402
 from .models.actuator import ClipSaturation as ClipSaturation  # noqa: E402
 from .models.actuator import IdealActuator as IdealActuator  # noqa: E402
@@ -81,6 +83,10 @@ from .models.network import Periodic as Periodic  # noqa: E402
 from .models.plant import AbstractPlant as AbstractPlant  # noqa: E402
 from .models.plant import DoubleIntegrator as DoubleIntegrator  # noqa: E402
 from .models.plant import SingleIntegrator as SingleIntegrator  # noqa: E402
+from .models.robots import AbstractEulerLagrange as AbstractEulerLagrange  # noqa: E402
+from .models.robots import EulerLagrange as EulerLagrange  # noqa: E402
+from .models.robots import Pendulum as Pendulum  # noqa: E402
+from .models.robots import TwoLinkArm as TwoLinkArm  # noqa: E402
 from .models.schedule import GraphSchedule as GraphSchedule  # noqa: E402
 
 __version__ = "0.2.0"

@@ -26,7 +26,6 @@ from ..domain.game import AbstractGame
 from ..domain.graph import Graph
 from ..errors import InputError, NumericalError
 from ..laws import SeekingLaw
-from ..models.plant import check_sampled_plant
 from ..models.schedule import GraphSchedule
 from ._loop import analysis_loop
 from .constants import as_quadratic
@@ -127,7 +126,6 @@ def max_sample_period(
     loop = analysis_loop(
         game, law, graph, plants=plants, measurement=measurement, actuator=actuator
     )
-    check_sampled_plant(loop.plant, "plants")
     rest = loop.rest_state(x_star)
     exact = as_quadratic(loop.game) is not None
     grid, rho, period = stable_period(loop, rest, shortest=shortest, longest=longest, rtol=rtol)

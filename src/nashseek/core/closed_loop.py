@@ -26,12 +26,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._validation import is_traced, renamed
+from .._validation import renamed
 from ..domain.equilibrium import nash_equilibrium
 from ..domain.game import AbstractGame
 from ..domain.graph import Graph
 from ..domain.topology import AbstractTopology, GraphOperator
-from ..domain.values import require_gradients
 from ..errors import GraphError, InputError
 from ..laws._base import AbstractLinearGradientInformation
 from ..laws._binding import AbstractBindingGradientInformation
@@ -42,6 +41,7 @@ from ..models.measurement import AbstractMeasurement, ExactMeasurement
 from ..models.network import AbstractNetwork, PerfectNetwork
 from ..models.plant import AbstractPlant, player_plants
 from ..models.schedule import GraphSchedule
+from ._loop_checks import _check_game_and_law, _check_init, _check_schedule, _input_map_for, _model
 from .imex import AbstractLinearSplit
 from .loop import AbstractLoop
 from .state import State, zeros_like_dict
@@ -81,6 +81,15 @@ class ClosedLoop(AbstractLoop):
         w = self.plant.velocity_weight(self.game.n)  # (None: second order everywhere)
         return self.law.command(t, s.gradient, s.velocity, xm, vm, self.game, velocity_weight=w)
 
+    def _plant_input(self, t: Any, s: State, xm: jax.Array, vm: jax.Array, u: jax.Array):
+        """What the plant receives for the applied command ``u``: the law's input map of the
+        measured position and its velocity estimate (``u`` itself by default)."""
+        input_map = self.law.input_map
+        if input_map.is_direct:
+            return u
+        w_hat = self.law.velocity_estimate.output(t, s.velocity, xm, vm)
+        return input_map(t, xm, w_hat, u, self.plant)
+
     def control(self, t: Any, s: State) -> jax.Array:
         """The commanded input ``u = -k1 (∂_i f_i(ξ_i) + ŵ_i)`` (eqs. d2, eq1, dd2, Y1)."""
         xm, vm = self.measure(t, s)
@@ -104,7 +113,7 @@ class ClosedLoop(AbstractLoop):
             xm, vm = xm + offset[0], vm + offset[1]
         u = self._command(t, s, xm, vm)
         u_applied = self.actuator(t, u)
-        dx, dv = self.plant(t, s.x, s.v, u_applied)
+        dx, dv = self.plant(t, s.x, s.v, self._plant_input(t, s, xm, vm, u_applied))
         part = self.law.gradient_info
         if factors is None:
             gradient = part.rhs(t, s.gradient, xm, self.game, graph)
@@ -157,9 +166,8 @@ class ClosedLoop(AbstractLoop):
         """Whether the field is affine in the measured ``(x, v)``: the gradient
         part reads it affinely and the actuator is linear (the velocity
         estimates are linear filters)."""
-        return self.actuator.is_linear and self.law.gradient_info.reads_measurement_affinely(
-            self.game
-        )
+        linear = self.actuator.is_linear and self.law.input_map.is_direct
+        return linear and self.law.gradient_info.reads_measurement_affinely(self.game)
 
     def signals(self, t: Any, s: State) -> dict[str, jax.Array]:
         """Derived signals recorded alongside the state.
@@ -171,9 +179,13 @@ class ClosedLoop(AbstractLoop):
         xm, vm = self.measure(t, s)
         u = self._command(t, s, xm, vm)
         ve = self.law.velocity_estimate
+        u_applied = self.actuator(t, u)
+        torque = {} if self.law.input_map.is_direct else {
+            "plant_input": self._plant_input(t, s, xm, vm, u_applied)}  # fmt: skip
         return {
             "u": u,
-            "u_applied": self.actuator(t, u),
+            "u_applied": u_applied,
+            **torque,
             "w_hat": ve.output(t, s.velocity, xm, vm),
             **ve.signals(t, s.velocity, xm, vm),
             **self.law.gradient_info.signals(t, s.gradient, s.x),
@@ -199,7 +211,7 @@ class ClosedLoop(AbstractLoop):
         )
         u = self._command(t, s, xm, vm)
         u_applied = self.actuator(t, u)
-        x, v = self.plant.step(s.x, s.v, u_applied, dt)
+        x, v = self.plant.held_step(t, s.x, s.v, self._plant_input(t, s, xm, vm, u_applied), dt)
         return State(
             x=x,
             v=v,
@@ -419,77 +431,12 @@ def _has_split(loop: ClosedLoop) -> bool:
     return isinstance(loop.law.gradient_info, AbstractLinearGradientInformation)
 
 
-def _check_init(name: str, value: Any, expected: tuple[int, ...]) -> jax.Array:
-    if is_traced(value):
-        if tuple(value.shape) != expected:
-            raise InputError(f"init[{name!r}] must have shape {expected}, got {value.shape}")
-        return value
-    try:
-        arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise InputError(
-            f"init[{name!r}] must be an array of real numbers of shape {expected}, got {value!r}"
-        ) from None
-    if arr.shape != expected:
-        raise InputError(f"init[{name!r}] must have shape {expected}, got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise InputError(f"init[{name!r}] must be finite")
-    return jnp.asarray(arr)
-
-
-def _model(name: str, value: Any, base: type, default: type) -> Any:
-    """A signal model: ``default()`` when None, else an instance of ``base``."""
-    if value is None:
-        return default()
-    if not isinstance(value, base):
-        raise InputError(
-            f"{name} must be an instance of a subclass of ns.{base.__name__}, got "
-            f"{type(value).__name__}"
-        )
-    return value
-
-
-def _check_schedule(schedule: GraphSchedule, n_players: int, horizon: Any) -> None:
-    if schedule.n_players != n_players:
-        raise GraphError(
-            f"the schedule's graphs have {schedule.n_players} players but the game has "
-            f"{n_players}: they must match"
-        )
-    if not schedule.union_connected:
-        raise GraphError(
-            "no graph of the schedule is connected and neither is their union: the players' "
-            "estimates can never agree (the distributed laws need the union to be connected)"
-        )
-    if horizon is None:
-        raise InputError(
-            "horizon must be given with a GraphSchedule: it places the switches up to the "
-            "final time (ns.simulate passes t1)"
-        )
-
-
 def _bound(law: SeekingLaw, game: AbstractGame, graph: Any) -> SeekingLaw:
     """``law`` with a binding gradient part bound to the loop's concrete game and graph."""
     part = law.gradient_info
     if not isinstance(part, AbstractBindingGradientInformation):
         return law
     return eqx.tree_at(lambda lw: lw.gradient_info, law, part.bind(game, graph))
-
-
-def _check_game_and_law(game: Any, law: Any) -> None:
-    """A nashseek game and a seeking law, and a game with gradients where the law reads
-    them (a game given by values only runs the model-free laws alone)."""
-    if not isinstance(game, AbstractGame):
-        raise InputError(
-            "game must be a nashseek game (ns.Game, ns.QuadraticGame or a subclass of "
-            f"ns.AbstractGame), got {type(game).__name__}"
-        )
-    if not isinstance(law, SeekingLaw):
-        raise InputError(
-            "law must be a seeking law such as ns.observer_based(k1=..., k2=..., k3=...) (the "
-            f"argument was named strategy before 0.3), got {type(law).__name__}"
-        )
-    if law.gradient_info.uses_gradients:
-        require_gradients(game, f"the {law.kind} law ({type(law.gradient_info).__name__})")
 
 
 @renamed(strategy="law")
@@ -587,12 +534,13 @@ def closed_loop(
             f"network: communication is modelled on the links of a graph, and the {law.kind} "
             "law is centralized"
         )
+    plant = player_plants(plants, game.n_players, game.owner)
     return ClosedLoop(
         game=game,
-        law=law,
+        law=_input_map_for(law, plant, game),
         graph=op,
         measurement=measurement,
         actuator=actuator,
-        plant=player_plants(plants, game.n_players, game.owner),
+        plant=plant,
         network=network,
     )

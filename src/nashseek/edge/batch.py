@@ -34,7 +34,7 @@ from ..domain.values import cost_failures_named
 from ..errors import InputError, NashseekWarning
 from ..laws._law import SeekingLaw
 from .growth import check_batch_growth
-from .prepare import DEFAULTS, MAX_SEED, Run, check_frozen_velocities, prepare
+from .prepare import DEFAULTS, MAX_SEED, Run, check_frozen_velocities, check_models_at, prepare
 from .result import BatchResult, SimulationResult
 from .simulate import likely_cause, nonfinite_rhs, pack, with_communication
 
@@ -338,6 +338,8 @@ def _check_batch_options(
 ) -> None:
     """What a batch cannot run, refused before anything is compiled."""
     check_frozen_velocities(run.loop, X0, V0, "v0s")  # (prepare saw member 0 alone)
+    for member in range(1, np.shape(X0)[0]):
+        check_models_at(run.loop, np.asarray(X0)[member])
     if isinstance(run.solver, IMEX):
         raise InputError(
             "solver='imex' runs single simulations (ns.simulate) of large networks; "

@@ -25,7 +25,7 @@ from ..core.state import State
 from ..errors import InputError
 from ..laws._base import AbstractLinearGradientInformation
 from ..models.measurement import MeasurementNoise
-from ..models.plant import check_sampled_plant, is_double_integrator
+from ..models.plant import is_double_integrator
 from .communication import check_delay, check_period, network_part
 
 __all__ = [
@@ -226,6 +226,7 @@ def prepare(
     check_delay(part, sample_period, t0, t1)
     s0 = loop.initial_state(x0, v0, init)
     _check_frozen_velocity(loop, s0)
+    check_models_at(loop, np.asarray(s0.x))
     _check_switches(loop, graph, max_steps)
     max_steps = check_int("max_steps", max_steps, minimum=1)
     divergence_bound = check_real("divergence_bound", divergence_bound, positive=True)
@@ -337,6 +338,14 @@ def _check_frozen_velocity(loop: ClosedLoop, s0: State) -> None:
     check_frozen_velocities(loop, np.asarray(s0.x)[None], np.asarray(s0.v)[None], "v0")
 
 
+def check_models_at(loop: ClosedLoop, x0: Any) -> None:
+    """Refuse a plant's model, or the controller's model of an input map, that is not valid
+    at the initial positions ``x0`` (a mass matrix that is not positive definite, a model of
+    another dimension); each message names the player."""
+    loop.plant.check_at(x0, "plants")
+    loop.law.input_map.check_at(x0)
+
+
 def check_frozen_velocities(loop: ClosedLoop, xs: Any, vs: Any, name: str) -> None:
     """Refuse, in any of the ``(B, n)`` initial states, a velocity of a player whose plant
     has none (a first-order player); ``name`` is the argument (``v0``, ``v0s``)."""
@@ -389,7 +398,6 @@ def _check_sampled(loop, s0, sample_period, t0, t1, max_steps, name="sample_peri
     """The sample period, checked against the loop and the number of periods it runs;
     ``name`` is where the period came from (``sample_period``, or a trigger's check period)."""
     period = check_real(name, sample_period, positive=True)
-    check_sampled_plant(loop.plant)
     if jax.tree_util.tree_leaves(s0.measurement):
         raise InputError(
             f"{name} needs a memoryless measurement model: this one has a state "

@@ -46,6 +46,12 @@ from .filter import filter_based as filter_based
 from .gradient import ConsensusEstimate as ConsensusEstimate
 from .gradient import FullInformation as FullInformation
 from .gradient import MeasuredSelfConsensus as MeasuredSelfConsensus
+from .input_map import AbstractInputMap as AbstractInputMap
+from .input_map import AbstractModelInputMap as AbstractModelInputMap
+from .input_map import ComputedTorque as ComputedTorque
+from .input_map import DirectInput as DirectInput
+from .input_map import GravityCompensation as GravityCompensation
+from .input_map import with_input_map as with_input_map
 from .measured import VELOCITY_FEEDBACK as VELOCITY_FEEDBACK
 from .measured import MeasuredVelocity as MeasuredVelocity
 from .measured import velocity_feedback as velocity_feedback

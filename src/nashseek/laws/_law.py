@@ -22,6 +22,7 @@ from ._base import (
 )
 from ._roots import polynomial_roots
 from ._spec import LawSpec
+from .input_map import AbstractInputMap, DirectInput
 
 __all__ = ["SeekingLaw"]
 
@@ -57,6 +58,11 @@ class SeekingLaw(eqx.Module):
         constructor); None for a custom composition.
     name
         Display name of a custom composition (``kind``).
+    input_map
+        What the plant receives for the law's command (an
+        :class:`~nashseek.laws.AbstractInputMap`): the command itself by default
+        (:class:`~nashseek.laws.DirectInput`); a torque for robot players
+        (:func:`~nashseek.computed_torque`, :func:`~nashseek.passivity_based`).
 
     Raises
     ------
@@ -70,6 +76,7 @@ class SeekingLaw(eqx.Module):
     velocity_estimate: AbstractVelocityEstimate
     spec: LawSpec | None = eqx.field(static=True, default=None)
     name: str = eqx.field(static=True, default="custom")
+    input_map: AbstractInputMap = DirectInput()
 
     def __init__(
         self,
@@ -79,6 +86,7 @@ class SeekingLaw(eqx.Module):
         *,
         spec: LawSpec | None = None,
         name: str = "custom",
+        input_map: AbstractInputMap | None = None,
     ):
         if not isinstance(gradient_info, AbstractGradientInformation):
             raise InputError(
@@ -94,12 +102,18 @@ class SeekingLaw(eqx.Module):
             )
         if spec is not None and not isinstance(spec, LawSpec):
             raise InputError(f"spec must be a LawSpec or None, got {type(spec).__name__}")
+        if input_map is not None and not isinstance(input_map, AbstractInputMap):
+            raise InputError(
+                "input_map must be an instance of a subclass of ns.laws.AbstractInputMap, got "
+                f"{type(input_map).__name__}"
+            )
         _check_disjoint(gradient_info, velocity_estimate)
         self.k1 = check_gain("k1", k1)
         self.gradient_info = gradient_info
         self.velocity_estimate = velocity_estimate
         self.spec = spec
         self.name = spec.name if spec is not None else str(name)
+        self.input_map = DirectInput() if input_map is None else input_map
 
     # -- identity ----------------------------------------------------------
     @property
@@ -214,7 +228,8 @@ class SeekingLaw(eqx.Module):
 
     def __repr__(self) -> str:
         g = ", ".join(f"{k}={_gain_repr(v)}" for k, v in self.gains().items())
-        return f"SeekingLaw({self.kind}: {g})"
+        stage = "" if self.input_map.is_direct else f", input_map={self.input_map.label}"
+        return f"SeekingLaw({self.kind}: {g}{stage})"
 
 
 def _check_disjoint(gradient_info: AbstractPart, velocity_estimate: AbstractPart) -> None:

@@ -549,4 +549,5 @@ def with_constraints(
         part = MultiplierConsensus(law.gradient_info, constraints, dual_gain, consensus_gain)
     else:
         part = SharedMultipliers(law.gradient_info, constraints, dual_gain)
-    return SeekingLaw(law.k1, part, law.velocity_estimate, name=f"constrained_{law.kind}")
+    return SeekingLaw(law.k1, part, law.velocity_estimate, name=f"constrained_{law.kind}",
+                      input_map=law.input_map)  # fmt: skip

@@ -23,6 +23,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..domain._runge_kutta import runge_kutta_step
 from ..errors import InputError
 
 __all__ = [
@@ -32,7 +33,6 @@ __all__ = [
     "PlayerPlants",
     "PLANT_KINDS",
     "player_plants",
-    "check_sampled_plant",
     "is_double_integrator",
 ]
 
@@ -46,8 +46,19 @@ class AbstractPlant(eqx.Module):
       velocity slot ``v`` under the applied input ``u``, for the arrays of the coordinates
       the plant serves (vectorised: one entry per coordinate, the same shapes out as in);
     - ``step(x, v, u, dt) -> (x, v)`` (an ability): the exact state after ``dt`` with ``u``
-      held (zero-order hold). A plant without it runs in continuous time only; sampled-data
-      runs (``sample_period=``, :func:`~nashseek.analysis.max_sample_period`) refuse it;
+      held (zero-order hold). A plant without it runs in sampled data too (``sample_period=``,
+      :func:`~nashseek.analysis.max_sample_period`), by the default form of
+      :meth:`held_step`: the classical Runge-Kutta method in substeps of at most
+      ``sampled_substep`` (1 ms) and 5% of its field's time constant;
+    - ``inverse_dynamics(x, w, a)`` (an ability): the input under which the plant at
+      position ``x`` and velocity ``w`` has the acceleration ``a``, which the computed-torque
+      input map needs (:func:`~nashseek.computed_torque`); the integrators have it;
+    - ``check_at(x, where)``: refuse a model that is not valid at the positions ``x`` (a
+      mass matrix that is not symmetric positive definite), called when a run is prepared;
+    - the class variable ``per_player``: True where the plant acts on each player's
+      coordinates as one vector (a robot arm's joints, :class:`~nashseek.EulerLagrange`):
+      each player is then given the plant alone, on its own coordinates. False (the
+      integrators) where it acts on each coordinate alike, so players share it;
     - the class variable ``feeds_velocity``: whether the law feeds back its velocity
       estimate ``ŵ_i`` for these players (True for a second-order plant; False for a
       first-order one, whose command is ``u_i = -k1 ∂f_i/∂x_i(ξ_i)``);
@@ -62,6 +73,9 @@ class AbstractPlant(eqx.Module):
 
     feeds_velocity: ClassVar[bool] = True
     kind: ClassVar[str] = ""
+    per_player: ClassVar[bool] = False
+    #: the longest substep of the default sampled-data form (:meth:`held_step`), seconds
+    sampled_substep: ClassVar[float] = 1e-3
 
     @abc.abstractmethod
     def __call__(self, t: Any, x: jax.Array, v: jax.Array, u: jax.Array) -> Any:
@@ -73,8 +87,36 @@ class AbstractPlant(eqx.Module):
 
     @property
     def has_step(self) -> bool:
-        """Whether the plant implements :meth:`step` (the sampled-data ability)."""
+        """Whether the plant implements :meth:`step` (its exact sampled-data step)."""
         return type(self).step is not AbstractPlant.step
+
+    def held_step(self, t: Any, x: jax.Array, v: jax.Array, u: jax.Array, dt: Any) -> Any:
+        """``(x, v)`` after ``dt`` with ``u`` held from ``t``: the exact :meth:`step` where the
+        plant has one, else the Runge-Kutta method of order 4 in equal substeps (at most
+        ``sampled_substep`` and 5% of the field's time constant at the sample)."""
+        if self.has_step:
+            return self.step(x, v, u, dt)
+
+        def field(tau: Any, s: dict[str, jax.Array]) -> dict[str, jax.Array]:
+            dx, dv = self(tau, s["x"], s["v"], u)
+            return {"x": dx, "v": dv}
+
+        out = runge_kutta_step(field, t, {"x": x, "v": v}, dt, self.sampled_substep)
+        return out["x"], out["v"]
+
+    def inverse_dynamics(self, x: jax.Array, w: jax.Array, a: jax.Array) -> jax.Array:
+        """The input under which the plant at ``x`` moving at ``w`` accelerates at ``a``."""
+        raise NotImplementedError(f"the plant {self.label} has no inverse dynamics")
+
+    @property
+    def has_inverse_dynamics(self) -> bool:
+        """Whether the plant implements :meth:`inverse_dynamics`."""
+        return type(self).inverse_dynamics is not AbstractPlant.inverse_dynamics
+
+    def check_at(self, x: np.ndarray, where: str = "plants") -> None:
+        """Raise :class:`~nashseek.errors.InputError` (naming ``where``) unless the plant's
+        model is valid at the positions ``x`` of its coordinates; nothing to check by
+        default."""
 
     def frozen_velocity(self, x: Any, v: Any) -> np.ndarray:
         """Which entries of ``v`` are no state of the plant."""
@@ -111,6 +153,10 @@ class DoubleIntegrator(AbstractPlant):
         """Exact state after ``dt`` with ``u`` held constant (zero-order hold)."""
         return x + dt * v + 0.5 * dt**2 * u, v + dt * u
 
+    def inverse_dynamics(self, x: jax.Array, w: jax.Array, a: jax.Array) -> jax.Array:
+        """The input is the acceleration."""
+        return a
+
     def frozen_velocity(self, x: Any, v: Any) -> np.ndarray:
         """Which entries of ``v`` are no state of the plant (none: every player has a velocity)."""
         return np.zeros(np.shape(v), dtype=bool)
@@ -134,6 +180,10 @@ class SingleIntegrator(AbstractPlant):
         """Exact state after ``dt`` with ``u`` held: ``x + dt u``, ``v`` unchanged."""
         return x + dt * u, v
 
+    def inverse_dynamics(self, x: jax.Array, w: jax.Array, a: jax.Array) -> jax.Array:
+        """The command passes through (a first-order player's command is its velocity)."""
+        return a
+
 
 #: The plants that ``plants=`` names by string.
 PLANT_KINDS: dict[str, type[AbstractPlant]] = {
@@ -154,6 +204,8 @@ class PlayerPlants(AbstractPlant):
     coordinates: tuple[tuple[int, ...], ...] = eqx.field(static=True)
     kinds: tuple[str, ...] = eqx.field(static=True)
     size: int = eqx.field(static=True)
+    #: each group's first player (the player of a per-player plant's group)
+    players: tuple[int, ...] = eqx.field(static=True, default=())
 
     def _apply(self, fn: Any, x: Any, v: Any, *rest: Any) -> tuple[Any, Any]:
         outs = (jnp.zeros_like(x), jnp.zeros_like(v))
@@ -171,17 +223,31 @@ class PlayerPlants(AbstractPlant):
         """Each group's exact step (every plant must have one: see :attr:`has_step`)."""
         return self._apply(lambda p, xi, vi, ui: p.step(xi, vi, ui, dt), x, v, u)
 
+    def held_step(self, t: Any, x: jax.Array, v: jax.Array, u: jax.Array, dt: Any):
+        """Each group's own sampled-data step (exact, or its default form)."""
+        return self._apply(lambda p, xi, vi, ui: p.held_step(t, xi, vi, ui, dt), x, v, u)
+
+    def inverse_dynamics(self, x: jax.Array, w: jax.Array, a: jax.Array) -> jax.Array:
+        """Each group's input from its own inverse dynamics."""
+        return self._apply(lambda p, xi, wi, ai: (p.inverse_dynamics(xi, wi, ai), ai), x, w, a)[0]
+
     @property
     def has_step(self) -> bool:
         return all(p.has_step for p in self.plants)
 
     @property
+    def has_inverse_dynamics(self) -> bool:
+        return all(p.has_inverse_dynamics for p in self.plants)
+
+    def check_at(self, x: np.ndarray, where: str = "plants") -> None:
+        x = np.asarray(x)
+        for k, (plant, coords) in enumerate(zip(self.plants, self.coordinates, strict=True)):
+            label = f"{where}[{self.players[k]}]" if plant.per_player else where
+            plant.check_at(x[..., np.asarray(coords, dtype=int)], label)
+
+    @property
     def label(self) -> str:
         return "mixed (" + ", ".join(self.kinds) + ")"
-
-    def without_step(self) -> list[str]:
-        """The names of the plants that have no exact sampled-data step."""
-        return [p.label for p in self.plants if not p.has_step]
 
     def frozen_velocity(self, x: Any, v: Any) -> np.ndarray:
         mask = np.zeros(np.shape(v), dtype=bool)
@@ -220,9 +286,12 @@ def _plant_of(index: int, entry: Any) -> AbstractPlant:
     )
 
 
-def _group_key(plant: AbstractPlant) -> Any:
+def _group_key(plant: AbstractPlant, player: int) -> Any:
     """Players share a plant object where it has no numbers of its own (by its type),
-    else where they were given the same instance."""
+    else where they were given the same instance; a per-player plant (a robot arm) is each
+    player's own, even where several players were given the same instance."""
+    if plant.per_player:
+        return ("player", player)
     return type(plant) if not jax.tree_util.tree_leaves(plant) else id(plant)
 
 
@@ -244,7 +313,9 @@ def player_plants(plants: Any, n_players: int, owner: Any) -> AbstractPlant:
                 f"coordinates, but the game has {n_players} players and {np.size(owner)}"
             )
         return plants
-    if isinstance(plants, str | AbstractPlant):
+    if isinstance(plants, AbstractPlant) and plants.per_player and n_players > 1:
+        plants = [plants] * n_players  # (each player's arm on its own coordinates)
+    elif isinstance(plants, str | AbstractPlant):
         return _plant_of(0, plants) if isinstance(plants, str) else plants
     if not isinstance(plants, Sequence):
         raise InputError(
@@ -261,7 +332,7 @@ def player_plants(plants: Any, n_players: int, owner: Any) -> AbstractPlant:
     groups: dict[Any, list[int]] = {}
     first: dict[Any, AbstractPlant] = {}
     for i, plant in enumerate(each):
-        key = _group_key(plant)
+        key = _group_key(plant, i)
         groups.setdefault(key, []).append(i)
         first.setdefault(key, plant)
     if len(groups) == 1:
@@ -273,21 +344,10 @@ def player_plants(plants: Any, n_players: int, owner: Any) -> AbstractPlant:
         coordinates=coords,
         kinds=tuple(p.label for p in each),
         size=int(owner.size),
+        players=tuple(ps[0] for ps in groups.values()),
     )
 
 
 def is_double_integrator(plant: AbstractPlant) -> bool:
     """Whether ``plant`` is the paper's (every player a :class:`DoubleIntegrator`)."""
     return type(plant) is DoubleIntegrator
-
-
-def check_sampled_plant(plant: AbstractPlant, what: str = "sample_period") -> None:
-    """Raise :class:`~nashseek.errors.InputError` unless ``plant`` has an exact sampled step."""
-    if plant.has_step:
-        return
-    names = plant.without_step() if isinstance(plant, PlayerPlants) else [plant.label]
-    raise InputError(
-        f"{what}: the plant {', '.join(names)} has no exact sampled-data step; implement "
-        "step(x, v, u, dt) (the state after dt with u held) on the plant to run it in "
-        "sampled data"
-    )
