@@ -1,0 +1,270 @@
+"""Euler-Lagrange players (``ns.EulerLagrange``, ``ns.TwoLinkArm``, ``ns.Pendulum``) and the
+two velocity-free ways to seek with them (``ns.computed_torque``, ``ns.passivity_based``).
+
+Independent truth: the textbook arm written out below in NumPy and integrated by SciPy; the
+arm's energy; the skew symmetry of ``Ṁ - 2C``; the double-integrator loop, which the exact
+computed torque linearises to; and a linear loop written by hand with ``M(q*)`` for the
+passivity-based law.
+"""
+
+from __future__ import annotations
+
+import diffrax
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import scipy.integrate
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import nashseek as ns
+from nashseek.core.closed_loop import closed_loop
+from nashseek.errors import InputError
+
+N_ARMS = 5
+#: five arms of different masses and lengths
+ARMS = [
+    ns.TwoLinkArm(m1=1.0 + 0.2 * k, m2=0.8 + 0.1 * k, l1=1.0, l2=0.8 + 0.05 * k)
+    for k in range(N_ARMS)
+]
+
+
+def _textbook(m1, m2, l1, l2, g):
+    """M, C, G of the planar two-link arm (thin rods, centres of mass at mid-link), by hand."""
+    lc1, lc2, i1, i2 = l1 / 2, l2 / 2, m1 * l1**2 / 12, m2 * l2**2 / 12
+
+    def mass(q):
+        c2 = np.cos(q[1])
+        d11 = m1 * lc1**2 + m2 * (l1**2 + lc2**2 + 2 * l1 * lc2 * c2) + i1 + i2
+        d12 = m2 * (lc2**2 + l1 * lc2 * c2) + i2
+        return np.array([[d11, d12], [d12, m2 * lc2**2 + i2]])
+
+    def coriolis_times_qd(q, qd):
+        h = -m2 * l1 * lc2 * np.sin(q[1])
+        return np.array([2 * h * qd[0] * qd[1] + h * qd[1] ** 2, -h * qd[0] ** 2])
+
+    def gravity(q):
+        g2 = m2 * lc2 * g * np.cos(q[0] + q[1])
+        return np.array([(m1 * lc1 + m2 * l1) * g * np.cos(q[0]) + g2, g2])
+
+    return mass, coriolis_times_qd, gravity
+
+
+@pytest.fixture(scope="module")
+def game():
+    """A quadratic game on the five arms' joint angles (two per player)."""
+    rng = np.random.default_rng(0)
+    b = rng.normal(size=(2 * N_ARMS, 2 * N_ARMS))
+    a = 2 * np.eye(2 * N_ARMS) + 0.045 * (b + b.T)
+    return ns.QuadraticGame(a, 0.5 * rng.normal(size=2 * N_ARMS), dims=[2] * N_ARMS)
+
+
+def test_the_open_loop_arm_follows_the_textbook_equations():
+    # a torque signal, the arm's own field integrated by diffrax, against SciPy on the
+    # equations written out above: to 1e-9
+    arm = ns.TwoLinkArm(m1=1.3, m2=0.7, l1=0.9, l2=0.6, g=9.81)
+    mass, cq, grav = _textbook(1.3, 0.7, 0.9, 0.6, 9.81)
+
+    def torque(t):
+        return np.array([np.sin(2 * t) + 8.0, 0.5 * np.cos(3 * t) + 2.0])
+
+    def rhs(t, y):
+        q, qd = y[:2], y[2:]
+        return np.concatenate([qd, np.linalg.solve(mass(q), torque(t) - cq(q, qd) - grav(q))])
+
+    y0 = np.array([0.3, -0.4, 0.5, -0.2])
+    ts = np.linspace(0.0, 3.0, 7)
+    ref = scipy.integrate.solve_ivp(rhs, (0, 3), y0, t_eval=ts, rtol=1e-12, atol=1e-12,
+                                    method="DOP853")  # fmt: skip
+
+    def field(t, y, args):
+        tau = jnp.stack([jnp.sin(2 * t) + 8.0, 0.5 * jnp.cos(3 * t) + 2.0])
+        dq, dqd = arm(t, y[:2], y[2:], tau)
+        return jnp.concatenate([dq, dqd])
+
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(field), diffrax.Dopri8(), 0.0, 3.0, 1e-3, jnp.asarray(y0),
+        saveat=diffrax.SaveAt(ts=ts), max_steps=100_000,
+        stepsize_controller=diffrax.PIDController(rtol=1e-12, atol=1e-12),
+    )  # fmt: skip
+    np.testing.assert_allclose(np.asarray(sol.ys), ref.y.T, atol=1e-9)
+    # and the inverse dynamics is the textbook torque
+    q, qd, qdd = y0[:2], y0[2:], np.array([0.7, -1.1])
+    np.testing.assert_allclose(
+        arm.inverse_dynamics(jnp.asarray(q), jnp.asarray(qd), jnp.asarray(qdd)),
+        mass(q) @ qdd + cq(q, qd) + grav(q), rtol=1e-13,
+    )  # fmt: skip
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    q=st.lists(st.floats(-3.2, 3.2), min_size=2, max_size=2),
+    qd=st.lists(st.floats(-5, 5), min_size=2, max_size=2),
+    m=st.lists(st.floats(0.1, 5), min_size=2, max_size=2),
+    ell=st.lists(st.floats(0.1, 2), min_size=2, max_size=2),
+)
+def test_mdot_minus_two_c_is_skew_symmetric(q, qd, m, ell):
+    arm = ns.TwoLinkArm(m1=m[0], m2=m[1], l1=ell[0], l2=ell[1])
+    q, qd = jnp.asarray(q), jnp.asarray(qd)
+    mdot = jax.jvp(arm.mass, (q,), (qd,))[1]
+    n = np.asarray(mdot - 2 * arm.coriolis(q, qd))
+    np.testing.assert_allclose(n, -n.T, atol=1e-12 * (1 + np.max(np.abs(n))))
+    np.testing.assert_array_less(0.0, np.linalg.eigvalsh(np.asarray(arm.mass(q))))
+
+
+def test_the_unforced_arm_keeps_its_energy():
+    arm = ns.TwoLinkArm(m1=1.1, m2=0.9, l1=1.0, l2=0.7)
+
+    def field(t, y, args):
+        dq, dqd = arm(t, y[:2], y[2:], jnp.zeros(2))
+        return jnp.concatenate([dq, dqd])
+
+    def energy(y):
+        q, qd = y[:2], y[2:]
+        return 0.5 * qd @ arm.mass(q) @ qd + arm.potential(q)
+
+    y0 = jnp.array([0.2, 1.0, -0.5, 1.5])
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(field), diffrax.Tsit5(), 0.0, 5.0, 1e-3, y0,
+        saveat=diffrax.SaveAt(ts=jnp.linspace(0, 5, 11)), max_steps=100_000,
+        stepsize_controller=diffrax.PIDController(rtol=1e-10, atol=1e-10),
+    )  # fmt: skip
+    e = np.array([float(energy(y)) for y in sol.ys])
+    assert np.ptp(e) < 1e-7 * abs(e[0]) + 1e-8, e
+    # gravity is the potential's gradient
+    q = jnp.array([0.4, -0.9])
+    np.testing.assert_allclose(jax.grad(arm.potential)(q), arm.gravity(q), rtol=1e-12)
+    pend = ns.Pendulum(m=0.5, l=0.8)
+    np.testing.assert_allclose(jax.grad(pend.potential)(q[:1]), pend.gravity(q[:1]), rtol=1e-12)
+
+
+def test_the_exact_computed_torque_linearises_to_the_double_integrator_loop(game):
+    graph = ns.Graph.ring(N_ARMS)
+    for law in (ns.distributed_filter_based(k1=4, k2=40, k3=200),
+                ns.distributed_observer_based(k1=4, k2=10, k3=20, k4=200),
+                ns.observer_based(k1=4, k2=10, k3=20)):  # fmt: skip
+        ideal = ns.analysis.spectral_abscissa(game, law, graph)
+        arms = ns.analysis.spectral_abscissa(game, ns.computed_torque(law), graph, plants=ARMS)
+        assert abs(arms - ideal) < 1e-9, (law.kind, arms, ideal)
+
+
+def test_the_passivity_based_law_linearises_to_the_hand_written_loop_with_m_at_x_star(game):
+    # q' = v, M* v' = -k1 (H q + y) with y = k2 q - xhat, xhat' = -k2 xhat + k2² q
+    k1, k2 = 4.0, 40.0
+    law = ns.passivity_based(ns.filter_based(k1=k1, k2=k2))
+    x_star = ns.nash_equilibrium(game)
+    n = game.n
+    m_star = np.zeros((n, n))
+    for k, arm in enumerate(ARMS):
+        b = slice(2 * k, 2 * k + 2)
+        m_star[b, b] = np.asarray(arm.mass(jnp.asarray(x_star[b])))
+    h, minv, i, z = np.asarray(game.A), np.linalg.inv(m_star), np.eye(n), np.zeros((n, n))
+    a = np.block([
+        [z, i, z],
+        [-k1 * minv @ (h + k2 * i), z, k1 * minv],
+        [k2**2 * i, z, -k2 * i],
+    ])  # fmt: skip
+    by_hand = np.max(np.linalg.eigvals(a).real)
+    got = ns.analysis.spectral_abscissa(game, law, plants=ARMS)
+    assert abs(got - by_hand) < 1e-9, (got, by_hand)
+    assert got < 0
+
+
+def test_each_player_runs_its_own_model_given_as_callables():
+    # five arms as callables of q that differ only by a number each closes over: the loop
+    # must not merge them (plants without array leaves were grouped by type)
+    masses = [1.0, 2.0, 4.0]
+    arms = [ns.EulerLagrange(lambda q, m=m: m * jnp.eye(1), gravity=lambda q, m=m: m * q)
+            for m in masses]  # fmt: skip
+    game = ns.QuadraticGame(np.eye(3), np.ones(3), dims=[1, 1, 1])
+    loop = closed_loop(game, ns.filter_based(k1=1.0, k2=2.0), plants=arms)
+    x, v, tau = jnp.array([0.1, 0.2, 0.3]), jnp.zeros(3), jnp.array([1.0, 1.0, 1.0])
+    _, acc = loop.plant(0.0, x, v, tau)
+    np.testing.assert_allclose(
+        acc, [(1 - m * q) / m for m, q in zip(masses, x.tolist(), strict=True)]
+    )
+    # one instance given for every player is each player's own too
+    one = closed_loop(game, ns.filter_based(k1=1.0, k2=2.0), plants=arms[1]).plant
+    np.testing.assert_allclose(one(0.0, x, v, tau)[1], (1 - 2 * x) / 2)
+
+
+def test_bad_models_are_named_when_the_run_is_prepared(game):
+    law = ns.computed_torque(ns.filter_based(k1=4, k2=40))
+    x0 = np.zeros(game.n)
+    flat = ns.EulerLagrange(lambda q: jnp.array([[1.0, 0.0], [0.0, 0.0]]))
+    with pytest.raises(InputError, match=r"plants\[2\]: .* not positive definite"):
+        ns.simulate(game, law, x0, 1.0, plants=[*ARMS[:2], flat, *ARMS[3:]])
+    skew = ns.EulerLagrange(lambda q: jnp.array([[1.0, 0.5], [0.0, 1.0]]))
+    with pytest.raises(InputError, match=r"plants\[0\]: .* not symmetric"):
+        ns.simulate(game, law, x0, 1.0, plants=[skew, *ARMS[1:]])
+    with pytest.raises(InputError, match=r"plants\[4\]: .*mass\(q\) has shape \(1, 1\).*2 coord"):
+        ns.simulate(game, law, x0, 1.0, plants=[*ARMS[:4], ns.Pendulum()])
+    with pytest.raises(InputError, match="plants has 4 entries but the game has 5 players"):
+        ns.simulate(game, law, x0, 1.0, plants=ARMS[:4])
+    wrong = ns.computed_torque(ns.filter_based(k1=4, k2=40), model=[ns.Pendulum()] * N_ARMS)
+    with pytest.raises(InputError, match=r"model\[0\]: .*mass\(q\) has shape \(1, 1\)"):
+        ns.simulate(game, wrong, x0, 1.0, plants=ARMS)
+    with pytest.raises(InputError, match="model: plants has 2 entries"):
+        ns.simulate(game, ns.computed_torque(law, model=ARMS[:2]), x0, 1.0, plants=ARMS)
+    with pytest.raises(InputError, match="mass must be a callable"):
+        ns.EulerLagrange(3.0)
+    with pytest.raises(InputError, match="m1"):
+        ns.TwoLinkArm(m1=-1.0)
+    with pytest.raises(InputError, match="input_map must be"):
+        ns.laws.with_input_map(law, "torque")
+
+
+class _NoInverse(ns.AbstractPlant):
+    def __call__(self, t, x, v, u):
+        return v, u
+
+
+def test_a_plant_without_inverse_dynamics_is_refused_by_computed_torque(game):
+    law = ns.computed_torque(ns.filter_based(k1=4, k2=40))
+    with pytest.raises(InputError, match="ComputedTorque: the plant _NoInverse has no inverse"):
+        closed_loop(game, law, plants=_NoInverse())
+    # the integrators have it: computed torque on double integrators is the plain law
+    plain = ns.analysis.spectral_abscissa(game, ns.filter_based(k1=4, k2=40))
+    assert abs(ns.analysis.spectral_abscissa(game, law) - plain) < 1e-12
+
+
+@pytest.fixture(scope="module")
+def seeking_runs(game):
+    """Both ways, on the ring, from unmeasured velocities that are not zero."""
+    graph = ns.Graph.ring(N_ARMS)
+    base = ns.distributed_filter_based(k1=4, k2=40, k3=200)
+    rng = np.random.default_rng(3)
+    x0, v0 = 0.3 + 0.1 * rng.normal(size=game.n), 0.5 * rng.normal(size=game.n)
+    laws = {"computed_torque": ns.computed_torque(base), "passivity": ns.passivity_based(base)}
+    return {
+        name: ns.simulate(game, law, x0, 30.0, graph=graph, plants=ARMS, v0=v0, n_points=31)
+        for name, law in laws.items()
+    }
+
+
+@pytest.mark.slow
+def test_both_ways_reach_the_nash_equilibrium_from_moving_arms(game, seeking_runs):
+    x_star = ns.nash_equilibrium(game)
+    for name, res in seeking_runs.items():
+        assert np.max(np.abs(res.final_x - x_star)) < 1e-4, name
+        assert np.max(np.abs(res.final_v)) < 1e-4, name
+        assert res.stats["plants"] == ["two_link_arm"] * N_ARMS
+        # at rest the torque holds the arms against gravity: tau = G(q*)
+        hold = np.concatenate([arm.gravity(jnp.asarray(x_star[2 * k : 2 * k + 2]))
+                               for k, arm in enumerate(ARMS)])  # fmt: skip
+        np.testing.assert_allclose(res.plant_input[-1], hold, atol=1e-3, err_msg=name)
+
+
+@pytest.mark.slow
+def test_sampled_at_one_millisecond_the_arms_stay_near_continuous_time(game, seeking_runs):
+    graph = ns.Graph.ring(N_ARMS)
+    base = ns.distributed_filter_based(k1=4, k2=40, k3=200)
+    rng = np.random.default_rng(3)
+    x0, v0 = 0.3 + 0.1 * rng.normal(size=game.n), 0.5 * rng.normal(size=game.n)
+    for name, law in (("computed_torque", ns.computed_torque(base)),
+                      ("passivity", ns.passivity_based(base))):  # fmt: skip
+        res = ns.simulate(game, law, x0, 30.0, graph=graph, plants=ARMS, v0=v0, n_points=31,
+                          sample_period=1e-3)  # fmt: skip
+        gap = np.max(np.abs(res.x - seeking_runs[name].x))
+        assert gap < 5e-2, (name, gap)
