@@ -85,6 +85,7 @@ nav:
       - Model-free seeking: model_free.md
       - Shared constraints: constraints.md
       - Players of mixed order: plants.md
+      - Robot players: robots.md
       - Experiments from files: experiments.md
       - Performance: performance.md
       - Beyond one machine: distributed.md

@@ -268,3 +268,22 @@ def test_sampled_at_one_millisecond_the_arms_stay_near_continuous_time(game, see
                           sample_period=1e-3)  # fmt: skip
         gap = np.max(np.abs(res.x - seeking_runs[name].x))
         assert gap < 5e-2, (name, gap)
+
+
+def test_the_arm_formation_has_an_elbow_up_and_an_elbow_down_equilibrium():
+    game = ns.games.arm_formation(3, lengths=(1.0, 0.8), reach=(0.4, 1.1))
+    arm = ns.TwoLinkArm(l1=1.0, l2=0.8)
+    found = []
+    for start in ([0.3, 1.2], [1.5, -1.2]):
+        x_star = ns.nash_equilibrium(game, x0=np.tile(start, 3))
+        tips = np.asarray(arm.end_effector(jnp.asarray(x_star.reshape(3, 2))))
+        np.testing.assert_allclose(tips, np.tile([0.4, 1.1], (3, 1)), atol=1e-9)
+        found.append(np.sign(x_star[1]))
+    assert found == [1.0, -1.0]  # (q2 > 0 and q2 < 0: the two elbows)
+    with pytest.raises(InputError, match="out of the arms' reach"):
+        ns.games.arm_formation(reach=(3.0, 0.0))
+    # a run from near the elbow-up start reaches that equilibrium
+    law = ns.passivity_based(ns.filter_based(k1=4, k2=40))
+    x0 = np.tile([0.3, 1.2], 3)
+    res = ns.simulate(game, law, x0, 40.0, plants=[arm] * 3, v0=np.full(6, 0.2), n_points=5)
+    np.testing.assert_allclose(res.final_x, ns.nash_equilibrium(game, x0=x0), atol=1e-4)

@@ -61,8 +61,8 @@ from .laws import filter_based as filter_based  # noqa: E402
 from .laws import observer_based as observer_based  # noqa: E402
 from .laws import velocity_feedback as velocity_feedback  # noqa: E402
 from .laws import with_constraints as with_constraints  # noqa: E402
-from .laws.input_map import computed_torque as computed_torque  # noqa: E402
-from .laws.input_map import passivity_based as passivity_based  # noqa: E402
+from .laws.torque import computed_torque as computed_torque  # noqa: E402
+from .laws.torque import passivity_based as passivity_based  # noqa: E402
 from .models.actuator import AbstractActuator as AbstractActuator  # noqa: E402
 from .models.actuator import ClipSaturation as ClipSaturation  # noqa: E402
 from .models.actuator import IdealActuator as IdealActuator  # noqa: E402

@@ -38,6 +38,7 @@ __all__ = [
     "cournot_capacity",
     "sensor_network_disk",
     "mixed_order_market",
+    "arm_formation",
     "MIXED_ORDER_PLANTS",
     "ConstrainedProblem",
     "PAPER_X0",
@@ -405,6 +406,63 @@ def mixed_order_market() -> QuadraticGame:
     return QuadraticGame(A, c - 10.0, dims=[1] * 4)
 
 
+def arm_formation(
+    n_arms: int = 5,
+    *,
+    lengths: Sequence[float] = (1.0, 0.8),
+    reach: Sequence[float] = (0.4, 1.1),
+    coupling: float = 0.5,
+) -> Game:
+    """A team of planar two-link arms whose tips hold a formation (robot players).
+
+    Arm ``i`` stands at its base ``b_i`` on the ``x`` axis; its joints ``q_i = (q_i1, q_i2)``
+    put its tip at ``p_i(q_i) = b_i + l1 (cos q_i1, sin q_i1) + l2 (cos(q_i1 + q_i2),
+    sin(q_i1 + q_i2))`` (forward kinematics, as :meth:`~nashseek.TwoLinkArm.end_effector`).
+    Each arm wants its tip at ``b_i + reach`` and level with its neighbours' tips (the bases
+    only place the arms in a figure: the costs read the tips' heights and offsets):
+
+        f_i(q) = ½ ‖p_i - b_i - reach‖² + (coupling / 2) Σ_{j = i ± 1} (p_i,y - p_j,y)²
+
+    The tips' targets are reachable, so the equilibrium puts every tip at ``b_i + reach``;
+    in joint space each arm reaches it elbow down or elbow up, so the game has several Nash
+    equilibria: a run reaches the one of the basin it starts in, which
+    :func:`~nashseek.nash_equilibrium` finds from the same start (``x0=``). ``q_i2 = 0``
+    (the arm stretched) is a singular configuration. Run it with ``plants=[ns.TwoLinkArm(l1=l1,
+    l2=l2) ...]`` (the same lengths) and :func:`~nashseek.computed_torque` or
+    :func:`~nashseek.passivity_based` (see docs/robots.md).
+    """
+    n_arms = check_int("n_arms", n_arms, minimum=1)
+    l1, l2 = (float(v) for v in as_vector("lengths", lengths, 2, what=" (l1, l2)"))
+    if min(l1, l2) <= 0:
+        raise InputError(f"lengths must be positive, got {(l1, l2)}")
+    target = np.asarray(as_vector("reach", reach, 2, what=" (a point in the plane)"))
+    if not abs(l1 - l2) < np.linalg.norm(target) < l1 + l2:
+        raise InputError(
+            f"reach = {target.tolist()} is out of the arms' reach: its distance from the base "
+            f"must lie strictly between |l1 - l2| = {abs(l1 - l2):g} and l1 + l2 = {l1 + l2:g}"
+        )
+    coupling = check_real("coupling", coupling)
+    if coupling < 0:
+        raise InputError(f"coupling must be >= 0, got {coupling:g}")
+
+    def tip(x: Any, i: int) -> Any:
+        a, b = x[2 * i], x[2 * i] + x[2 * i + 1]
+        return jnp.stack([l1 * jnp.cos(a) + l2 * jnp.cos(b), l1 * jnp.sin(a) + l2 * jnp.sin(b)])
+
+    def cost(i: int):
+        def f(x):
+            own = tip(x, i)
+            value = 0.5 * jnp.sum((own - target) ** 2)
+            for j in (i - 1, i + 1):
+                if 0 <= j < n_arms:
+                    value = value + 0.5 * coupling * (own[1] - tip(x, j)[1]) ** 2
+            return value
+
+        return f
+
+    return Game([cost(i) for i in range(n_arms)], dims=[2] * n_arms)
+
+
 #: The built-in games by name (``nashseek games`` lists them; a TOML experiment names one as
 #: ``factory = "nashseek.games:NAME"``).
 BUILTIN = {
@@ -417,6 +475,7 @@ BUILTIN = {
         cournot_firms,
         random_quadratic_game,
         mixed_order_market,
+        arm_formation,
     )
 }
 

@@ -226,7 +226,6 @@ def prepare(
     check_delay(part, sample_period, t0, t1)
     s0 = loop.initial_state(x0, v0, init)
     _check_frozen_velocity(loop, s0)
-    check_models_at(loop, np.asarray(s0.x))
     _check_switches(loop, graph, max_steps)
     max_steps = check_int("max_steps", max_steps, minimum=1)
     divergence_bound = check_real("divergence_bound", divergence_bound, positive=True)
@@ -334,8 +333,10 @@ def choose_solver(loop: ClosedLoop, t0: float, t1: float, coordinates: str) -> t
 
 
 def _check_frozen_velocity(loop: ClosedLoop, s0: State) -> None:
-    """Refuse initial velocities of players whose plant has none (a first-order player)."""
+    """Refuse initial velocities of players whose plant has none (a first-order player),
+    and models that are not valid at the initial positions."""
     check_frozen_velocities(loop, np.asarray(s0.x)[None], np.asarray(s0.v)[None], "v0")
+    check_models_at(loop, np.asarray(s0.x))
 
 
 def check_models_at(loop: ClosedLoop, x0: Any) -> None:

@@ -21,6 +21,7 @@ Compute (:func:`run`) is separate from writing files (:func:`save`).
 
 from __future__ import annotations
 
+import functools
 import os
 from collections.abc import Callable, Iterable, Mapping
 from concurrent.futures import ThreadPoolExecutor
@@ -280,7 +281,7 @@ def run(
             for name, future in futures.items():
                 results[name] = future.result()
                 if ahead is not None:
-                    ahead.draw(lambda name=name: law_figures(name, results[name], x_star))
+                    ahead.draw(functools.partial(law_figures, name, results[name], x_star))
                 if on_result is not None:
                     on_result(name, results[name])
             if ahead is not None:

@@ -51,7 +51,6 @@ from .input_map import AbstractModelInputMap as AbstractModelInputMap
 from .input_map import ComputedTorque as ComputedTorque
 from .input_map import DirectInput as DirectInput
 from .input_map import GravityCompensation as GravityCompensation
-from .input_map import with_input_map as with_input_map
 from .measured import VELOCITY_FEEDBACK as VELOCITY_FEEDBACK
 from .measured import MeasuredVelocity as MeasuredVelocity
 from .measured import velocity_feedback as velocity_feedback
@@ -60,6 +59,7 @@ from .observer import OBSERVER as OBSERVER
 from .observer import Observer as Observer
 from .observer import distributed_observer_based as distributed_observer_based
 from .observer import observer_based as observer_based
+from .torque import with_input_map as with_input_map
 
 # every module of this package is imported, so that a law written in a new file registers
 # itself (its LawSpec) without any edit here

@@ -10,19 +10,20 @@ The loop (:class:`~nashseek.core.closed_loop.ClosedLoop`) applies it after the a
 the law's estimators keep seeing the acceleration command.
 
 - :class:`DirectInput` (every law's default): the plant receives the command.
-- :class:`ComputedTorque` (:func:`computed_torque`): certainty-equivalent computed torque,
-  ``τ_i = M_i(q_i) u_i + C_i(q_i, ŵ_i) ŵ_i + G_i(q_i)``, from the plant's own model or from a
-  controller's model that differs from it (``model=``). With the exact model and ``ŵ = q̇``
-  the arm moves as a double integrator, ``q̈ = u``; at the equilibrium (``q̇ = ŵ = 0``) the
-  linearisation is the double-integrator loop's, whatever the law.
-- :class:`GravityCompensation` (:func:`passivity_based`): ``τ_i = G_i(q_i) + u_i``, no model
-  inversion. With the high-pass-filter law (:func:`~nashseek.filter_based`, whose ``ŵ`` is a
-  dirty derivative of ``q``) it is the position-only PD-plus-gravity law of robot control
-  (Kelly, 1993; Berghuis and Nijmeijer, 1993) with the players' pseudo-gradient in place of
-  the position error: ``τ_i = G_i(q_i) - k1 ∂_i f_i(ξ_i) - k1 ϑ_i``.
+- :class:`ComputedTorque` (:func:`~nashseek.computed_torque`): certainty-equivalent
+  computed torque, ``τ_i = M_i(q_i) u_i + C_i(q_i, ŵ_i) ŵ_i + G_i(q_i)``, from the plant's
+  own model or from a controller's model that differs from it (``model=``). With the exact
+  model and ``ŵ = q̇`` the arm moves as a double integrator, ``q̈ = u``; at the equilibrium
+  (``q̇ = ŵ = 0``) the linearisation is the double-integrator loop's, whatever the law.
+- :class:`GravityCompensation` (:func:`~nashseek.passivity_based`): ``τ_i = G_i(q_i) + u_i``,
+  no model inversion. With the high-pass-filter law (:func:`~nashseek.filter_based`, whose
+  ``ŵ`` is a dirty derivative of ``q``) it is the position-only PD-plus-gravity law of robot
+  control (Kelly, 1993; Berghuis and Nijmeijer, 1993) with the players' pseudo-gradient in
+  place of the position error: ``τ_i = G_i(q_i) - k1 ∂_i f_i(ξ_i) - k1 ϑ_i``.
 
 A map of one's own (a motor model, a transmission) subclasses :class:`AbstractInputMap` and
-is attached with :func:`with_input_map`; it then runs in every path a law runs in.
+is attached with :func:`~nashseek.laws.with_input_map` (:mod:`nashseek.laws.torque`); it
+then runs in every path a law runs in.
 """
 
 from __future__ import annotations
@@ -43,9 +44,6 @@ __all__ = [
     "AbstractModelInputMap",
     "ComputedTorque",
     "GravityCompensation",
-    "with_input_map",
-    "computed_torque",
-    "passivity_based",
 ]
 
 
@@ -133,38 +131,3 @@ class GravityCompensation(AbstractModelInputMap):
     def __call__(self, t, x, w_hat, u, plant):
         zero = jnp.zeros_like(u)
         return self._model(plant).inverse_dynamics(x, zero, zero) + u
-
-
-def with_input_map(law: Any, input_map: AbstractInputMap) -> Any:
-    """``law`` with ``input_map`` between it and the plant (any law, one's own included)."""
-    from ._law import SeekingLaw
-
-    if not isinstance(law, SeekingLaw):
-        raise InputError(f"law must be a seeking law, got {type(law).__name__}")
-    if not isinstance(input_map, AbstractInputMap):
-        raise InputError(
-            "input_map must be an instance of a subclass of ns.laws.AbstractInputMap, got "
-            f"{type(input_map).__name__}"
-        )
-    return eqx.tree_at(lambda lw: lw.input_map, law, input_map)
-
-
-def computed_torque(law: Any, model: Any = None) -> Any:
-    """``law`` run on robot players by certainty-equivalent computed torque
-    (:class:`ComputedTorque`): ``τ_i = M_i(q_i) u_i + C_i(q_i, ŵ_i) ŵ_i + G_i(q_i)``, where
-    ``u_i`` is the law's command and ``ŵ_i`` its own velocity estimate.
-
-    ``model`` is the controller's model of the plants, given as ``plants=`` is (one plant,
-    or one per player); None (the default) uses the plants themselves (an exact model).
-    """
-    return with_input_map(law, ComputedTorque(model))
-
-
-def passivity_based(law: Any, model: Any = None) -> Any:
-    """``law`` run on robot players with gravity compensation alone
-    (:class:`GravityCompensation`): ``τ_i = G_i(q_i) + u_i``, no model inversion. With
-    :func:`~nashseek.filter_based` or :func:`~nashseek.distributed_filter_based` it is the
-    velocity-free passivity-based law ``τ_i = G_i(q_i) - k1 (∂_i f_i(ξ_i) + ϑ_i)`` with the
-    filter's dirty derivative ``ϑ_i`` of ``q_i``; ``model`` as for :func:`computed_torque`.
-    """
-    return with_input_map(law, GravityCompensation(model))
