@@ -373,7 +373,7 @@ def test_failed_save_leaves_no_half_written_set(tmp_path, monkeypatch, short_exa
     report = ns.experiments.report
     real_write = report._write
 
-    def write_then_fail(rep, out, dpi, written):
+    def write_then_fail(rep, out, dpi, written, ahead=None):
         assert rep is example
         (out / "summary.json").write_text("{}")
         written.append(out / "summary.json")
