@@ -189,6 +189,23 @@ def test_each_player_runs_its_own_model_given_as_callables():
     np.testing.assert_allclose(one(0.0, x, v, tau)[1], (1 - 2 * x) / 2)
 
 
+def test_arms_of_one_structure_run_stacked_each_with_its_own_numbers(game):
+    # five TwoLinkArms of different numbers: one stack (one trace), each player's own arm
+    plant = closed_loop(game, ns.filter_based(k1=4, k2=40), plants=ARMS).plant
+    (stack,) = plant.plants
+    assert isinstance(stack, ns.models.plant.PlayerStack) and stack.players == (0, 1, 2, 3, 4)
+    rng = np.random.default_rng(5)
+    x, v, tau = (jnp.asarray(rng.normal(size=(3, game.n))) for _ in range(3))  # (a batch of 3)
+    _, acc = plant(0.0, x, v, tau)
+    for k, arm in enumerate(ARMS):
+        b = slice(2 * k, 2 * k + 2)
+        np.testing.assert_allclose(acc[:, b], arm(0.0, x[:, b], v[:, b], tau[:, b])[1],
+                                   rtol=1e-12)  # fmt: skip
+        np.testing.assert_allclose(plant.inverse_dynamics(x, v, tau)[:, b],
+                                   arm.inverse_dynamics(x[:, b], v[:, b], tau[:, b]),
+                                   rtol=1e-12)  # fmt: skip
+
+
 def test_bad_models_are_named_when_the_run_is_prepared(game):
     law = ns.computed_torque(ns.filter_based(k1=4, k2=40))
     x0 = np.zeros(game.n)
@@ -258,15 +275,18 @@ def test_both_ways_reach_the_nash_equilibrium_from_moving_arms(game, seeking_run
 
 @pytest.mark.slow
 def test_sampled_at_one_millisecond_the_arms_stay_near_continuous_time(game, seeking_runs):
+    # over the transient (the first 5 s, where the runs move most; 5000 periods each)
     graph = ns.Graph.ring(N_ARMS)
     base = ns.distributed_filter_based(k1=4, k2=40, k3=200)
     rng = np.random.default_rng(3)
     x0, v0 = 0.3 + 0.1 * rng.normal(size=game.n), 0.5 * rng.normal(size=game.n)
     for name, law in (("computed_torque", ns.computed_torque(base)),
                       ("passivity", ns.passivity_based(base))):  # fmt: skip
-        res = ns.simulate(game, law, x0, 30.0, graph=graph, plants=ARMS, v0=v0, n_points=31,
+        res = ns.simulate(game, law, x0, 5.0, graph=graph, plants=ARMS, v0=v0, n_points=6,
                           sample_period=1e-3)  # fmt: skip
-        gap = np.max(np.abs(res.x - seeking_runs[name].x))
+        continuous = seeking_runs[name]
+        np.testing.assert_allclose(continuous.t[:6], res.t)
+        gap = np.max(np.abs(res.x - continuous.x[:6]))
         assert gap < 5e-2, (name, gap)
 
 

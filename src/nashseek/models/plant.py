@@ -31,6 +31,7 @@ __all__ = [
     "DoubleIntegrator",
     "SingleIntegrator",
     "PlayerPlants",
+    "PlayerStack",
     "PLANT_KINDS",
     "player_plants",
     "is_double_integrator",
@@ -204,8 +205,6 @@ class PlayerPlants(AbstractPlant):
     coordinates: tuple[tuple[int, ...], ...] = eqx.field(static=True)
     kinds: tuple[str, ...] = eqx.field(static=True)
     size: int = eqx.field(static=True)
-    #: each group's first player (the player of a per-player plant's group)
-    players: tuple[int, ...] = eqx.field(static=True, default=())
 
     def _apply(self, fn: Any, x: Any, v: Any, *rest: Any) -> tuple[Any, Any]:
         outs = (jnp.zeros_like(x), jnp.zeros_like(v))
@@ -241,9 +240,8 @@ class PlayerPlants(AbstractPlant):
 
     def check_at(self, x: np.ndarray, where: str = "plants") -> None:
         x = np.asarray(x)
-        for k, (plant, coords) in enumerate(zip(self.plants, self.coordinates, strict=True)):
-            label = f"{where}[{self.players[k]}]" if plant.per_player else where
-            plant.check_at(x[..., np.asarray(coords, dtype=int)], label)
+        for plant, coords in zip(self.plants, self.coordinates, strict=True):
+            plant.check_at(x[..., np.asarray(coords, dtype=int)], where)
 
     @property
     def label(self) -> str:
@@ -286,13 +284,78 @@ def _plant_of(index: int, entry: Any) -> AbstractPlant:
     )
 
 
-def _group_key(plant: AbstractPlant, player: int) -> Any:
+def _group_key(plant: AbstractPlant, dof: int) -> Any:
     """Players share a plant object where it has no numbers of its own (by its type),
-    else where they were given the same instance; a per-player plant (a robot arm) is each
-    player's own, even where several players were given the same instance."""
+    else where they were given the same instance. Per-player plants (robot arms) of one
+    structure (class, functions, shapes) and as many coordinates are stacked into one
+    :class:`PlayerStack`, whatever their numbers: each player keeps its own."""
     if plant.per_player:
-        return ("player", player)
+        leaves, structure = jax.tree_util.tree_flatten(plant)
+        return ("stack", structure, tuple(np.shape(a) for a in leaves), dof)
     return type(plant) if not jax.tree_util.tree_leaves(plant) else id(plant)
+
+
+class PlayerStack(AbstractPlant):
+    """Per-player plants of one structure, one per player of ``players``, their numbers
+    stacked on a leading axis: applied to every player's ``dof`` coordinates at once
+    (``jax.vmap`` over the players: one trace for a team of any size). Built by
+    :func:`player_plants`."""
+
+    plant: AbstractPlant
+    players: tuple[int, ...] = eqx.field(static=True)
+    dof: int = eqx.field(static=True)
+
+    @classmethod
+    def of(cls, plants: Sequence[AbstractPlant], players: Sequence[int], dof: int) -> PlayerStack:
+        stacked = jax.tree_util.tree_map(lambda *a: jnp.stack([jnp.asarray(b) for b in a]),
+                                         *plants)  # fmt: skip
+        return cls(plant=stacked, players=tuple(players), dof=int(dof))
+
+    def one(self, k: int) -> AbstractPlant:
+        """The plant of the ``k``-th player of the stack."""
+        return jax.tree_util.tree_map(lambda a: a[k], self.plant)
+
+    def _map(self, fn: Any, *arrays: Any) -> Any:
+        p, d = len(self.players), self.dof
+        shaped = [jnp.reshape(a, jnp.shape(a)[:-1] + (p, d)) for a in arrays]
+        axes = (0,) + (-2,) * len(arrays)
+        out = jax.vmap(fn, in_axes=axes, out_axes=-2)(self.plant, *shaped)
+        return jax.tree_util.tree_map(lambda o: jnp.reshape(o, o.shape[:-2] + (p * d,)), out)
+
+    def __call__(self, t: Any, x: jax.Array, v: jax.Array, u: jax.Array):
+        return self._map(lambda pl, xi, vi, ui: pl(t, xi, vi, ui), x, v, u)
+
+    def step(self, x: jax.Array, v: jax.Array, u: jax.Array, dt: Any):
+        return self._map(lambda pl, xi, vi, ui: pl.step(xi, vi, ui, dt), x, v, u)
+
+    def held_step(self, t: Any, x: jax.Array, v: jax.Array, u: jax.Array, dt: Any):
+        return self._map(lambda pl, xi, vi, ui: pl.held_step(t, xi, vi, ui, dt), x, v, u)
+
+    def inverse_dynamics(self, x: jax.Array, w: jax.Array, a: jax.Array) -> jax.Array:
+        return self._map(lambda pl, xi, wi, ai: pl.inverse_dynamics(xi, wi, ai), x, w, a)
+
+    @property
+    def has_step(self) -> bool:
+        return self.plant.has_step
+
+    @property
+    def has_inverse_dynamics(self) -> bool:
+        return self.plant.has_inverse_dynamics
+
+    def check_at(self, x: np.ndarray, where: str = "plants") -> None:
+        x, d = np.asarray(x), self.dof
+        for k, player in enumerate(self.players):
+            self.one(k).check_at(x[..., k * d : (k + 1) * d], f"{where}[{player}]")
+
+    def frozen_velocity(self, x: Any, v: Any) -> np.ndarray:
+        return np.asarray(self.one(0).frozen_velocity(x, v), dtype=bool)
+
+    def velocity_weight(self, n: int) -> np.ndarray | None:
+        return self.plant.velocity_weight(n)
+
+    @property
+    def label(self) -> str:
+        return self.plant.label
 
 
 def player_plants(plants: Any, n_players: int, owner: Any) -> AbstractPlant:
@@ -329,22 +392,24 @@ def player_plants(plants: Any, n_players: int, owner: Any) -> AbstractPlant:
             "one plant (or name) per player"
         )
     each = [_plant_of(i, p) for i, p in enumerate(plants)]
-    groups: dict[Any, list[int]] = {}
-    first: dict[Any, AbstractPlant] = {}
-    for i, plant in enumerate(each):
-        key = _group_key(plant, i)
-        groups.setdefault(key, []).append(i)
-        first.setdefault(key, plant)
-    if len(groups) == 1:
-        return each[0]
     owner = np.asarray(owner)
+    groups: dict[Any, list[int]] = {}
+    for i, plant in enumerate(each):
+        groups.setdefault(_group_key(plant, int(np.sum(owner == i))), []).append(i)
+    if len(groups) == 1 and not each[0].per_player:
+        return each[0]
+    members = []
+    for key, ps in groups.items():
+        if each[ps[0]].per_player:
+            members.append(PlayerStack.of([each[i] for i in ps], ps, key[-1]))
+        else:
+            members.append(each[ps[0]])
     coords = tuple(tuple(np.flatnonzero(np.isin(owner, ps)).tolist()) for ps in groups.values())
     return PlayerPlants(
-        plants=tuple(first.values()),
+        plants=tuple(members),
         coordinates=coords,
         kinds=tuple(p.label for p in each),
         size=int(owner.size),
-        players=tuple(ps[0] for ps in groups.values()),
     )
 
 
