@@ -398,7 +398,7 @@ def player_plants(plants: Any, n_players: int, owner: Any) -> AbstractPlant:
         groups.setdefault(_group_key(plant, int(np.sum(owner == i))), []).append(i)
     if len(groups) == 1 and not each[0].per_player:
         return each[0]
-    members = []
+    members: list[AbstractPlant] = []
     for key, ps in groups.items():
         if each[ps[0]].per_player:
             members.append(PlayerStack.of([each[i] for i in ps], ps, key[-1]))
