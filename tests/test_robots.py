@@ -9,6 +9,8 @@ passivity-based law.
 
 from __future__ import annotations
 
+import csv
+
 import diffrax
 import jax
 import jax.numpy as jnp
@@ -307,3 +309,80 @@ def test_the_arm_formation_has_an_elbow_up_and_an_elbow_down_equilibrium():
     x0 = np.tile([0.3, 1.2], 3)
     res = ns.simulate(game, law, x0, 40.0, plants=[arm] * 3, v0=np.full(6, 0.2), n_points=5)
     np.testing.assert_allclose(res.final_x, ns.nash_equilibrium(game, x0=x0), atol=1e-4)
+
+
+ARMS_TOML = """
+[game]
+factory = "nashseek.games:arm_formation"
+args = {{ n_arms = 4 }}
+
+[graph]
+kind = "ring"
+
+[law]
+name = "distributed_filter"
+gains = {{ k1 = 4.0, k2 = 40.0, k3 = 200.0 }}
+input_map = "{input_map}"
+
+[run]
+t1 = {t1}
+x0 = [0.3, 1.2, 0.3, 1.2, 0.35, 1.3, 0.3, 1.3]
+v0 = [0.2, 0.0, 0.0, -0.2, 0.1, 0.0, 0.0, 0.1]
+samples = 7
+sample_period = 0.01
+
+[plants]
+kinds = [{{ kind = "two_link_arm", l2 = 0.8 }}, {{ kind = "two_link_arm", m1 = 1.5, l2 = 0.8 }},
+         {{ kind = "two_link_arm", l2 = 0.8, m2 = 0.7 }}, "two_link_arm"]
+"""
+
+
+def _toml_arms():
+    return [ns.TwoLinkArm(l2=0.8), ns.TwoLinkArm(m1=1.5, l2=0.8),
+            ns.TwoLinkArm(l2=0.8, m2=0.7), ns.TwoLinkArm()]  # fmt: skip
+
+
+def test_arms_are_named_in_toml_with_their_numbers_and_input_map():
+    from nashseek.experiments import config
+
+    text = ARMS_TOML.format(input_map="passivity_based", t1=1.0)
+    got = config.run(config.loads(text, source="exp.toml")).runs[0]
+    # the same run written in Python: the TOML names build these arms and this law
+    law = ns.passivity_based(ns.distributed_filter_based(k1=4, k2=40, k3=200))
+    x0 = [0.3, 1.2, 0.3, 1.2, 0.35, 1.3, 0.3, 1.3]
+    v0 = [0.2, 0.0, 0.0, -0.2, 0.1, 0.0, 0.0, 0.1]
+    game = ns.games.arm_formation(4)
+    ref = ns.simulate(game, law, x0, 1.0, graph=ns.Graph.ring(4), plants=_toml_arms(), v0=v0,
+                      n_points=7, sample_period=0.01)  # fmt: skip
+    np.testing.assert_allclose(got.x, ref.x, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(got.x_star, ns.nash_equilibrium(game, x0=x0), atol=1e-12)
+    for entry, match in (
+        ('{ kind = "two_link_arm", m1 = -1.0 }', r"plants.kinds\[3\]: .*m1"),
+        ('{ kind = "pendulum", m1 = 2.0 }', r"plants.kinds\[3\]: pendulum: .*m1"),
+        ('{ kind = "crane" }', "expected plant names among"),
+    ):
+        with pytest.raises(InputError, match=match):
+            config.loads(text.replace('"two_link_arm"]', entry + "]"), source="exp.toml")
+    with pytest.raises(InputError, match="law.input_map"):
+        config.loads(text.replace('"passivity_based"', '"torque"'), source="exp.toml")
+
+
+@pytest.mark.slow
+def test_arms_under_mpi_equal_the_same_sampled_run_in_one_process(tmp_path):
+    # the MPI runtime's own code, with its two ranks as threads (tests/_threaded_mpi.py)
+    import _threaded_mpi
+    from nashseek.experiments import config, mpi
+
+    path = tmp_path / "exp.toml"
+    path.write_text(ARMS_TOML.format(input_map="computed_torque", t1=1.0))
+    config.save(config.run(config.load(path)), tmp_path / "single", dpi=10)
+    results, _ = _threaded_mpi.run_ranks(
+        2, lambda MPI, rank: mpi.run(path, out=tmp_path / "mpi", timeout=60.0, dpi=10, mpi=MPI)
+    )
+    assert [status for status, _, _ in results.values()] == [0, 0]
+
+    def rows(out):
+        with open(tmp_path / out / "run-000.csv", newline="") as fh:
+            return np.array(list(csv.reader(fh))[1:], dtype=float)
+
+    np.testing.assert_allclose(rows("mpi"), rows("single"), rtol=0, atol=1e-10)

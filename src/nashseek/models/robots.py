@@ -39,7 +39,7 @@ import numpy as np
 
 from .._validation import check_gain, check_real
 from ..errors import InputError
-from .plant import AbstractPlant
+from .plant import PLANT_KINDS, AbstractPlant
 
 __all__ = ["AbstractEulerLagrange", "EulerLagrange", "TwoLinkArm", "Pendulum"]
 
@@ -313,3 +313,8 @@ class Pendulum(AbstractEulerLagrange):
     def potential(self, q: jax.Array) -> jax.Array:
         """The potential energy (its gradient is :meth:`gravity`)."""
         return self.m * self.g * self.lc * jnp.sin(q[0])
+
+
+# the arms by name, beside the integrators (``plants=["two_link_arm", ...]``, and TOML's
+# ``[plants] kinds``, where a table gives the numbers: ``{kind = "two_link_arm", m1 = 1.2}``)
+PLANT_KINDS.update(two_link_arm=TwoLinkArm, pendulum=Pendulum)

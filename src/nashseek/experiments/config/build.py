@@ -25,10 +25,11 @@ from ...domain.graph import Graph
 from ...edge.prepare import prepare
 from ...errors import GraphError, InfeasibleConstraintsError, InputError
 from ...laws import LAWS, SeekingLaw, with_constraints
+from ...laws.torque import computed_torque, passivity_based
 from ...models.actuator import saturation
 from ...models.measurement import MeasurementNoise
 from ...models.network import EventTrigger
-from ...models.plant import AbstractPlant
+from ...models.plant import PLANT_KINDS, AbstractPlant
 from .messages import Bad, options
 from .schema import (
     COMMUNICATION_KEYS,
@@ -189,7 +190,7 @@ def _build_plants(config: PlantsConfig | None, ctx: Context) -> tuple[Any, str |
     if config is None:
         return None, None
     if config.factory is None:
-        return list(config.kinds or ()), None
+        return [_plant_entry(k, entry) for k, entry in enumerate(config.kinds or ())], None
     call = Factory("plants", config.factory, config.args, config.path)
     made, used = call_factory(call, ctx.base_dir, ctx.trust, "plants")
     entries = made if isinstance(made, list | tuple) else [made]
@@ -200,6 +201,19 @@ def _build_plants(config: PlantsConfig | None, ctx: Context) -> tuple[Any, str |
             "ns.AbstractPlant (for every player) or a list of one plant or name per player",
         )
     return (list(made) if isinstance(made, list | tuple) else made), used
+
+
+def _plant_entry(index: int, entry: str | dict[str, Any]) -> Any:
+    """One entry of ``[plants] kinds``: a name, or a table of a name and the plant's numbers."""
+    if isinstance(entry, str):
+        return entry
+    numbers = {k: v for k, v in entry.items() if k != "kind"}
+    try:
+        return PLANT_KINDS[entry["kind"]](**numbers)
+    except TypeError as err:
+        raise Bad(f"plants.kinds[{index}]", f"{entry['kind']}: {err}") from None
+    except InputError as err:
+        raise Bad(f"plants.kinds[{index}]", str(err)) from None
 
 
 def _constrained(law: SeekingLaw, constraints: LinearConstraints | None, config: Experiment):
@@ -270,6 +284,13 @@ def _build_law(config: LawConfig, ctx: Context) -> tuple[SeekingLaw, str | None]
         return spec(**spec.gains(config.gains, name="law.gains")), None
     except InputError as err:
         raise Bad("law.gains", str(err)) from None
+
+
+def _with_input_map(law: SeekingLaw, name: str) -> SeekingLaw:
+    """``law`` with the input map ``[law] input_map`` names (``"direct"``: as it is)."""
+    if name == "direct":
+        return law
+    return computed_torque(law) if name == "computed_torque" else passivity_based(law)
 
 
 def _build_graph(config: GraphConfig, n_players: int) -> Graph:
@@ -406,7 +427,7 @@ def build_point(
         lambda: _build_constraints(config.constraints, given, ctx),
     )
     law, law_dir = _build_law(config.law, ctx)
-    law = _constrained(law, constraints, config)
+    law = _constrained(_with_input_map(law, config.law.input_map), constraints, config)
     graph = _graph_for(config, game, law, ctx.cache)
     run_cfg = config.run
     if run_cfg.x0 is None:

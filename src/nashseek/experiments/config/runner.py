@@ -91,21 +91,24 @@ def run(
     )
 
 
-def _rest_key(point: Any) -> tuple[int, int]:
-    """What a run's rest point depends on: its game and its shared constraints."""
-    return id(point.game), id(point.constraints)
+def _rest_key(point: Any) -> tuple[int, int, bytes]:
+    """What a run's rest point depends on: its game, its shared constraints and where it
+    starts (a game of several equilibria, arms elbow up or down, is at the one whose basin
+    the run starts in)."""
+    return id(point.game), id(point.constraints), np.asarray(point.x0, dtype=float).tobytes()
 
 
-def _equilibria(plan: Plan, notes: list[str]) -> dict[tuple[int, int], np.ndarray | None]:
+def _equilibria(plan: Plan, notes: list[str]) -> dict[tuple[int, int, bytes], np.ndarray | None]:
     """The rest point of each game of the plan: its Nash equilibrium, or the variational
     GNE of a constrained law (by :func:`_rest_key`); None where none is found."""
-    stars: dict[tuple[int, int], np.ndarray | None] = {}
+    stars: dict[tuple[int, int, bytes], np.ndarray | None] = {}
     for point in plan.points:
         key = _rest_key(point)
         if key not in stars:
             try:
                 rest = point.law.gradient_info.rest_actions(point.game)
-                stars[key] = nash_equilibrium(point.game) if rest is None else np.asarray(rest)
+                stars[key] = (nash_equilibrium(point.game, x0=point.x0) if rest is None
+                              else np.asarray(rest))  # fmt: skip
             except NashseekError as err:
                 stars[key] = None
                 notes.append(

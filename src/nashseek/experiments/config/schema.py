@@ -23,6 +23,7 @@ from pydantic import (
 
 from ...edge.simulate import SOLVERS
 from ...laws import LAWS
+from ...models import robots as _robots  # noqa: F401  (the arms' names join PLANT_KINDS)
 from ...models.network import EventTrigger
 from ...models.plant import PLANT_KINDS
 from .messages import bad_value, custom, options, show
@@ -160,13 +161,16 @@ class GraphConfig(_Table):
 
 
 class LawConfig(_Table):
-    """``[law]``: a named law, or the factory that builds one; and (some of) its gains."""
+    """``[law]``: a named law, or the factory that builds one; (some of) its gains; and what
+    the plant receives for its command (``input_map``: ``"direct"``, the command itself;
+    ``"computed_torque"`` or ``"passivity_based"`` for robot players, docs/robots.md)."""
 
     name: str | None = None
     factory: str | None = None
     args: dict[str, Any] | None = None
     path: str | None = None
     gains: dict[str, Positive] = Field(default_factory=dict)
+    input_map: Literal["direct", "computed_torque", "passivity_based"] = "direct"
 
     @field_validator("factory")
     @classmethod
@@ -316,11 +320,13 @@ class RunConfig(_Table):
 
 class PlantsConfig(_Table):
     """``[plants]``: the players' plants, one name per player (``kinds = ["double",
-    "single", ...]``: a double integrator, eq. d1, or a first-order player ``x' = u``), or
-    a factory that returns a plant of one's own (an ``ns.AbstractPlant``, for every player)
-    or a list of one plant or name per player."""
+    "single", ...]``: a double integrator, eq. d1, a first-order player ``x' = u``, or a
+    robot arm ``"two_link_arm"``, ``"pendulum"``), or a table with a name and the plant's
+    numbers (``{kind = "two_link_arm", m1 = 1.2, l2 = 0.8}``); or a factory that returns a
+    plant of one's own (an ``ns.AbstractPlant``, for every player) or a list of one plant or
+    name per player."""
 
-    kinds: list[str] | None = None
+    kinds: list[str | dict[str, Any]] | None = None
     factory: str | None = None
     args: dict[str, Any] = Field(default_factory=dict)
     path: str | None = None
@@ -328,9 +334,13 @@ class PlantsConfig(_Table):
     @field_validator("kinds")
     @classmethod
     def _known_kinds(cls, value: list[str] | None) -> list[str] | None:
-        for kind in value or ():
+        for entry in value or ():
+            kind = entry.get("kind") if isinstance(entry, dict) else entry
             if kind not in PLANT_KINDS:
-                raise custom(f"expected plant names among {options(PLANT_KINDS)}, got {kind!r}")
+                raise custom(
+                    f"expected plant names among {options(PLANT_KINDS)}, or a table with one "
+                    f"of them as kind and the plant's numbers, got {entry!r}"
+                )
         return value
 
     @field_validator("factory")
