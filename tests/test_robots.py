@@ -386,3 +386,47 @@ def test_arms_under_mpi_equal_the_same_sampled_run_in_one_process(tmp_path):
             return np.array(list(csv.reader(fh))[1:], dtype=float)
 
     np.testing.assert_allclose(rows("mpi"), rows("single"), rtol=0, atol=1e-10)
+
+
+@pytest.mark.slow
+def test_both_ways_reach_the_variational_gne_under_a_shared_joint_constraint(game):
+    # the five shoulders' mean angle kept 0.1 below its value at the Nash equilibrium: a
+    # shared budget, affine in the joint angles (the only kind that is meaningful here)
+    x_star = ns.nash_equilibrium(game)
+    a = np.zeros((1, game.n))
+    a[0, 0::2] = 1.0 / N_ARMS
+    bound = float((a @ x_star)[0]) - 0.1
+    constraints = ns.LinearConstraints(a, [bound])
+    gne = ns.generalized_nash_equilibrium(game, constraints)
+    assert bool(np.all(gne.active))  # (the one constraint binds)
+    graph = ns.Graph.ring(N_ARMS)
+    rng = np.random.default_rng(3)
+    x0, v0 = 0.3 + 0.1 * rng.normal(size=game.n), 0.5 * rng.normal(size=game.n)
+    base = ns.distributed_filter_based(k1=4, k2=40, k3=200)
+    for way in (ns.computed_torque, ns.passivity_based):
+        law = ns.with_constraints(way(base), constraints, dual_gain=20.0)
+        assert ns.analysis.spectral_abscissa(game, law, graph, plants=ARMS) < -0.4
+        res = ns.simulate(game, law, x0, 40.0, graph=graph, plants=ARMS, v0=v0, n_points=5)
+        assert np.max(np.abs(res.final_x - gne.x)) < 1e-4, way.__name__
+        assert float((a @ res.final_x)[0]) - bound < 1e-4, way.__name__
+
+
+@pytest.mark.slow
+def test_computed_torque_with_a_twenty_percent_model_error_still_converges(game):
+    # the controller's arms 20% heavier than the real ones, moving in a horizontal plane
+    # (g = 0): the rest point is still the Nash equilibrium, at the rate the analysis gives
+    # for that model. (With gravity, a wrong model's G leaves M̂ u = G - Ĝ at rest, so
+    # u != 0 there and the arms settle off x*: the laws have no integral action.)
+    flat = [ns.TwoLinkArm(m1=float(a.m1), m2=float(a.m2), l1=1.0, l2=float(a.l2), g=0.0)
+            for a in ARMS]  # fmt: skip
+    heavy = [ns.TwoLinkArm(m1=1.2 * float(a.m1), m2=1.2 * float(a.m2), l1=1.0,
+                           l2=float(a.l2), g=0.0) for a in ARMS]  # fmt: skip
+    graph = ns.Graph.ring(N_ARMS)
+    law = ns.computed_torque(ns.distributed_filter_based(k1=4, k2=40, k3=200), model=heavy)
+    rate = ns.analysis.spectral_abscissa(game, law, graph, plants=flat)
+    exact = ns.analysis.spectral_abscissa(game, ns.computed_torque(law), graph, plants=flat)
+    assert rate < 0 and abs(rate - exact) > 1e-6  # (stable, and not the exact model's loop)
+    rng = np.random.default_rng(3)
+    x0, v0 = 0.3 + 0.1 * rng.normal(size=game.n), 0.5 * rng.normal(size=game.n)
+    res = ns.simulate(game, law, x0, 30.0, graph=graph, plants=flat, v0=v0, n_points=5)
+    assert np.max(np.abs(res.final_x - ns.nash_equilibrium(game))) < 1e-4
