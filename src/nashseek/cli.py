@@ -200,7 +200,7 @@ def _cmd_study(args: argparse.Namespace) -> int:
     out = _out(args, f"nashseek-{args.name}")
     study = studies.STUDIES[args.name]
     mode = " (quick)" if args.quick else ""
-    print(f"nashseek {__version__}: study {study.name}, {study.title}, on the paper's example"
+    print(f"nashseek {__version__}: study {study.name}, {study.title}, on {study.subject}"
           f"{mode}")  # fmt: skip
     with _progress(len(study.laws), study.name) as say:
         report = studies.run(args.name, quick=args.quick, progress=say)
@@ -422,8 +422,10 @@ def _add_bench(sub) -> None:
 def _add_study(sub) -> None:
     stu = sub.add_parser(
         "study",
-        help="studies of the paper's example: " + ", ".join(studies.STUDIES),
-        description="Run one robustness study on the paper's example and its default graph: "
+        help="robustness studies (of the paper's example; robots: of five arms): "
+        + ", ".join(studies.STUDIES),
+        description="Run one robustness study (on the paper's example and its default graph, "
+        "robots on a team of five two-link arms): "
         + "; ".join(f"{s.name}: {s.title}" for s in studies.STUDIES.values())
         + ". Writes figures (PNG, PDF) and study.json, and prints a table.",
     )

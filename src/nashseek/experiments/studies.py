@@ -50,7 +50,7 @@ from ..models.actuator import saturation
 from ..models.measurement import MeasurementNoise
 from ..models.schedule import GraphSchedule
 from ..plotting import new_axes, plot_distances, plot_sweep
-from . import communication_study, model_free_study
+from . import communication_study, model_free_study, robots_study
 from .report import Report, save_report
 
 __all__ = ["STUDIES", "Study", "StudyReport", "run", "save", "FIVE_LAWS"]
@@ -103,13 +103,15 @@ class StudyReport(Report):
 
 @dataclass(frozen=True)
 class Study:
-    """One named study: a title, the laws it runs (one progress step each) and the
-    function that runs it."""
+    """One named study: a title, the laws it runs (one progress step each), the function
+    that runs it and what it runs on."""
 
     name: str
     title: str
     laws: tuple[str, ...]
     compute: Callable[..., StudyReport]
+    #: what the study runs on
+    subject: str = "the paper's example"
 
 
 def _example():
@@ -412,6 +414,15 @@ def model_free(*, quick: bool = False, progress: Progress = _quiet) -> StudyRepo
     return StudyReport("model-free", data, plots, text)
 
 
+# -- robots ---------------------------------------------------------------------------
+def robots(*, quick: bool = False, progress: Progress = _quiet) -> StudyReport:
+    """Five two-link arms: computed torque and passivity-based seeking against the
+    double-integrator idealisation, with model error and position noise (see
+    :mod:`.robots_study`)."""
+    data, plots, text = robots_study.compute(quick=quick, progress=progress)
+    return StudyReport("robots", data, plots, text)
+
+
 #: Every study by its command-line name.
 STUDIES: dict[str, Study] = {
     s.name: s
@@ -434,6 +445,13 @@ STUDIES: dict[str, Study] = {
             "extremum seeking from measured costs",
             model_free_study.LAWS_OF_STUDY,
             model_free,
+        ),
+        Study(
+            "robots",
+            "two-link arms: computed torque, passivity-based, the idealisation",
+            robots_study.LAWS_OF_STUDY,
+            robots,
+            subject="a team of five two-link arms",
         ),
     )
 }
