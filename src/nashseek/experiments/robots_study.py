@@ -137,7 +137,7 @@ def _distance(s, g, progress) -> tuple[dict[str, Any], Any, Any]:
         progress(f"{name}: ‖q - q*‖ = {d[-1]:.2e} at t1, abscissa {rate:.3f}")
     fig, ax = new_axes()
     # (computed torque with the exact model moves almost as the idealisation: dashed on it)
-    styles = {WAYS[0]: {"lw": 3.0, "alpha": 0.5}, WAYS[1]: {"ls": "--"}}
+    styles: dict[str, dict[str, Any]] = {WAYS[0]: {"lw": 3.0, "alpha": 0.5}, WAYS[1]: {"ls": "--"}}
     plot_distances(curves, ax, styles=styles,
                    title="Five two-link arms on a ring: distance to q*")  # fmt: skip
     fig_t, ax_t = new_axes()
