@@ -430,3 +430,30 @@ def test_computed_torque_with_a_twenty_percent_model_error_still_converges(game)
     x0, v0 = 0.3 + 0.1 * rng.normal(size=game.n), 0.5 * rng.normal(size=game.n)
     res = ns.simulate(game, law, x0, 30.0, graph=graph, plants=flat, v0=v0, n_points=5)
     assert np.max(np.abs(res.final_x - ns.nash_equilibrium(game))) < 1e-4
+
+
+def test_the_arms_are_drawn_where_their_kinematics_puts_them(tmp_path):
+    from nashseek.plotting import animate_arms, plot_arms
+    from nashseek.plotting import arms as arm_plots
+
+    game = ns.games.arm_formation(2)
+    arms = [ns.TwoLinkArm(l2=0.8, base=(0.0, 0.0)), ns.TwoLinkArm(l2=0.8, base=(1.5, 0.0))]
+    x0 = np.array([0.3, 1.2, 0.5, 0.9])
+    law = ns.passivity_based(ns.filter_based(k1=4, k2=40))
+    res = ns.simulate(game, law, x0, 1.0, plants=arms, n_points=5)
+    pts = arm_plots.arm_points(res, arms)
+    q = np.asarray(res.x)
+    for k, base in enumerate((0.0, 1.5)):  # shoulder, elbow and tip, by hand
+        a, b = q[:, 2 * k], q[:, 2 * k] + q[:, 2 * k + 1]
+        elbow = np.stack([base + np.cos(a), np.sin(a)], axis=1)
+        tip = elbow + 0.8 * np.stack([np.cos(b), np.sin(b)], axis=1)
+        np.testing.assert_allclose(pts[:, k, 0], np.tile([base, 0.0], (5, 1)))
+        np.testing.assert_allclose(pts[:, k, 1], elbow, atol=1e-12)
+        np.testing.assert_allclose(pts[:, k, 2], tip, atol=1e-12)
+    fig, _ = plot_arms(res, arms, snapshots=3)
+    fig.savefig(tmp_path / "arms.png", dpi=30)
+    assert animate_arms(res, arms, tmp_path / "arms.gif", frames=3, dpi=20).stat().st_size > 0
+    with pytest.raises(InputError, match="arms must be a list of 2 ns.TwoLinkArm"):
+        plot_arms(res, arms[:1])
+    with pytest.raises(InputError, match="path must end in .gif or .mp4"):
+        animate_arms(res, arms, tmp_path / "arms.txt")

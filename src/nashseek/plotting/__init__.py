@@ -33,6 +33,7 @@ from ..errors import InputError
 from ..laws import LAWS
 from ._axes import new_axes, new_grid
 from ._axes import player_colors as _player_colors
+from .arms import animate_arms, plot_arms
 from .plane import animate, plot_plane
 
 __all__ = [
@@ -46,6 +47,8 @@ __all__ = [
     "plot_sweep",
     "plot_plane",
     "animate",
+    "plot_arms",
+    "animate_arms",
     "new_axes",
     "new_grid",
     "LAW_TITLES",
