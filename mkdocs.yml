@@ -76,6 +76,7 @@ nav:
       - Model-free seeking: tutorials/10_model_free.py
       - Shared constraints: tutorials/11_shared_constraints.py
       - Mixed-order players: tutorials/12_mixed_order.py
+      - Robot arms: tutorials/13_robot_arms.py
   - Guides:
       - Architecture: architecture.md
       - Extending: extending.md

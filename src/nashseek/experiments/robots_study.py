@@ -70,7 +70,8 @@ def grid(quick: bool) -> dict[str, Any]:
     if quick:
         return {"t1": 10.0, "n_points": 41, "scales": [0.8, 1.0],
                 "sigmas": [1e-3], "noise_t1": 2.0, "noise_dt": 2e-3, "seed": 0}  # fmt: skip
-    return {"t1": 40.0, "n_points": 401, "scales": [0.5, 0.8, 0.9, 1.0, 1.1, 1.25, 1.5, 2.0],
+    return {"t1": 40.0, "n_points": 401,
+            "scales": [0.5, 0.8, 0.9, 0.95, 0.98, 0.99, 1.0, 1.01, 1.02, 1.05, 1.1, 1.25, 2.0],
             "sigmas": [1e-4, 1e-3, 1e-2], "noise_t1": 20.0, "noise_dt": 1e-3,
             "seed": 0}  # fmt: skip
 
