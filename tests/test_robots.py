@@ -276,6 +276,7 @@ def test_both_ways_reach_the_nash_equilibrium_from_moving_arms(game, seeking_run
 
 
 @pytest.mark.slow
+@pytest.mark.covered_elsewhere  # (the fast robot tests run every line)
 def test_sampled_at_one_millisecond_the_arms_stay_near_continuous_time(game, seeking_runs):
     # over the transient (the first 5 s, where the runs move most; 5000 periods each)
     graph = ns.Graph.ring(N_ARMS)
@@ -368,6 +369,7 @@ def test_arms_are_named_in_toml_with_their_numbers_and_input_map():
 
 
 @pytest.mark.slow
+@pytest.mark.covered_elsewhere  # (the fast robot tests run every line)
 def test_arms_under_mpi_equal_the_same_sampled_run_in_one_process(tmp_path):
     # the MPI runtime's own code, with its two ranks as threads (tests/_threaded_mpi.py)
     import _threaded_mpi
@@ -389,6 +391,7 @@ def test_arms_under_mpi_equal_the_same_sampled_run_in_one_process(tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.covered_elsewhere  # (the fast robot tests run every line)
 def test_both_ways_reach_the_variational_gne_under_a_shared_joint_constraint(game):
     # the five shoulders' mean angle kept 0.1 below its value at the Nash equilibrium: a
     # shared budget, affine in the joint angles (the only kind that is meaningful here)
@@ -412,6 +415,7 @@ def test_both_ways_reach_the_variational_gne_under_a_shared_joint_constraint(gam
 
 
 @pytest.mark.slow
+@pytest.mark.covered_elsewhere  # (the fast robot tests run every line)
 def test_computed_torque_with_a_twenty_percent_model_error_still_converges(game):
     # the controller's arms 20% heavier than the real ones, moving in a horizontal plane
     # (g = 0): the rest point is still the Nash equilibrium, at the rate the analysis gives
