@@ -189,6 +189,7 @@ def test_a_law_of_ones_own_runs_and_equals_simulate(module):
         "args": {"a": 30.0},
         "path": str(module.dir),
         "gains": {"a": 30.0, "k1": 3.0},
+        "input_map": "direct",
     }
     assert "name" not in written["law"]
     assert config.load(out / "config.toml") == config.load(path)

@@ -61,7 +61,8 @@ def test_plants_run_as_simulate_runs_them():
         ("", '[plants]\nkinds = ["double", "single"]',
          r"plants\.kinds.*plants has 2 entries but the game has 4 players"),
         ("", '[plants]\nkinds = ["double", "triple", "double", "single"]',
-         r"plants\.kinds.*expected plant names among 'double', 'single', got 'triple'"),
+         r"plants\.kinds.*expected plant names among 'double', 'single', 'two_link_arm', "
+         r"'pendulum', or a table .* got 'triple'"),
         ("", "[plants]\nkinds = 3", r"plants\.kinds"),
         ("", '[plants]\nkind = ["double"]', r"plants"),
         ("v0 = [0.0, 1.0, 0.0, 0.0]", PLANTS, r"v0: the plants of player\(s\) \[1\] have no"),

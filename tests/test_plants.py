@@ -318,7 +318,7 @@ def test_a_users_own_plant_runs_continuous_and_sampled(game):
         (
             ["double", "triple", "double"],
             r"plants\[1\] = 'triple' is not a known plant.*"
-            r"\['double', 'single'\]",
+            r"\['double', 'pendulum', 'single', 'two_link_arm'\]",
         ),  # fmt: skip
         (["double", 2, "double"], r"plants\[1\] must be a plant name"),
         (3, "plants must be None, an ns.AbstractPlant, or a list"),

@@ -376,7 +376,8 @@ def test_arms_under_mpi_equal_the_same_sampled_run_in_one_process(tmp_path):
     from nashseek.experiments import config, mpi
 
     path = tmp_path / "exp.toml"
-    path.write_text(ARMS_TOML.format(input_map="computed_torque", t1=1.0))
+    # (the TOML test's run: the single process reuses its program)
+    path.write_text(ARMS_TOML.format(input_map="passivity_based", t1=1.0))
     config.save(config.run(config.load(path)), tmp_path / "single", dpi=10)
     results, _ = _threaded_mpi.run_ranks(
         2, lambda MPI, rank: mpi.run(path, out=tmp_path / "mpi", timeout=60.0, dpi=10, mpi=MPI)
@@ -461,3 +462,30 @@ def test_the_arms_are_drawn_where_their_kinematics_puts_them(tmp_path):
         plot_arms(res, arms[:1])
     with pytest.raises(InputError, match="path must end in .gif or .mp4"):
         animate_arms(res, arms, tmp_path / "arms.txt")
+
+
+@pytest.mark.slow
+@pytest.mark.covered_elsewhere  # (the fast robot tests run every line)
+def test_the_analysis_batches_and_communication_take_arms(game):
+    graph = ns.Graph.ring(N_ARMS)
+    law = ns.passivity_based(ns.distributed_filter_based(k1=4, k2=40, k3=200))
+    x_star = ns.nash_equilibrium(game)
+    # the period map of the sampled arms (the default sampled form, linearised at q*)
+    bound = ns.analysis.max_sample_period(game, law, graph, plants=ARMS, longest=0.5)
+    assert 0 < bound.period < 0.5
+    # tune keeps the input map, and never does worse than its start
+    tuned = ns.analysis.tune(game, law, graph, plants=ARMS, maxiter=1, popsize=2, polish=0)
+    assert tuned.abscissa <= tuned.start_abscissa + 1e-12
+    assert isinstance(tuned.law().input_map, ns.laws.GravityCompensation)
+    # a batch equals its members run one by one
+    rng = np.random.default_rng(7)
+    x0s = x_star + 0.1 * rng.normal(size=(2, game.n))
+    batch = ns.simulate_batch(game, law, x0s, 5.0, graph=graph, plants=ARMS, n_points=3)
+    for b in range(2):
+        one = ns.simulate(game, law, x0s[b], 5.0, graph=graph, plants=ARMS, n_points=3)
+        np.testing.assert_allclose(batch.x[b], one.x, atol=1e-8)
+    # triggered broadcasts: fewer messages than every period, and the arms still settle
+    run = ns.simulate(game, law, x0s[0], 20.0, graph=graph, plants=ARMS, n_points=3,
+                      sample_period=0.01, trigger=ns.EventTrigger(c0=1e-6, c1=0.05))  # fmt: skip
+    assert run.stats["broadcasts"] < 0.9 * N_ARMS * round(20.0 / 0.01)  # (every period)
+    assert run.distance_to(x_star)[-1] < 1e-3

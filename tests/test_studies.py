@@ -20,6 +20,8 @@ FIGURES = {
     "communication": ["communication"],  # (run in tests/test_study_communication.py)
     # (run in tests/test_study_model_free.py)
     "model-free": ["model_free_distance", "model_free_amplitude", "model_free_noise"],
+    # (run in tests/test_study_robots.py)
+    "robots": ["robots_distance", "robots_torque", "robots_model_error", "robots_noise"],
 }
 
 

@@ -11,8 +11,9 @@ import pytest
 import nashseek as ns
 from nashseek import cli
 from nashseek.experiments import robots_study
+from test_studies import FIGURES as STUDY_FIGURES  # noqa: E402
 
-FIGURES = ["robots_distance", "robots_torque", "robots_model_error", "robots_noise"]
+FIGURES = STUDY_FIGURES["robots"]
 
 
 @pytest.mark.slow
@@ -38,7 +39,7 @@ def test_robots_study_quick(tmp_path, capsys):
     # idealisation's acceleration there
     x_star = np.asarray(data["x_star"])
     hold = max(float(np.max(np.abs(arm.gravity(x_star[2 * k : 2 * k + 2]))))
-               for k, arm in enumerate(robots_study.team()))  # fmt: skip
+               for k, arm in enumerate(robots_study.team(n_arms=3)))  # fmt: skip
     assert torque["peak_input"] >= hold
 
 

@@ -13,7 +13,7 @@ from .._validation import deprecated_method as _deprecated_method
 from ..domain.game import AbstractGame
 from ..domain.graph import Graph
 from ..errors import InputError
-from ..laws import SeekingLaw, law_spec
+from ..laws import SeekingLaw, law_spec, with_input_map
 from ._loop import gains_loop
 from .linear import abscissa_function
 
@@ -105,7 +105,8 @@ def _start(
     law: Any, start: Mapping[str, float] | None
 ) -> tuple[Any, str, dict[str, float], SeekingLaw | None]:
     """``(build, kind, starting gains, base)``: ``build(**gains)`` makes the law with other
-    gains, and ``base`` is the law of one's own composition (None for a named law).
+    gains, and ``base`` is the law of one's own composition, or a named law with an input map
+    (None for a named law as it is).
     A named law (or its name) starts at its ``nashseek reproduce`` gains; a law of one's own
     composition (``ns.with_constraints(...)``) at its own gains."""
     if isinstance(law, SeekingLaw) and getattr(law, "spec", None) is None:
@@ -121,6 +122,12 @@ def _start(
         start_g = {**gains, **{k: float(v) for k, v in given.items()}}
         return law.with_gains, law.kind, start_g, law
     spec = law_spec(law, name="law")
+    if isinstance(law, SeekingLaw) and not law.input_map.is_direct:
+        # a named law on robot players (ns.computed_torque(...)): its input map is kept
+        def build(**gains: Any) -> SeekingLaw:
+            return with_input_map(spec(**gains), law.input_map)
+
+        return build, spec.name, spec.gains(start, name="start"), law
     return spec, spec.name, spec.gains(start, name="start"), None
 
 

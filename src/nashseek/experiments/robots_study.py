@@ -1,6 +1,7 @@
 """The ``robots`` study: five planar two-link arms seeking with position measurements alone.
 
-The team of :func:`~nashseek.games.arm_formation` (five arms of different masses, their tips
+The team of :func:`~nashseek.games.arm_formation` (five arms of different masses, three in
+quick mode; their tips
 level with their neighbours' at a reachable point), on a ring, runs the distributed filter
 law (Y1)-(Y3) three ways:
 
@@ -68,27 +69,27 @@ START_VELOCITY = (0.2, -0.2)
 def grid(quick: bool) -> dict[str, Any]:
     """The horizon and the swept values (quick: shorter and coarser)."""
     if quick:
-        return {"t1": 10.0, "n_points": 41, "scales": [0.8, 1.0],
-                "sigmas": [1e-3], "noise_t1": 2.0, "noise_dt": 2e-3, "seed": 0}  # fmt: skip
-    return {"t1": 40.0, "n_points": 401,
+        return {"arms": 3, "t1": 10.0, "n_points": 41, "scales": [0.9, 1.0],
+                "sigmas": [1e-3], "noise_t1": 1.0, "noise_dt": 2e-3, "seed": 0}  # fmt: skip
+    return {"arms": 5, "t1": 40.0, "n_points": 401,
             "scales": [0.5, 0.8, 0.9, 0.95, 0.98, 0.99, 1.0, 1.01, 1.02, 1.05, 1.1, 1.25, 2.0],
             "sigmas": [1e-4, 1e-3, 1e-2], "noise_t1": 20.0, "noise_dt": 1e-3,
             "seed": 0}  # fmt: skip
 
 
-def team(scale: float = 1.0) -> list[TwoLinkArm]:
-    """The five arms (masses scaled by ``scale``: a controller's model of them)."""
+def team(scale: float = 1.0, n_arms: int = 5) -> list[TwoLinkArm]:
+    """The arms (masses scaled by ``scale``: a controller's model of them)."""
     l1, l2 = LENGTHS
     return [TwoLinkArm(m1=scale * (1.0 + 0.2 * k), m2=scale * (0.8 + 0.1 * k), l1=l1, l2=l2)
-            for k in range(5)]  # fmt: skip
+            for k in range(n_arms)]  # fmt: skip
 
 
-def _ways(model: list[TwoLinkArm] | None = None) -> dict[str, tuple[Any, Any]]:
+def _ways(n_arms: int, model: list[TwoLinkArm] | None = None) -> dict[str, tuple[Any, Any]]:
     """Each way's law and plants, with the controller's ``model`` (by default the exact one,
     given as a model so that every run of the study with a model is one program)."""
     law = distributed_filter_based(k1=4.0, k2=K2, k3=200.0)
-    arms = team()
-    model = team() if model is None else model
+    arms = team(n_arms=n_arms)
+    model = arms if model is None else model
     return {
         WAYS[0]: (law, None),
         WAYS[1]: (computed_torque(law, model=model), arms),
@@ -96,11 +97,17 @@ def _ways(model: list[TwoLinkArm] | None = None) -> dict[str, tuple[Any, Any]]:
     }
 
 
-def _setup() -> dict[str, Any]:
-    game = arm_formation(5, lengths=LENGTHS)
-    x0 = np.tile(START, 5)
-    return {"game": game, "graph": Graph.ring(5), "x0": x0, "v0": np.tile(START_VELOCITY, 5),
-            "x_star": nash_equilibrium(game, x0=x0)}  # fmt: skip
+def _setup(n_arms: int) -> dict[str, Any]:
+    game = arm_formation(n_arms, lengths=LENGTHS)
+    x0 = np.tile(START, n_arms)
+    return {
+        "game": game,
+        "graph": Graph.ring(n_arms),
+        "x0": x0,
+        "n": n_arms,
+        "v0": np.tile(START_VELOCITY, n_arms),
+        "x_star": nash_equilibrium(game, x0=x0),
+    }
 
 
 def _run(s: dict[str, Any], law: Any, plants: Any, g: dict[str, Any], **options: Any) -> Any:
@@ -114,7 +121,7 @@ def _init(x0: np.ndarray) -> dict[str, np.ndarray]:
     """The estimators at rest at the start: every player's estimate of the team's joints at
     ``q(0)``, and the filter's state at ``k2 q(0)``, so that its velocity estimate
     ``y = k2 q - x̂`` starts at 0 (at ``x̂ = 0`` it would start at ``k2 q(0)``, 48 rad/s)."""
-    return {"z": np.tile(x0, (5, 1)), "xhat": K2 * np.asarray(x0)}
+    return {"z": np.tile(x0, (len(x0) // 2, 1)), "xhat": K2 * np.asarray(x0)}
 
 
 def wrapped_distance(q: Any, q_star: Any) -> np.ndarray:
@@ -126,7 +133,7 @@ def wrapped_distance(q: Any, q_star: Any) -> np.ndarray:
 def _distance(s, g, progress) -> tuple[dict[str, Any], Any, Any]:
     """Distance and largest torque over time, and each loop's abscissa at ``q*``."""
     curves, torques, data = {}, {}, {}
-    for name, (law, plants) in _ways().items():
+    for name, (law, plants) in _ways(s["n"]).items():
         res = _run(s, law, plants, g, save="signals")
         d = wrapped_distance(res.x, s["x_star"])
         torque = res.u if plants is None else res.plant_input  # (the arm's input: u, or τ)
@@ -140,7 +147,7 @@ def _distance(s, g, progress) -> tuple[dict[str, Any], Any, Any]:
     # (computed torque with the exact model moves almost as the idealisation: dashed on it)
     styles: dict[str, dict[str, Any]] = {WAYS[0]: {"lw": 3.0, "alpha": 0.5}, WAYS[1]: {"ls": "--"}}
     plot_distances(curves, ax, styles=styles,
-                   title="Five two-link arms on a ring: distance to q*")  # fmt: skip
+                   title=f"{s['n']} two-link arms on a ring: distance to q*")  # fmt: skip
     fig_t, ax_t = new_axes()
     for name, (t, peak) in torques.items():
         ax_t.plot(t, peak, label=name)
@@ -155,7 +162,7 @@ def _model_error(s, g) -> tuple[dict[str, Any], Any]:
     """Final distance against the scale of the controller's masses."""
     runs: dict[str, list[float | None]] = {WAYS[1]: [], WAYS[2]: []}
     for scale in g["scales"]:
-        ways = _ways(model=team(scale))
+        ways = _ways(s["n"], model=team(scale, s["n"]))
         for name in runs:
             law, plants = ways[name]
             try:
@@ -180,7 +187,7 @@ def _noise(s, g) -> tuple[dict[str, Any], Any]:
     runs: dict[str, list[float | None]] = {name: [] for name in WAYS}
     for sigma in g["sigmas"]:
         noise = MeasurementNoise(sigma_x=float(sigma))
-        for name, (law, plants) in _ways().items():
+        for name, (law, plants) in _ways(s["n"]).items():
             try:
                 res = _run(at_rest, law, plants, {**g, "t1": t1}, ts=tail, noise=noise,
                            key=g["seed"], dt=g["noise_dt"], save="plant")  # fmt: skip
@@ -200,7 +207,7 @@ def compute(
 ) -> tuple[dict[str, Any], dict[str, Any], str]:
     """The study's numbers (``study.json``), figures by stem, and table."""
     g = grid(quick)
-    s = _setup()
+    s = _setup(g["arms"])
     distance, fig_d, fig_t = _distance(s, g, progress)
     model, fig_m = _model_error(s, g)
     noise, fig_n = _noise(s, g)
@@ -216,7 +223,7 @@ def compute(
     for k, sigma in enumerate(noise["sigma"]):
         cells = " ".join(f"{_fmt(r[k]):>19s}" for r in noise["mean_distance"].values())
         rows.append(f"{sigma:10.3g} {cells}")
-    head = f"five two-link arms, distributed filter law on a ring, t1 = {g['t1']:g} s"
+    head = f"{s['n']} two-link arms, distributed filter law on a ring, t1 = {g['t1']:g} s"
     data = {"t1": g["t1"], "x_star": s["x_star"].tolist(), "distance": distance,
             "model_error": model, "noise": noise}  # fmt: skip
     plots = {"robots_distance": fig_d, "robots_torque": fig_t, "robots_model_error": fig_m,
