@@ -372,3 +372,20 @@ def test_a_row_is_active_by_its_own_slack_not_the_largest_b():
 def test_a_zero_row_is_refused_by_name():
     with pytest.raises(InputError, match=r"constraints: row\(s\) \[1\] of A are zero"):
         ns.LinearConstraints([[1.0, 1.0], [0.0, 0.0]], [1.0, 2.0])
+
+
+def test_the_gne_of_a_game_monotone_near_its_equilibrium_but_not_at_zero():
+    # P_i = x_i³ - x_i - 6 + 0.1 x_j: H = diag(3 x_i² - 1) + coupling, not monotone at x = 0
+    # but monotone near the equilibrium (x_i near 2); the constraint x_0 + x_1 <= 3 binds
+    def cost(i):
+        def f(x):
+            return x[i] ** 4 / 4 - x[i] ** 2 / 2 - 6 * x[i] + 0.1 * x[i] * x[1 - i]
+
+        return f
+
+    game = ns.Game([cost(0), cost(1)], dims=[1, 1])
+    constraints = ns.LinearConstraints([[1.0, 1.0]], [3.0])
+    gne = ns.generalized_nash_equilibrium(game, constraints)
+    np.testing.assert_allclose(gne.x, [1.5, 1.5], atol=1e-10)  # (symmetric, on the line)
+    p = 1.5**3 - 1.5 - 6 + 0.15
+    np.testing.assert_allclose(gne.multipliers, [-p], rtol=1e-10)  # (P + λ = 0)

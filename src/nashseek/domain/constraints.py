@@ -289,9 +289,10 @@ def generalized_nash_equilibrium(
     A, b = A / row[:, None], b / row
     _check_feasible(A, b)
     affine = bool(game.is_affine())
-    _check_monotone(game, probe, "x0" if x0 is not None else "x = 0")
+    if affine or x0 is not None:  # (H is one matrix for an affine game: checked anywhere)
+        _check_monotone(game, probe, "x0" if x0 is not None else "x = 0")
     x, lam = _start(game, A, b, probe if x0 is not None else None)
-    if not affine:
+    if not affine:  # where the solve starts, not at x = 0, which may be far from it
         _check_monotone(game, x, "the starting point")
     z, iterations, failure = _newton(game, A, b, x, lam, tol, max_iter)
     method = "semismooth-newton"
