@@ -16,6 +16,8 @@
 # %%
 # %matplotlib inline
 import base64
+import tempfile
+from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
@@ -97,7 +99,8 @@ print("G(q*):           ", np.round(hold[:4], 4))
 fig, ax = plot_arms(runs["passivity-based"], arms, snapshots=4)
 
 # %%
-gif = animate_arms(runs["passivity-based"], arms, "arms.gif", frames=40, dpi=60)
+gif = Path(tempfile.mkdtemp()) / "arms.gif"  # (or a path of your own)
+animate_arms(runs["passivity-based"], arms, gif, frames=40, dpi=60)
 HTML(f'<img src="data:image/gif;base64,{base64.b64encode(gif.read_bytes()).decode()}">')
 
 # %% [markdown]
