@@ -473,10 +473,6 @@ def test_the_analysis_batches_and_communication_take_arms(game):
     # the period map of the sampled arms (the default sampled form, linearised at q*)
     bound = ns.analysis.max_sample_period(game, law, graph, plants=ARMS, longest=0.5)
     assert 0 < bound.period < 0.5
-    # tune keeps the input map, and never does worse than its start
-    tuned = ns.analysis.tune(game, law, graph, plants=ARMS, maxiter=1, popsize=2, polish=0)
-    assert tuned.abscissa <= tuned.start_abscissa + 1e-12
-    assert isinstance(tuned.law().input_map, ns.laws.GravityCompensation)
     # a batch equals its members run one by one
     rng = np.random.default_rng(7)
     x0s = x_star + 0.1 * rng.normal(size=(2, game.n))
@@ -489,3 +485,15 @@ def test_the_analysis_batches_and_communication_take_arms(game):
                       sample_period=0.01, trigger=ns.EventTrigger(c0=1e-6, c1=0.05))  # fmt: skip
     assert run.stats["broadcasts"] < 0.9 * N_ARMS * round(20.0 / 0.01)  # (every period)
     assert run.distance_to(x_star)[-1] < 1e-3
+
+
+def test_tune_keeps_a_named_laws_input_map():
+    # (a small game of pendulums: the tuned law is still the passivity-based one)
+    game = ns.QuadraticGame(2 * np.eye(2) + 0.3, [0.5, -0.2], dims=[1, 1])
+    law = ns.passivity_based(ns.filter_based(k1=4, k2=40))
+    pendulums = [ns.Pendulum(m=1.0), ns.Pendulum(m=2.0)]
+    tuned = ns.analysis.tune(game, law, plants=pendulums, maxiter=1, popsize=2, polish=0)
+    assert tuned.abscissa <= tuned.start_abscissa + 1e-12
+    assert isinstance(tuned.law().input_map, ns.laws.GravityCompensation)
+    rate = ns.analysis.spectral_abscissa(game, tuned.law(), plants=pendulums)
+    assert abs(rate - tuned.abscissa) < 1e-9
