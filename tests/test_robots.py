@@ -497,3 +497,52 @@ def test_tune_keeps_a_named_laws_input_map():
     assert isinstance(tuned.law().input_map, ns.laws.GravityCompensation)
     rate = ns.analysis.spectral_abscissa(game, tuned.law(), plants=pendulums)
     assert abs(rate - tuned.abscissa) < 1e-9
+
+
+USER_ARMS = '''
+import jax.numpy as jnp
+import nashseek as ns
+
+
+def links(masses=(1.0, 2.0, 3.0, 4.0)):
+    """One-joint arms of one's own, from callables: M = m, G = m g cos q / 2."""
+    return [ns.EulerLagrange(lambda q, m=m: m * jnp.eye(1),
+                             gravity=lambda q, m=m: 0.5 * m * 9.81 * jnp.cos(q),
+                             name="link") for m in masses]
+'''
+
+USER_ARMS_TOML = """
+[game]
+factory = "nashseek.games:mixed_order_market"
+
+[law]
+name = "filter"
+gains = { k1 = 4.0, k2 = 40.0 }
+input_map = "computed_torque"
+
+[run]
+t1 = 2.0
+x0 = [0.5, 0.2, -0.3, 0.1]
+samples = 5
+
+[plants]
+factory = "user_arms:links"
+"""
+
+
+def test_a_users_own_arms_come_through_the_toml_plant_factory(tmp_path):
+    import importlib.util
+
+    from nashseek.experiments import config
+
+    (tmp_path / "user_arms.py").write_text(USER_ARMS)
+    (tmp_path / "exp.toml").write_text(USER_ARMS_TOML)
+    (record,) = config.run(config.load(tmp_path / "exp.toml")).runs
+    spec = importlib.util.spec_from_file_location("user_arms_here", tmp_path / "user_arms.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    law = ns.computed_torque(ns.filter_based(k1=4.0, k2=40.0))
+    direct = ns.simulate(ns.games.mixed_order_market(), law, [0.5, 0.2, -0.3, 0.1], 2.0,
+                         n_points=5, plants=module.links())  # fmt: skip
+    np.testing.assert_allclose(record.x, direct.x, rtol=1e-9, atol=1e-12)
+    assert record.result is None or record.result.stats["plants"] == ["link"] * 4
