@@ -130,3 +130,36 @@ def test_a_table_that_would_replace_the_game_factorys_constraints_is_refused():
     experiment = config.loads(PROBLEM + "\n[constraints]\ndual_gain = 0.5\n")
     (point,) = config.plan_for(experiment, "<text>").points
     assert float(point.law.gains()["k_dual"]) == 0.5
+
+
+USER_CONSTRAINTS = '''
+import nashseek as ns
+
+
+def budget(total=-0.5):
+    """x_0 + x_1 + x_2 <= total."""
+    return ns.LinearConstraints([[1.0, 1.0, 1.0]], [total])
+'''
+
+
+def test_a_users_constraints_factory_is_recorded_so_the_run_starts_again_elsewhere(tmp_path):
+    # the resolved config.toml names the factory's directory and the trust it ran with, so
+    # that the output directory's copy runs again from anywhere
+    (tmp_path / "user_constraints.py").write_text(USER_CONSTRAINTS)
+    text = MATRIX.replace(
+        "A = [[1.0, 1.0, 1.0]]\nb = [-0.5]",
+        'factory = "user_constraints:budget"\nargs = { total = -0.5 }',
+    )
+    (tmp_path / "exp.toml").write_text(text)
+    result = config.run(config.load(tmp_path / "exp.toml"))
+    (record,) = result.runs
+    out = tmp_path / "elsewhere" / "out"
+    config.save(result, out, dpi=10)
+    written = (out / "config.toml").read_text()
+    assert 'factory = "user_constraints:budget"' in written
+    assert f'path = "{tmp_path}"' in written
+    (again,) = config.run(config.load(out / "config.toml")).runs
+    np.testing.assert_array_equal(again.x, record.x)
+    # and it is the same run as the table's A and b
+    (table,) = config.run(config.loads(MATRIX)).runs
+    np.testing.assert_allclose(record.x, table.x, rtol=0, atol=1e-12)

@@ -133,24 +133,25 @@ def _build_game(
 
 def _build_constraints(
     config: ConstraintsConfig | None, given: LinearConstraints | None, ctx: Context
-) -> LinearConstraints | None:
+) -> tuple[LinearConstraints | None, str | None]:
     """The shared constraints of ``[constraints]``, else those the game factory gave;
-    checked feasible (a file whose constraints no action satisfies is refused)."""
-    made = _table_constraints(config, given, ctx)
+    checked feasible (a file whose constraints no action satisfies is refused); and the
+    directory a ``[constraints] factory``'s module came from."""
+    made, used = _table_constraints(config, given, ctx)
     if made is not None:
         try:
             made.check_feasible()
         except InfeasibleConstraintsError as err:
             where = "constraints" if config is not None else "game.factory"
             raise Bad(where, str(err)) from None
-    return made
+    return made, used
 
 
 def _table_constraints(
     config: ConstraintsConfig | None, given: LinearConstraints | None, ctx: Context
-) -> LinearConstraints | None:
+) -> tuple[LinearConstraints | None, str | None]:
     if config is None:
-        return given
+        return given, None
     if given is not None and (config.factory is not None or config.A is not None):
         raise Bad(
             "constraints",
@@ -161,7 +162,7 @@ def _table_constraints(
         )
     if config.factory is not None:
         call = Factory("constraints", config.factory, config.args, config.path)
-        made, _ = call_factory(call, ctx.base_dir, ctx.trust, "constraints")
+        made, used = call_factory(call, ctx.base_dir, ctx.trust, "constraints")
         made = made.constraints if isinstance(made, ConstrainedProblem) else made
         if not isinstance(made, LinearConstraints):
             raise Bad(
@@ -169,7 +170,7 @@ def _table_constraints(
                 f"{config.factory} returned a {type(made).__name__}, not an "
                 "ns.LinearConstraints (or an ns.games.ConstrainedProblem)",
             )
-        return made
+        return made, used
     if config.A is None:
         if given is None:
             raise Bad(
@@ -177,9 +178,9 @@ def _table_constraints(
                 "give A and b (A x <= b), or a factory = 'module:callable'; the game "
                 "factory returns no constraints of its own",
             )
-        return given
+        return given, None
     try:
-        return LinearConstraints(config.A, config.b)
+        return LinearConstraints(config.A, config.b), None
     except InputError as err:
         raise Bad("constraints.A", str(err)) from None
 
@@ -421,7 +422,7 @@ def build_point(
     game, given, game_dir = cached(
         ctx.cache, ["game", config.game.model_dump()], lambda: _build_game(config.game, ctx)
     )
-    constraints = cached(
+    constraints, constraints_dir = cached(
         ctx.cache,
         ["constraints", config.game.model_dump(), _dump(config.constraints)],
         lambda: _build_constraints(config.constraints, given, ctx),
@@ -443,7 +444,8 @@ def build_point(
     point = Point(params, config, game, law, graph, x0, v0, noise, actuator, _trigger(run_cfg),
                   plants, constraints)  # fmt: skip
     _check_loop(point)
-    return point, {"game": game_dir, "law": law_dir, "plants": plants_dir}
+    return point, {"game": game_dir, "law": law_dir, "plants": plants_dir,
+                   "constraints": constraints_dir}  # fmt: skip
 
 
 def _dump_plants(config: PlantsConfig | None) -> Any:

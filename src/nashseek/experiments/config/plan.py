@@ -335,7 +335,7 @@ def _resolved(experiment: Experiment, found, ctx: Context) -> Experiment:
         resolved["law"]["gains"] = LAWS[law.name].gains(law.gains, name="law.gains")
     elif law.factory is not None and not _swept_law(experiment):
         resolved["law"]["gains"] = {**factory_law(law, ctx)[0].gains(), **law.gains}
-    for table in ("game", "law", "plants"):
+    for table in ("game", "law", "plants", "constraints"):
         where = {f.get(table) for f in found} - {None}
         if len(where) == 1 and f"{table}.path" not in experiment.sweep:
             resolved[table]["path"] = where.pop()
