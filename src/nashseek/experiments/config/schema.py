@@ -23,7 +23,6 @@ from pydantic import (
 
 from ...edge.simulate import SOLVERS
 from ...laws import LAWS
-from ...models import robots as _robots  # noqa: F401  (the arms' names join PLANT_KINDS)
 from ...models.network import EventTrigger
 from ...models.plant import PLANT_KINDS
 from .messages import bad_value, custom, options, show
