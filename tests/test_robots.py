@@ -485,6 +485,10 @@ def test_the_analysis_batches_and_communication_take_arms(game):
                       sample_period=0.01, trigger=ns.EventTrigger(c0=1e-6, c1=0.05))  # fmt: skip
     assert run.stats["broadcasts"] < 0.9 * N_ARMS * round(20.0 / 0.01)  # (every period)
     assert run.distance_to(x_star)[-1] < 1e-3
+    # switching between the ring and the complete graph: the arms settle as on the ring
+    schedule = ns.GraphSchedule.periodic([graph, ns.Graph.complete(N_ARMS)], 0.5)
+    switching = ns.simulate(game, law, x0s[0], 20.0, graph=schedule, plants=ARMS, n_points=3)
+    assert switching.distance_to(x_star)[-1] < 1e-3
 
 
 def test_tune_keeps_a_named_laws_input_map():
