@@ -298,7 +298,8 @@ def test_extremum_seeking_runs_in_sampled_data_with_its_dither_moving():
 @pytest.mark.slow
 def test_max_sample_period_of_a_constrained_law_separates_convergence_from_divergence():
     game, cons = ns.games.cournot_capacity()
-    law = ns.with_constraints(_cases.make_law("observer"), cons)
+    # (dual_gain as docs/constraints.md gives it: its bound is 0.156 s)
+    law = ns.with_constraints(_cases.make_law("observer"), cons, dual_gain=1.0)
     bound = ns.analysis.max_sample_period(game, law)
     assert bound.exact and 0.05 < bound.period < 1.0
     gne = ns.generalized_nash_equilibrium(game, cons).x

@@ -12,7 +12,8 @@ from nashseek.errors import InputError
 from nashseek.games import cournot_capacity
 
 GAME, CONS = cournot_capacity()
-LAW = ns.with_constraints(ns.observer_based(k1=2, k2=10, k3=20), CONS)
+#: (the dual gain given as a number: it is where the search starts, and kept as given)
+LAW = ns.with_constraints(ns.observer_based(k1=2, k2=10, k3=20), CONS, dual_gain=1.0)
 BUDGET = dict(maxiter=8, popsize=6, polish=100)
 
 
@@ -42,6 +43,15 @@ def test_the_tuned_constrained_law_reaches_the_gne_faster(tuned):
 
     fast, slow = gap(tuned.law()), gap(LAW)
     assert fast < 1e-4 and fast < 1e-2 * slow
+
+
+def test_a_dual_gain_left_to_auto_starts_where_the_loop_chooses_it():
+    auto = ns.with_constraints(ns.observer_based(k1=2, k2=10, k3=20), CONS)
+    chosen = ns.closed_loop(GAME, auto).law.gains()["k_dual"]
+    result = ns.analysis.tune(GAME, auto, maxiter=1, popsize=2, polish=0)
+    assert result.start_gains["k_dual"] == pytest.approx(chosen)
+    assert result.bounds["k_dual"] == pytest.approx((chosen / 100, chosen * 100))
+    assert result.start_abscissa == pytest.approx(ns.analysis.spectral_abscissa(GAME, auto))
 
 
 def test_bad_starts_and_bounds_of_a_composed_law_are_named():

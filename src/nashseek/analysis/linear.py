@@ -48,6 +48,7 @@ from jaxtyping import Complex, Float
 
 from .._validation import check_choice, check_int, check_real, renamed
 from ..core.closed_loop import ClosedLoop
+from ..core.jacobian import block_eigenvalues, free_entries, rest_jacobian, rest_jvp
 from ..core.state import State
 from ..domain.game import AbstractGame
 from ..domain.graph import Graph
@@ -142,12 +143,12 @@ class Linearization:
     def matvec(self, dv: Any, *, coordinates: str = "errors") -> Float[np.ndarray, " d"]:
         """``J @ dv`` by a Jacobian-vector product (no matrix is formed)."""
         _check_coordinates(coordinates)
-        return np.asarray(_jvp_impl(self.loop, self.at, jnp.asarray(dv), coordinates == "errors"))
+        return np.asarray(rest_jvp(self.loop, self.at, jnp.asarray(dv), coordinates == "errors"))
 
     def matrix(self, *, coordinates: str = "state") -> Float[np.ndarray, "d d"]:
         """The dense Jacobian ``J`` (``D × D``), by forward-mode autodiff."""
         _check_coordinates(coordinates)
-        return np.asarray(_jac_impl(self.loop, self.at, coordinates == "errors"))
+        return np.asarray(rest_jacobian(self.loop, self.at, coordinates == "errors"))
 
 
 def _check_coordinates(coordinates: str) -> None:
@@ -169,60 +170,8 @@ def state_labels(s: State) -> list[str]:
     return names
 
 
-def _flat_field(loop: ClosedLoop, at: State, errors: bool):
-    """The vector field as a function of the flat state, and the flat rest point."""
-    point = loop.to_errors(at) if errors else at
-    flat, unravel = ravel_pytree(point)
-    field = loop.error_field if errors else loop
-
-    def f(s_flat):
-        return ravel_pytree(field(0.0, unravel(s_flat)))[0]
-
-    return f, flat
-
-
-@eqx.filter_jit
-def _jac_impl(loop, at, errors):
-    f, flat = _flat_field(loop, at, errors)
-    return jax.jacfwd(f)(flat)
-
-
-@eqx.filter_jit
-def _jvp_impl(loop, at, dv, errors):
-    f, flat = _flat_field(loop, at, errors)
-    return jax.jvp(f, (flat,), (dv,))[1]
-
-
-def block_eigenvalues(J: Float[np.ndarray, "d d"]) -> Complex[np.ndarray, " d"]:
-    """Eigenvalues of ``J`` via its block-triangular structure.
-
-    The strongly connected components of the sparsity graph of ``J`` are the
-    diagonal blocks of a permuted block-triangular form, so the spectrum is
-    the union of the blocks' spectra. This keeps exactly decoupled parts
-    (such as the observer errors) from mixing rounding errors with the rest.
-    """
-    from scipy.sparse.csgraph import connected_components
-
-    ncomp, labels = connected_components(J != 0, directed=True, connection="strong")
-    if ncomp == 1:
-        return np.linalg.eigvals(J)
-    parts = []
-    for c in range(ncomp):
-        idx = np.flatnonzero(labels == c)
-        parts.append(np.linalg.eigvals(J[np.ix_(idx, idx)]))
-    return np.concatenate(parts)
-
-
 def _rest_point(loop: ClosedLoop, x_star: Any) -> State:
     return x_star if isinstance(x_star, State) else loop.rest_state(x_star)
-
-
-def free_entries(loop: ClosedLoop, rest: State) -> np.ndarray | None:
-    """The flat mask of the coordinates of the local dynamics at ``rest`` (None: all)."""
-    frozen = np.concatenate(
-        [np.ravel(m) for m in jax.tree_util.tree_leaves(loop.frozen(rest))] or [np.zeros(0)]
-    ).astype(bool)
-    return None if not frozen.any() else ~frozen
 
 
 @renamed(strategy="law", at="x_star")
@@ -575,7 +524,7 @@ def abscissa_function(loop0: ClosedLoop, x_star: Any) -> Callable[[dict[str, flo
 
     def alpha(g: dict[str, float]) -> float:
         loop = eqx.tree_at(lambda lp: lp.law, loop0, law.with_gains(**g))
-        J = np.asarray(_jac_impl(loop, loop.equilibrium_state(x_star), True))
+        J = np.asarray(rest_jacobian(loop, loop.equilibrium_state(x_star), True))
         if free is not None:
             J = J[np.ix_(free, free)]
         if not np.all(np.isfinite(J)):

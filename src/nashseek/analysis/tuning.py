@@ -131,6 +131,18 @@ def _start(
     return spec, spec.name, spec.gains(start, name="start"), None
 
 
+def _chosen_by_auto(
+    game: Any, base: SeekingLaw | None, graph: Any, parts: dict, start: Any
+) -> dict[str, float]:
+    """The gains that ``base`` leaves to ``"auto"`` (and ``start`` does not give), where the
+    loop chooses them: where the search starts."""
+    auto = {} if base is None else base.gradient_info.auto_gains()
+    if not auto:
+        return {}
+    chosen = gains_loop(game, base, graph, **parts, name="tune").law.gains()
+    return {k: float(chosen[k]) for k in auto if k not in dict(start or {})}
+
+
 @renamed(kind="law")
 def tune(
     game: AbstractGame,
@@ -184,6 +196,8 @@ def tune(
         whose law's gains are fixed (``tune`` varies them).
     """
     build, kind, start_g, base = _start(law, start)
+    parts = dict(plants=plants, measurement=measurement, actuator=actuator)
+    start_g.update(_chosen_by_auto(game, base, graph, parts, start))
     names = sorted(start_g)
     box = _gain_box(bounds, names, kind, start_g)
     seed = check_int("seed", seed, minimum=0)
@@ -191,8 +205,7 @@ def tune(
     popsize = check_int("popsize", popsize, minimum=1)
     polish = 400 * len(names) if polish is None else check_int("polish", polish, minimum=0)
     law = build(**start_g)
-    loop = gains_loop(game, law, graph, plants=plants, measurement=measurement,
-                      actuator=actuator, name="tune")  # fmt: skip
+    loop = gains_loop(game, law, graph, **parts, name="tune")
     # (the loop's rest point: the Nash equilibrium, or the GNE of a constrained law)
     x_star = loop.rest_actions() if x_star is None else game.check_action("x_star", x_star)
     alpha = abscissa_function(loop, x_star)

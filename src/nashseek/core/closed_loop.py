@@ -41,6 +41,7 @@ from ..models.measurement import AbstractMeasurement, ExactMeasurement
 from ..models.network import AbstractNetwork, PerfectNetwork
 from ..models.plant import AbstractPlant, player_plants
 from ..models.schedule import GraphSchedule
+from ._auto_gains import choose_auto_gains
 from ._loop_checks import _check_game_and_law, _check_init, _check_schedule, _input_map_for, _model
 from .imex import AbstractLinearSplit
 from .loop import AbstractLoop
@@ -535,7 +536,7 @@ def closed_loop(
             "law is centralized"
         )
     plant = player_plants(plants, game.n_players, game.owner)
-    return ClosedLoop(
+    loop = ClosedLoop(
         game=game,
         law=_input_map_for(law, plant, game),
         graph=op,
@@ -544,3 +545,4 @@ def closed_loop(
         plant=plant,
         network=network,
     )
+    return choose_auto_gains(loop)  # (the gains a part leaves to "auto")

@@ -32,7 +32,14 @@ from .equilibrium import nash_equilibrium
 from .game import AbstractGame
 from .values import require_gradients
 
-__all__ = ["LinearConstraints", "GNE", "ConstrainedProblem", "generalized_nash_equilibrium"]
+__all__ = [
+    "LinearConstraints",
+    "GNE",
+    "ConstrainedProblem",
+    "generalized_nash_equilibrium",
+    "rest_multipliers",
+    "slack_rows",
+]
 
 # compiled once per game structure: the game's numbers are traced arguments
 _pseudo_gradient = eqx.filter_jit(lambda game, x: game.pseudo_gradient(x))
@@ -500,3 +507,23 @@ def _kkt(game, A, b, x, lam, tol) -> tuple[dict[str, float], bool]:
     limits["complementarity"] *= 1.0 + lam_size
     ok = all(np.isfinite(v) and v <= limits[k] for k, v in kkt.items())
     return kkt, ok
+
+
+def slack_rows(constraints: LinearConstraints, x: np.ndarray) -> np.ndarray:
+    """Which constraints are strictly slack at ``x`` (beyond rounding)."""
+    A, b = np.asarray(constraints.A), np.asarray(constraints.b)
+    scale = 1.0 + np.abs(b) + np.abs(A) @ np.abs(x)
+    return b - A @ x > 1e-9 * scale
+
+
+def rest_multipliers(game: Any, constraints: LinearConstraints, x: np.ndarray) -> np.ndarray:
+    """``λ ≥ 0`` with ``P(x) + Aᵀλ = 0`` at ``x``: least squares over ``λ ≥ 0`` on the
+    constraints that are not slack, and ``λ = 0`` on the slack ones (complementarity)."""
+    p = np.asarray(game.pseudo_gradient(jnp.asarray(x)), dtype=float)
+    tight = ~slack_rows(constraints, x)
+    lam = np.zeros(constraints.n_constraints)
+    if tight.any():
+        import scipy.optimize  # (on first use: its import costs 0.35 s)
+
+        lam[tight], _ = scipy.optimize.nnls(np.asarray(constraints.A)[tight].T, -p)
+    return lam

@@ -290,7 +290,7 @@ def simulate_batch(
     chunk_size = _chunk_size(run, size, chunk_size)
     all_gains = {
         k: np.broadcast_to(batched.get(k, v), (size,)).astype(float)
-        for k, v in law.gains().items()
+        for k, v in run.loop.law.gains().items()  # (the loop's: gains "auto" chose)
     }
     seeds_all = _member_seeds(run, seeds_arr, size)
     sol, wall, chunks = _solve_chunks(

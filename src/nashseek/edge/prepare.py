@@ -8,6 +8,7 @@ planner all call it, so the defaults and the checks live here and nowhere else.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from typing import Any, cast
 
@@ -16,13 +17,14 @@ import jax
 import numpy as np
 
 from .._validation import MAX_SEED, as_key, check_choice, check_int, check_real, check_times
+from ..core._auto_gains import slow_or_unstable
 from ..core.closed_loop import ClosedLoop, closed_loop
 from ..core.imex import IMEX
 from ..core.options import Save, progress_meter
 from ..core.sampled import count_periods
 from ..core.solve import stiffness
 from ..core.state import State
-from ..errors import InputError
+from ..errors import InputError, NashseekWarning
 from ..laws._base import AbstractLinearGradientInformation
 from ..models.measurement import MeasurementNoise
 from ..models.plant import is_double_integrator
@@ -165,6 +167,18 @@ class Run:
         return {"plants": list(plant.player_kinds(self.loop.game.n_players))}
 
 
+def _warn_slow_or_unstable(loop: ClosedLoop, law: Any, members: int) -> None:
+    """Warn where gains given as numbers make the loop unstable at its rest point, or much
+    slower than the part's baseline (:func:`nashseek.core._auto_gains.slow_or_unstable`):
+    for one run (a batch varies them), and not for gains left to "auto" (which warns as it
+    chooses)."""
+    if members != 1 or law.gradient_info.auto_gains():
+        return
+    reason = slow_or_unstable(loop)
+    if reason is not None:
+        warnings.warn(reason, NashseekWarning, stacklevel=4)
+
+
 def prepare(
     game: Any,
     law: Any,
@@ -221,6 +235,7 @@ def prepare(
         network=part,
         plants=plants,
     )
+    _warn_slow_or_unstable(loop, law, members)
     sampled_by = _sampled_by(sample_period, trigger, delay, loss, quantum, network)
     sample_period, period_source = check_period(loop, sample_period)
     check_delay(part, sample_period, t0, t1)
@@ -230,8 +245,7 @@ def prepare(
     max_steps = check_int("max_steps", max_steps, minimum=1)
     divergence_bound = check_real("divergence_bound", divergence_bound, positive=True)
     coordinates = check_choice("coordinates", coordinates, ("state", "errors"))
-    rtol = check_real("rtol", rtol, positive=True)
-    atol = check_real("atol", atol, positive=True)
+    rtol, atol = check_real("rtol", rtol, positive=True), check_real("atol", atol, positive=True)
     meter = progress_meter(progress)
     solver_obj, reason = _solver(
         loop, solver, loop.brownian_dim() > 0, sample_period, t0, t1, coordinates, auto_imex

@@ -90,6 +90,15 @@ class AbstractPart(eqx.Module):
         """A copy with the gains named in ``gains`` (paper names) replaced."""
         return self
 
+    def auto_gains(self) -> dict[str, tuple[float, float]]:
+        """The gains this part leaves to be chosen when its loop is built, by name, each
+        with the range searched (none by default). :func:`~nashseek.closed_loop` sets each
+        to the value in its range that minimises the spectral abscissa at the loop's rest
+        point (:mod:`nashseek.core._auto_gains`), through :meth:`with_gains`, which must
+        then no longer list it. Until then :meth:`gains` reads the value the search starts
+        from."""
+        return {}
+
 
 class AbstractGradientInformation(AbstractPart):
     """Where each player evaluates its own partial gradient.
@@ -211,6 +220,13 @@ class AbstractGradientInformation(AbstractPart):
         :func:`~nashseek.with_constraints` rest at the generalized Nash equilibrium)
         returns it, computed with NumPy outside ``jit``; the analysis linearises there.
         """
+        return None
+
+    def baseline(self) -> AbstractGradientInformation | None:
+        """The part whose loop this one is expected to be about as fast as, or None: the
+        multipliers of :func:`~nashseek.with_constraints` name the part they wrap.
+        :func:`~nashseek.simulate` warns when numbers given as gains make the loop more
+        than five times slower than the baseline's (:mod:`nashseek.core._auto_gains`)."""
         return None
 
     def frozen(self, state: dict[str, Any], x: Any, game: Any) -> dict[str, np.ndarray]:

@@ -61,7 +61,12 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._validation import check_gain
-from ..domain.constraints import LinearConstraints, generalized_nash_equilibrium
+from ..domain.constraints import (
+    LinearConstraints,
+    generalized_nash_equilibrium,
+    rest_multipliers,
+    slack_rows,
+)
 from ..domain.graph import Graph
 from ..errors import GraphError, InputError
 from ._base import AbstractGradientInformation, replace_gain
@@ -95,8 +100,15 @@ class AbstractMultipliers(AbstractBindingGradientInformation):
     constraints: LinearConstraints
     dual_gain: jax.Array
     dual_label: str = eqx.field(static=True)
+    #: the gains (by label) given as ``"auto"``: chosen when the loop is built
+    auto: tuple[str, ...] = eqx.field(static=True)
 
     uses_true_actions: ClassVar[bool] = False
+    #: the ranges ``"auto"`` searches: the multipliers' rate and the copies' agreement
+    AUTO_RANGES: ClassVar[dict[str, tuple[float, float]]] = {
+        "dual_gain": (1e-2, 1e2),
+        "consensus_gain": (1e-1, 1e2),
+    }
 
     # -- what the wrapped part is ------------------------------------------
     @property
@@ -138,7 +150,22 @@ class AbstractMultipliers(AbstractBindingGradientInformation):
 
     def with_gains(self, gains):
         new = eqx.tree_at(lambda p: p.inner, self, self.inner.with_gains(gains))
-        return replace_gain(new, "dual_gain", self.dual_label, gains)
+        new = replace_gain(new, "dual_gain", self.dual_label, gains)
+        if any(label in gains for label in self.auto):  # (a number given: chosen no more)
+            new = new.with_auto(tuple(a for a in self.auto if a not in gains))
+        return new
+
+    @abc.abstractmethod
+    def with_auto(self, auto: tuple[str, ...]) -> AbstractMultipliers:
+        """A copy whose gains left to ``"auto"`` are ``auto`` (labels)."""
+
+    def auto_gains(self):
+        fields = {self.dual_label: "dual_gain", **self._labels()}
+        return {label: self.AUTO_RANGES[fields[label]] for label in self.auto}
+
+    def _labels(self) -> dict[str, str]:
+        """The labels of the gains beyond ``dual_gain``, with their fields."""
+        return {}
 
     # -- the part ------------------------------------------------------------
     def bind(self, game, graph):
@@ -179,7 +206,7 @@ class AbstractMultipliers(AbstractBindingGradientInformation):
         return {**self.inner.held_step(t, self._inner(state), x, game, graph, dt), **moved}
 
     def equilibrium(self, x_star, game):
-        lam = _rest_multipliers(game, self.constraints, np.asarray(x_star, dtype=float))
+        lam = rest_multipliers(game, self.constraints, np.asarray(x_star, dtype=float))
         own = self.dual_rest(np.asarray(x_star, dtype=float), lam, game)
         return {**self.inner.equilibrium(x_star, game), **own}
 
@@ -210,8 +237,11 @@ class AbstractMultipliers(AbstractBindingGradientInformation):
     def rest_actions(self, game):
         return generalized_nash_equilibrium(game, self.constraints).x
 
+    def baseline(self):
+        return self.inner
+
     def frozen(self, state, x, game):
-        inactive = _slack(self.constraints, np.asarray(x, dtype=float))
+        inactive = slack_rows(self.constraints, np.asarray(x, dtype=float))
         inactive &= np.all(np.atleast_2d(np.asarray(state["lam"])) == 0.0, axis=0)
         return self.frozen_own(inactive, state)
 
@@ -256,12 +286,17 @@ class SharedMultipliers(AbstractMultipliers):
         ``k_d``, named ``dual_label`` among the law's gains.
     """
 
-    def __init__(self, inner, constraints, dual_gain, *, dual_label="k_dual"):
+    def __init__(self, inner, constraints, dual_gain, *, dual_label="k_dual", auto=None):
         _check_parts(inner, constraints)
         self.inner = inner
         self.constraints = constraints
-        self.dual_gain = check_gain(dual_label, dual_gain)
         self.dual_label = _check_label("dual_label", dual_label)
+        self.auto = (dual_label,) if _is_auto(dual_gain) else tuple(auto or ())
+        self.dual_gain = check_gain(dual_label, AUTO_START if self.auto else dual_gain)
+
+    def with_auto(self, auto):
+        return SharedMultipliers(self.inner, self.constraints, self.dual_gain,
+                                 dual_label=self.dual_label, auto=auto)  # fmt: skip
 
     def multiplier_term(self, lam, game):
         return self.constraints.A.T @ lam
@@ -317,18 +352,22 @@ class MultiplierConsensus(AbstractMultipliers):
         dual_label="k_dual",
         consensus_label="k_agree",
         tree=None,
+        auto=None,
     ):
         _check_parts(inner, constraints)
         self.inner = inner
         self.constraints = constraints
-        self.dual_gain = check_gain(dual_label, dual_gain)
         self.dual_label = _check_label("dual_label", dual_label)
-        self.consensus_gain = check_gain(consensus_label, consensus_gain)
         self.consensus_label = _check_label("consensus_label", consensus_label)
         if self.consensus_label == self.dual_label:
             raise InputError(
                 f"consensus_label must differ from dual_label ({dual_label!r}): both name gains"
             )
+        given = {dual_label: dual_gain, consensus_label: consensus_gain}
+        self.auto = tuple(label for label, v in given.items() if _is_auto(v)) or tuple(auto or ())
+        start = {label: AUTO_START if label in self.auto else v for label, v in given.items()}
+        self.dual_gain = check_gain(dual_label, start[dual_label])
+        self.consensus_gain = check_gain(consensus_label, start[consensus_label])
         self.tree = tree
 
     @property
@@ -346,6 +385,9 @@ class MultiplierConsensus(AbstractMultipliers):
         new = super().with_gains(gains)
         return replace_gain(new, "consensus_gain", self.consensus_label, gains)
 
+    def _labels(self):
+        return {self.consensus_label: "consensus_gain"}
+
     def bind(self, game, graph):
         bound = super().bind(game, graph)
         if not isinstance(graph, Graph):
@@ -357,14 +399,16 @@ class MultiplierConsensus(AbstractMultipliers):
                 "by all players, which runs on a schedule"
             )
         tree, _ = spanning_tree(graph.adjacency, range(game.n_players))
+        return bound._rebuilt(tree=tree)
+
+    def with_auto(self, auto):
+        return self._rebuilt(auto=auto)
+
+    def _rebuilt(self, **changes: Any) -> MultiplierConsensus:
+        fields = {"dual_label": self.dual_label, "consensus_label": self.consensus_label,
+                  "tree": self.tree, "auto": self.auto, **changes}  # fmt: skip
         return MultiplierConsensus(
-            bound.inner,
-            self.constraints,
-            self.dual_gain,
-            self.consensus_gain,
-            dual_label=self.dual_label,
-            consensus_label=self.consensus_label,
-            tree=tree,
+            self.inner, self.constraints, self.dual_gain, self.consensus_gain, **fields
         )
 
     def _edges(self) -> tuple[np.ndarray, np.ndarray]:
@@ -466,38 +510,26 @@ def _check_parts(inner: Any, constraints: Any) -> None:
         )
 
 
+#: What ``dual_gain`` and ``consensus_gain`` read until ``"auto"`` has chosen them.
+AUTO_START = 1.0
+
+
+def _is_auto(value: Any) -> bool:
+    return isinstance(value, str) and value == "auto"
+
+
 def _check_label(name: str, label: Any) -> str:
     if not isinstance(label, str) or not label.isidentifier():
         raise InputError(f"{name} must be a gain name (a Python identifier), got {label!r}")
     return label
 
 
-def _slack(constraints: LinearConstraints, x: np.ndarray) -> np.ndarray:
-    """Which constraints are strictly slack at ``x`` (beyond rounding)."""
-    A, b = np.asarray(constraints.A), np.asarray(constraints.b)
-    scale = 1.0 + np.abs(b) + np.abs(A) @ np.abs(x)
-    return b - A @ x > 1e-9 * scale
-
-
-def _rest_multipliers(game: Any, constraints: LinearConstraints, x: np.ndarray) -> np.ndarray:
-    """``λ ≥ 0`` with ``P(x) + Aᵀλ = 0`` at ``x``: least squares over ``λ ≥ 0`` on the
-    constraints that are not slack, and ``λ = 0`` on the slack ones (complementarity)."""
-    p = np.asarray(game.pseudo_gradient(jnp.asarray(x)), dtype=float)
-    tight = ~_slack(constraints, x)
-    lam = np.zeros(constraints.n_constraints)
-    if tight.any():
-        import scipy.optimize  # (on first use: its import costs 0.35 s)
-
-        lam[tight], _ = scipy.optimize.nnls(np.asarray(constraints.A)[tight].T, -p)
-    return lam
-
-
 def with_constraints(
     law: SeekingLaw,
     constraints: LinearConstraints,
     *,
-    dual_gain: Any = 1.0,
-    consensus_gain: Any = 1.0,
+    dual_gain: Any = "auto",
+    consensus_gain: Any = "auto",
     copies: bool | None = None,
 ) -> SeekingLaw:
     """The law ``law`` seeking the variational GNE of shared constraints ``A x ≤ b``.
@@ -513,9 +545,16 @@ def with_constraints(
     constraints
         ``ns.LinearConstraints(A, b)``.
     dual_gain
-        ``k_d``: the multipliers' rate (gain ``k_dual``).
+        ``k_d``: the multipliers' rate (gain ``k_dual``). By default ``"auto"``: chosen when
+        the loop is built (:func:`~nashseek.closed_loop`, and so :func:`~nashseek.simulate`
+        and the analysis), where the game, the graph and the GNE are known, as the value in
+        ``[1e-2, 1e2]`` that minimises the spectral abscissa at the GNE (the fastest local
+        rate; :mod:`nashseek.core._auto_gains`). A number is kept as it is (and can be swept
+        in a batch); ``simulate`` warns when it makes the loop unstable at the GNE, or more
+        than five times slower than the law without constraints.
     consensus_gain
         ``k_c``: the agreement of the players' copies (gain ``k_agree``); used with copies.
+        By default ``"auto"``, chosen with ``dual_gain`` in ``[1e-1, 1e2]``.
     copies
         Whether each player keeps its own copy of the multipliers with its share of the
         constraint (:class:`MultiplierConsensus`) or one coordinator holds them

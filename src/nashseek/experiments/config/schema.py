@@ -371,8 +371,9 @@ class ConstraintsConfig(_Table):
     factory: str | None = None
     args: dict[str, Any] = Field(default_factory=dict)
     path: str | None = None
-    dual_gain: Positive = 1.0
-    consensus_gain: Positive = 1.0
+    #: ``"auto"`` (the default of :func:`~nashseek.with_constraints`) or a number
+    dual_gain: Positive | Literal["auto"] = "auto"
+    consensus_gain: Positive | Literal["auto"] = "auto"
     copies: bool | None = None
 
     @field_validator("factory")
