@@ -104,6 +104,7 @@ LONGEST_FIRST = {
 @pytest.hookimpl(tryfirst=True)  # before ``-m`` deselects by the marks added here
 def pytest_collection_modifyitems(config, items):
     _mark_fast_cases(items)
+    _mark_covered_elsewhere(items)
     items.sort(key=lambda item: -LONGEST_FIRST.get(item.path.name, 0))  # (stable)
 
 
@@ -123,25 +124,54 @@ def _mark_fast_cases(items) -> None:
             item.add_marker(pytest.mark.slow)
 
 
+#: The tests whose every line other tests also run, measured (``tests/_covered_elsewhere.py``
+#: writes the list from a run with per-test coverage contexts): they carry
+#: ``covered_elsewhere`` as if marked by hand.
+COVERED_ELSEWHERE = os.path.join(os.path.dirname(__file__), "covered_elsewhere.txt")
+
+
+def _listed_covered_elsewhere() -> frozenset[str]:
+    with open(COVERED_ELSEWHERE) as fh:
+        return frozenset(line.strip() for line in fh if line.strip() and line[0] != "#")
+
+
+def _mark_covered_elsewhere(items) -> None:
+    listed = _listed_covered_elsewhere()
+    for item in items:
+        if item.nodeid in listed:
+            item.add_marker(pytest.mark.covered_elsewhere)
+
+
 @pytest.hookimpl(hookwrapper=True)
 def pytest_runtest_call(item):
     """``@pytest.mark.covered_elsewhere``: the test's call runs with coverage's tracer off
-    (its setup is still measured). For the heaviest numerical checks whose every line faster
-    tests also run (docs/development.md): the tracer slows JAX's tracing by about a quarter.
-    (pytest-cov's own ``no_cover`` marker fails under ``--no-cov``, the fast tier.)"""
+    (its setup is still measured). For tests whose every line other tests also run
+    (docs/development.md): the tracer slows JAX's tracing by a third to a half.
+    ``covered_elsewhere(processes=True)``: the processes the test starts (the command line,
+    ``mpiexec``) run without it too. (pytest-cov's own ``no_cover`` marker fails under
+    ``--no-cov``, the fast tier.) A run with per-test contexts (``--cov-context=test``,
+    which measures the list itself) traces every test."""
+    mark = item.get_closest_marker("covered_elsewhere")
     cov = None
-    if item.get_closest_marker("covered_elsewhere") is not None:
+    if mark is not None and item.config.getoption("cov_context", None) is None:
         import coverage
 
         cov = coverage.Coverage.current()
     if cov is None:
         yield
         return
+    children = os.environ.pop(_CHILD_COVERAGE, None) if mark.kwargs.get("processes") else None
     cov.stop()
     try:
         yield
     finally:
         cov.start()
+        if children is not None:
+            os.environ[_CHILD_COVERAGE] = children
+
+
+#: What coverage's ``patch = ["subprocess"]`` sets for the processes a test starts.
+_CHILD_COVERAGE = "COVERAGE_PROCESS_CONFIG"
 
 
 settings.register_profile(

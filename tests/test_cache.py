@@ -115,6 +115,7 @@ def _nashseek(tmp_path: Path, cache: Path, out: str) -> tuple[subprocess.Complet
 
 
 @pytest.mark.slow  # three fresh processes, each importing JAX
+@pytest.mark.covered_elsewhere(processes=True)
 def test_a_damaged_or_foreign_cache_is_compiled_again_without_a_word(tmp_path):
     (tmp_path / "exp.toml").write_text(EXPERIMENT)
     cache = tmp_path / "cache"

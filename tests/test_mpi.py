@@ -514,6 +514,7 @@ FAULTY = "distributed_observer"
 
 
 @pytest.mark.slow
+@pytest.mark.covered_elsewhere(processes=True)
 def test_mpiexec_runs_the_command_line_and_each_process_evaluates_only_its_own_costs(
     single, recording, tmp_path
 ):

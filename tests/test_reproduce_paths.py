@@ -94,6 +94,7 @@ def test_the_drawing_processes_write_what_this_process_writes(tmp_path):
 
 
 @pytest.mark.slow  # a fresh process that imports JAX and compiles the four laws
+@pytest.mark.covered_elsewhere(processes=True)
 def test_the_console_script_reproduces_with_its_threads_and_drawing_processes(tmp_path):
     env = {k: v for k, v in os.environ.items() if not k.startswith(("JAX_", "EQX_"))}
     env["NASHSEEK_CACHE_DIR"] = "off"
