@@ -79,6 +79,10 @@ def test_the_default_constrained_observer_law_reaches_the_gne_by_t_80():
         if ns.analysis.spectral_abscissa(game, ns.observer_based(**OBSERVER)) >= 0:
             with pytest.warns(NashseekWarning, match="no k_dual in"):
                 ns.closed_loop(game, law)
+            # no dual gain at all helps: a scan over nine decades stays unstable
+            for k in np.geomspace(1e-4, 1e5, 7):
+                fixed = ns.with_constraints(ns.observer_based(**OBSERVER), cons, dual_gain=k)
+                assert ns.analysis.spectral_abscissa(game, fixed) > 0
             unstable.append(seed)
             continue
         with warnings.catch_warnings():
@@ -173,3 +177,26 @@ samples = 5
     assert config.loads(text + 'consensus_gain = "auto"\n').constraints.consensus_gain == "auto"
     with pytest.raises(InputError, match="dual_gain"):
         config.loads(text + 'dual_gain = "fast"\n')
+
+
+def test_a_toml_run_records_the_gains_auto_chose():
+    from nashseek.experiments import config
+
+    text = """
+[game]
+factory = "nashseek.games:cournot_capacity"
+
+[law]
+name = "observer"
+gains = { k1 = 2.0, k2 = 10.0, k3 = 20.0 }
+
+[run]
+t1 = 2.0
+x0 = "zeros"
+samples = 5
+"""
+    (record,) = config.run(config.loads(text)).runs
+    game, cons = ns.games.cournot_capacity()
+    law = ns.with_constraints(ns.observer_based(**OBSERVER), cons)
+    chosen = ns.closed_loop(game, law).law.gains()["k_dual"]
+    assert record.gains["k_dual"] == pytest.approx(chosen, rel=1e-12) and chosen != 1.0

@@ -80,7 +80,7 @@ def run(
         records = _run_here(plan, ts, stars, say)
     wall = time.perf_counter() - start
     for record, point in zip(records, plan.points, strict=True):
-        record.gains = {k: float(v) for k, v in point.law.gains().items()}
+        record.gains = _gains_run(record, point)
     varies_game = len(stars) > 1
     x_star = None if varies_game else next(iter(stars.values()))
     if varies_game:
@@ -89,6 +89,15 @@ def run(
     return ExperimentResult(
         plan.experiment, records, x_star, wall, mode, notes, varies_game, runtime
     )
+
+
+def _gains_run(record: RunRecord, point: Any) -> dict[str, float]:
+    """The gains the run ran with: its result's (the loop's, where ``"auto"`` chose some),
+    else its law's (a run without a result here: failed, or run on a Dask worker)."""
+    given = {k: float(v) for k, v in point.law.gains().items()}
+    ran = getattr(record.result, "gains", None) or {}
+    return {k: float(np.ravel(ran[k])[0]) if k in ran and np.size(ran[k]) == 1 else v
+            for k, v in given.items()}  # fmt: skip
 
 
 def _rest_key(point: Any) -> tuple[int, int, bytes]:
