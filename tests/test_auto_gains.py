@@ -200,3 +200,13 @@ samples = 5
     law = ns.with_constraints(ns.observer_based(**OBSERVER), cons)
     chosen = ns.closed_loop(game, law).law.gains()["k_dual"]
     assert record.gains["k_dual"] == pytest.approx(chosen, rel=1e-12) and chosen != 1.0
+
+
+def test_auto_without_a_rest_point_keeps_the_start_and_says_why():
+    # not monotone: the GNE (where auto would choose) is refused
+    game = ns.QuadraticGame(np.array([[1.0, 3.0], [3.0, 1.0]]), np.zeros(2), dims=[1, 1])
+    cons = ns.LinearConstraints([[1.0, 1.0]], [1.0])
+    law = ns.with_constraints(ns.observer_based(**OBSERVER), cons)
+    with pytest.warns(NashseekWarning, match="rest point, which was not found .*k_dual = 1"):
+        loop = ns.closed_loop(game, law)
+    assert loop.law.gains()["k_dual"] == 1.0

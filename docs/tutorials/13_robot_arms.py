@@ -135,7 +135,9 @@ budget = np.zeros((1, game.n))
 budget[0, 0::2] = 1 / 5
 constraints = ns.LinearConstraints(budget, [float((budget @ x_star)[0]) - 0.05])
 gne = ns.generalized_nash_equilibrium(game, constraints, x0=x_star)
-bounded = ns.with_constraints(ns.passivity_based(law), constraints, dual_gain=20.0)
+bounded = ns.with_constraints(
+    ns.passivity_based(law), constraints, dual_gain=20.0, consensus_gain=1.0
+)
 res = ns.simulate(game, bounded, x0, 40.0, graph=graph, plants=arms, v0=v0, init=init,
                   n_points=5)  # fmt: skip
 print(f"|q(40) - GNE| = {np.abs(res.final_x - gne.x).max():.2e}, "

@@ -113,7 +113,17 @@ def _choose(loop: Any, wanted: dict[str, tuple[float, float]]) -> Any:
             stacklevel=3,
         )
         return _with(loop, start)
-    x_rest = loop.rest_actions()
+    try:
+        x_rest = loop.rest_actions()
+    except NashseekError as err:  # (a game not monotone where the GNE's search starts)
+        warnings.warn(
+            f"{', '.join(names)} = 'auto' chooses gains at the loop's rest point, which was "
+            f"not found ({err}): it runs with "
+            f"{', '.join(f'{k} = {v:g}' for k, v in start.items())}; give numbers to choose",
+            NashseekWarning,
+            stacklevel=4,
+        )
+        return _with(loop, start)
 
     def alpha(logs: np.ndarray) -> float:
         values = {name: float(10.0**v) for name, v in zip(names, logs, strict=True)}
