@@ -207,6 +207,23 @@ def slow_or_unstable(loop: Any) -> str | None:
     baseline = part.baseline()
     if baseline is None or part.auto_gains():
         return None
+    key = _memo_key(loop)
+    if key is not None and key in _REASONS:
+        return _REASONS[key]
+    reason = _slow_or_unstable(loop, baseline)
+    if key is not None:
+        _REASONS[key] = reason
+        while len(_REASONS) > _REMEMBERED:
+            _REASONS.popitem(last=False)
+    return reason
+
+
+#: What :func:`slow_or_unstable` found for the loops it saw last (a loop run again is not
+#: analysed again).
+_REASONS: collections.OrderedDict[Any, str | None] = collections.OrderedDict()
+
+
+def _slow_or_unstable(loop: Any, baseline: Any) -> str | None:
     try:
         rate = _abscissa(loop, loop.rest_actions())
         plain = eqx.tree_at(lambda lp: lp.law.gradient_info, _continuous(loop), baseline)
