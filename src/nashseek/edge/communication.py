@@ -18,7 +18,6 @@ import numpy as np
 from .._validation import check_real
 from ..core.closed_loop import ClosedLoop
 from ..core.sampled import stable_period
-from ..domain.equilibrium import nash_equilibrium
 from ..domain.graph import Graph
 from ..errors import InputError, NumericalError
 from ..models.network import AbstractNetwork, Communication, PerfectNetwork
@@ -104,7 +103,7 @@ def default_period(loop: ClosedLoop) -> tuple[float, str]:
     if isinstance(loop.graph, SwitchingOperator):
         return NONLINEAR_PERIOD, f"{NONLINEAR_PERIOD:g} s (the graph switches)"
     plain = eqx.tree_at(lambda lp: lp.network, loop, PerfectNetwork())  # periodic sampling
-    rest = plain.equilibrium_state(nash_equilibrium(game))
+    rest = plain.rest_state()  # (the loop's rest point: the GNE of a constrained law)
     _, rho, bound = stable_period(plain, rest, rtol=1e-3)
     if rho[0] >= 1 or bound == 0.0:
         raise NumericalError(
