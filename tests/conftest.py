@@ -64,40 +64,37 @@ def pytest_configure(config):
         config.pluginmanager.register(_compile_report, "compile-report")
 
 
-#: The files that take longest (seconds on 2 cores, from ``pytest --compile-report``, at an
-#: idle machine's pace): the
+#: The files that take longest (seconds of test time with coverage, from the full tier's
+#: ``--durations=0`` on 2 cores, 2026-12-22): the
 #: workers take whole files (``--dist loadfile``), in collection order, so these go first and
 #: the short ones fill in at the end, rather than one long file starting last and running
 #: alone. A file not listed runs after them; refresh the list when a file grows past 30 s.
 LONGEST_FIRST = {
-    "test_noise.py": 163,
-    "test_mpi.py": 153,
-    "test_studies.py": 145,
-    "test_edge.py": 116,
-    "test_solve.py": 111,
-    "test_imex.py": 94,
-    "test_bench.py": 91,
-    "test_batch.py": 78,
-    "test_hostile_cli.py": 71,
-    "test_convergence.py": 70,
-    "test_fuzz.py": 62,
-    "test_dask.py": 59,
-    "test_communication.py": 59,
-    "test_config.py": 47,
-    "test_hostile.py": 46,
-    "test_cli_analyze.py": 45,
-    "test_estimators.py": 40,
+    "test_robots.py": 134,
+    "test_mpi.py": 122,
+    "test_noise.py": 100,
+    "test_studies.py": 79,
+    "test_held.py": 67,
+    "test_solve.py": 67,
+    "test_imex.py": 66,
+    "test_fuzz.py": 59,
+    "test_edge.py": 54,
+    "test_batch.py": 51,
+    "test_hostile.py": 51,
+    "test_communication.py": 49,
+    "test_study_robots.py": 46,
     "test_reproduce_paths.py": 39,
-    "test_cluster.py": 35,
-    "test_cli_reproduce.py": 35,
-    "test_cache.py": 35,
-    "test_extremum.py": 35,
-    "test_plane.py": 34,
-    "test_types.py": 30,
-    "test_plants.py": 29,
-    "test_user_law.py": 29,
-    "test_study_communication.py": 26,
-    "test_config_communication.py": 25,
+    "test_bench.py": 38,
+    "test_cli_analyze.py": 37,
+    "test_user_law.py": 37,
+    "test_hostile_cli.py": 36,
+    "test_cluster.py": 34,
+    "test_convergence.py": 34,
+    "test_growth.py": 33,
+    "test_estimators.py": 32,
+    "test_extremum.py": 31,
+    "test_config.py": 31,
+    "test_plants.py": 26,
 }
 
 

@@ -408,7 +408,7 @@ def test_both_ways_reach_the_variational_gne_under_a_shared_joint_constraint(gam
     x0, v0 = 0.3 + 0.1 * rng.normal(size=game.n), 0.5 * rng.normal(size=game.n)
     base = ns.distributed_filter_based(k1=4, k2=40, k3=200)
     for way in (ns.computed_torque, ns.passivity_based):
-        law = ns.with_constraints(way(base), constraints, dual_gain=20.0)
+        law = ns.with_constraints(way(base), constraints, dual_gain=20.0, consensus_gain=1.0)
         assert ns.analysis.spectral_abscissa(game, law, graph, plants=ARMS) < -0.4
         res = ns.simulate(game, law, x0, 40.0, graph=graph, plants=ARMS, v0=v0, n_points=5)
         assert np.max(np.abs(res.final_x - gne.x)) < 1e-4, way.__name__
