@@ -38,7 +38,18 @@ def test_every_page_with_python_is_run_or_says_why_not():
     assert {"analysis.md", "communication.md", "constraints.md", "plants.md"} <= set(PAGES)
 
 
-@pytest.mark.parametrize("name", [n for n in PAGES if n not in NOT_RUN])
+#: Pages whose first example compiles for long (seconds): run in the full tier.
+SLOW = {"robots.md": 7}
+
+
+@pytest.mark.parametrize(
+    "name",
+    [
+        pytest.param(n, marks=pytest.mark.slow) if n in SLOW else n
+        for n in PAGES
+        if n not in NOT_RUN
+    ],
+)
 def test_the_first_example_of_each_page_runs_and_converges(name):
     code = first_example(DOCS / name)
     namespace: dict = {}

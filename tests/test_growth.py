@@ -64,6 +64,7 @@ def test_runs_that_settle_and_short_transients_say_nothing(name):
         assert "growing" not in res.stats
 
 
+@pytest.mark.slow  # (two runs; the fast test below checks the exemption on a path)
 def test_noise_and_extremum_seeking_say_nothing():
     # neither settles (the check looks for their rest point), and neither grows
     noise = ns.MeasurementNoise(sigma_x=0.05)

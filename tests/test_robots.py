@@ -343,6 +343,7 @@ def _toml_arms():
             ns.TwoLinkArm(l2=0.8, m2=0.7), ns.TwoLinkArm()]  # fmt: skip
 
 
+@pytest.mark.slow  # (TOML plants: tests/test_config_plants.py runs them before a commit)
 def test_arms_are_named_in_toml_with_their_numbers_and_input_map():
     from nashseek.experiments import config
 
