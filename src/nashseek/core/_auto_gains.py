@@ -110,7 +110,7 @@ def _choose(loop: Any, wanted: dict[str, tuple[float, float]]) -> Any:
             f"{DENSE_LIMIT} states and this loop has {size}: it runs with "
             f"{', '.join(f'{k} = {v:g}' for k, v in start.items())}; give numbers to choose",
             NashseekWarning,
-            stacklevel=3,
+            stacklevel=4,
         )
         return _with(loop, start)
     try:
