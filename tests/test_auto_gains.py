@@ -15,6 +15,20 @@ import nashseek as ns
 from nashseek.errors import InputError, NashseekWarning
 
 OBSERVER = dict(k1=2.0, k2=10.0, k3=20.0)
+#: The observer law on the capacity market in TOML (its game factory gives the constraints).
+EXPERIMENT = """
+[game]
+factory = "nashseek.games:cournot_capacity"
+
+[law]
+name = "observer"
+gains = { k1 = 2.0, k2 = 10.0, k3 = 20.0 }
+
+[run]
+t1 = 2.0
+x0 = "zeros"
+samples = 5
+"""
 
 
 def two_active(seed: int) -> tuple[ns.QuadraticGame, ns.LinearConstraints]:
@@ -157,21 +171,7 @@ def test_auto_under_jit_is_refused_with_what_to_do():
 def test_toml_takes_auto_or_a_number_and_refuses_anything_else():
     from nashseek.experiments import config
 
-    text = """
-[game]
-factory = "nashseek.games:cournot_capacity"
-
-[law]
-name = "observer"
-gains = { k1 = 2.0, k2 = 10.0, k3 = 20.0 }
-
-[run]
-t1 = 2.0
-x0 = "zeros"
-samples = 5
-
-[constraints]
-"""
+    text = EXPERIMENT + "\n[constraints]\n"
     assert config.loads(text).constraints.dual_gain == "auto"  # (the default)
     assert config.loads(text + "dual_gain = 3.0\n").constraints.dual_gain == 3.0
     assert config.loads(text + 'consensus_gain = "auto"\n').constraints.consensus_gain == "auto"
@@ -182,19 +182,7 @@ samples = 5
 def test_a_toml_run_records_the_gains_auto_chose():
     from nashseek.experiments import config
 
-    text = """
-[game]
-factory = "nashseek.games:cournot_capacity"
-
-[law]
-name = "observer"
-gains = { k1 = 2.0, k2 = 10.0, k3 = 20.0 }
-
-[run]
-t1 = 2.0
-x0 = "zeros"
-samples = 5
-"""
+    text = EXPERIMENT
     (record,) = config.run(config.loads(text)).runs
     game, cons = ns.games.cournot_capacity()
     law = ns.with_constraints(ns.observer_based(**OBSERVER), cons)

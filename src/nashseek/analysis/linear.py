@@ -48,7 +48,13 @@ from jaxtyping import Complex, Float
 
 from .._validation import check_choice, check_int, check_real, renamed
 from ..core.closed_loop import ClosedLoop
-from ..core.jacobian import block_eigenvalues, free_entries, rest_jacobian, rest_jvp
+from ..core.jacobian import (
+    abscissa_at,
+    block_eigenvalues,
+    free_entries,
+    rest_jacobian,
+    rest_jvp,
+)
 from ..core.state import State
 from ..domain.game import AbstractGame
 from ..domain.graph import Graph
@@ -524,11 +530,6 @@ def abscissa_function(loop0: ClosedLoop, x_star: Any) -> Callable[[dict[str, flo
 
     def alpha(g: dict[str, float]) -> float:
         loop = eqx.tree_at(lambda lp: lp.law, loop0, law.with_gains(**g))
-        J = np.asarray(rest_jacobian(loop, loop.equilibrium_state(x_star), True))
-        if free is not None:
-            J = J[np.ix_(free, free)]
-        if not np.all(np.isfinite(J)):
-            return np.inf
-        return float(np.max(block_eigenvalues(J).real))
+        return abscissa_at(loop, loop.equilibrium_state(x_star), free)
 
     return alpha

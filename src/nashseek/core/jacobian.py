@@ -82,11 +82,16 @@ def free_entries(loop: Any, rest: State) -> np.ndarray | None:
     return None if not frozen.any() else ~frozen
 
 
-def abscissa_at(loop: Any, rest: State) -> float:
+_UNSET: Any = object()
+
+
+def abscissa_at(loop: Any, rest: State, free: Any = _UNSET) -> float:
     """``max Re λ`` of the Jacobian at ``rest`` (error coordinates, frozen entries left out);
-    ``inf`` where the Jacobian is not finite."""
+    ``inf`` where the Jacobian is not finite. ``free``: the mask of :func:`free_entries`,
+    where the caller has it already (a sweep over gains at one rest point)."""
     J = np.asarray(rest_jacobian(loop, rest, True))
-    free = free_entries(loop, rest)
+    if free is _UNSET:
+        free = free_entries(loop, rest)
     if free is not None:
         J = J[np.ix_(free, free)]
     if not np.all(np.isfinite(J)):

@@ -36,6 +36,7 @@ from ..laws import distributed_filter_based, distributed_observer_based
 from ..models.network import EventTrigger
 from ..plotting import new_grid, plot_sweep
 from .paper import default_graph, default_laws
+from .report import table_number
 
 __all__ = ["LAWS_OF_STUDY", "compute"]
 
@@ -210,10 +211,6 @@ def _linear_within_a_decade(ax: Any) -> None:
             ax.margins(**{axis: 0.1})
 
 
-def _fmt(value: float | None) -> str:
-    return "—" if value is None or not np.isfinite(value) else f"{value:.3g}"
-
-
 def _table(results: dict[str, Any]) -> str:
     lines = []
     for name, r in results.items():
@@ -223,15 +220,15 @@ def _table(results: dict[str, Any]) -> str:
         lines += [
             f"{name}: Ts* = {r['max_sample_period']:.4g}, checks every {r['check_period']:.4g}",
             "  trigger  broadcasts " + ", ".join(str(x["broadcasts"]) for x in trig)
-            + "; error " + ", ".join(_fmt(x["final"]) for x in trig),
+            + "; error " + ", ".join(table_number(x["final"]) for x in trig),
             "  periodic broadcasts " + ", ".join(str(x["broadcasts"]) for x in per)
-            + "; error " + ", ".join(_fmt(x["final"]) for x in per),
+            + "; error " + ", ".join(table_number(x["final"]) for x in per),
             f"  delay 0..{len(r['delay']['runs']) - 1}: error "
-            + ", ".join(_fmt(x["final"]) for x in r["delay"]["runs"])
+            + ", ".join(table_number(x["final"]) for x in r["delay"]["runs"])
             + f" (max_delay = {'—' if bound is None else bound})",
-            "  loss " + ", ".join(f"{p:g}: {_fmt(m)}" for p, m in
+            "  loss " + ", ".join(f"{p:g}: {table_number(m)}" for p, m in
                                   zip(r["loss"]["loss"], r["loss"]["mean"], strict=True)),
-            "  quantum " + ", ".join(f"{q:.2g}: {_fmt(x['tail'])}" for q, x in
+            "  quantum " + ", ".join(f"{q:.2g}: {table_number(x['tail'])}" for q, x in
                                      zip(r["quantum"]["quantum"], r["quantum"]["runs"],
                                          strict=True)),
         ]  # fmt: skip

@@ -32,6 +32,7 @@ from ..games import PAPER_X0, connectivity_game
 from ..laws import LAWS
 from ..laws.extremum import CostNoise, extremum_seeking
 from ..plotting import new_axes, plot_distances, plot_sweep
+from .report import table_number
 
 __all__ = ["LAWS_OF_STUDY", "compute", "grid"]
 
@@ -153,26 +154,22 @@ def compute(
     x_star = nash_equilibrium(game)
     distance, fig_d = _distance(game, x_star, g)
     ends = distance["extremum seeking, x + D(t)"]["tail"]
-    progress(f"distance: extremum seeking ends at {_fmt(ends)}")
+    progress(f"distance: extremum seeking ends at {table_number(ends)}")
     amplitude, fig_a = _amplitudes(game, x_star, g)
     progress(f"amplitude: {len(g['amplitudes'])} runs")
     noise, fig_n = _noise(game, x_star, g)
     progress(f"noise: {len(g['sigmas']) * len(g['noise_amplitudes'])} runs")
-    rows = [f"{label:42s} {_fmt(v['tail'])}" for label, v in distance.items()]
+    rows = [f"{label:42s} {table_number(v['tail'])}" for label, v in distance.items()]
     rows += ["", f"{'a':>8s} {'measured':>10s} {'predicted':>10s} {'dither-free':>11s}"]
     for a, p, r in zip(amplitude["a"], amplitude["predicted"], amplitude["runs"], strict=True):
-        rows.append(f"{a:8.3g} {_fmt(r['dithered']):>10s} {_fmt(p):>10s} "
-                    f"{_fmt(r['nominal']):>11s}")  # fmt: skip
+        rows.append(f"{a:8.3g} {table_number(r['dithered']):>10s} {table_number(p):>10s} "
+                    f"{table_number(r['nominal']):>11s}")  # fmt: skip
     rows += ["", f"{'sigma':>8s} " + " ".join(f"{'a=' + a:>10s}" for a in noise["runs"])]
     for k, s in enumerate(noise["sigma"]):
-        cells = " ".join(f"{_fmt(r[k]['dithered']):>10s}" for r in noise["runs"].values())
+        cells = " ".join(f"{table_number(r[k]['dithered']):>10s}" for r in noise["runs"].values())
         rows.append(f"{s:8.3g} {cells}")
     head = f"mean ‖x - x*‖ over the last 10% of t1 = {g['t1']:g} s"
     data = {"t1": g["t1"], "distance": distance, "amplitude": amplitude, "noise": noise}
     plots = {"model_free_distance": fig_d, "model_free_amplitude": fig_a,
              "model_free_noise": fig_n}  # fmt: skip
     return data, plots, "\n".join([head, "", *rows])
-
-
-def _fmt(value: float | None) -> str:
-    return "—" if value is None or not np.isfinite(value) else f"{value:.3g}"

@@ -23,6 +23,8 @@ from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+
 import _nashseek_figures
 
 from .._validation import check_int
@@ -32,7 +34,22 @@ from ._files import output_directory, written_one
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-__all__ = ["FIGURE_FORMATS", "MAX_DPI", "MIN_DPI", "DrawingAhead", "Report", "save_report"]
+__all__ = [
+    "FIGURE_FORMATS",
+    "MAX_DPI",
+    "MIN_DPI",
+    "DrawingAhead",
+    "Report",
+    "save_report",
+    "table_number",
+]
+
+
+def table_number(value: float | None) -> str:
+    """A number of a study's table: three significant digits, and "—" for none or not finite
+    (a run that failed)."""
+    return "—" if value is None or not np.isfinite(value) else f"{value:.3g}"
+
 
 #: The formats every figure is written in.
 FIGURE_FORMATS = ("png", "pdf")

@@ -47,6 +47,7 @@ from ..laws.torque import computed_torque, passivity_based
 from ..models.measurement import MeasurementNoise
 from ..models.robots import TwoLinkArm
 from ..plotting import new_axes, plot_distances, plot_sweep
+from .report import table_number
 
 __all__ = ["WAYS", "LAWS_OF_STUDY", "compute", "grid", "team"]
 
@@ -213,15 +214,15 @@ def compute(
     noise, fig_n = _noise(s, g)
     rows = [f"{'way':20s} {'‖q(t1)-q*‖':>11s} {'abscissa':>9s} {'peak input':>11s}"]
     for name, v in distance.items():
-        rows.append(f"{name:20s} {_fmt(v['final']):>11s} {v['abscissa']:>9.3f} "
-                    f"{_fmt(v['peak_input']):>11s}")  # fmt: skip
+        rows.append(f"{name:20s} {table_number(v['final']):>11s} {v['abscissa']:>9.3f} "
+                    f"{table_number(v['peak_input']):>11s}")  # fmt: skip
     rows += ["", f"{'mass scale':>10s} " + " ".join(f"{k:>17s}" for k in model["final"])]
     for k, scale in enumerate(model["scales"]):
-        cells = " ".join(f"{_fmt(r[k]):>17s}" for r in model["final"].values())
+        cells = " ".join(f"{table_number(r[k]):>17s}" for r in model["final"].values())
         rows.append(f"{scale:10.3g} {cells}")
     rows += ["", f"{'sigma':>10s} " + " ".join(f"{k:>19s}" for k in noise["mean_distance"])]
     for k, sigma in enumerate(noise["sigma"]):
-        cells = " ".join(f"{_fmt(r[k]):>19s}" for r in noise["mean_distance"].values())
+        cells = " ".join(f"{table_number(r[k]):>19s}" for r in noise["mean_distance"].values())
         rows.append(f"{sigma:10.3g} {cells}")
     head = f"{s['n']} two-link arms, distributed filter law on a ring, t1 = {g['t1']:g} s"
     data = {"t1": g["t1"], "x_star": s["x_star"].tolist(), "distance": distance,
@@ -229,7 +230,3 @@ def compute(
     plots = {"robots_distance": fig_d, "robots_torque": fig_t, "robots_model_error": fig_m,
              "robots_noise": fig_n}  # fmt: skip
     return data, plots, "\n".join([head, "", *rows])
-
-
-def _fmt(value: float | None) -> str:
-    return "—" if value is None or not np.isfinite(value) else f"{value:.3g}"

@@ -51,7 +51,7 @@ from ..models.measurement import MeasurementNoise
 from ..models.schedule import GraphSchedule
 from ..plotting import new_axes, plot_distances, plot_sweep
 from . import communication_study, model_free_study, robots_study
-from .report import Report, save_report
+from .report import Report, save_report, table_number
 
 __all__ = ["STUDIES", "Study", "StudyReport", "run", "save", "FIVE_LAWS"]
 
@@ -138,10 +138,6 @@ def _table(head: list[str], rows: list[list[str]]) -> str:
     return "\n".join([line(head), "-" * len(line(head)), *map(line, rows)])
 
 
-def _fmt(value: float) -> str:
-    return "—" if value is None or not np.isfinite(value) else f"{value:.3g}"
-
-
 #: What the quick studies' runs keep: ``x`` and ``v`` alone, all that the studies read
 #: (the saved signals are then not computed: a smaller program, faster to build).
 QUICK_SAVE = "plant"
@@ -179,7 +175,8 @@ def _noise_study(name, signal, laws, quick, progress) -> StudyReport:
             rms[k] = np.sqrt(np.mean(dist**2, axis=1))
         mean[law_name] = rms.mean(axis=1)
         low[law_name], high[law_name] = rms.min(axis=1), rms.max(axis=1)
-        progress(f"{law_name}: RMS {_fmt(mean[law_name][0])} .. {_fmt(mean[law_name][-1])}")
+        first, last = table_number(mean[law_name][0]), table_number(mean[law_name][-1])
+        progress(f"{law_name}: RMS {first} .. {last}")
     symbol = "v" if signal == "sigma_v" else "x"
     fig, _ = plot_sweep(
         sigmas, mean, spread={k: (low[k], high[k]) for k in mean},
@@ -187,7 +184,7 @@ def _noise_study(name, signal, laws, quick, progress) -> StudyReport:
         ylabel=rf"steady-state RMS of $\|x - x^*\|$ over $t \in [{t1 - window:g}, {t1:g}]$",
         title=f"Noise on the measured {'velocity' if symbol == 'v' else 'position'}",
     )  # fmt: skip
-    rows = [[law_name, *(_fmt(v) for v in mean[law_name])] for law_name in laws]
+    rows = [[law_name, *(table_number(v) for v in mean[law_name])] for law_name in laws]
     table = _table(["law", *(f"σ={s:.2g}" for s in sigmas)], rows)
     data = {
         "sigma": sigmas.tolist(),
@@ -263,7 +260,7 @@ def switching(*, quick: bool = False, progress: Progress = _quiet) -> StudyRepor
             final[law_name][k] = d[-1]
             outcome[law_name].append("converged" if d[-1] < 1e-3 else "not converged")
             traces[(law_name, float(dwell))] = d
-        progress(f"{law_name}: final errors {', '.join(_fmt(v) for v in final[law_name])}")
+        progress(f"{law_name}: final errors {', '.join(table_number(v) for v in final[law_name])}")
     shown = [dwells[0], dwells[len(dwells) // 2], dwells[-1]]
     curves, styles = {}, {}
     for (law_name, dwell), d in traces.items():
@@ -278,7 +275,7 @@ def switching(*, quick: bool = False, progress: Progress = _quiet) -> StudyRepor
     fig_s, _ = plot_sweep(dwells, final, xlabel="dwell time on each graph",
                           ylabel=rf"$\|x(t_1) - x^*\|$ at $t_1 = {t1:g}$",
                           title="Final error against the dwell time")  # fmt: skip
-    rows = [[law_name, *(_fmt(v) for v in final[law_name])] for law_name in laws]
+    rows = [[law_name, *(table_number(v) for v in final[law_name])] for law_name in laws]
     table = _table(["law", *(f"dwell={d:.2g}" for d in dwells)], rows)
     data = {
         "dwell": dwells.tolist(),
@@ -338,12 +335,12 @@ def saturation_study(*, quick: bool = False, progress: Progress = _quiet) -> Stu
             reach[law_name][k] = _first_below(ts, res.distance_to(x_star), level)
             outcome[law_name].append("reached" if np.isfinite(reach[law_name][k]) else
                                      f"not within {level:g} by t1")  # fmt: skip
-        progress(f"{law_name}: {_fmt(reach[law_name][0])} s at ū={bounds[0]:g}, "
-                 f"{_fmt(free[law_name])} s unbounded")  # fmt: skip
+        progress(f"{law_name}: {table_number(reach[law_name][0])} s at ū={bounds[0]:g}, "
+                 f"{table_number(free[law_name])} s unbounded")  # fmt: skip
     fig, _ = plot_sweep(bounds, reach, xlabel=r"input bound $\bar u$ (clip)",
                          ylabel=r"time to reach $\|x - x^*\| < 10^{-3}$",
                          title="Bounded inputs", logy=True, levels=free)  # fmt: skip
-    rows = [[k, *(_fmt(v) for v in reach[k]), _fmt(free[k])] for k in FIVE_LAWS]
+    rows = [[k, *(table_number(v) for v in reach[k]), table_number(free[k])] for k in FIVE_LAWS]
     table = _table(["law", *(f"ū={b:.2g}" for b in bounds), "unbounded"], rows)
     as_json = lambda a: [None if not np.isfinite(v) else float(v) for v in a]  # noqa: E731
     data = {
@@ -390,7 +387,7 @@ def sampling(*, quick: bool = False, progress: Progress = _quiet) -> StudyReport
         title=r"Sampled-data control at 50% (solid) and 95% (dashed) of $T_s^*$",
         legend={"fontsize": "x-small", "ncol": 2},
     )  # fmt: skip
-    rows = [[k, f"{periods[k]:.4g}", _fmt(finals[k]["0.5"]), _fmt(finals[k]["0.95"])]
+    rows = [[k, f"{periods[k]:.4g}", *(table_number(finals[k][q]) for q in ("0.5", "0.95"))]
             for k in FIVE_LAWS]  # fmt: skip
     table = _table(["law", "Ts*", f"|x-x*| at t={t1:g}, 50%", "95%"], rows)
     data = {"max_sample_period": periods, "t1": t1, "final_error": finals,
